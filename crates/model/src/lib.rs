@@ -1,0 +1,31 @@
+//! `wmra-model`: the pure numeric core of wmra — the paper's 3R arm riding a track on a
+//! wheelchair. No async, no I/O, no Zenoh: functions of explicit state, SI units throughout,
+//! coordinates ordered `Theta = [theta1, theta2, theta3, y_b]`.
+//!
+//! Modules:
+//! - [`model`]: parameters (Table 1/2 geometry and limits, inertias), TOML loading, validation.
+//! - [`kinematics`]: forward kinematics (eq. 1-3), every joint frame, the tool Jacobian.
+//! - [`ik`]: closed-form inverse kinematics (eq. 4-15, corrected), branches, track redundancy.
+//! - [`trajectory`]: cubic (eq. 16-26), cubic with end velocities, quintic, via points.
+//! - [`dynamics`]: M(Theta), V(Theta, Theta-dot), G(Theta) and inverse/forward dynamics
+//!   (eq. 27-34), in closed form; [`rnea`] is an independent Newton-Euler cross-check.
+//! - [`integrator`]: the RK4 step, the physical end stops.
+//! - [`workspace`]: the paper's workspace maps (Fig. 4-6) with their area and volume.
+//! - [`urdf`]: URDF export of the same model.
+
+pub mod dynamics;
+mod dynamics_generated;
+pub mod ik;
+pub mod integrator;
+pub mod kinematics;
+pub mod model;
+pub mod rnea;
+pub mod trajectory;
+pub mod urdf;
+pub mod workspace;
+
+pub use model::{
+    Model, ModelError, ModelParams, Range, RigidBody, JOINT_NAMES, NDOF, THETA1, THETA2, THETA3,
+    Y_B,
+};
+pub use nalgebra::{Matrix3x4, Matrix4, Vector3, Vector4};

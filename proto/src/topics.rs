@@ -1,0 +1,147 @@
+//! The one table of Zenoh key expressions. Every key is namespaced by a run id so that
+//! several runs can share a Zenoh network: `wmra/<run>/<topic>`.
+//!
+//! | key                              | message        | publisher        | subscribers                 |
+//! |----------------------------------|----------------|------------------|-----------------------------|
+//! | `wmra/<run>/goal`                | Goal           | clients, `wmra goal` | plant (admits), planner |
+//! | `wmra/<run>/plan`                | PlanResult     | planner(s)       | dynamics, plant, bridge     |
+//! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (on restart)       |
+//! | `wmra/<run>/state`               | JointState     | plant            | planner, dynamics, bridge   |
+//! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant, bridge               |
+//! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra run`          |
+//! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra run`          |
+//! | `wmra/<run>/control`             | ClockControl   | operators        | plant                       |
+//! | `wmra/<run>/alive/<service>/<instance>` | liveliness token | every service | plant, `wmra run`   |
+
+/// Run ids used when none is given.
+pub const DEFAULT_RUN: &str = "default";
+
+/// Service names, as used in liveliness tokens and event sources.
+pub mod service {
+    /// The planner service.
+    pub const PLANNER: &str = "planner";
+    /// The dynamics (controller) service.
+    pub const DYNAMICS: &str = "dynamics";
+    /// The plant (integrator, clock owner).
+    pub const PLANT: &str = "plant";
+    /// The bridge (recorder, Rerun).
+    pub const BRIDGE: &str = "bridge";
+    /// Command-line clients (`wmra goal`, `wmra run`).
+    pub const CLI: &str = "cli";
+}
+
+/// A run id was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("run id {value:?} is invalid: must be 1..=64 characters of [A-Za-z0-9_-]")]
+pub struct InvalidName {
+    /// The refused value.
+    pub value: String,
+}
+
+/// Check a run id or instance name: 1..=64 characters of `[A-Za-z0-9_-]` (no `/`, `*`, `$`,
+/// which are special in key expressions).
+pub fn validate_name(value: &str) -> Result<(), InvalidName> {
+    let ok = !value.is_empty()
+        && value.len() <= 64
+        && value
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(InvalidName {
+            value: value.to_string(),
+        })
+    }
+}
+
+/// All key expressions of one run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Topics {
+    run: String,
+}
+
+impl Topics {
+    /// Keys for run `run` (validated).
+    pub fn new(run: &str) -> Result<Self, InvalidName> {
+        validate_name(run)?;
+        Ok(Self {
+            run: run.to_string(),
+        })
+    }
+    /// The run id.
+    pub fn run(&self) -> &str {
+        &self.run
+    }
+    fn key(&self, topic: &str) -> String {
+        format!("wmra/{}/{}", self.run, topic)
+    }
+    /// Goals.
+    pub fn goal(&self) -> String {
+        self.key("goal")
+    }
+    /// Plan results.
+    pub fn plan(&self) -> String {
+        self.key("plan")
+    }
+    /// Queryable holding a planner's plan results of this run.
+    pub fn plan_history(&self, planner: &str) -> String {
+        self.key(&format!("plan/history/{planner}"))
+    }
+    /// Selector for every planner's plan history.
+    pub fn plan_history_all(&self) -> String {
+        self.key("plan/history/*")
+    }
+    /// Joint states.
+    pub fn state(&self) -> String {
+        self.key("state")
+    }
+    /// Torque commands.
+    pub fn torque(&self) -> String {
+        self.key("torque")
+    }
+    /// Events.
+    pub fn event(&self) -> String {
+        self.key("event")
+    }
+    /// Clock status.
+    pub fn clock(&self) -> String {
+        self.key("clock")
+    }
+    /// Clock control.
+    pub fn control(&self) -> String {
+        self.key("control")
+    }
+    /// Liveliness token of one service instance.
+    pub fn alive(&self, service: &str, instance: &str) -> String {
+        self.key(&format!("alive/{service}/{instance}"))
+    }
+    /// Liveliness selector for every instance of a service.
+    pub fn alive_any(&self, service: &str) -> String {
+        self.key(&format!("alive/{service}/*"))
+    }
+    /// Liveliness selector for every service of the run.
+    pub fn alive_all(&self) -> String {
+        self.key("alive/**")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_are_namespaced_by_run() {
+        let t = Topics::new("r1").expect("valid");
+        assert_eq!(t.state(), "wmra/r1/state");
+        assert_eq!(t.alive("plant", "main"), "wmra/r1/alive/plant/main");
+        assert_eq!(t.plan_history_all(), "wmra/r1/plan/history/*");
+    }
+
+    #[test]
+    fn bad_run_ids_are_refused() {
+        for bad in ["", "a/b", "x*", "$y", &"z".repeat(65), "sp ace"] {
+            assert!(Topics::new(bad).is_err(), "{bad:?}");
+        }
+    }
+}
