@@ -1,1 +1,622 @@
-//! placeholder
+//! `wmra-bus`: the Zenoh plumbing every wmra service shares, so that services contain only
+//! their own logic.
+//!
+//! - [`ZenohArgs`]: the one set of Zenoh flags (`--config`, `-e/--connect`, `-l/--listen`,
+//!   `--mode`, `--no-multicast-scouting`, `--run`) flattened into every service's CLI, and
+//!   its translation into a `zenoh::Config`.
+//! - [`Node`]: one service instance on the bus: its liveliness token, typed publishers
+//!   ([`Pub`]) and subscribers ([`Sub`]) that encode/decode prost messages, check the schema
+//!   version, and turn every refused payload into an [`Event`](wmra_proto::v1::Event).
+//! - [`Liveness`]: watches which instances of a service are alive.
+//! - [`free_local_ports`]: loopback ports for the embedded single-process run and for tests.
+
+use std::collections::BTreeSet;
+use std::marker::PhantomData;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use wmra_proto::topics::Topics;
+use wmra_proto::v1;
+use wmra_proto::{decode, Headed};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::Session;
+
+/// Errors of the bus layer.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// A Zenoh call failed.
+    #[error("zenoh: {context}: {message}")]
+    Zenoh {
+        /// What was being done.
+        context: String,
+        /// Zenoh's error text.
+        message: String,
+    },
+    /// A flag or config value is invalid.
+    #[error("{field}: {problem}")]
+    Config {
+        /// The flag or config key.
+        field: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A subscriber's channel closed (the session is shutting down).
+    #[error("subscription to {key} closed")]
+    Closed {
+        /// The key expression.
+        key: String,
+    },
+}
+
+fn zerr(context: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BusError {
+    let context = context.into();
+    move |e| BusError::Zenoh {
+        context,
+        message: e.to_string(),
+    }
+}
+
+/// Zenoh session modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Peer-to-peer (the default).
+    Peer,
+    /// Client of a router.
+    Client,
+    /// Router.
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// The Zenoh flags shared by every wmra command.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// A Zenoh configuration file (JSON5); the flags below override it.
+    #[arg(long = "zenoh-config", value_name = "FILE.json5")]
+    pub config: Option<PathBuf>,
+    /// Endpoints to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoints to listen on, e.g. tcp/127.0.0.1:7448 (repeatable).
+    #[arg(short = 'l', long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Session mode.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Disable multicast scouting (use explicit endpoints only).
+    #[arg(long)]
+    pub no_multicast_scouting: bool,
+    /// Run id: every key is namespaced `wmra/<run>/...`.
+    #[arg(long, default_value = wmra_proto::topics::DEFAULT_RUN, value_name = "ID")]
+    pub run: String,
+}
+
+impl ZenohArgs {
+    /// Arguments for a peer on loopback with explicit endpoints and multicast scouting off.
+    pub fn loopback(run: &str, listen: Vec<String>, connect: Vec<String>) -> Self {
+        Self {
+            config: None,
+            connect,
+            listen,
+            mode: Some(Mode::Peer),
+            no_multicast_scouting: true,
+            run: run.to_string(),
+        }
+    }
+
+    /// The topics of the run these flags name.
+    pub fn topics(&self) -> Result<Topics, BusError> {
+        Topics::new(&self.run).map_err(|e| BusError::Config {
+            field: "--run".into(),
+            problem: e.to_string(),
+        })
+    }
+
+    /// Build the Zenoh configuration.
+    pub fn to_config(&self) -> Result<zenoh::Config, BusError> {
+        let mut cfg = match &self.config {
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| BusError::Config {
+                field: "--zenoh-config".into(),
+                problem: format!("{}: {e}", path.display()),
+            })?,
+            None => zenoh::Config::default(),
+        };
+        let set = |cfg: &mut zenoh::Config, key: &str, value: String, field: &str| {
+            cfg.insert_json5(key, &value).map_err(|e| BusError::Config {
+                field: field.into(),
+                problem: format!("{value}: {e}"),
+            })
+        };
+        if let Some(mode) = self.mode {
+            set(&mut cfg, "mode", format!("\"{}\"", mode.as_str()), "--mode")?;
+        }
+        for (field, key, list) in [
+            ("--connect", "connect/endpoints", &self.connect),
+            ("--listen", "listen/endpoints", &self.listen),
+        ] {
+            if !list.is_empty() {
+                for ep in list {
+                    validate_endpoint(field, ep)?;
+                }
+                let json = format!(
+                    "[{}]",
+                    list.iter()
+                        .map(|e| format!("\"{e}\""))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                );
+                set(&mut cfg, key, json, field)?;
+            }
+        }
+        if self.no_multicast_scouting {
+            set(
+                &mut cfg,
+                "scouting/multicast/enabled",
+                "false".into(),
+                "--no-multicast-scouting",
+            )?;
+        }
+        Ok(cfg)
+    }
+
+    /// Open a session with these flags.
+    pub async fn open(&self) -> Result<Session, BusError> {
+        let cfg = self.to_config()?;
+        zenoh::open(cfg).await.map_err(zerr("open session"))
+    }
+}
+
+fn validate_endpoint(field: &str, ep: &str) -> Result<(), BusError> {
+    let ok = ep.split_once('/').is_some_and(|(proto, addr)| {
+        !proto.is_empty() && !addr.is_empty() && !ep.contains('"') && !ep.contains('\\')
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(BusError::Config {
+            field: field.into(),
+            problem: format!("{ep:?} is not an endpoint like tcp/127.0.0.1:7447"),
+        })
+    }
+}
+
+/// `n` distinct free TCP ports on 127.0.0.1 (bound once and released; a tiny race with other
+/// programs remains, which callers handle by retrying).
+pub fn free_local_ports(n: usize) -> std::io::Result<Vec<u16>> {
+    let listeners = (0..n)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
+        .collect::<Result<Vec<_>, _>>()?;
+    listeners
+        .iter()
+        .map(|l| l.local_addr().map(|a| a.port()))
+        .collect()
+}
+
+/// A TCP loopback endpoint string.
+pub fn tcp_local(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// One service instance on the bus.
+#[derive(Debug)]
+pub struct Node {
+    session: Session,
+    topics: Topics,
+    service: &'static str,
+    source: String,
+    events: Publisher<'static>,
+    _token: zenoh::liveliness::LivelinessToken,
+}
+
+impl Node {
+    /// Join the bus as `service/instance`: declares the event publisher and, last, the
+    /// liveliness token (so a peer that sees the token also sees the declarations made before).
+    /// Declare subscribers with [`Node::subscriber`] *before* calling [`Node::announce`].
+    pub async fn new(
+        session: &Session,
+        topics: Topics,
+        service: &'static str,
+        instance: &str,
+    ) -> Result<NodeBuilder, BusError> {
+        wmra_proto::topics::validate_name(instance).map_err(|e| BusError::Config {
+            field: "instance".into(),
+            problem: e.to_string(),
+        })?;
+        let events = declare_pub(session, topics.event()).await?;
+        Ok(NodeBuilder {
+            session: session.clone(),
+            source: format!("{service}/{instance}"),
+            alive_key: topics.alive(service, instance),
+            topics,
+            service,
+            events,
+        })
+    }
+
+    /// The session.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+    /// The run's topics.
+    pub fn topics(&self) -> &Topics {
+        &self.topics
+    }
+    /// `service/instance`.
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+    /// A header for a message this node publishes.
+    pub fn header(&self) -> v1::Header {
+        wmra_proto::header(&self.source)
+    }
+
+    /// Declare a publisher (reliable, blocking on congestion so nothing is dropped, express).
+    pub async fn publisher(&self, key: String) -> Result<Pub, BusError> {
+        Ok(Pub {
+            inner: declare_pub(&self.session, key).await?,
+        })
+    }
+
+    /// Publish an Event, and log it with `tracing`.
+    pub async fn event(&self, ev: EventSpec<'_>) {
+        match ev.severity {
+            v1::Severity::Info => tracing::info!(source = %self.source, code = ev.code, "{}", ev.message),
+            v1::Severity::Warn => tracing::warn!(source = %self.source, code = ev.code, "{}", ev.message),
+            v1::Severity::Error => tracing::error!(source = %self.source, code = ev.code, "{}", ev.message),
+        }
+        let msg = v1::Event {
+            header: Some(self.header()),
+            severity: ev.severity as i32,
+            source: self.service.to_string(),
+            code: ev.code.to_string(),
+            message: ev.message,
+            step: ev.step,
+            t: ev.t,
+            goal_id: ev.goal_id,
+        };
+        if let Err(e) = self.events.put(wmra_proto::encode(&msg)).await {
+            tracing::warn!("event not published: {e}");
+        }
+    }
+
+    /// The next message of `sub` that decodes and passes the schema check. Refused payloads
+    /// become `decode_error` / `schema_mismatch` Events and are skipped.
+    pub async fn recv<T: Headed>(&self, sub: &Sub<T>) -> Result<T, BusError> {
+        loop {
+            match sub.recv_raw().await? {
+                Ok(msg) => return Ok(msg),
+                Err(e) => {
+                    self.event(EventSpec::warn(
+                        e.code(),
+                        format!("refused a message on {}: {e}", sub.key),
+                    ))
+                    .await;
+                }
+            }
+        }
+    }
+}
+
+/// A [`Node`] whose subscribers are being declared; [`NodeBuilder::announce`] declares the
+/// liveliness token and yields the node.
+#[derive(Debug)]
+pub struct NodeBuilder {
+    session: Session,
+    topics: Topics,
+    service: &'static str,
+    source: String,
+    alive_key: String,
+    events: Publisher<'static>,
+}
+
+impl NodeBuilder {
+    /// Declare a subscriber before announcing.
+    pub async fn subscriber<T: Headed>(&self, key: String) -> Result<Sub<T>, BusError> {
+        subscribe(&self.session, key).await
+    }
+    /// The run's topics.
+    pub fn topics(&self) -> &Topics {
+        &self.topics
+    }
+    /// The session.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+    /// Declare the liveliness token: peers now see this service.
+    pub async fn announce(self) -> Result<Node, BusError> {
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(self.alive_key.clone())
+            .await
+            .map_err(zerr(format!("liveliness token {}", self.alive_key)))?;
+        Ok(Node {
+            session: self.session,
+            topics: self.topics,
+            service: self.service,
+            source: self.source,
+            events: self.events,
+            _token: token,
+        })
+    }
+}
+
+async fn declare_pub(session: &Session, key: String) -> Result<Publisher<'static>, BusError> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .await
+        .map_err(zerr(format!("declare publisher {key}")))
+}
+
+/// Declare a typed subscriber on any session.
+pub async fn subscribe<T: Headed>(session: &Session, key: String) -> Result<Sub<T>, BusError> {
+    let inner = session
+        .declare_subscriber(key.clone())
+        .with(zenoh::handlers::FifoChannel::new(SUB_CAPACITY))
+        .await
+        .map_err(zerr(format!("declare subscriber {key}")))?;
+    Ok(Sub {
+        inner,
+        key,
+        _t: PhantomData,
+    })
+}
+
+/// Depth of every subscriber's queue. When it is full Zenoh holds the sender (publishers
+/// block on congestion), so nothing is lost.
+const SUB_CAPACITY: usize = 4096;
+
+/// What to put in an Event.
+#[derive(Debug, Clone)]
+pub struct EventSpec<'a> {
+    /// Severity.
+    pub severity: v1::Severity,
+    /// Machine-readable code.
+    pub code: &'a str,
+    /// Human-readable message.
+    pub message: String,
+    /// Sim step it refers to.
+    pub step: Option<u64>,
+    /// Sim time it refers to.
+    pub t: Option<f64>,
+    /// Goal it refers to (0: none).
+    pub goal_id: u64,
+}
+
+impl<'a> EventSpec<'a> {
+    fn new(severity: v1::Severity, code: &'a str, message: String) -> Self {
+        Self {
+            severity,
+            code,
+            message,
+            step: None,
+            t: None,
+            goal_id: 0,
+        }
+    }
+    /// An informational event.
+    pub fn info(code: &'a str, message: impl Into<String>) -> Self {
+        Self::new(v1::Severity::Info, code, message.into())
+    }
+    /// A warning.
+    pub fn warn(code: &'a str, message: impl Into<String>) -> Self {
+        Self::new(v1::Severity::Warn, code, message.into())
+    }
+    /// An error.
+    pub fn error(code: &'a str, message: impl Into<String>) -> Self {
+        Self::new(v1::Severity::Error, code, message.into())
+    }
+    /// Refer to a sim step and time.
+    pub fn at(mut self, step: u64, t: f64) -> Self {
+        self.step = Some(step);
+        self.t = Some(t);
+        self
+    }
+    /// Refer to a goal.
+    pub fn goal(mut self, goal_id: u64) -> Self {
+        self.goal_id = goal_id;
+        self
+    }
+}
+
+/// A publisher of prost messages.
+#[derive(Debug)]
+pub struct Pub {
+    inner: Publisher<'static>,
+}
+
+impl Pub {
+    /// Encode and publish.
+    pub async fn put<T: prost::Message>(&self, msg: &T) -> Result<(), BusError> {
+        self.inner
+            .put(wmra_proto::encode(msg))
+            .await
+            .map_err(zerr(format!("put on {}", self.inner.key_expr())))
+    }
+    /// Publish raw bytes (tests feed garbage with this).
+    pub async fn put_bytes(&self, bytes: Vec<u8>) -> Result<(), BusError> {
+        self.inner
+            .put(bytes)
+            .await
+            .map_err(zerr(format!("put on {}", self.inner.key_expr())))
+    }
+}
+
+/// A subscriber decoding messages of type `T`.
+#[derive(Debug)]
+pub struct Sub<T> {
+    inner: Subscriber<FifoChannelHandler<Sample>>,
+    key: String,
+    _t: PhantomData<fn() -> T>,
+}
+
+impl<T: Headed> Sub<T> {
+    /// The next payload, decoded and schema-checked; the outer error means the channel closed.
+    pub async fn recv_raw(&self) -> Result<Result<T, wmra_proto::DecodeError>, BusError> {
+        let sample = self.inner.recv_async().await.map_err(|_| BusError::Closed {
+            key: self.key.clone(),
+        })?;
+        Ok(decode::<T>(&sample.payload().to_bytes()))
+    }
+    /// A payload already queued, without waiting.
+    pub fn try_recv_raw(&self) -> Option<Result<T, wmra_proto::DecodeError>> {
+        match self.inner.try_recv() {
+            Ok(Some(sample)) => Some(decode::<T>(&sample.payload().to_bytes())),
+            _ => None,
+        }
+    }
+    /// The key expression.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+/// Tracks which instances matching a liveliness selector are alive.
+#[derive(Debug)]
+pub struct Liveness {
+    sub: Subscriber<FifoChannelHandler<Sample>>,
+    alive: BTreeSet<String>,
+    selector: String,
+}
+
+impl Liveness {
+    /// Watch `selector` (e.g. `Topics::alive_any("dynamics")`), including tokens already declared.
+    pub async fn watch(session: &Session, selector: String) -> Result<Self, BusError> {
+        let sub = session
+            .liveliness()
+            .declare_subscriber(selector.clone())
+            .history(true)
+            .await
+            .map_err(zerr(format!("liveliness subscriber {selector}")))?;
+        Ok(Self {
+            sub,
+            alive: BTreeSet::new(),
+            selector,
+        })
+    }
+    fn apply(&mut self, s: Sample) {
+        let key = s.key_expr().as_str().to_string();
+        match s.kind() {
+            SampleKind::Put => {
+                self.alive.insert(key);
+            }
+            SampleKind::Delete => {
+                self.alive.remove(&key);
+            }
+        }
+    }
+    /// Apply every change already queued, without waiting.
+    pub fn poll(&mut self) {
+        while let Ok(Some(s)) = self.sub.try_recv() {
+            self.apply(s);
+        }
+    }
+    /// Wait for the next change.
+    pub async fn changed(&mut self) -> Result<(), BusError> {
+        let s = self.sub.recv_async().await.map_err(|_| BusError::Closed {
+            key: self.selector.clone(),
+        })?;
+        self.apply(s);
+        self.poll();
+        Ok(())
+    }
+    /// True when at least one instance is alive.
+    pub fn any(&self) -> bool {
+        !self.alive.is_empty()
+    }
+    /// The alive keys.
+    pub fn alive(&self) -> &BTreeSet<String> {
+        &self.alive
+    }
+    /// Wait until at least one instance is alive, or `timeout` passes (returns false then).
+    pub async fn wait_any(&mut self, timeout: Duration) -> Result<bool, BusError> {
+        self.poll();
+        let deadline = tokio::time::Instant::now() + timeout;
+        while !self.any() {
+            match tokio::time::timeout_at(deadline, self.changed()).await {
+                Ok(r) => r?,
+                Err(_) => return Ok(false),
+            }
+        }
+        Ok(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_become_config() {
+        let a = ZenohArgs::loopback("r", vec![tcp_local(7001)], vec![tcp_local(7002)]);
+        let cfg = a.to_config().expect("valid");
+        let s = format!("{cfg}");
+        assert!(s.contains("7001") && s.contains("7002"), "{s}");
+    }
+
+    #[test]
+    fn bad_endpoint_names_the_flag() {
+        let a = ZenohArgs::loopback("r", vec!["nonsense".into()], vec![]);
+        let e = a.to_config().expect_err("refused");
+        assert!(e.to_string().starts_with("--listen"), "{e}");
+        let b = ZenohArgs::loopback("a/b", vec![], vec![]);
+        assert!(b.topics().expect_err("bad run").to_string().contains("--run"));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn typed_pub_sub_and_events_over_loopback() {
+        let ports = free_local_ports(2).expect("ports");
+        let a = ZenohArgs::loopback("bus-test", vec![tcp_local(ports[0])], vec![]);
+        let b = ZenohArgs::loopback("bus-test", vec![tcp_local(ports[1])], vec![tcp_local(ports[0])]);
+        let sa = a.open().await.expect("open a");
+        let sb = b.open().await.expect("open b");
+        let topics = a.topics().expect("topics");
+        let rx_builder = Node::new(&sb, topics.clone(), "plant", "t").await.expect("node");
+        let states: Sub<v1::JointState> =
+            rx_builder.subscriber(topics.state()).await.expect("sub");
+        let events: Sub<v1::Event> = rx_builder.subscriber(topics.event()).await.expect("sub");
+        let rx = rx_builder.announce().await.expect("announce");
+        let mut live = Liveness::watch(&sa, topics.alive_any("plant")).await.expect("watch");
+        assert!(live.wait_any(Duration::from_secs(10)).await.expect("live"));
+        let tx = Node::new(&sa, topics.clone(), "cli", "t")
+            .await
+            .expect("node")
+            .announce()
+            .await
+            .expect("announce");
+        let publ = tx.publisher(topics.state()).await.expect("pub");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        publ.put_bytes(b"garbage".to_vec()).await.expect("put");
+        let msg = v1::JointState {
+            header: Some(tx.header()),
+            step: 3,
+            ..Default::default()
+        };
+        publ.put(&msg).await.expect("put");
+        let got = tokio::time::timeout(Duration::from_secs(10), rx.recv(&states))
+            .await
+            .expect("in time")
+            .expect("open");
+        assert_eq!(got.step, 3);
+        let ev = tokio::time::timeout(Duration::from_secs(10), rx.recv(&events))
+            .await
+            .expect("in time")
+            .expect("open");
+        assert_eq!(ev.code, "decode_error");
+        assert!(ev.message.contains("wmra/bus-test/state"), "{}", ev.message);
+    }
+}
