@@ -27,7 +27,10 @@ pub fn joints(field: &str, v: &[f64]) -> Result<[f64; 4], FieldError> {
     if v.len() != 4 {
         return Err(FieldError::new(
             field,
-            format!("has {} entries, expected 4 [theta1, theta2, theta3, y_b]", v.len()),
+            format!(
+                "has {} entries, expected 4 [theta1, theta2, theta3, y_b]",
+                v.len()
+            ),
         ));
     }
     let mut out = [0.0; 4];
@@ -105,7 +108,10 @@ pub fn goal(g: &v1::Goal) -> Result<[f64; 3], FieldError> {
         if v1::TrackPolicy::try_from(opts.track_policy).is_err() {
             return Err(FieldError::new(
                 "Goal.options.track_policy",
-                format!("is {}, must be 0 (nearest), 1 (fixed) or 2 (manipulability)", opts.track_policy),
+                format!(
+                    "is {}, must be 0 (nearest), 1 (fixed) or 2 (manipulability)",
+                    opts.track_policy
+                ),
             ));
         }
         if v1::PathKind::try_from(opts.path).is_err() {

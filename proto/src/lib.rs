@@ -9,7 +9,12 @@
 //!   finiteness, with errors naming the field and the bound.
 
 /// Generated message types (package `wmra.v1`).
-#[allow(missing_docs, clippy::all, clippy::pedantic, missing_debug_implementations)]
+#[allow(
+    missing_docs,
+    clippy::all,
+    clippy::pedantic,
+    missing_debug_implementations
+)]
 pub mod v1 {
     include!(concat!(env!("OUT_DIR"), "/wmra.v1.rs"));
 }
@@ -46,7 +51,15 @@ macro_rules! headed {
         }
     )*};
 }
-headed!(Goal, PlanResult, JointState, TorqueCommand, Event, ClockStatus, ClockControl);
+headed!(
+    Goal,
+    PlanResult,
+    JointState,
+    TorqueCommand,
+    Event,
+    ClockStatus,
+    ClockControl
+);
 
 /// Why a received payload was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -224,7 +224,7 @@ impl Node {
     /// Join the bus as `service/instance`: declares the event publisher and, last, the
     /// liveliness token (so a peer that sees the token also sees the declarations made before).
     /// Declare subscribers with [`Node::subscriber`] *before* calling [`Node::announce`].
-    pub async fn new(
+    pub async fn join(
         session: &Session,
         topics: Topics,
         service: &'static str,
@@ -272,9 +272,15 @@ impl Node {
     /// Publish an Event, and log it with `tracing`.
     pub async fn event(&self, ev: EventSpec<'_>) {
         match ev.severity {
-            v1::Severity::Info => tracing::info!(source = %self.source, code = ev.code, "{}", ev.message),
-            v1::Severity::Warn => tracing::warn!(source = %self.source, code = ev.code, "{}", ev.message),
-            v1::Severity::Error => tracing::error!(source = %self.source, code = ev.code, "{}", ev.message),
+            v1::Severity::Info => {
+                tracing::info!(source = %self.source, code = ev.code, "{}", ev.message)
+            }
+            v1::Severity::Warn => {
+                tracing::warn!(source = %self.source, code = ev.code, "{}", ev.message)
+            }
+            v1::Severity::Error => {
+                tracing::error!(source = %self.source, code = ev.code, "{}", ev.message)
+            }
         }
         let msg = v1::Event {
             header: Some(self.header()),
@@ -467,9 +473,13 @@ pub struct Sub<T> {
 impl<T: Headed> Sub<T> {
     /// The next payload, decoded and schema-checked; the outer error means the channel closed.
     pub async fn recv_raw(&self) -> Result<Result<T, wmra_proto::DecodeError>, BusError> {
-        let sample = self.inner.recv_async().await.map_err(|_| BusError::Closed {
-            key: self.key.clone(),
-        })?;
+        let sample = self
+            .inner
+            .recv_async()
+            .await
+            .map_err(|_| BusError::Closed {
+                key: self.key.clone(),
+            })?;
         Ok(decode::<T>(&sample.payload().to_bytes()))
     }
     /// A payload already queued, without waiting.
@@ -574,25 +584,36 @@ mod tests {
         let e = a.to_config().expect_err("refused");
         assert!(e.to_string().starts_with("--listen"), "{e}");
         let b = ZenohArgs::loopback("a/b", vec![], vec![]);
-        assert!(b.topics().expect_err("bad run").to_string().contains("--run"));
+        assert!(b
+            .topics()
+            .expect_err("bad run")
+            .to_string()
+            .contains("--run"));
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn typed_pub_sub_and_events_over_loopback() {
         let ports = free_local_ports(2).expect("ports");
         let a = ZenohArgs::loopback("bus-test", vec![tcp_local(ports[0])], vec![]);
-        let b = ZenohArgs::loopback("bus-test", vec![tcp_local(ports[1])], vec![tcp_local(ports[0])]);
+        let b = ZenohArgs::loopback(
+            "bus-test",
+            vec![tcp_local(ports[1])],
+            vec![tcp_local(ports[0])],
+        );
         let sa = a.open().await.expect("open a");
         let sb = b.open().await.expect("open b");
         let topics = a.topics().expect("topics");
-        let rx_builder = Node::new(&sb, topics.clone(), "plant", "t").await.expect("node");
-        let states: Sub<v1::JointState> =
-            rx_builder.subscriber(topics.state()).await.expect("sub");
+        let rx_builder = Node::join(&sb, topics.clone(), "plant", "t")
+            .await
+            .expect("node");
+        let states: Sub<v1::JointState> = rx_builder.subscriber(topics.state()).await.expect("sub");
         let events: Sub<v1::Event> = rx_builder.subscriber(topics.event()).await.expect("sub");
         let rx = rx_builder.announce().await.expect("announce");
-        let mut live = Liveness::watch(&sa, topics.alive_any("plant")).await.expect("watch");
+        let mut live = Liveness::watch(&sa, topics.alive_any("plant"))
+            .await
+            .expect("watch");
         assert!(live.wait_any(Duration::from_secs(10)).await.expect("live"));
-        let tx = Node::new(&sa, topics.clone(), "cli", "t")
+        let tx = Node::join(&sa, topics.clone(), "cli", "t")
             .await
             .expect("node")
             .announce()
