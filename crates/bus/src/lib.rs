@@ -84,7 +84,7 @@ impl Mode {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
     /// A Zenoh configuration file (JSON5); the flags below override it.
-    #[arg(long = "zenoh-config", value_name = "FILE.json5")]
+    #[arg(long = "config", value_name = "FILE.json5")]
     pub config: Option<PathBuf>,
     /// Endpoints to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
     #[arg(short = 'e', long = "connect", value_name = "ENDPOINT")]
@@ -128,7 +128,7 @@ impl ZenohArgs {
     pub fn to_config(&self) -> Result<zenoh::Config, BusError> {
         let mut cfg = match &self.config {
             Some(path) => zenoh::Config::from_file(path).map_err(|e| BusError::Config {
-                field: "--zenoh-config".into(),
+                field: "--config".into(),
                 problem: format!("{}: {e}", path.display()),
             })?,
             None => zenoh::Config::default(),
@@ -639,5 +639,40 @@ mod tests {
             .expect("open");
         assert_eq!(ev.code, "decode_error");
         assert!(ev.message.contains("wmra/bus-test/state"), "{}", ev.message);
+    }
+}
+
+/// Start `tracing` output on stderr, filtered by `RUST_LOG` (default `info`, Zenoh at `warn`).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn")
+    });
+    // A second init (tests, embedded runs) is harmless: keep the first subscriber.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Resolves on Ctrl-C or SIGTERM: the shutdown future handed to a service's `run` by its binary.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
     }
 }
