@@ -1,1 +1,591 @@
-//! placeholder
+//! `wmra-plant`: the simulated arm and the owner of sim time.
+//!
+//! It integrates the forward dynamics of `wmra-model` with its RK4 plant step (joint limits and
+//! the track's ends are physical: one-sided spring-dampers inside the ODE, see
+//! `wmra_model::integrator::end_stop_forces`), publishes a `JointState` per control step, admits
+//! goals at a step, and in lockstep mode (the default) integrates step `k → k+1` only once the
+//! `TorqueCommand` for step `k` is there. See ARCHITECTURE.md for the protocol.
+//!
+//! Modules: [`params`] (the TOML parameters and their validation), [`clock`] (the pure
+//! bookkeeping: admission, torque acceptance, the end-of-run test — no I/O), and this file's
+//! [`run`], which wires them to Zenoh.
+
+pub mod clock;
+pub mod params;
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use tokio::time::Instant;
+use wmra_bus::{EventSpec, Liveness, Node, Pub, Sub, ZenohArgs};
+use wmra_model::integrator::{plant_step, State};
+use wmra_model::{kinematics, Model, Vector4};
+use wmra_proto::topics::{service, Topics};
+use wmra_proto::v1;
+
+pub use clock::{Clock, TorqueVerdict};
+pub use params::{ClockModeParam, Params, ParamsError, StartParam};
+
+/// Everything the plant needs.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Keys of the run.
+    pub topics: Topics,
+    /// Instance name (liveliness token `alive/plant/<instance>`).
+    pub instance: String,
+    /// The model to integrate.
+    pub model: Model,
+    /// Parameters.
+    pub params: Params,
+}
+
+/// How a run of the plant ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// Last state published.
+    pub last_step: u64,
+    /// Its sim time.
+    pub t: f64,
+    /// True when it finished as asked (goal reached, at rest); false on failure or shutdown.
+    pub success: bool,
+    /// Why it ended.
+    pub reason: String,
+    /// Realtime mode: steps whose torque missed its deadline.
+    pub missed_deadlines: u64,
+}
+
+/// The plant's subscriptions and publishers.
+struct Io {
+    node: Node,
+    torque: Sub<v1::TorqueCommand>,
+    goal: Sub<v1::Goal>,
+    plan: Sub<v1::PlanResult>,
+    control: Sub<v1::ClockControl>,
+    state_pub: Pub,
+    clock_pub: Pub,
+    dynamics: Liveness,
+    planners: Liveness,
+}
+
+impl Io {
+    async fn publish_state(&self, clock: &mut Clock) -> anyhow::Result<()> {
+        self.state_pub
+            .put(&clock.state_message(self.node.header()))
+            .await?;
+        Ok(())
+    }
+
+    async fn publish_clock(
+        &self,
+        clock: &Clock,
+        phase: v1::ClockPhase,
+        reason: &str,
+        success: bool,
+    ) -> anyhow::Result<()> {
+        let msg = v1::ClockStatus {
+            header: Some(self.node.header()),
+            mode: clock.mode() as i32,
+            phase: phase as i32,
+            step: clock.step(),
+            t: clock.t(),
+            reason: reason.to_string(),
+            missed_deadlines: clock.missed_deadlines(),
+            success,
+        };
+        self.clock_pub.put(&msg).await?;
+        Ok(())
+    }
+
+    async fn on_goal(&mut self, clock: &mut Clock, goal: v1::Goal) {
+        self.planners.poll();
+        let alive = self.planners.alive().iter().cloned().collect::<Vec<_>>();
+        match clock.admit(&goal, &alive) {
+            Ok(adm) => {
+                let mut ev = EventSpec::info(
+                    "goal_admitted",
+                    format!(
+                        "goal {} admitted at step {} (t = {:.6} s)",
+                        goal.id, adm.step, adm.t
+                    ),
+                )
+                .goal(goal.id)
+                .at(adm.step, adm.t);
+                if let Some(late) = adm.late_by {
+                    ev = EventSpec::warn(
+                        "goal_late",
+                        format!(
+                            "goal {} asked for start_time {:.6} s but arrived late: admitted at step {} (t = {:.6} s), {:.6} s later",
+                            goal.id,
+                            adm.t - late,
+                            adm.step,
+                            adm.t,
+                            late
+                        ),
+                    )
+                    .goal(goal.id)
+                    .at(adm.step, adm.t);
+                }
+                self.node.event(ev).await;
+            }
+            Err(reason) => {
+                self.node
+                    .event(EventSpec::error("goal_refused", reason).goal(goal.id))
+                    .await;
+            }
+        }
+    }
+
+    async fn on_plan(&mut self, clock: &mut Clock, plan: v1::PlanResult) {
+        if let Err(reason) = clock.record_plan(&plan) {
+            self.node
+                .event(EventSpec::warn("plan_refused", reason).goal(plan.goal_id))
+                .await;
+        }
+    }
+}
+
+/// What happened while waiting for the torque of the current step.
+enum Wait {
+    Torque(Vector4<f64>),
+    Shutdown,
+}
+
+/// Run the plant until the run finishes (with `stop_at_rest`), a STOP command, or `shutdown`.
+pub async fn run(
+    session: &zenoh::Session,
+    cfg: Config,
+    shutdown: impl Future<Output = ()> + Send,
+) -> anyhow::Result<Outcome> {
+    cfg.params.validate(&cfg.model)?;
+    let topics = cfg.topics.clone();
+    let builder = Node::join(session, topics.clone(), service::PLANT, &cfg.instance).await?;
+    let torque = builder.subscriber(topics.torque()).await?;
+    let goal = builder.subscriber(topics.goal()).await?;
+    let plan = builder.subscriber(topics.plan()).await?;
+    let control = builder.subscriber(topics.control()).await?;
+    let node = builder.announce().await?;
+    let state_pub = node.publisher(topics.state()).await?;
+    let clock_pub = node.publisher(topics.clock()).await?;
+    let dynamics = Liveness::watch(session, topics.alive_any(service::DYNAMICS)).await?;
+    let planners = Liveness::watch(session, topics.alive_any(service::PLANNER)).await?;
+    let mut io = Io {
+        node,
+        torque,
+        goal,
+        plan,
+        control,
+        state_pub,
+        clock_pub,
+        dynamics,
+        planners,
+    };
+    let mut clock = Clock::new(cfg.model.clone(), cfg.params.clone(), &topics);
+    tokio::pin!(shutdown);
+
+    // Waiting: for a dynamics instance, then (start = on_goal) for the first goal.
+    io.publish_clock(
+        &clock,
+        v1::ClockPhase::Waiting,
+        "waiting for dynamics",
+        false,
+    )
+    .await?;
+    let startup = Duration::from_secs_f64(cfg.params.startup_timeout);
+    tokio::select! {
+        _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before start")),
+        up = io.dynamics.wait_any(startup) => {
+            if !up? {
+                anyhow::bail!(
+                    "no dynamics service appeared on {} within startup_timeout = {} s",
+                    topics.alive_any(service::DYNAMICS),
+                    cfg.params.startup_timeout
+                );
+            }
+        }
+    }
+    if cfg.params.start == StartParam::OnGoal {
+        io.publish_clock(
+            &clock,
+            v1::ClockPhase::Waiting,
+            "waiting for the first goal",
+            false,
+        )
+        .await?;
+        while !clock.has_goals() {
+            tokio::select! {
+                _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before the first goal")),
+                g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(&mut clock, g).await; }
+                p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(&mut clock, p).await; }
+            }
+        }
+    }
+    io.publish_clock(&clock, v1::ClockPhase::Running, "started", false)
+        .await?;
+
+    let realtime = cfg.params.mode == ClockModeParam::Realtime;
+    let dt = cfg.params.dt;
+    let wall_start = Instant::now();
+    let mut held = clock.hold_torque();
+    loop {
+        io.publish_state(&mut clock).await?;
+        let k = clock.step();
+        let tau = if realtime {
+            let deadline = wall_start + Duration::from_secs_f64(dt * (k + 1) as f64);
+            match wait_realtime(&mut io, &mut clock, deadline, &mut shutdown).await? {
+                Some(Wait::Torque(t)) => {
+                    held = t;
+                    t
+                }
+                Some(Wait::Shutdown) => return Ok(ended(&clock, false, "shutdown")),
+                None => {
+                    clock.count_missed_deadline();
+                    if clock.missed_deadlines().is_power_of_two() {
+                        io.node
+                            .event(
+                                EventSpec::warn(
+                                    "deadline_missed",
+                                    format!(
+                                        "no torque for step {k} by its deadline: holding the last one ({} missed so far)",
+                                        clock.missed_deadlines()
+                                    ),
+                                )
+                                .at(k, clock.t()),
+                            )
+                            .await;
+                        io.publish_clock(&clock, v1::ClockPhase::Running, "deadline missed", false)
+                            .await?;
+                    }
+                    held
+                }
+            }
+        } else {
+            match wait_lockstep(&mut io, &mut clock, &mut shutdown).await? {
+                Wait::Torque(t) => t,
+                Wait::Shutdown => return Ok(ended(&clock, false, "shutdown")),
+            }
+        };
+
+        if clock.stop_requested() {
+            io.publish_clock(
+                &clock,
+                v1::ClockPhase::Finished,
+                "stopped by a STOP command",
+                true,
+            )
+            .await?;
+            return Ok(ended(&clock, true, "stopped by a STOP command"));
+        }
+        if cfg.params.stop_at_rest {
+            // The end-of-run test needs every admitted goal's plan: wait for them (the dynamics
+            // service had them before answering, so they are on their way).
+            while let Some(goal_id) = clock.missing_plan() {
+                tokio::select! {
+                    _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown")),
+                    p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(&mut clock, p).await; }
+                    _ = tokio::time::sleep(Duration::from_secs_f64(cfg.params.peer_timeout)) => {
+                        io.node.event(EventSpec::warn("waiting_for_plan",
+                            format!("step {k}: waiting for the plan of goal {goal_id} to decide the end of the run")).goal(goal_id).at(k, clock.t())).await;
+                    }
+                }
+            }
+            if let Some((success, reason)) = clock.finished() {
+                io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, success)
+                    .await?;
+                io.node
+                    .event(if success {
+                        EventSpec::info("run_finished", reason.clone()).at(k, clock.t())
+                    } else {
+                        EventSpec::error("run_failed", reason.clone()).at(k, clock.t())
+                    })
+                    .await;
+                return Ok(ended(&clock, success, &reason));
+            }
+        }
+        if k >= cfg.params.max_steps {
+            let reason = format!("max_steps = {} reached", cfg.params.max_steps);
+            io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, false)
+                .await?;
+            return Ok(ended(&clock, false, &reason));
+        }
+        if let Err(e) = clock.advance(&tau) {
+            let reason = format!("integration failed at step {k}: {e}");
+            io.node
+                .event(EventSpec::error("integration_failed", reason.clone()).at(k, clock.t()))
+                .await;
+            io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, false)
+                .await?;
+            return Ok(ended(&clock, false, &reason));
+        }
+    }
+}
+
+fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
+    Outcome {
+        last_step: clock.step(),
+        t: clock.t(),
+        success,
+        reason: reason.to_string(),
+        missed_deadlines: clock.missed_deadlines(),
+    }
+}
+
+/// Take a torque command for the current step (checked; a refused one gives the safe hold).
+async fn accept(io: &Io, clock: &Clock, cmd: &v1::TorqueCommand) -> Option<Vector4<f64>> {
+    match clock.check_torque(cmd) {
+        TorqueVerdict::Accept(tau) => Some(tau),
+        TorqueVerdict::Ignore => None,
+        TorqueVerdict::Refuse(reason, hold) => {
+            io.node
+                .event(
+                    EventSpec::error(
+                        "torque_refused",
+                        format!("{reason}; applying the safe hold (gravity compensation + brake) for this step"),
+                    )
+                    .at(clock.step(), clock.t()),
+                )
+                .await;
+            Some(hold)
+        }
+    }
+}
+
+async fn handle_control(io: &Io, clock: &mut Clock, c: v1::ClockControl) -> anyhow::Result<()> {
+    match v1::ControlCommand::try_from(c.command) {
+        Ok(v1::ControlCommand::Pause) => {
+            clock.set_user_pause(true);
+            io.publish_clock(
+                clock,
+                v1::ClockPhase::Paused,
+                "paused by a PAUSE command",
+                false,
+            )
+            .await?;
+        }
+        Ok(v1::ControlCommand::Resume) => {
+            clock.set_user_pause(false);
+            io.publish_clock(
+                clock,
+                v1::ClockPhase::Running,
+                "resumed by a RESUME command",
+                false,
+            )
+            .await?;
+        }
+        Ok(v1::ControlCommand::Stop) => clock.request_stop(),
+        _ => {
+            io.node
+                .event(EventSpec::warn(
+                    "control_refused",
+                    format!(
+                        "ClockControl.command = {} is not one of 1 (pause), 2 (resume), 3 (stop)",
+                        c.command
+                    ),
+                ))
+                .await;
+        }
+    }
+    Ok(())
+}
+
+/// Lockstep: wait for the torque of the current step, pausing while no dynamics is alive,
+/// re-sending the state after `peer_timeout`, and holding while paused by a command.
+async fn wait_lockstep(
+    io: &mut Io,
+    clock: &mut Clock,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) -> anyhow::Result<Wait> {
+    let k = clock.step();
+    let timeout = Duration::from_secs_f64(clock.params().peer_timeout);
+    let mut deadline = Instant::now() + timeout;
+    let mut resent = 0u32;
+    let mut peer_paused = false;
+    let mut tau: Option<Vector4<f64>> = None;
+    loop {
+        if let Some(t) = tau {
+            if !clock.user_paused() {
+                return Ok(Wait::Torque(t));
+            }
+        }
+        tokio::select! {
+            _ = shutdown.as_mut() => return Ok(Wait::Shutdown),
+            c = io.node.recv(&io.torque), if tau.is_none() => {
+                let c = c?;
+                tau = accept(io, clock, &c).await;
+            }
+            g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
+            p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(clock, p).await; }
+            c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
+            ch = io.dynamics.changed() => {
+                ch?;
+                if !io.dynamics.any() && !peer_paused && tau.is_none() {
+                    peer_paused = true;
+                    let msg = format!("dynamics went silent (its liveliness token disappeared) while step {k} waited for its torque: sim time paused at t = {:.6} s", clock.t());
+                    io.node.event(EventSpec::warn("peer_lost", msg.clone()).at(k, clock.t())).await;
+                    io.publish_clock(clock, v1::ClockPhase::Paused, &msg, false).await?;
+                } else if io.dynamics.any() && peer_paused {
+                    peer_paused = false;
+                    let msg = format!("dynamics is back: resuming at step {k}");
+                    io.node.event(EventSpec::info("peer_back", msg.clone()).at(k, clock.t())).await;
+                    io.publish_clock(clock, v1::ClockPhase::Running, &msg, false).await?;
+                    io.publish_state(clock).await?;
+                    deadline = Instant::now() + timeout;
+                }
+            }
+            _ = tokio::time::sleep_until(deadline), if tau.is_none() => {
+                deadline = Instant::now() + timeout;
+                if !peer_paused {
+                    resent += 1;
+                    if resent == 1 || resent.is_power_of_two() {
+                        io.node.event(EventSpec::warn("torque_timeout",
+                            format!("no torque for step {k} after {:.3} s (peer_timeout): re-sending the state ({resent} time(s))", timeout.as_secs_f64() * f64::from(resent))).at(k, clock.t())).await;
+                    }
+                    io.publish_state(clock).await?;
+                }
+            }
+        }
+    }
+}
+
+/// Realtime: collect the torque of the current step until its wall-clock deadline.
+/// `Ok(None)`: the deadline passed first.
+async fn wait_realtime(
+    io: &mut Io,
+    clock: &mut Clock,
+    deadline: Instant,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) -> anyhow::Result<Option<Wait>> {
+    let mut tau: Option<Vector4<f64>> = None;
+    loop {
+        tokio::select! {
+            _ = shutdown.as_mut() => return Ok(Some(Wait::Shutdown)),
+            c = io.node.recv(&io.torque), if tau.is_none() => {
+                let c = c?;
+                tau = accept(io, clock, &c).await;
+            }
+            g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
+            p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(clock, p).await; }
+            c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
+            _ = tokio::time::sleep_until(deadline) => {
+                return Ok(tau.map(Wait::Torque));
+            }
+        }
+    }
+}
+
+/// CLI arguments of the plant (also `wmra plant`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Zenoh flags.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// Model file (TOML); default: the uArm-like model of docs/model.md.
+    #[arg(long, value_name = "FILE.toml")]
+    pub model: Option<PathBuf>,
+    /// Plant parameters (TOML, see `Params`); flags below override it.
+    #[arg(long, value_name = "FILE.toml")]
+    pub params: Option<PathBuf>,
+    /// Instance name.
+    #[arg(long, default_value = "main")]
+    pub instance: String,
+    /// Control period, seconds.
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// RK4 sub-steps per control period.
+    #[arg(long)]
+    pub substeps: Option<u32>,
+    /// Clock mode.
+    #[arg(long, value_enum)]
+    pub clock: Option<ClockModeParam>,
+    /// When to start stepping.
+    #[arg(long, value_enum)]
+    pub start: Option<StartParam>,
+    /// Finish the run once the goals are reached and the arm is at rest.
+    #[arg(long)]
+    pub stop_at_rest: bool,
+}
+
+impl Args {
+    /// Build the configuration (reads the files).
+    pub fn into_config(self) -> anyhow::Result<Config> {
+        let model = match &self.model {
+            Some(p) => Model::from_file(p).with_context(|| format!("--model {}", p.display()))?,
+            None => Model::default(),
+        };
+        let mut params = match &self.params {
+            Some(p) => Params::from_file(p).with_context(|| format!("--params {}", p.display()))?,
+            None => Params::default(),
+        };
+        if let Some(dt) = self.dt {
+            params.dt = dt;
+        }
+        if let Some(n) = self.substeps {
+            params.substeps = n;
+        }
+        if let Some(c) = self.clock {
+            params.mode = c;
+        }
+        if let Some(s) = self.start {
+            params.start = s;
+        }
+        if self.stop_at_rest {
+            params.stop_at_rest = true;
+        }
+        params.validate(&model)?;
+        Ok(Config {
+            topics: self.zenoh.topics()?,
+            instance: self.instance,
+            model,
+            params,
+        })
+    }
+}
+
+/// The plant as a program: open the session from the flags and run until Ctrl-C / SIGTERM or
+/// the end of the run.
+pub async fn main(args: Args) -> anyhow::Result<Outcome> {
+    let session = args.zenoh.open().await?;
+    let cfg = args.into_config()?;
+    let out = run(&session, cfg, wmra_bus::shutdown_signal()).await;
+    let _ = session.close().await;
+    out
+}
+
+/// The state message for `s` at `step`.
+pub fn state_message(
+    model: &Model,
+    header: v1::Header,
+    step: u64,
+    t: f64,
+    s: &State,
+    admitted: Vec<u64>,
+) -> v1::JointState {
+    let tool = kinematics::tool_position(model, &s.q);
+    v1::JointState {
+        header: Some(header),
+        step,
+        t,
+        q: s.q.iter().copied().collect(),
+        qd: s.qd.iter().copied().collect(),
+        tool: Some(wmra_proto::check::to_vec3([tool.x, tool.y, tool.z])),
+        admitted_goals: admitted,
+    }
+}
+
+/// One plant step exactly as the plant takes it (tests hold recorded runs against this).
+pub fn step_once(
+    model: &Model,
+    params: &Params,
+    s: &State,
+    tau: &Vector4<f64>,
+) -> Result<State, wmra_model::dynamics::DynamicsError> {
+    plant_step(
+        model,
+        &params.end_stops(),
+        s,
+        tau,
+        params.dt,
+        params.substeps,
+    )
+}

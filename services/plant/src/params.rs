@@ -1,0 +1,248 @@
+//! The plant's parameters (a TOML file; every key optional) and their validation.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use wmra_model::integrator::EndStops;
+use wmra_model::{Model, JOINT_NAMES, NDOF};
+
+/// The documented home pose `[theta1, theta2, theta3, y_b]` = [90°, 45°, 90°, 0 m]: the arm
+/// folded over its turntable, turned to the middle of theta1's range (largest margin to both
+/// limits), the carriage at the start of the track.
+pub const HOME: [f64; NDOF] = [
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+    std::f64::consts::FRAC_PI_2,
+    0.0,
+];
+
+/// Clock modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ClockModeParam {
+    /// Step k+1 only once the torque for step k is there: deterministic.
+    Lockstep,
+    /// Paced to the wall clock, zero-order hold of the latest torque.
+    Realtime,
+}
+
+/// When the plant starts stepping.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum StartParam {
+    /// As soon as a dynamics service is alive (holding the initial pose).
+    Immediately,
+    /// Once the first goal is admitted (it takes effect at step 0).
+    OnGoal,
+}
+
+/// A parameter is out of bounds.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamsError {
+    /// Out of bounds.
+    #[error("plant params: {field} = {value} is invalid: must be {bound}")]
+    Invalid {
+        /// Key.
+        field: String,
+        /// Value as given.
+        value: String,
+        /// The bound.
+        bound: String,
+    },
+    /// Not parseable.
+    #[error("plant params: {0}")]
+    Parse(String),
+}
+
+/// Plant parameters. SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// Control period, s: one JointState / TorqueCommand exchange per period. (0, 0.1].
+    pub dt: f64,
+    /// RK4 sub-steps per control period, torque held over all of them. 1..=1000.
+    pub substeps: u32,
+    /// Clock mode.
+    pub mode: ClockModeParam,
+    /// When to start.
+    pub start: StartParam,
+    /// Initial joint position, Theta order (rad, rad, rad, m); must be within the limits.
+    pub initial_q: [f64; NDOF],
+    /// Initial joint velocity.
+    pub initial_qd: [f64; NDOF],
+    /// Finish once every admitted goal's path has ended and the arm is at rest.
+    pub stop_at_rest: bool,
+    /// At rest: every |qd_i| at most this (rad/s, m/s). > 0.
+    pub rest_velocity: f64,
+    /// Safety bound on the number of steps of a run. >= 1.
+    pub max_steps: u64,
+    /// Wall seconds without a torque before the state is re-sent. (0, 3600].
+    pub peer_timeout: f64,
+    /// Wall seconds to wait for a dynamics service at start. (0, 86400].
+    pub startup_timeout: f64,
+    /// A torque is absurd (refused, safe hold) beyond this multiple of the effort limits. >= 1.
+    pub torque_bound_factor: f64,
+    /// Safe hold: gravity compensation plus a deceleration of every coordinate at this rate, 1/s.
+    pub hold_deceleration: f64,
+    /// End-stop stiffness override (default: `EndStops::default()`).
+    pub end_stop_stiffness: Option<[f64; NDOF]>,
+    /// End-stop damping override.
+    pub end_stop_damping: Option<[f64; NDOF]>,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            dt: 0.001,
+            substeps: 1,
+            mode: ClockModeParam::Lockstep,
+            start: StartParam::Immediately,
+            initial_q: HOME,
+            initial_qd: [0.0; NDOF],
+            stop_at_rest: false,
+            rest_velocity: 1e-4,
+            max_steps: 10_000_000,
+            peer_timeout: 1.0,
+            startup_timeout: 30.0,
+            torque_bound_factor: 10.0,
+            hold_deceleration: 20.0,
+            end_stop_stiffness: None,
+            end_stop_damping: None,
+        }
+    }
+}
+
+fn bad(field: &str, value: impl std::fmt::Display, bound: &str) -> ParamsError {
+    ParamsError::Invalid {
+        field: field.to_string(),
+        value: value.to_string(),
+        bound: bound.to_string(),
+    }
+}
+
+fn in_range(field: &str, v: f64, lo_open: f64, hi: f64) -> Result<(), ParamsError> {
+    if v.is_finite() && v > lo_open && v <= hi {
+        Ok(())
+    } else {
+        Err(bad(field, v, &format!("in ({lo_open}, {hi}]")))
+    }
+}
+
+impl Params {
+    /// Parse a TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ParamsError> {
+        toml::from_str(text).map_err(|e| ParamsError::Parse(e.to_string()))
+    }
+
+    /// Read a TOML file.
+    pub fn from_file(path: &Path) -> Result<Self, ParamsError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ParamsError::Parse(format!("{}: {e}", path.display())))?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Check every bound (the initial pose against the model's limits).
+    pub fn validate(&self, model: &Model) -> Result<(), ParamsError> {
+        in_range("dt", self.dt, 0.0, 0.1)?;
+        if !(1..=1000).contains(&self.substeps) {
+            return Err(bad("substeps", self.substeps, "in 1..=1000"));
+        }
+        for i in 0..NDOF {
+            let r = model.limits().position[i];
+            let v = self.initial_q[i];
+            if !v.is_finite() || !r.contains(v, 0.0) {
+                return Err(bad(
+                    &format!("initial_q[{i}] ({})", JOINT_NAMES[i]),
+                    v,
+                    &format!("within the limit [{}, {}]", r.min, r.max),
+                ));
+            }
+            let w = self.initial_qd[i];
+            if !w.is_finite() {
+                return Err(bad(&format!("initial_qd[{i}]"), w, "finite"));
+            }
+        }
+        in_range("rest_velocity", self.rest_velocity, 0.0, 1e3)?;
+        if self.max_steps == 0 {
+            return Err(bad("max_steps", 0, ">= 1"));
+        }
+        in_range("peer_timeout", self.peer_timeout, 0.0, 3600.0)?;
+        in_range("startup_timeout", self.startup_timeout, 0.0, 86400.0)?;
+        if !(self.torque_bound_factor.is_finite() && self.torque_bound_factor >= 1.0) {
+            return Err(bad(
+                "torque_bound_factor",
+                self.torque_bound_factor,
+                ">= 1 and finite",
+            ));
+        }
+        if !(self.hold_deceleration.is_finite() && self.hold_deceleration >= 0.0) {
+            return Err(bad(
+                "hold_deceleration",
+                self.hold_deceleration,
+                ">= 0 and finite",
+            ));
+        }
+        for (name, arr) in [
+            ("end_stop_stiffness", self.end_stop_stiffness),
+            ("end_stop_damping", self.end_stop_damping),
+        ] {
+            if let Some(a) = arr {
+                for (i, v) in a.iter().enumerate() {
+                    if !(v.is_finite() && *v >= 0.0) {
+                        return Err(bad(&format!("{name}[{i}]"), v, ">= 0 and finite"));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The end stops to integrate with.
+    pub fn end_stops(&self) -> EndStops {
+        let d = EndStops::default();
+        EndStops {
+            stiffness: self.end_stop_stiffness.unwrap_or(d.stiffness),
+            damping: self.end_stop_damping.unwrap_or(d.damping),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        Params::default()
+            .validate(&Model::default())
+            .expect("defaults validate");
+    }
+
+    #[test]
+    fn errors_name_field_and_bound() {
+        let m = Model::default();
+        let e = Params::from_toml_str("dt = 0.5")
+            .expect("parses")
+            .validate(&m);
+        let msg = e.expect_err("dt too large").to_string();
+        assert!(
+            msg.contains("dt = 0.5") && msg.contains("(0, 0.1]"),
+            "{msg}"
+        );
+        let e = Params::from_toml_str("initial_q = [0.0, 0.0, 0.0, 0.0]")
+            .expect("parses")
+            .validate(&m)
+            .expect_err("theta3 = 0 is below its 10 deg limit");
+        assert!(e.to_string().contains("initial_q[2] (theta3)"), "{e}");
+        let e = Params::from_toml_str("substeps = 0")
+            .expect("parses")
+            .validate(&m)
+            .expect_err("zero substeps");
+        assert!(e.to_string().contains("1..=1000"), "{e}");
+        assert!(
+            Params::from_toml_str("dtt = 1").is_err(),
+            "unknown keys are refused"
+        );
+        assert!(Params::from_toml_str("mode = \"fast\"").is_err());
+    }
+}
