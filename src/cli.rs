@@ -1,0 +1,459 @@
+//! Arguments of every `wmra` subcommand and their dispatch.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use clap::{Parser, Subcommand, ValueEnum};
+use wmra_bus::ZenohArgs;
+use wmra_model::Model;
+use wmra_proto::v1;
+
+use crate::embedded::{self, RunOptions};
+
+/// Default Rerun viewer address for `--connect`.
+pub const DEFAULT_VIEWER: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+/// wmra: a robotic arm riding a track on a wheelchair — model, co-simulation over Zenoh,
+/// Rerun telemetry. SI units: metres, radians, seconds, N·m, N.
+#[derive(Debug, Parser)]
+#[command(name = "wmra", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run planner, dynamics, plant and bridge in this process over loopback Zenoh and move
+    /// the tool from the home pose to a goal; exits 0 once the arm is at rest there.
+    Run(Box<RunArgs>),
+    /// Send a goal to a running system (services started separately).
+    Goal(GoalArgs),
+    /// The plant service (RK4 integration, owner of sim time).
+    Plant(wmra_plant::Args),
+    /// The planner service (IK + joint paths).
+    Planner(wmra_planner::Args),
+    /// The dynamics service (computed-torque control).
+    Dynamics(wmra_dynamics::Args),
+    /// The bridge service (JSON-lines recorder, Rerun).
+    Bridge(wmra_bridge::Args),
+    /// Answer JSON lines on stdin (fk, ik, inverse_dynamics, forward_dynamics), one per line.
+    Model(ModelArgs),
+    /// Print the URDF of the model.
+    Urdf(ModelArgs),
+    /// Measure the model kernels.
+    Bench {
+        /// What to measure.
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+    /// Write the workspace maps (Fig. 4-6) and print their area / volume table.
+    Workspace(WorkspaceArgs),
+}
+
+/// `--config FILE.toml` selecting a model.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ModelArgs {
+    /// Model file (TOML, see docs/model.md); default: the uArm-like model.
+    #[arg(long, visible_alias = "model", value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+}
+
+impl ModelArgs {
+    /// Load the model.
+    pub fn load(&self) -> anyhow::Result<Model> {
+        load_model(self.config.as_deref())
+    }
+}
+
+fn load_model(path: Option<&Path>) -> anyhow::Result<Model> {
+    match path {
+        Some(p) => Model::from_file(p).with_context(|| format!("model {}", p.display())),
+        None => Ok(Model::default()),
+    }
+}
+
+/// `wmra bench ...`.
+#[derive(Debug, Subcommand)]
+pub enum BenchWhat {
+    /// ns per call of inverse dynamics, forward dynamics and an RK4 step, as one JSON object.
+    Model {
+        /// Model selection.
+        #[command(flatten)]
+        model: ModelArgs,
+        /// Seconds spent on each kernel.
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
+    },
+}
+
+/// Workspace map output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MapFormat {
+    /// `x,y,z` per line with a header.
+    Csv,
+    /// ASCII PLY point cloud.
+    Ply,
+}
+
+/// `wmra workspace`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkspaceArgs {
+    /// Model selection.
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Folder for the point sets (one file per map); none: only print the table.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Format of the point sets.
+    #[arg(long, value_enum, default_value_t = MapFormat::Csv)]
+    pub format: MapFormat,
+    /// Grid cell for the area / volume estimate, metres (smaller: finer, slower).
+    #[arg(long, value_name = "M")]
+    pub cell: Option<f64>,
+}
+
+/// Track policy names on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TrackPolicyArg {
+    /// Keep y_b if the goal is reachable there, else the nearest y_b that reaches it.
+    Nearest,
+    /// Hold y_b at --track.
+    Fixed,
+    /// The reachable y_b with the largest manipulability.
+    Manipulability,
+}
+
+/// Path kinds on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PathArg {
+    /// The paper's cubic (eq. 20-26).
+    Cubic,
+    /// Quintic (zero acceleration at both ends).
+    Quintic,
+}
+
+/// Goal options shared by `run` and `goal`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GoalOptionArgs {
+    /// Motion duration, seconds (default: the shortest within the velocity limits).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// A tool via point X,Y,Z in metres before the goal (repeatable).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_xyz)]
+    pub via: Vec<[f64; 3]>,
+    /// Solve without joint and track limits (to reproduce the paper's example).
+    #[arg(long)]
+    pub ignore_limits: bool,
+    /// How the track position is chosen.
+    #[arg(long, value_enum, default_value_t = TrackPolicyArg::Nearest)]
+    pub track_policy: TrackPolicyArg,
+    /// y_b in metres for --track-policy fixed (setting it implies fixed).
+    #[arg(long, value_name = "M")]
+    pub track: Option<f64>,
+    /// Joint path kind.
+    #[arg(long, value_enum, default_value_t = PathArg::Cubic)]
+    pub path: PathArg,
+}
+
+impl GoalOptionArgs {
+    fn options(&self) -> anyhow::Result<v1::GoalOptions> {
+        let policy = match (self.track_policy, self.track) {
+            (_, Some(_)) | (TrackPolicyArg::Fixed, None) => v1::TrackPolicy::Fixed,
+            (TrackPolicyArg::Nearest, None) => v1::TrackPolicy::Nearest,
+            (TrackPolicyArg::Manipulability, None) => v1::TrackPolicy::Manipulability,
+        };
+        if policy == v1::TrackPolicy::Fixed && self.track.is_none() {
+            bail!("--track-policy fixed needs --track Y_B (metres)");
+        }
+        if let Some(d) = self.duration {
+            if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
+                bail!("--duration {d}: must be in (0, 3600] seconds");
+            }
+        }
+        Ok(v1::GoalOptions {
+            ignore_limits: self.ignore_limits,
+            track_policy: policy as i32,
+            track_position: self.track,
+            path: match self.path {
+                PathArg::Cubic => v1::PathKind::Cubic,
+                PathArg::Quintic => v1::PathKind::Quintic,
+            } as i32,
+        })
+    }
+}
+
+/// `wmra run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Tool goal X,Y,Z in metres (frame 0: the track runs along +y).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_xyz)]
+    pub goal: [f64; 3],
+    /// Goal options.
+    #[command(flatten)]
+    pub goal_options: GoalOptionArgs,
+    /// Write one JSON object per plant step: {"step","t","q","qd","tau"}.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub record: Option<PathBuf>,
+    /// Save the Rerun recording to a file.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub save: Option<PathBuf>,
+    /// Stream to a running Rerun viewer (default address if no URL is given).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_VIEWER)]
+    pub connect: Option<String>,
+    /// Spawn a Rerun viewer (needs `rerun` on PATH: pip install rerun-sdk==0.36.3).
+    #[arg(long)]
+    pub spawn: bool,
+    /// Log every Nth plant step to Rerun (default: the bridge's, ~100 Hz of sim time).
+    #[arg(long, value_name = "N")]
+    pub every: Option<u64>,
+    /// Model file (TOML).
+    #[arg(long, value_name = "FILE.toml")]
+    pub model: Option<PathBuf>,
+    /// Plant parameters (TOML).
+    #[arg(long, value_name = "FILE.toml")]
+    pub plant_params: Option<PathBuf>,
+    /// Planner parameters (TOML).
+    #[arg(long, value_name = "FILE.toml")]
+    pub planner_params: Option<PathBuf>,
+    /// Dynamics parameters (TOML).
+    #[arg(long, value_name = "FILE.toml")]
+    pub dynamics_params: Option<PathBuf>,
+    /// Bridge parameters (TOML).
+    #[arg(long, value_name = "FILE.toml")]
+    pub bridge_params: Option<PathBuf>,
+    /// Control period, seconds (overrides the plant parameters).
+    #[arg(long, value_name = "SECONDS")]
+    pub dt: Option<f64>,
+    /// RK4 sub-steps per control period.
+    #[arg(long)]
+    pub substeps: Option<u32>,
+    /// Run id (key namespace wmra/<run>/...).
+    #[arg(long, default_value = "embedded")]
+    pub run: String,
+    /// Give up after this many wall-clock seconds.
+    #[arg(long, default_value_t = 600.0, value_name = "SECONDS")]
+    pub timeout: f64,
+}
+
+/// `wmra goal`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GoalArgs {
+    /// Tool goal X,Y,Z in metres.
+    #[arg(value_name = "X,Y,Z", value_parser = parse_xyz)]
+    pub target: [f64; 3],
+    /// Goal options.
+    #[command(flatten)]
+    pub goal_options: GoalOptionArgs,
+    /// Goal id (non-zero, unique within the run; default: from the wall clock).
+    #[arg(long)]
+    pub id: Option<u64>,
+    /// Sim time at which the goal takes effect (default: as soon as the plant sees it).
+    #[arg(long, value_name = "SECONDS")]
+    pub start_time: Option<f64>,
+    /// Planner name.
+    #[arg(long, default_value = "default")]
+    pub planner: String,
+    /// Wait for the plant to finish the run (plant started with --stop-at-rest), up to SECONDS.
+    #[arg(long, value_name = "SECONDS", num_args = 0..=1, default_missing_value = "600")]
+    pub wait: Option<f64>,
+    /// Zenoh flags.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// Parse `X,Y,Z` (metres).
+pub fn parse_xyz(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!(
+            "{s:?}: expected three comma-separated numbers X,Y,Z in metres"
+        ));
+    }
+    let mut out = [0.0; 3];
+    for (i, (o, p)) in out.iter_mut().zip(&parts).enumerate() {
+        let v: f64 = p
+            .parse()
+            .map_err(|_| format!("{s:?}: {} = {p:?} is not a number", ["X", "Y", "Z"][i]))?;
+        if !v.is_finite() || v.abs() > 100.0 {
+            return Err(format!(
+                "{s:?}: {} = {v} must be finite and within ±100 m",
+                ["X", "Y", "Z"][i]
+            ));
+        }
+        *o = v;
+    }
+    Ok(out)
+}
+
+fn read_toml<T: serde::de::DeserializeOwned + Default>(
+    path: Option<&Path>,
+    flag: &str,
+) -> anyhow::Result<T> {
+    match path {
+        None => Ok(T::default()),
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("{flag} {}", p.display()))?;
+            toml::from_str(&text).with_context(|| format!("{flag} {}", p.display()))
+        }
+    }
+}
+
+impl RunArgs {
+    /// Build the run's options (reads the files, validates).
+    pub fn options(&self) -> anyhow::Result<RunOptions> {
+        let mut o = RunOptions::new(self.goal);
+        o.model = load_model(self.model.as_deref())?;
+        o.duration = self.goal_options.duration;
+        o.via = self.goal_options.via.clone();
+        o.goal_options = self.goal_options.options()?;
+        o.plant = read_toml(self.plant_params.as_deref(), "--plant-params")?;
+        if let Some(dt) = self.dt {
+            o.plant.dt = dt;
+        }
+        if let Some(n) = self.substeps {
+            o.plant.substeps = n;
+        }
+        o.plant.validate(&o.model)?;
+        o.planner = read_toml(self.planner_params.as_deref(), "--planner-params")?;
+        o.dynamics = read_toml(self.dynamics_params.as_deref(), "--dynamics-params")?;
+        o.bridge = read_toml(self.bridge_params.as_deref(), "--bridge-params")?;
+        if let Some(n) = self.every {
+            if n == 0 {
+                bail!("--every 0: must be >= 1 (log every Nth step)");
+            }
+            o.bridge.every = n;
+        }
+        o.record = self.record.clone();
+        o.rerun = if let Some(p) = &self.save {
+            wmra_bridge::RerunSink::Save(p.clone())
+        } else if let Some(url) = &self.connect {
+            wmra_bridge::RerunSink::Connect(url.clone())
+        } else if self.spawn {
+            wmra_bridge::RerunSink::Spawn
+        } else {
+            wmra_bridge::RerunSink::None
+        };
+        o.run_id = self.run.clone();
+        if !(self.timeout.is_finite() && self.timeout > 0.0) {
+            bail!("--timeout {}: must be a positive number of seconds", self.timeout);
+        }
+        o.timeout = Duration::from_secs_f64(self.timeout);
+        Ok(o)
+    }
+}
+
+/// Run a parsed command line. Returns the process exit code.
+pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
+    match cli.command {
+        Command::Run(args) => {
+            let opts = args.options()?;
+            let goal = opts.goal;
+            let report = embedded::run(opts).await?;
+            let o = &report.outcome;
+            println!(
+                "{} after {} steps ({:.3} s sim, {:.3} s wall, {:.0} steps/s)",
+                if o.success { "reached" } else { "FAILED" },
+                o.last_step,
+                o.t,
+                report.wall_seconds,
+                o.last_step as f64 / report.wall_seconds.max(1e-9)
+            );
+            println!(
+                "goal [{:.4}, {:.4}, {:.4}] m, tool [{:.6}, {:.6}, {:.6}] m, error {:.3e} m; {} steps recorded",
+                goal[0], goal[1], goal[2], report.tool.x, report.tool.y, report.tool.z, report.tool_error, report.recorded_steps
+            );
+            if o.success {
+                Ok(0)
+            } else {
+                eprintln!("error: {}", o.reason);
+                Ok(1)
+            }
+        }
+        Command::Goal(args) => {
+            let options = args.goal_options.options()?;
+            let id = args.id.unwrap_or_else(|| {
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map(|d| d.as_micros() as u64)
+                    .unwrap_or(1)
+                    .max(1)
+            });
+            let goal = v1::Goal {
+                header: None,
+                id,
+                target: Some(wmra_proto::check::to_vec3(args.target)),
+                duration: args.goal_options.duration,
+                planner: args.planner.clone(),
+                options: Some(options),
+                start_time: args.start_time,
+                via: args
+                    .goal_options
+                    .via
+                    .iter()
+                    .map(|v| wmra_proto::check::to_vec3(*v))
+                    .collect(),
+            };
+            let wait = match args.wait {
+                Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+                Some(s) => bail!("--wait {s}: must be a positive number of seconds"),
+                None => None,
+            };
+            match crate::goal::send(&args.zenoh, goal, wait).await? {
+                None => {
+                    println!("goal {id} sent");
+                    Ok(0)
+                }
+                Some(status) => {
+                    println!(
+                        "run finished at step {} (t = {:.6} s): {}",
+                        status.step, status.t, status.reason
+                    );
+                    Ok(if status.success { 0 } else { 1 })
+                }
+            }
+        }
+        Command::Plant(args) => {
+            let out = wmra_plant::main(args).await?;
+            if out.success {
+                Ok(0)
+            } else {
+                eprintln!("plant: {}", out.reason);
+                Ok(1)
+            }
+        }
+        Command::Planner(args) => wmra_planner::main(args).await.map(|_| 0),
+        Command::Dynamics(args) => wmra_dynamics::main(args).await.map(|_| 0),
+        Command::Bridge(args) => wmra_bridge::main(args).await.map(|_| 0),
+        Command::Model(args) => {
+            let model = args.load()?;
+            let stdin = std::io::stdin();
+            crate::model_cmd::serve(&model, stdin.lock(), std::io::stdout().lock())?;
+            Ok(0)
+        }
+        Command::Urdf(args) => {
+            let model = args.load()?;
+            print!("{}", wmra_model::urdf::to_urdf(&model));
+            Ok(0)
+        }
+        Command::Bench {
+            what: BenchWhat::Model { model, seconds },
+        } => {
+            if !(seconds.is_finite() && seconds > 0.0 && seconds <= 60.0) {
+                bail!("--seconds {seconds}: must be in (0, 60]");
+            }
+            let model = model.load()?;
+            let r = crate::bench::run(&model, Duration::from_secs_f64(seconds));
+            println!("{}", serde_json::to_string(&r)?);
+            Ok(0)
+        }
+        Command::Workspace(args) => {
+            crate::workspace_cmd::run(&args)?;
+            Ok(0)
+        }
+    }
+}

@@ -1,0 +1,281 @@
+//! `wmra run`: all four services in one process, each with its own Zenoh session in peer mode
+//! over loopback (explicit endpoints, multicast scouting off), moving the arm from the home
+//! pose to one goal and back to rest.
+//!
+//! The services are exactly the ones that run as separate processes; only the wiring (ports,
+//! shutdown) lives here.
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use tokio::sync::watch;
+use wmra_bus::{free_local_ports, tcp_local, EventSpec, Liveness, Node, ZenohArgs};
+use wmra_model::{kinematics, Model, Vector3};
+use wmra_proto::topics::{service, Topics};
+use wmra_proto::v1;
+
+/// What `wmra run` does.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Tool target, frame 0, m.
+    pub goal: [f64; 3],
+    /// Motion duration, s (None: the planner picks it from the velocity limits).
+    pub duration: Option<f64>,
+    /// Tool via points before the target, m.
+    pub via: Vec<[f64; 3]>,
+    /// Goal options (limits, track policy, path kind).
+    pub goal_options: v1::GoalOptions,
+    /// Model.
+    pub model: Model,
+    /// Plant parameters (`start` and `stop_at_rest` are set by the run).
+    pub plant: wmra_plant::Params,
+    /// Planner parameters.
+    pub planner: wmra_planner::Params,
+    /// Dynamics parameters.
+    pub dynamics: wmra_dynamics::Params,
+    /// Bridge parameters.
+    pub bridge: wmra_bridge::Params,
+    /// JSON-lines record of every plant step.
+    pub record: Option<PathBuf>,
+    /// Rerun sink of the bridge.
+    pub rerun: wmra_bridge::RerunSink,
+    /// Run id (key namespace).
+    pub run_id: String,
+    /// Wall-clock bound on the whole run.
+    pub timeout: Duration,
+}
+
+impl RunOptions {
+    /// Defaults for a goal.
+    pub fn new(goal: [f64; 3]) -> Self {
+        Self {
+            goal,
+            duration: None,
+            via: Vec::new(),
+            goal_options: v1::GoalOptions::default(),
+            model: Model::default(),
+            plant: wmra_plant::Params::default(),
+            planner: wmra_planner::Params::default(),
+            dynamics: wmra_dynamics::Params::default(),
+            bridge: wmra_bridge::Params::default(),
+            record: None,
+            rerun: wmra_bridge::RerunSink::None,
+            run_id: "embedded".to_string(),
+            timeout: Duration::from_secs(600),
+        }
+    }
+}
+
+/// How a run went.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// The plant's outcome.
+    pub outcome: wmra_plant::Outcome,
+    /// Final tool position, m.
+    pub tool: Vector3<f64>,
+    /// Distance from the final tool position to the goal, m.
+    pub tool_error: f64,
+    /// Wall time of the stepping, s.
+    pub wall_seconds: f64,
+    /// Lines the bridge recorded.
+    pub recorded_steps: u64,
+    /// The planner's reason, when it rejected the goal.
+    pub rejection: Option<String>,
+}
+
+/// A shutdown signal shared by the services of one run.
+#[derive(Debug, Clone)]
+pub struct Shutdown {
+    tx: watch::Sender<bool>,
+}
+
+impl Default for Shutdown {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Shutdown {
+    /// Not yet fired.
+    pub fn new() -> Self {
+        Self {
+            tx: watch::channel(false).0,
+        }
+    }
+    /// A future that resolves once [`Shutdown::fire`] was called.
+    pub fn signal(&self) -> impl Future<Output = ()> + Send + 'static {
+        let mut rx = self.tx.subscribe();
+        async move {
+            let _ = rx.wait_for(|fired| *fired).await;
+        }
+    }
+    /// Fire.
+    pub fn fire(&self) {
+        self.tx.send_replace(true);
+    }
+}
+
+/// Open `n` peer sessions on loopback forming a full mesh: session i listens on its own port
+/// and connects to every earlier one.
+pub async fn loopback_mesh(run: &str, n: usize) -> anyhow::Result<Vec<zenoh::Session>> {
+    let ports = free_local_ports(n).context("allocating loopback ports")?;
+    let mut sessions = Vec::with_capacity(n);
+    for i in 0..n {
+        let args = ZenohArgs::loopback(
+            run,
+            vec![tcp_local(ports[i])],
+            ports[..i].iter().map(|p| tcp_local(*p)).collect(),
+        );
+        sessions.push(args.open().await.with_context(|| format!("opening session {i}"))?);
+    }
+    Ok(sessions)
+}
+
+async fn wait_alive(session: &zenoh::Session, key: String, what: &str) -> anyhow::Result<()> {
+    let mut live = Liveness::watch(session, key.clone()).await?;
+    if !live.wait_any(Duration::from_secs(30)).await? {
+        bail!("{what} did not come up within 30 s (liveliness {key})");
+    }
+    Ok(())
+}
+
+/// Run all services in this process and move to the goal.
+pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
+    let topics = Topics::new(&opts.run_id).map_err(|e| anyhow::anyhow!("--run: {e}"))?;
+    let sessions = loopback_mesh(&opts.run_id, 5).await?;
+    let [plant_s, dyn_s, plan_s, bridge_s, cli_s]: [zenoh::Session; 5] = sessions
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("expected 5 sessions"))?;
+    let shutdown = Shutdown::new();
+
+    // The client side: a node to publish the goal and hear the planner.
+    let cli_b = Node::join(&cli_s, topics.clone(), service::CLI, "run").await?;
+    let plans = cli_b.subscriber::<v1::PlanResult>(topics.plan()).await?;
+    let cli = cli_b.announce().await?;
+    let goal_pub = cli.publisher(topics.goal()).await?;
+
+    let planner = {
+        let cfg = wmra_planner::Config {
+            topics: topics.clone(),
+            instance: "default".to_string(),
+            model: opts.model.clone(),
+            params: opts.planner.clone(),
+        };
+        let sig = shutdown.signal();
+        let s = plan_s.clone();
+        tokio::spawn(async move { wmra_planner::run(&s, cfg, sig).await })
+    };
+    let dynamics = {
+        let cfg = wmra_dynamics::Config {
+            topics: topics.clone(),
+            instance: "main".to_string(),
+            model: opts.model.clone(),
+            params: opts.dynamics.clone(),
+        };
+        let sig = shutdown.signal();
+        let s = dyn_s.clone();
+        tokio::spawn(async move { wmra_dynamics::run(&s, cfg, sig).await })
+    };
+    let bridge = {
+        let rec = wmra_bridge::open_rerun(&opts.rerun, "wmra")?;
+        let cfg = wmra_bridge::Config {
+            topics: topics.clone(),
+            instance: "main".to_string(),
+            model: opts.model.clone(),
+            params: opts.bridge.clone(),
+            record: opts.record.clone(),
+            rerun: opts.rerun.clone(),
+        };
+        let sig = shutdown.signal();
+        let s = bridge_s.clone();
+        tokio::spawn(async move { wmra_bridge::run(&s, cfg, rec, sig).await })
+    };
+    wait_alive(&cli_s, topics.alive(service::PLANNER, "default"), "the planner").await?;
+    wait_alive(&cli_s, topics.alive_any(service::DYNAMICS), "the dynamics service").await?;
+    wait_alive(&cli_s, topics.alive_any(service::BRIDGE), "the bridge").await?;
+
+    let mut plant_params = opts.plant.clone();
+    plant_params.start = wmra_plant::StartParam::OnGoal;
+    plant_params.stop_at_rest = true;
+    let plant = {
+        let cfg = wmra_plant::Config {
+            topics: topics.clone(),
+            instance: "main".to_string(),
+            model: opts.model.clone(),
+            params: plant_params,
+        };
+        let sig = shutdown.signal();
+        let s = plant_s.clone();
+        tokio::spawn(async move { wmra_plant::run(&s, cfg, sig).await })
+    };
+    wait_alive(&cli_s, topics.alive_any(service::PLANT), "the plant").await?;
+
+    let goal = v1::Goal {
+        header: Some(cli.header()),
+        id: 1,
+        target: Some(wmra_proto::check::to_vec3(opts.goal)),
+        duration: opts.duration,
+        planner: String::new(),
+        options: Some(opts.goal_options.clone()),
+        start_time: Some(0.0),
+        via: opts.via.iter().map(|v| wmra_proto::check::to_vec3(*v)).collect(),
+    };
+    goal_pub.put(&goal).await?;
+    let started = Instant::now();
+
+    let outcome = match tokio::time::timeout(opts.timeout, plant).await {
+        Ok(joined) => joined.context("plant task")??,
+        Err(_) => {
+            cli.event(EventSpec::error(
+                "run_timeout",
+                format!("the run did not finish within {} s", opts.timeout.as_secs_f64()),
+            ))
+            .await;
+            shutdown.fire();
+            bail!(
+                "the run did not finish within --timeout {} s",
+                opts.timeout.as_secs_f64()
+            );
+        }
+    };
+    let wall_seconds = started.elapsed().as_secs_f64();
+    // The bridge ends by itself once it has written through the FINISHED step.
+    let summary = match tokio::time::timeout(Duration::from_secs(60), bridge).await {
+        Ok(joined) => Some(joined.context("bridge task")??),
+        Err(_) => None,
+    };
+    shutdown.fire();
+    for (name, task) in [("planner", planner), ("dynamics", dynamics)] {
+        match tokio::time::timeout(Duration::from_secs(10), task).await {
+            Ok(joined) => joined.with_context(|| format!("{name} task"))??,
+            Err(_) => tracing::warn!("{name} did not stop within 10 s"),
+        }
+    }
+    let mut rejection = None;
+    while let Some(p) = plans.try_recv_raw() {
+        if let Ok(v1::PlanResult {
+            outcome: Some(v1::plan_result::Outcome::Rejected(r)),
+            ..
+        }) = p
+        {
+            rejection = Some(format!("{} ({})", r.reason, r.code));
+        }
+    }
+    drop(cli);
+    for s in [plant_s, dyn_s, plan_s, bridge_s, cli_s] {
+        let _ = s.close().await;
+    }
+    let summary = summary.context("the bridge did not finish writing the record within 60 s")?;
+    let tool = kinematics::tool_position(&opts.model, &outcome.final_state.q);
+    let tool_error = (tool - Vector3::from(opts.goal)).norm();
+    Ok(RunReport {
+        outcome,
+        tool,
+        tool_error,
+        wall_seconds,
+        recorded_steps: summary.steps_written,
+        rejection,
+    })
+}

@@ -1,0 +1,58 @@
+//! `wmra workspace`: the workspace maps of the paper (Fig. 4-6) as point files, and their
+//! area / volume table, with and without the track.
+
+use std::io::Write;
+
+use anyhow::Context;
+use wmra_model::workspace::{self, WorkspaceMap, WorkspaceSettings};
+
+use crate::cli::{MapFormat, WorkspaceArgs};
+
+fn write_map(map: &WorkspaceMap, path: &std::path::Path, format: MapFormat) -> anyhow::Result<()> {
+    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    match format {
+        MapFormat::Csv => {
+            writeln!(w, "x_m,y_m,z_m")?;
+            for p in &map.points {
+                writeln!(w, "{},{},{}", p.x, p.y, p.z)?;
+            }
+        }
+        MapFormat::Ply => {
+            writeln!(w, "ply\nformat ascii 1.0\ncomment wmra workspace map {} ({}), metres", map.name, map.description)?;
+            writeln!(w, "element vertex {}\nproperty double x\nproperty double y\nproperty double z\nend_header", map.points.len())?;
+            for p in &map.points {
+                writeln!(w, "{} {} {}", p.x, p.y, p.z)?;
+            }
+        }
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Compute the maps, write them if asked, print the table.
+pub fn run(args: &WorkspaceArgs) -> anyhow::Result<()> {
+    let model = args.model.load()?;
+    let mut settings = WorkspaceSettings::default();
+    if let Some(c) = args.cell {
+        if !(c.is_finite() && c >= 1e-3 && c <= 0.1) {
+            anyhow::bail!("--cell {c}: must be in [0.001, 0.1] metres");
+        }
+        settings.cell = c;
+    }
+    let maps = workspace::maps(&model, &settings);
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let ext = match args.format {
+            MapFormat::Csv => "csv",
+            MapFormat::Ply => "ply",
+        };
+        for m in &maps {
+            let path = dir.join(format!("{}.{ext}", m.name));
+            write_map(m, &path, args.format)?;
+            eprintln!("wrote {} ({} points)", path.display(), m.points.len());
+        }
+    }
+    print!("{}", workspace::table(&maps));
+    Ok(())
+}
