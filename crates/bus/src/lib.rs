@@ -552,6 +552,18 @@ impl Liveness {
     pub fn alive(&self) -> &BTreeSet<String> {
         &self.alive
     }
+    /// Wait until the token `key` is alive, or `timeout` passes (returns false then).
+    pub async fn wait_key(&mut self, key: &str, timeout: Duration) -> Result<bool, BusError> {
+        self.poll();
+        let deadline = tokio::time::Instant::now() + timeout;
+        while !self.alive.contains(key) {
+            match tokio::time::timeout_at(deadline, self.changed()).await {
+                Ok(r) => r?,
+                Err(_) => return Ok(false),
+            }
+        }
+        Ok(true)
+    }
     /// Wait until at least one instance is alive, or `timeout` passes (returns false then).
     pub async fn wait_any(&mut self, timeout: Duration) -> Result<bool, BusError> {
         self.poll();
@@ -569,7 +581,7 @@ impl Liveness {
 /// Start `tracing` output on stderr, filtered by `RUST_LOG` (default `info`, Zenoh at `warn`).
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn")
+        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error")
     });
     // A second init (tests, embedded runs) is harmless: keep the first subscriber.
     let _ = tracing_subscriber::fmt()

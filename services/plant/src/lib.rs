@@ -54,6 +54,8 @@ pub struct Outcome {
     pub reason: String,
     /// Realtime mode: steps whose torque missed its deadline.
     pub missed_deadlines: u64,
+    /// The last state published.
+    pub final_state: State,
 }
 
 /// The plant's subscriptions and publishers.
@@ -99,7 +101,20 @@ impl Io {
     }
 
     async fn on_goal(&mut self, clock: &mut Clock, goal: v1::Goal) {
-        self.planners.poll();
+        // A planner that has just started may not be in the liveliness view yet: give its token
+        // a moment before refusing the goal for want of a planner.
+        let name = if goal.planner.is_empty() {
+            "default"
+        } else {
+            goal.planner.as_str()
+        };
+        if wmra_proto::topics::validate_name(name).is_ok() {
+            let key = self.node.topics().alive(service::PLANNER, name);
+            let wait = Duration::from_secs_f64(clock.params().peer_timeout.min(2.0));
+            if let Err(e) = self.planners.wait_key(&key, wait).await {
+                tracing::warn!("planner liveliness: {e}");
+            }
+        }
         let alive = self.planners.alive().iter().cloned().collect::<Vec<_>>();
         match clock.admit(&goal, &alive) {
             Ok(adm) => {
@@ -328,6 +343,7 @@ fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
         success,
         reason: reason.to_string(),
         missed_deadlines: clock.missed_deadlines(),
+        final_state: *clock.state(),
     }
 }
 

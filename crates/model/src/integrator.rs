@@ -1,0 +1,158 @@
+//! Time integration: the classic fourth-order Runge-Kutta step of
+//! `(Theta, Theta')' = (Theta', Theta'')`, and the plant's physical end stops.
+//!
+//! The plant ODE integrated by [`plant_step`] is
+//!
+//! ```text
+//! Theta''  = M(Theta)⁻¹ (tau + f_stop(Theta, Theta') - V(Theta, Theta') - G(Theta))
+//! ```
+//!
+//! with `tau` held constant over the step and `f_stop` the one-sided end-stop forces of
+//! [`end_stop_forces`] (a Kelvin-Voigt spring-damper per coordinate that acts only beyond a limit
+//! and never pulls). See `docs/dynamics.md`.
+
+use crate::dynamics::{forward_dynamics, DynamicsError};
+use crate::model::{Model, NDOF};
+use nalgebra::Vector4;
+
+/// Position and velocity of the generalised coordinates `Theta = [theta1, theta2, theta3, y_b]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct State {
+    /// Theta (rad, rad, rad, m).
+    pub q: Vector4<f64>,
+    /// Theta' (rad/s, rad/s, rad/s, m/s).
+    pub qd: Vector4<f64>,
+}
+
+impl State {
+    /// A state at rest at `q`.
+    pub fn at_rest(q: Vector4<f64>) -> Self {
+        Self {
+            q,
+            qd: Vector4::zeros(),
+        }
+    }
+}
+
+/// One classic RK4 step of size `dt` of `(q, qd)' = (qd, f(q, qd))`. An error of `f` at any
+/// stage aborts the step.
+#[inline]
+pub fn rk4<E>(
+    s: &State,
+    dt: f64,
+    mut f: impl FnMut(&State) -> Result<Vector4<f64>, E>,
+) -> Result<State, E> {
+    let h2 = 0.5 * dt;
+    let a1 = f(s)?;
+    let s2 = State {
+        q: s.q + s.qd * h2,
+        qd: s.qd + a1 * h2,
+    };
+    let a2 = f(&s2)?;
+    let s3 = State {
+        q: s.q + s2.qd * h2,
+        qd: s.qd + a2 * h2,
+    };
+    let a3 = f(&s3)?;
+    let s4 = State {
+        q: s.q + s3.qd * dt,
+        qd: s.qd + a3 * dt,
+    };
+    let a4 = f(&s4)?;
+    let h6 = dt / 6.0;
+    Ok(State {
+        q: s.q + (s.qd + (s2.qd + s3.qd) * 2.0 + s4.qd) * h6,
+        qd: s.qd + (a1 + (a2 + a3) * 2.0 + a4) * h6,
+    })
+}
+
+/// One RK4 step of the free dynamics with `tau` held over the step (no end stops).
+#[inline]
+pub fn rk4_step(m: &Model, s: &State, tau: &Vector4<f64>, dt: f64) -> Result<State, DynamicsError> {
+    check_dt(dt)?;
+    rk4(s, dt, |x| forward_dynamics(m, &x.q, &x.qd, tau))
+}
+
+fn check_dt(dt: f64) -> Result<(), DynamicsError> {
+    if dt.is_finite() {
+        Ok(())
+    } else {
+        Err(DynamicsError::NonFinite {
+            field: "dt",
+            index: 0,
+            value: dt,
+        })
+    }
+}
+
+/// Stiffness and damping of the physical end stops at the limits of [`Model::limits`], per
+/// coordinate in Theta order: N·m/rad and N·m·s/rad for the joints, N/m and N·s/m for the track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EndStops {
+    /// Spring rate beyond a limit.
+    pub stiffness: [f64; NDOF],
+    /// Damping rate while beyond a limit.
+    pub damping: [f64; NDOF],
+}
+
+impl Default for EndStops {
+    /// Stops sized for the default model (`docs/dynamics.md`, "End stops"). The stiffness puts
+    /// the fastest stop mode at about 1000 rad/s: `k_i = (1000 rad/s)² · m_i`, rounded down, with
+    /// `m_i = 1/(M⁻¹)_ii` the lightest effective inertia of coordinate i over the default model's
+    /// limits (1.1e-3, 1.4e-3, 2.0e-4 kg·m²; 0.98 kg). The actuator bounds (5, 10, 5 N·m; 50 N)
+    /// then push 5, 10, 25 mrad and 0.1 mm past a stop. The damping is a damping ratio of 0.5 at
+    /// that inertia (`c_i = sqrt(k_i m_i)`; lower with a payload). With `|λ| h ≤ 1000 rad/s · h`,
+    /// RK4 is stable at dt = 1 ms even without substeps (|λ h| ≤ 1 < 2.6) and accurate to well
+    /// under 1 % per contact with `plant_step(.., dt = 1 ms, substeps >= 4)` (|λ h| ≤ 0.25).
+    /// A much lighter model needs stiffer substepping or softer stops.
+    fn default() -> Self {
+        Self {
+            stiffness: [1000.0, 1000.0, 200.0, 5.0e5],
+            damping: [1.0, 1.2, 0.2, 700.0],
+        }
+    }
+}
+
+/// Generalised forces of the end stops at state `s`: for a coordinate `q` beyond its upper limit
+/// `max` by `delta = q - max > 0`, `f = -max(0, k delta + c q')`; beyond its lower limit `min` by
+/// `delta = min - q > 0`, `f = max(0, k delta - c q')`; zero inside `[min, max]`. The clamp
+/// keeps the damper from pulling the coordinate outward while it leaves the stop, so a stop only
+/// ever pushes back into the range. Infinite limits never engage.
+#[inline]
+pub fn end_stop_forces(m: &Model, stops: &EndStops, s: &State) -> Vector4<f64> {
+    let lim = &m.limits().position;
+    let mut f = Vector4::zeros();
+    for i in 0..NDOF {
+        let (q, qd) = (s.q[i], s.qd[i]);
+        let (k, c) = (stops.stiffness[i], stops.damping[i]);
+        if q > lim[i].max {
+            f[i] = -(k * (q - lim[i].max) + c * qd).max(0.0);
+        } else if q < lim[i].min {
+            f[i] = (k * (lim[i].min - q) - c * qd).max(0.0);
+        }
+    }
+    f
+}
+
+/// The plant's step: `substeps` RK4 steps of `dt / substeps` of the plant ODE (module docs),
+/// i.e. forward dynamics under `tau + end_stop_forces(state)` evaluated at every RK4 stage.
+/// `substeps = 0` is taken as 1.
+pub fn plant_step(
+    m: &Model,
+    stops: &EndStops,
+    s: &State,
+    tau: &Vector4<f64>,
+    dt: f64,
+    substeps: u32,
+) -> Result<State, DynamicsError> {
+    check_dt(dt)?;
+    let n = substeps.max(1);
+    let h = dt / f64::from(n);
+    let mut x = *s;
+    for _ in 0..n {
+        x = rk4(&x, h, |y| {
+            forward_dynamics(m, &y.q, &y.qd, &(tau + end_stop_forces(m, stops, y)))
+        })?;
+    }
+    Ok(x)
+}

@@ -1,0 +1,180 @@
+//! Cross-check of the closed-form dynamics against Pinocchio (`tools/pinocchio_check.py`) on
+//! the URDF export of the same model.
+//!
+//! Needs `python3` with `pinocchio` (`pip install pin==4.1.0`). Without it the test prints a
+//! loud skip message and passes, unless `CI` is set or `WMRA_REQUIRE_PINOCCHIO=1`, when it
+//! fails with the install hint.
+
+mod common;
+
+use nalgebra::{Matrix4, Vector4};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use wmra_model::{dynamics, Model};
+
+const INSTALL_HINT: &str = "pip install pin==4.1.0";
+const STATES: usize = 200;
+const TOL: f64 = 1e-8;
+
+fn tools_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools")
+}
+
+/// True when pinocchio imports; otherwise skips (returns false) or fails, as documented.
+fn pinocchio_available() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import pinocchio"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if ok {
+        return true;
+    }
+    let required = std::env::var_os("CI").is_some()
+        || std::env::var("WMRA_REQUIRE_PINOCCHIO").is_ok_and(|v| v == "1");
+    assert!(
+        !required,
+        "python3 cannot import pinocchio, and CI / WMRA_REQUIRE_PINOCCHIO=1 requires it: \
+         install it with `{INSTALL_HINT}`"
+    );
+    eprintln!(
+        "\n==================== SKIPPED: pinocchio cross-check ====================\n\
+         python3 cannot import pinocchio; install it with `{INSTALL_HINT}`.\n\
+         (Set WMRA_REQUIRE_PINOCCHIO=1 to make this a failure.)\n\
+         ========================================================================\n"
+    );
+    false
+}
+
+fn vec4(v: &Value) -> Vector4<f64> {
+    let a = v.as_array().expect("array");
+    assert_eq!(a.len(), 4);
+    Vector4::from_fn(|i, _| a[i].as_f64().expect("number"))
+}
+
+fn mat4(v: &Value) -> Matrix4<f64> {
+    let rows = v.as_array().expect("rows");
+    assert_eq!(rows.len(), 4);
+    Matrix4::from_fn(|i, j| rows[i][j].as_f64().expect("number"))
+}
+
+fn rel_err<const R: usize, const C: usize>(
+    ours: &nalgebra::SMatrix<f64, R, C>,
+    theirs: &nalgebra::SMatrix<f64, R, C>,
+) -> f64 {
+    (ours - theirs).norm() / theirs.norm().max(1e-12)
+}
+
+/// Run Pinocchio on `states` of `model` and compare; returns the worst relative errors
+/// (M, V, G, tau).
+fn check(name: &str, model: &Model, seed: u64) -> [f64; 4] {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("pinocchio-{name}"));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let urdf = dir.join("wmra.urdf");
+    std::fs::write(&urdf, dev_urdf(model)).expect("write URDF");
+
+    let mut rng = common::rng(seed);
+    let states: Vec<_> = (0..STATES)
+        .map(|_| common::random_state(&mut rng))
+        .collect();
+    let g = model.gravity();
+    let input = json!({
+        "urdf": urdf.to_str().expect("utf-8 path"),
+        "gravity": [g.x, g.y, g.z],
+        "states": states.iter().map(|(q, qd, qdd)| json!({
+            "q": q.as_slice(), "qd": qd.as_slice(), "qdd": qdd.as_slice(),
+        })).collect::<Vec<_>>(),
+    });
+    let input_path = dir.join("input.json");
+    let output_path = dir.join("output.json");
+    std::fs::write(&input_path, input.to_string()).expect("write input");
+    let out = Command::new("python3")
+        .arg(tools_dir().join("pinocchio_check.py"))
+        .arg(&input_path)
+        .arg(&output_path)
+        .output()
+        .expect("run python3");
+    assert!(
+        out.status.success(),
+        "pinocchio_check.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&output_path).expect("read output");
+    let result: Value = serde_json::from_str(&text).expect("JSON output");
+    let results = result["results"].as_array().expect("results");
+    assert_eq!(results.len(), STATES);
+
+    let mut worst = [0.0_f64; 4];
+    for ((q, qd, qdd), r) in states.iter().zip(results) {
+        let t = dynamics::terms(model, q, qd);
+        let tau = dynamics::inverse_dynamics(model, q, qd, qdd);
+        let errs = [
+            rel_err(&t.mass_matrix, &mat4(&r["M"])),
+            rel_err(&t.velocity, &vec4(&r["V"])),
+            rel_err(&t.gravity, &vec4(&r["G"])),
+            rel_err(&tau, &vec4(&r["tau"])),
+        ];
+        for (w, e) in worst.iter_mut().zip(errs) {
+            *w = w.max(e);
+        }
+        for (what, e) in ["M", "V", "G", "tau"].iter().zip(errs) {
+            assert!(
+                e < TOL,
+                "{name}: {what} differs from Pinocchio by {e:e} (relative) at q={q:?}, qd={qd:?}"
+            );
+        }
+    }
+    println!(
+        "{name}: worst relative difference to Pinocchio {}: M {:.1e}, V {:.1e}, G {:.1e}, tau {:.1e}",
+        result["pinocchio_version"], worst[0], worst[1], worst[2], worst[3]
+    );
+    worst
+}
+
+#[test]
+fn closed_form_dynamics_agree_with_pinocchio() {
+    if !pinocchio_available() {
+        return;
+    }
+    check("default", &Model::default(), 1);
+    check("payload", &common::payload_model(), 2);
+    // Random bodies (rotated inertias), a payload and a tilted gravity vector.
+    check("random", &common::random_model(3, true), 3);
+}
+
+fn dev_urdf(m: &Model) -> String {
+    let g = m.geometry();
+    let b = m.bodies();
+    let inertial = |r: &wmra_model::RigidBody| {
+        let [ixx, iyy, izz, ixy, ixz, iyz] = r.inertia;
+        format!("<inertial><origin xyz=\"{:e} {:e} {:e}\" rpy=\"0 0 0\"/><mass value=\"{:e}\"/><inertia ixx=\"{ixx:e}\" iyy=\"{iyy:e}\" izz=\"{izz:e}\" ixy=\"{ixy:e}\" ixz=\"{ixz:e}\" iyz=\"{iyz:e}\"/></inertial>", r.com[0], r.com[1], r.com[2], r.mass)
+    };
+    let lim = "<limit lower=\"-100\" upper=\"100\" effort=\"100\" velocity=\"100\"/>";
+    let payload = b.payload.map(|p| inertial(&p)).unwrap_or_default();
+    format!(
+        r#"<?xml version="1.0"?>
+<robot name="wmra">
+<link name="world"/>
+<joint name="y_b" type="prismatic"><parent link="world"/><child link="carriage"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>{lim}</joint>
+<link name="carriage">{}</link>
+<joint name="theta1" type="revolute"><parent link="carriage"/><child link="turntable"/><origin xyz="0 0 {:e}" rpy="0 0 0"/><axis xyz="0 0 1"/>{lim}</joint>
+<link name="turntable">{}</link>
+<joint name="theta2" type="revolute"><parent link="turntable"/><child link="upper_arm"/><origin xyz="0 0 0" rpy="{:e} 0 0"/><axis xyz="0 0 1"/>{lim}</joint>
+<link name="upper_arm">{}</link>
+<joint name="theta3" type="revolute"><parent link="upper_arm"/><child link="forearm"/><origin xyz="{:e} 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>{lim}</joint>
+<link name="forearm">{}</link>
+<joint name="tool" type="fixed"><parent link="forearm"/><child link="end_effector"/><origin xyz="{:e} 0 0" rpy="0 0 0"/></joint>
+<link name="end_effector">{payload}</link>
+</robot>
+"#,
+        inertial(&b.carriage),
+        g.d1,
+        inertial(&b.turntable),
+        std::f64::consts::FRAC_PI_2,
+        inertial(&b.upper_arm),
+        g.a2,
+        inertial(&b.forearm),
+        g.a3
+    )
+}

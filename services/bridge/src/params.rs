@@ -1,0 +1,173 @@
+//! The bridge's parameters (a TOML file; every key optional) and their validation.
+
+use std::path::Path;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::telemetry::TelemetrySettings;
+
+/// A parameter is out of bounds, or the file does not parse.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamsError {
+    /// Out of bounds.
+    #[error("bridge params: {field} = {value} is invalid: must be {bound}")]
+    Invalid {
+        /// Key.
+        field: String,
+        /// Value as given.
+        value: String,
+        /// The bound.
+        bound: String,
+    },
+    /// Not parseable.
+    #[error("bridge params: {0}")]
+    Parse(String),
+}
+
+/// Bridge parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// Log every Nth plant step to Rerun (decimation); the first step seen and the last step of
+    /// the run are always logged. Default 10: a 1 kHz plant (dt = 1 ms) is logged at 100 Hz of
+    /// sim time. 1..=1_000_000. The JSONL recording always has every step.
+    pub every: u64,
+    /// Most points in the tool trail; beyond, every other point is dropped. 2..=1_000_000.
+    pub trail_max_points: usize,
+    /// Samples of a planned path drawn in Cartesian space. 2..=100_000.
+    pub plan_samples: usize,
+    /// Log the workspace point sets of the model core (static).
+    pub workspace: bool,
+    /// Messages queued for the Rerun logging thread before the receive path waits. 1..=1_000_000.
+    pub queue: usize,
+    /// Wall seconds to wait, after ClockStatus FINISHED, for states or torques still on their
+    /// way, counted from the last one received; then the missing steps are reported and the
+    /// run ends. [0, 3600].
+    pub finish_timeout: f64,
+    /// Wall seconds to wait at start for the planners' plan history (a late-joining bridge
+    /// draws the paths already planned). 0 disables the query. [0, 3600].
+    pub history_timeout: f64,
+    /// Wall seconds to wait for the Rerun sink when flushing at the end. [0, 3600].
+    pub flush_timeout: f64,
+    /// Incomplete steps held in memory before the oldest is given up as a gap. 16..=10_000_000.
+    pub max_pending_steps: usize,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            every: 10,
+            trail_max_points: 2000,
+            plan_samples: 200,
+            workspace: true,
+            queue: 1024,
+            finish_timeout: 2.0,
+            history_timeout: 1.0,
+            flush_timeout: 10.0,
+            max_pending_steps: 100_000,
+        }
+    }
+}
+
+fn bad(field: &str, value: impl std::fmt::Display, bound: &str) -> ParamsError {
+    ParamsError::Invalid {
+        field: field.to_string(),
+        value: value.to_string(),
+        bound: bound.to_string(),
+    }
+}
+
+fn in_range<T: PartialOrd + std::fmt::Display + Copy>(
+    field: &str,
+    v: T,
+    min: T,
+    max: T,
+) -> Result<(), ParamsError> {
+    if v >= min && v <= max {
+        Ok(())
+    } else {
+        Err(bad(field, v, &format!("in [{min}, {max}]")))
+    }
+}
+
+fn seconds(field: &str, v: f64) -> Result<(), ParamsError> {
+    if v.is_finite() && (0.0..=3600.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(bad(field, v, "a finite number of seconds in [0, 3600]"))
+    }
+}
+
+impl Params {
+    /// Parse a TOML file's text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ParamsError> {
+        toml::from_str(text).map_err(|e| ParamsError::Parse(e.to_string()))
+    }
+
+    /// Read and parse a TOML file.
+    pub fn from_file(path: &Path) -> Result<Self, ParamsError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ParamsError::Parse(format!("{}: {e}", path.display())))?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Check every bound; the error names the key, its value and the bound.
+    pub fn validate(&self) -> Result<(), ParamsError> {
+        in_range("every", self.every, 1, 1_000_000)?;
+        in_range("trail_max_points", self.trail_max_points, 2, 1_000_000)?;
+        in_range("plan_samples", self.plan_samples, 2, 100_000)?;
+        in_range("queue", self.queue, 1, 1_000_000)?;
+        seconds("finish_timeout", self.finish_timeout)?;
+        seconds("history_timeout", self.history_timeout)?;
+        seconds("flush_timeout", self.flush_timeout)?;
+        in_range("max_pending_steps", self.max_pending_steps, 16, 10_000_000)?;
+        Ok(())
+    }
+
+    /// The telemetry's part.
+    pub fn telemetry(&self) -> TelemetrySettings {
+        TelemetrySettings {
+            trail_max_points: self.trail_max_points,
+            plan_samples: self.plan_samples,
+            workspace: self.workspace,
+            flush_timeout: Duration::from_secs_f64(self.flush_timeout),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_files_override() {
+        Params::default().validate().expect("valid");
+        let p = Params::from_toml_str("every = 1\nworkspace = false\n").expect("parses");
+        assert_eq!(p.every, 1);
+        assert!(!p.workspace);
+        assert_eq!(p.plan_samples, Params::default().plan_samples);
+    }
+
+    #[test]
+    fn errors_name_the_field_and_bound() {
+        let p = Params {
+            every: 0,
+            ..Params::default()
+        };
+        let e = p.validate().expect_err("every = 0");
+        assert!(e.to_string().contains("every = 0"), "{e}");
+        assert!(e.to_string().contains("[1, 1000000]"), "{e}");
+        let p = Params {
+            finish_timeout: f64::NAN,
+            ..Params::default()
+        };
+        assert!(p
+            .validate()
+            .expect_err("nan")
+            .to_string()
+            .contains("finish_timeout"));
+        let e = Params::from_toml_str("evry = 3").expect_err("unknown key");
+        assert!(e.to_string().contains("evry"), "{e}");
+    }
+}

@@ -1,0 +1,144 @@
+//! A planned trajectory drawn in Cartesian space (the paper's Fig. 7): the segments'
+//! polynomials of a `v1::Trajectory` evaluated at sample times and mapped through the forward
+//! kinematics of the model.
+//!
+//! The evaluation is a few lines of Horner's rule over the message's own coefficients, so the
+//! bridge draws exactly what the planner published without depending on the planner crate.
+
+use wmra_model::{kinematics, Model, Vector4};
+use wmra_proto::v1;
+
+/// Check the parts the drawing relies on: every segment has 4 polynomials of finite
+/// coefficients and a finite, non-negative duration.
+fn usable(traj: &v1::Trajectory) -> bool {
+    !traj.segments.is_empty()
+        && traj.segments.iter().all(|s| {
+            s.t0.is_finite()
+                && s.duration.is_finite()
+                && s.duration >= 0.0
+                && s.joints.len() == 4
+                && s.joints
+                    .iter()
+                    .all(|p| !p.coeffs.is_empty() && p.coeffs.iter().all(|c| c.is_finite()))
+        })
+}
+
+fn horner(coeffs: &[f64], s: f64) -> f64 {
+    coeffs.iter().rev().fold(0.0, |acc, c| acc * s + c)
+}
+
+/// Joint position at sim time `t`: the last segment starting at or before `t` (the first one
+/// before the start), its local time clamped to `[0, duration]`. `None` for an unusable
+/// trajectory.
+pub fn joints_at(traj: &v1::Trajectory, t: f64) -> Option<[f64; 4]> {
+    if !usable(traj) {
+        return None;
+    }
+    let seg = traj
+        .segments
+        .iter()
+        .rev()
+        .find(|s| s.t0 <= t)
+        .or_else(|| traj.segments.first())?;
+    let s = (t - seg.t0).clamp(0.0, seg.duration);
+    Some(std::array::from_fn(|i| horner(&seg.joints[i].coeffs, s)))
+}
+
+/// Tool positions along the trajectory: `samples` evenly spaced times from the first
+/// segment's start to the last one's end, plus every segment boundary. Empty when the
+/// trajectory is unusable.
+pub fn cartesian_path(model: &Model, traj: &v1::Trajectory, samples: usize) -> Vec<[f32; 3]> {
+    if !usable(traj) {
+        return Vec::new();
+    }
+    let (Some(first), Some(last)) = (traj.segments.first(), traj.segments.last()) else {
+        return Vec::new();
+    };
+    let t0 = first.t0;
+    let t1 = (last.t0 + last.duration).max(t0);
+    let n = samples.max(2);
+    let mut times: Vec<f64> = (0..n)
+        .map(|i| t0 + (t1 - t0) * i as f64 / (n - 1) as f64)
+        .chain(traj.segments.iter().map(|s| s.t0))
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    times
+        .into_iter()
+        .filter_map(|t| joints_at(traj, t))
+        .map(|q| {
+            let p = kinematics::tool_position(model, &Vector4::from(q));
+            [p.x as f32, p.y as f32, p.z as f32]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn poly(c: &[f64]) -> v1::Polynomial {
+        v1::Polynomial { coeffs: c.to_vec() }
+    }
+
+    /// The paper's cubic (eq. 20-26) from 0 to 1 rad on theta1 in 2 s, others constant.
+    fn cubic() -> v1::Trajectory {
+        let tf: f64 = 2.0;
+        let b2 = 3.0 / (tf * tf);
+        let b3 = -2.0 / (tf * tf * tf);
+        v1::Trajectory {
+            segments: vec![v1::Segment {
+                t0: 1.0,
+                duration: tf,
+                joints: vec![
+                    poly(&[0.0, 0.0, b2, b3]),
+                    poly(&[0.5]),
+                    poly(&[0.6]),
+                    poly(&[0.1]),
+                ],
+            }],
+            target_q: vec![1.0, 0.5, 0.6, 0.1],
+        }
+    }
+
+    #[test]
+    fn evaluates_the_cubic() {
+        let tr = cubic();
+        let q = joints_at(&tr, 1.0).expect("usable");
+        assert_relative_eq!(q[0], 0.0);
+        let q = joints_at(&tr, 2.0).expect("usable");
+        assert_relative_eq!(q[0], 0.5, epsilon = 1e-12);
+        let q = joints_at(&tr, 3.0).expect("usable");
+        assert_relative_eq!(q[0], 1.0, epsilon = 1e-12);
+        // Past the end: held at the end.
+        let q = joints_at(&tr, 10.0).expect("usable");
+        assert_relative_eq!(q[0], 1.0, epsilon = 1e-12);
+        assert_relative_eq!(q[3], 0.1);
+    }
+
+    #[test]
+    fn path_ends_at_the_target() {
+        let m = Model::default();
+        let tr = cubic();
+        let pts = cartesian_path(&m, &tr, 50);
+        assert_eq!(pts.len(), 50);
+        let want = kinematics::tool_position(&m, &Vector4::new(1.0, 0.5, 0.6, 0.1));
+        let end = pts[pts.len() - 1];
+        assert_relative_eq!(f64::from(end[0]), want.x, epsilon = 1e-6);
+        assert_relative_eq!(f64::from(end[1]), want.y, epsilon = 1e-6);
+        assert_relative_eq!(f64::from(end[2]), want.z, epsilon = 1e-6);
+    }
+
+    #[test]
+    fn unusable_trajectories_draw_nothing() {
+        let m = Model::default();
+        let mut tr = cubic();
+        tr.segments[0].joints.pop();
+        assert!(cartesian_path(&m, &tr, 10).is_empty());
+        let mut tr = cubic();
+        tr.segments[0].joints[0].coeffs[1] = f64::NAN;
+        assert!(joints_at(&tr, 1.0).is_none());
+        assert!(cartesian_path(&m, &v1::Trajectory::default(), 10).is_empty());
+    }
+}

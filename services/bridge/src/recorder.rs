@@ -1,0 +1,746 @@
+//! The JSON-lines recorder: pairs each `JointState k` with the `TorqueCommand k` that answers
+//! it and writes one line per plant step, in step order.
+//!
+//! Pure bookkeeping over an optional [`Write`]: no Zenoh, no clock. The service loop feeds it
+//! checked messages ([`StateRec`], [`TorqueRec`]) in whatever order the bus delivers them.
+//!
+//! Rules:
+//! - The first state seen fixes the first step (a bridge that joins mid-run starts there);
+//!   torques for earlier steps are dropped.
+//! - Line `k` is written once state `k` and torque `k` are both known and every line before it
+//!   has been written; so a torque that overtakes its state, or a state `k+1` that overtakes
+//!   torque `k`, only waits in memory. Only the steps not yet written are buffered.
+//! - A re-sent state or torque (the plant re-sends after a timeout, the dynamics answers it
+//!   again) is ignored when identical, and reported as a [`Notice`] when it differs (the first
+//!   one is kept).
+//! - In real-time mode the plant integrates without waiting and holds the latest torque (zero
+//!   order hold); a step whose own torque never comes — a later torque or the state two steps
+//!   on has arrived — is written with the torque held, i.e. the latest earlier one.
+//! - [`Recorder::finish`] writes every line through the last step; lines that cannot be
+//!   completed are left out and reported, never invented (lockstep).
+
+use std::collections::BTreeMap;
+use std::io::{self, Write};
+
+use serde::{Deserialize, Serialize};
+
+/// One line of the recording: the state of plant step `step` and the torque held from it to
+/// the next step. Serialised exactly as `{"step":k,"t":s,"q":[4],"qd":[4],"tau":[4]}`; numbers
+/// use the shortest representation that parses back to the same `f64` bits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Line {
+    /// Plant step.
+    pub step: u64,
+    /// Sim time of the state, s.
+    pub t: f64,
+    /// Joint positions `[theta1, theta2, theta3, y_b]` (rad, rad, rad, m).
+    pub q: [f64; 4],
+    /// Joint velocities.
+    pub qd: [f64; 4],
+    /// Torque command `[tau1, tau2, tau3 (N·m), F4 (N)]` held over the step.
+    pub tau: [f64; 4],
+}
+
+/// A checked `JointState`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateRec {
+    /// Plant step.
+    pub step: u64,
+    /// Sim time, s.
+    pub t: f64,
+    /// Positions.
+    pub q: [f64; 4],
+    /// Velocities.
+    pub qd: [f64; 4],
+    /// Tool position in frame 0, when the plant sent it.
+    pub tool: Option<[f64; 3]>,
+}
+
+/// A checked `TorqueCommand` (the telemetry parts are `None` when the sender left them empty).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorqueRec {
+    /// The step it answers.
+    pub step: u64,
+    /// Total command.
+    pub tau: [f64; 4],
+    /// Feed-forward part.
+    pub feedforward: Option<[f64; 4]>,
+    /// Feedback part.
+    pub feedback: Option<[f64; 4]>,
+    /// Reference position.
+    pub q_ref: Option<[f64; 4]>,
+    /// Reference velocity.
+    pub qd_ref: Option<[f64; 4]>,
+    /// Goal tracked (0: holding).
+    pub goal_id: u64,
+}
+
+/// A completed plant step: the state and the torque held over it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRecord {
+    /// The state.
+    pub state: StateRec,
+    /// The torque command (for a held torque in real-time mode, the one held, with its own
+    /// `step`).
+    pub torque: TorqueRec,
+}
+
+impl StepRecord {
+    /// The JSON line of this step.
+    pub fn line(&self) -> Line {
+        Line {
+            step: self.state.step,
+            t: self.state.t,
+            q: self.state.q,
+            qd: self.state.qd,
+            tau: self.torque.tau,
+        }
+    }
+}
+
+/// Something the recorder noticed that deserves an Event.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Notice {
+    /// A re-sent state differs from the first one received for its step.
+    StateConflict {
+        /// The step.
+        step: u64,
+    },
+    /// A re-sent torque differs from the first one received for its step.
+    TorqueConflict {
+        /// The step.
+        step: u64,
+    },
+    /// Steps that could not be recorded (state or torque never arrived).
+    Gap {
+        /// First missing step.
+        from: u64,
+        /// Last missing step (inclusive).
+        to: u64,
+        /// What was missing.
+        missing: &'static str,
+    },
+    /// A step already written turned out to carry a torque the plant refused.
+    RefusedRecorded {
+        /// The step.
+        step: u64,
+    },
+    /// A step written with the torque held from an earlier step (real-time mode).
+    Held {
+        /// The step.
+        step: u64,
+        /// The step of the torque held.
+        from: u64,
+    },
+}
+
+impl Notice {
+    /// Machine-readable code for the Event.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Notice::StateConflict { .. } => "state_conflict",
+            Notice::TorqueConflict { .. } => "torque_conflict",
+            Notice::Gap { .. } => "recording_gap",
+            Notice::Held { .. } => "torque_held",
+            Notice::RefusedRecorded { .. } => "refused_torque_recorded",
+        }
+    }
+    /// The step it refers to.
+    pub fn step(&self) -> u64 {
+        match self {
+            Notice::StateConflict { step }
+            | Notice::TorqueConflict { step }
+            | Notice::RefusedRecorded { step }
+            | Notice::Held { step, .. } => *step,
+            Notice::Gap { from, .. } => *from,
+        }
+    }
+}
+
+impl std::fmt::Display for Notice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Notice::StateConflict { step } => write!(
+                f,
+                "JointState {step} was received twice with different contents; the first is recorded"
+            ),
+            Notice::TorqueConflict { step } => write!(
+                f,
+                "TorqueCommand {step} was received twice with different contents; the first is recorded"
+            ),
+            Notice::Gap { from, to, missing } => write!(
+                f,
+                "steps {from}..={to} are not in the recording: {missing} never arrived"
+            ),
+            Notice::RefusedRecorded { step } => write!(
+                f,
+                "step {step} is recorded with the torque the plant refused (it applied its safe hold, which no message carries)"
+            ),
+            Notice::Held { step, from } => write!(
+                f,
+                "step {step} recorded with the torque of step {from} (real-time zero-order hold)"
+            ),
+        }
+    }
+}
+
+/// The pairing state machine and its JSONL output.
+#[derive(Debug)]
+pub struct Recorder<W: Write> {
+    out: Option<W>,
+    /// Every step below this one is done (written or reported missing). `None` before the
+    /// first state.
+    next: Option<u64>,
+    states: BTreeMap<u64, StateRec>,
+    torques: BTreeMap<u64, TorqueRec>,
+    /// Steps whose torque the plant refused (it applied its safe hold instead).
+    refused: std::collections::BTreeSet<u64>,
+    /// Recent steps given up because their torque was refused.
+    given_up: std::collections::BTreeSet<u64>,
+    /// The first step completed.
+    first: Option<u64>,
+    /// The last step completed, kept to compare duplicates against and for the telemetry.
+    last: Option<StepRecord>,
+    /// The latest torque completed (zero-order hold in real-time mode).
+    held: Option<TorqueRec>,
+    realtime: bool,
+    written: u64,
+    max_pending: usize,
+    notices: Vec<Notice>,
+    line_buf: Vec<u8>,
+}
+
+impl<W: Write> Recorder<W> {
+    /// A recorder writing to `out` (or only pairing, for the telemetry, when `None`), buffering
+    /// at most `max_pending` incomplete steps before reporting the oldest as a gap.
+    pub fn new(out: Option<W>, max_pending: usize) -> Self {
+        Self {
+            out,
+            next: None,
+            states: BTreeMap::new(),
+            torques: BTreeMap::new(),
+            refused: std::collections::BTreeSet::new(),
+            given_up: std::collections::BTreeSet::new(),
+            first: None,
+            last: None,
+            held: None,
+            realtime: false,
+            written: 0,
+            max_pending: max_pending.max(1),
+            notices: Vec::new(),
+            line_buf: Vec::with_capacity(256),
+        }
+    }
+
+    /// Real-time mode (from `ClockStatus.mode`): allow the zero-order-hold rule.
+    pub fn set_realtime(&mut self, realtime: bool) {
+        self.realtime = realtime;
+    }
+
+    /// Steps completed so far (lines written when there is an output).
+    pub fn steps_written(&self) -> u64 {
+        self.written
+    }
+
+    /// The first step completed.
+    pub fn first(&self) -> Option<u64> {
+        self.first
+    }
+
+    /// The last step completed.
+    pub fn last(&self) -> Option<&StepRecord> {
+        self.last.as_ref()
+    }
+
+    /// The next step to be written (every earlier one is done), once a state has been seen.
+    pub fn next_step(&self) -> Option<u64> {
+        self.next
+    }
+
+    /// True when every step through `step` is done.
+    pub fn done_through(&self, step: u64) -> bool {
+        self.next.is_some_and(|n| n > step)
+    }
+
+    /// Incomplete steps held in memory.
+    pub fn pending(&self) -> usize {
+        self.states.len().max(self.torques.len())
+    }
+
+    /// Notices gathered since the last call.
+    pub fn take_notices(&mut self) -> Vec<Notice> {
+        std::mem::take(&mut self.notices)
+    }
+
+    /// A state arrived. Completed steps are written and handed to `done`, in order.
+    pub fn on_state(
+        &mut self,
+        s: StateRec,
+        done: &mut impl FnMut(&StepRecord),
+    ) -> io::Result<()> {
+        let next = *self.next.get_or_insert(s.step);
+        if s.step < next {
+            if self.last.is_some_and(|l| l.state.step == s.step && l.state != s) {
+                self.notices.push(Notice::StateConflict { step: s.step });
+            }
+            return Ok(());
+        }
+        match self.states.get(&s.step) {
+            Some(old) if *old != s => self.notices.push(Notice::StateConflict { step: s.step }),
+            Some(_) => {}
+            None => {
+                self.states.insert(s.step, s);
+            }
+        }
+        // Torques for steps before the first state belong to states this bridge never saw.
+        if self.written == 0 {
+            self.torques = self.torques.split_off(&next);
+        }
+        self.drain(done)
+    }
+
+    /// A torque arrived. Completed steps are written and handed to `done`, in order.
+    pub fn on_torque(
+        &mut self,
+        t: TorqueRec,
+        done: &mut impl FnMut(&StepRecord),
+    ) -> io::Result<()> {
+        if let Some(next) = self.next {
+            if t.step < next {
+                if self.last.is_some_and(|l| l.torque.step == t.step && l.torque != t) {
+                    self.notices.push(Notice::TorqueConflict { step: t.step });
+                }
+                return Ok(());
+            }
+        }
+        match self.torques.get(&t.step) {
+            Some(old) if *old != t => self.notices.push(Notice::TorqueConflict { step: t.step }),
+            Some(_) => {}
+            None => {
+                self.torques.insert(t.step, t);
+            }
+        }
+        self.drain(done)
+    }
+
+    /// The torque of step `k` was refused (invalid, or the plant's `torque_refused` Event): the
+    /// plant applied its safe hold, which no message carries, so step `k` cannot be recorded.
+    /// It is given up (and reported) once the state of step `k + 1` shows the plant moved on.
+    pub fn on_refused(&mut self, k: u64, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
+        if self.next.is_some_and(|n| k < n) {
+            let written = self.first.is_some_and(|f| k >= f) && !self.given_up.contains(&k);
+            if written {
+                self.notices.push(Notice::RefusedRecorded { step: k });
+            }
+            return Ok(());
+        }
+        self.torques.remove(&k);
+        self.refused.insert(k);
+        if self.refused.len() > self.max_pending {
+            self.refused.pop_first();
+        }
+        self.drain(done)
+    }
+
+    /// Write every step through `through` that can be written, reporting the rest as gaps, and
+    /// flush. Steps after `through` stay buffered.
+    pub fn finish(&mut self, through: u64, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
+        self.drain(done)?;
+        while self.next.is_some_and(|n| n <= through) {
+            if !self.skip_gap(Some(through), done)? {
+                break;
+            }
+        }
+        self.flush()
+    }
+
+    /// Write every step that can be written, skipping gaps (shutdown), and flush.
+    pub fn finish_all(&mut self, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
+        match self.states.keys().next_back().copied() {
+            Some(last) => self.finish(last, done),
+            None => self.flush(),
+        }
+    }
+
+    /// Flush the output.
+    pub fn flush(&mut self) -> io::Result<()> {
+        match &mut self.out {
+            Some(w) => w.flush(),
+            None => Ok(()),
+        }
+    }
+
+    /// Give the output back (tests).
+    pub fn into_inner(self) -> Option<W> {
+        self.out
+    }
+
+    /// Write consecutive complete steps from `next`.
+    fn drain(&mut self, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
+        let Some(mut next) = self.next else {
+            // No state yet: keep only the newest torques.
+            while self.torques.len() > self.max_pending {
+                self.torques.pop_first();
+            }
+            return Ok(());
+        };
+        loop {
+            let Some(state) = self.states.get(&next).copied() else {
+                break;
+            };
+            let torque = match self.torques.get(&next).copied() {
+                Some(t) => t,
+                None if self.refused.contains(&next) => {
+                    if !self.states.contains_key(&(next + 1)) {
+                        break;
+                    }
+                    self.notices.push(Notice::Gap {
+                        from: next,
+                        to: next,
+                        missing: "a valid TorqueCommand (the plant refused it and applied its safe hold)",
+                    });
+                    self.states.remove(&next);
+                    self.refused.remove(&next);
+                    self.given_up.insert(next);
+                    if self.given_up.len() > 1024 {
+                        self.given_up.pop_first();
+                    }
+                    next += 1;
+                    self.next = Some(next);
+                    continue;
+                }
+                None => match self.held_for(next) {
+                    Some(t) => t,
+                    None => break,
+                },
+            };
+            self.states.remove(&next);
+            self.torques.remove(&next);
+            self.complete(StepRecord { state, torque }, done)?;
+            next += 1;
+            self.next = Some(next);
+        }
+        if self.pending() > self.max_pending {
+            self.skip_gap(None, done)?;
+        }
+        Ok(())
+    }
+
+    /// In real-time mode, the torque the plant held over step `k` when torque `k` is not
+    /// coming: a later torque, or the state two steps on, has already arrived.
+    fn held_for(&mut self, k: u64) -> Option<TorqueRec> {
+        if !self.realtime {
+            return None;
+        }
+        let later_torque = self.torques.range(k + 1..).next().is_some();
+        let later_state = self.states.range(k + 2..).next().is_some();
+        if !(later_torque || later_state) {
+            return None;
+        }
+        let held = self.held.unwrap_or(TorqueRec {
+            step: k,
+            tau: [0.0; 4],
+            feedforward: None,
+            feedback: None,
+            q_ref: None,
+            qd_ref: None,
+            goal_id: 0,
+        });
+        self.notices.push(Notice::Held {
+            step: k,
+            from: held.step,
+        });
+        Some(held)
+    }
+
+    /// Step `next` cannot be completed: report the run of missing steps up to the next
+    /// complete one and move past it. `through`: the last step of the run (finish; without a
+    /// complete step after the gap, everything through it is missing); `None`: memory is full
+    /// (without a complete step after the gap, only the oldest step is given up). Returns
+    /// false when nothing was skipped.
+    fn skip_gap(
+        &mut self,
+        through: Option<u64>,
+        done: &mut impl FnMut(&StepRecord),
+    ) -> io::Result<bool> {
+        let Some(from) = self.next else {
+            return Ok(false);
+        };
+        // The first step at or after `from` that has both halves.
+        let resume = self
+            .states
+            .range(from..)
+            .map(|(k, _)| *k)
+            .find(|k| self.torques.contains_key(k));
+        let to = match (resume, through) {
+            (Some(r), Some(end)) if r <= end => r.saturating_sub(1),
+            (_, Some(end)) => end,
+            (Some(r), None) => r.saturating_sub(1),
+            (None, None) => from,
+        };
+        if to < from {
+            return Ok(false);
+        }
+        let missing = match (
+            self.states.range(from..=to).next().is_some(),
+            self.torques.range(from..=to).next().is_some(),
+        ) {
+            (false, true) => "JointState",
+            (true, false) => "TorqueCommand",
+            _ => "JointState/TorqueCommand",
+        };
+        self.notices.push(Notice::Gap { from, to, missing });
+        self.states = self.states.split_off(&(to + 1));
+        self.torques = self.torques.split_off(&(to + 1));
+        self.refused = self.refused.split_off(&(to + 1));
+        self.next = Some(to + 1);
+        self.drain(done)?;
+        Ok(true)
+    }
+
+    fn complete(&mut self, rec: StepRecord, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
+        if let Some(w) = &mut self.out {
+            self.line_buf.clear();
+            serde_json::to_writer(&mut self.line_buf, &rec.line()).map_err(io::Error::other)?;
+            self.line_buf.push(b'\n');
+            w.write_all(&self.line_buf)?;
+        }
+        if rec.torque.step == rec.state.step {
+            self.held = Some(rec.torque);
+        }
+        self.written += 1;
+        self.first.get_or_insert(rec.state.step);
+        self.last = Some(rec);
+        done(&rec);
+        Ok(())
+    }
+}
+
+/// Parse a recording back, bit-exactly (serde_json's `float_roundtrip` parser).
+pub fn parse_lines(text: &str) -> Result<Vec<Line>, serde_json::Error> {
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(serde_json::from_str)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(step: u64) -> StateRec {
+        let x = step as f64;
+        StateRec {
+            step,
+            t: x * 1e-3,
+            q: [0.1 * x, 0.2, 0.3, 0.4],
+            qd: [0.0, -0.0, 1e-300, std::f64::consts::PI],
+            tool: None,
+        }
+    }
+
+    fn torque(step: u64) -> TorqueRec {
+        TorqueRec {
+            step,
+            tau: [step as f64, 0.1 + 0.2, -1.5e-17, 9.81],
+            feedforward: None,
+            feedback: None,
+            q_ref: None,
+            qd_ref: None,
+            goal_id: 0,
+        }
+    }
+
+    fn lines(rec: Recorder<Vec<u8>>) -> Vec<Line> {
+        let bytes = rec.into_inner().expect("output");
+        parse_lines(std::str::from_utf8(&bytes).expect("utf8")).expect("parses")
+    }
+
+    #[test]
+    fn pairs_out_of_order_and_ignores_duplicates() {
+        let mut rec = Recorder::new(Some(Vec::new()), 1000);
+        let mut seen = Vec::new();
+        let mut done = |r: &StepRecord| seen.push(r.state.step);
+        rec.on_torque(torque(0), &mut done).expect("io");
+        rec.on_state(state(0), &mut done).expect("io");
+        rec.on_state(state(1), &mut done).expect("io");
+        rec.on_state(state(1), &mut done).expect("io");
+        rec.on_state(state(2), &mut done).expect("io");
+        rec.on_torque(torque(2), &mut done).expect("io");
+        rec.on_torque(torque(1), &mut done).expect("io");
+        rec.on_torque(torque(1), &mut done).expect("io");
+        rec.on_state(state(0), &mut done).expect("io");
+        rec.finish(2, &mut done).expect("io");
+        assert!(rec.take_notices().is_empty());
+        assert_eq!(seen, vec![0, 1, 2]);
+        let got = lines(rec);
+        assert_eq!(got.len(), 3);
+        for (k, l) in got.iter().enumerate() {
+            let want = StepRecord {
+                state: state(k as u64),
+                torque: torque(k as u64),
+            }
+            .line();
+            // Bit-exact round trip.
+            for (a, b) in l.q.iter().chain(&l.qd).chain(&l.tau).zip(
+                want.q.iter().chain(&want.qd).chain(&want.tau),
+            ) {
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
+            assert_eq!(l.t.to_bits(), want.t.to_bits());
+        }
+    }
+
+    #[test]
+    fn exact_text() {
+        let mut rec = Recorder::new(Some(Vec::new()), 10);
+        let mut done = |_: &StepRecord| {};
+        rec.on_state(state(1), &mut done).expect("io");
+        rec.on_torque(torque(1), &mut done).expect("io");
+        let text = String::from_utf8(rec.into_inner().expect("out")).expect("utf8");
+        assert_eq!(
+            text,
+            "{\"step\":1,\"t\":0.001,\"q\":[0.1,0.2,0.3,0.4],\"qd\":[0.0,-0.0,1e-300,3.141592653589793],\
+             \"tau\":[1.0,0.30000000000000004,-1.5e-17,9.81]}\n"
+        );
+    }
+
+    #[test]
+    fn conflicts_are_reported_first_kept() {
+        let mut rec = Recorder::new(Some(Vec::new()), 10);
+        let mut done = |_: &StepRecord| {};
+        rec.on_state(state(0), &mut done).expect("io");
+        let mut other = torque(0);
+        rec.on_torque(torque(0), &mut done).expect("io");
+        other.tau[0] = 42.0;
+        rec.on_torque(other, &mut done).expect("io");
+        let notices = rec.take_notices();
+        assert_eq!(notices, vec![Notice::TorqueConflict { step: 0 }]);
+        assert_eq!(lines(rec)[0].tau[0], 0.0);
+    }
+
+    #[test]
+    fn late_join_starts_at_first_state() {
+        let mut rec = Recorder::new(Some(Vec::new()), 10);
+        let mut done = |_: &StepRecord| {};
+        rec.on_torque(torque(4), &mut done).expect("io");
+        rec.on_torque(torque(5), &mut done).expect("io");
+        rec.on_state(state(5), &mut done).expect("io");
+        rec.on_state(state(6), &mut done).expect("io");
+        rec.on_torque(torque(6), &mut done).expect("io");
+        rec.finish(6, &mut done).expect("io");
+        let steps: Vec<u64> = lines(rec).iter().map(|l| l.step).collect();
+        assert_eq!(steps, vec![5, 6]);
+    }
+
+    #[test]
+    fn finish_reports_gaps_and_keeps_order() {
+        let mut rec = Recorder::new(Some(Vec::new()), 100);
+        let mut done = |_: &StepRecord| {};
+        for k in 0..6 {
+            rec.on_state(state(k), &mut done).expect("io");
+        }
+        for k in [0, 1, 4, 5] {
+            rec.on_torque(torque(k), &mut done).expect("io");
+        }
+        assert_eq!(rec.steps_written(), 2);
+        rec.finish(5, &mut done).expect("io");
+        assert_eq!(
+            rec.take_notices(),
+            vec![Notice::Gap {
+                from: 2,
+                to: 3,
+                missing: "TorqueCommand"
+            }]
+        );
+        assert!(rec.done_through(5));
+        let steps: Vec<u64> = lines(rec).iter().map(|l| l.step).collect();
+        assert_eq!(steps, vec![0, 1, 4, 5]);
+    }
+
+    #[test]
+    fn finish_with_trailing_gap() {
+        let mut rec = Recorder::new(Some(Vec::new()), 100);
+        let mut done = |_: &StepRecord| {};
+        for k in 0..3 {
+            rec.on_state(state(k), &mut done).expect("io");
+        }
+        rec.on_torque(torque(0), &mut done).expect("io");
+        rec.finish(2, &mut done).expect("io");
+        assert_eq!(
+            rec.take_notices(),
+            vec![Notice::Gap {
+                from: 1,
+                to: 2,
+                missing: "TorqueCommand"
+            }]
+        );
+        assert!(rec.done_through(2));
+        assert_eq!(lines(rec).len(), 1);
+    }
+
+    #[test]
+    fn realtime_holds_the_latest_torque() {
+        let mut rec = Recorder::new(Some(Vec::new()), 100);
+        rec.set_realtime(true);
+        let mut done = |_: &StepRecord| {};
+        rec.on_state(state(0), &mut done).expect("io");
+        rec.on_torque(torque(0), &mut done).expect("io");
+        rec.on_state(state(1), &mut done).expect("io");
+        rec.on_state(state(2), &mut done).expect("io");
+        // Torque 1 missed its deadline: state 3 arrives, step 1 is written with torque 0.
+        rec.on_state(state(3), &mut done).expect("io");
+        rec.on_torque(torque(2), &mut done).expect("io");
+        assert_eq!(rec.take_notices(), vec![Notice::Held { step: 1, from: 0 }]);
+        let got = lines(rec);
+        assert_eq!(got.iter().map(|l| l.step).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert_eq!(got[1].tau, torque(0).tau);
+    }
+
+    #[test]
+    fn refused_torque_is_given_up_once_the_plant_moves_on() {
+        let mut rec = Recorder::new(Some(Vec::new()), 100);
+        let mut done = |_: &StepRecord| {};
+        rec.on_state(state(0), &mut done).expect("io");
+        rec.on_torque(torque(0), &mut done).expect("io");
+        rec.on_state(state(1), &mut done).expect("io");
+        rec.on_refused(1, &mut done).expect("io");
+        assert_eq!(rec.steps_written(), 1);
+        rec.on_state(state(2), &mut done).expect("io");
+        rec.on_torque(torque(2), &mut done).expect("io");
+        let n = rec.take_notices();
+        assert_eq!(n.len(), 1);
+        assert_eq!(n[0].code(), "recording_gap");
+        let steps: Vec<u64> = lines(rec).iter().map(|l| l.step).collect();
+        assert_eq!(steps, vec![0, 2]);
+    }
+
+    #[test]
+    fn overflow_skips_oldest() {
+        let mut rec = Recorder::new(Some(Vec::new()), 3);
+        let mut done = |_: &StepRecord| {};
+        for k in 0..3 {
+            rec.on_state(state(k), &mut done).expect("io");
+        }
+        rec.on_torque(torque(1), &mut done).expect("io");
+        rec.on_torque(torque(2), &mut done).expect("io");
+        assert_eq!(rec.steps_written(), 0);
+        // A fourth incomplete step: step 0 (its torque never came) is given up.
+        rec.on_state(state(3), &mut done).expect("io");
+        assert_eq!(rec.steps_written(), 2);
+        rec.on_torque(torque(3), &mut done).expect("io");
+        rec.on_state(state(4), &mut done).expect("io");
+        rec.on_torque(torque(4), &mut done).expect("io");
+        let notices = rec.take_notices();
+        assert_eq!(
+            notices,
+            vec![Notice::Gap {
+                from: 0,
+                to: 0,
+                missing: "TorqueCommand"
+            }]
+        );
+        assert_eq!(lines(rec).len(), 4);
+    }
+}

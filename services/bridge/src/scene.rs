@@ -1,0 +1,290 @@
+//! The static scene, logged once with `log_static` before any step: frame-0 axes, the track,
+//! a wheelchair made of boxes and cylinders, the link geometry of the arm (in each link's own
+//! frame, moved by the per-step transforms) and the workspace point sets of the model core.
+//!
+//! The wheelchair is illustrative — the paper gives no dimensions. Frame 0 sits on the track,
+//! which runs along the top of the chair's right armrest (+y0 from the back of the seat towards
+//! the front); +x0 points away from the chair, so theta1 = 0 reaches outwards and theta1 = 180°
+//! reaches over the seat. Dimensions are those of a common manual wheelchair:
+//!
+//! | part      | size (m)                          | placement in frame 0                        |
+//! |-----------|-----------------------------------|---------------------------------------------|
+//! | seat      | 0.46 wide (x), 0.45 deep (y), 0.05 | top 0.22 below the track, x from -0.48 to -0.02 |
+//! | backrest  | 0.46 wide, 0.04 thick, 0.45 high  | at the rear edge of the seat (y = -0.04)     |
+//! | armrests  | 0.05 wide, 0.40 long, 0.03 high   | right one under the track, left at x = -0.50 |
+//! | wheels    | radius 0.30, 0.03 wide             | axle 0.42 below the track, y = 0.05, both sides |
+//! | casters   | radius 0.08, 0.03 wide             | at the front (y = 0.48), on the ground       |
+//!
+//! The ground is 0.72 m below the track (a usual armrest height).
+
+use rerun::RecordingStream;
+use wmra_model::Model;
+
+use crate::telemetry::paths;
+
+type LogResult = Result<(), rerun::RecordingStreamError>;
+
+/// Height of the track above the ground, m.
+pub const TRACK_HEIGHT: f32 = 0.72;
+/// Seat top below the track, m.
+pub const SEAT_DROP: f32 = 0.22;
+/// Seat width (x), depth (y), thickness (z), m.
+pub const SEAT_SIZE: [f32; 3] = [0.46, 0.45, 0.05];
+/// Seat centre in x, m (the seat lies on the -x side of the track).
+pub const SEAT_X: f32 = -0.25;
+/// Rear wheel radius, m.
+pub const WHEEL_RADIUS: f32 = 0.30;
+/// Caster radius, m.
+pub const CASTER_RADIUS: f32 = 0.08;
+
+/// Rotation taking local +z to +x (a quarter turn about +y), as (x, y, z, w).
+const Z_TO_X: [f32; 4] = [0.0, std::f32::consts::FRAC_1_SQRT_2, 0.0, std::f32::consts::FRAC_1_SQRT_2];
+
+fn quat(xyzw: [f32; 4]) -> rerun::Quaternion {
+    rerun::Quaternion::from_xyzw(xyzw)
+}
+
+/// Log everything that never changes. `workspace`: include the workspace point sets.
+pub fn log_static(rec: &RecordingStream, model: &Model, workspace: bool) -> LogResult {
+    rec.log_static(paths::WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    rec.log_static(
+        paths::FRAME0,
+        &rerun::Arrows3D::from_vectors([[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]])
+            .with_colors([
+                rerun::Color::from_rgb(230, 50, 50),
+                rerun::Color::from_rgb(50, 200, 50),
+                rerun::Color::from_rgb(60, 90, 230),
+            ])
+            .with_labels(["x0", "y0", "z0"]),
+    )?;
+    let track = model.limits().position[wmra_model::Y_B];
+    rec.log_static(
+        paths::TRACK,
+        &rerun::LineStrips3D::new([[
+            [0.0, track.min as f32, 0.0],
+            [0.0, track.max as f32, 0.0],
+        ]])
+        .with_colors([rerun::Color::from_rgb(120, 120, 130)])
+        .with_radii([0.006])
+        .with_labels(["track"]),
+    )?;
+    log_wheelchair(rec)?;
+    log_series_styles(rec)?;
+    log_arm_geometry(rec, model)?;
+    if workspace {
+        log_workspace(rec, model)?;
+    }
+    Ok(())
+}
+
+fn log_wheelchair(rec: &RecordingStream) -> LogResult {
+    let chair = rerun::Color::from_unmultiplied_rgba(70, 80, 95, 200);
+    let seat_z = -SEAT_DROP - SEAT_SIZE[2] / 2.0;
+    let seat_y = 0.0 + SEAT_SIZE[1] / 2.0;
+    rec.log_static(
+        format!("{}/seat", paths::WHEELCHAIR),
+        &rerun::Boxes3D::from_centers_and_sizes([[SEAT_X, seat_y, seat_z]], [SEAT_SIZE])
+            .with_colors([chair])
+            .with_fill_mode(rerun::FillMode::Solid),
+    )?;
+    rec.log_static(
+        format!("{}/backrest", paths::WHEELCHAIR),
+        &rerun::Boxes3D::from_centers_and_sizes(
+            [[SEAT_X, -0.04, -SEAT_DROP + 0.225]],
+            [[SEAT_SIZE[0], 0.04, 0.45]],
+        )
+        .with_colors([chair])
+        .with_fill_mode(rerun::FillMode::Solid),
+    )?;
+    rec.log_static(
+        format!("{}/armrests", paths::WHEELCHAIR),
+        &rerun::Boxes3D::from_centers_and_sizes(
+            [[0.0, 0.20, -0.03], [-0.50, 0.20, -0.015]],
+            [[0.05, 0.40, 0.03], [0.05, 0.40, 0.03]],
+        )
+        .with_colors([chair])
+        .with_fill_mode(rerun::FillMode::Solid),
+    )?;
+    let axle_z = -TRACK_HEIGHT + WHEEL_RADIUS;
+    rec.log_static(
+        format!("{}/wheels", paths::WHEELCHAIR),
+        &rerun::Cylinders3D::from_lengths_and_radii([0.03, 0.03], [WHEEL_RADIUS, WHEEL_RADIUS])
+            .with_centers([[0.04, 0.05, axle_z], [SEAT_X * 2.0 - 0.04, 0.05, axle_z]])
+            .with_quaternions([quat(Z_TO_X), quat(Z_TO_X)])
+            .with_colors([rerun::Color::from_rgb(30, 30, 30)]),
+    )?;
+    let caster_z = -TRACK_HEIGHT + CASTER_RADIUS;
+    rec.log_static(
+        format!("{}/casters", paths::WHEELCHAIR),
+        &rerun::Cylinders3D::from_lengths_and_radii([0.03, 0.03], [CASTER_RADIUS, CASTER_RADIUS])
+            .with_centers([[-0.04, 0.48, caster_z], [SEAT_X * 2.0 + 0.04, 0.48, caster_z]])
+            .with_quaternions([quat(Z_TO_X), quat(Z_TO_X)])
+            .with_colors([rerun::Color::from_rgb(30, 30, 30)]),
+    )?;
+    Ok(())
+}
+
+/// Link geometry in each frame's own coordinates (see `wmra_model::kinematics`): the carriage
+/// block under frame B, the turntable column from the carriage up to the shoulder (frame 1),
+/// the upper arm along x2 (length a2), the forearm along x3 (length a3), the tool point.
+fn log_arm_geometry(rec: &RecordingStream, model: &Model) -> LogResult {
+    let g = model.geometry();
+    let (d1, a2, a3) = (g.d1 as f32, g.a2 as f32, g.a3 as f32);
+    let metal = rerun::Color::from_rgb(190, 195, 205);
+    let joint = rerun::Color::from_rgb(240, 150, 40);
+    let [carriage, turntable, upper, fore, tool] = paths::FRAMES;
+    for frame in paths::FRAMES {
+        rec.log_static(frame, &rerun::TransformAxes3D::new(0.04))?;
+    }
+    rec.log_static(
+        format!("{carriage}/geometry"),
+        &rerun::Boxes3D::from_centers_and_sizes([[0.0, 0.0, -0.02]], [[0.10, 0.08, 0.04]])
+            .with_colors([rerun::Color::from_rgb(90, 90, 100)])
+            .with_fill_mode(rerun::FillMode::Solid),
+    )?;
+    rec.log_static(
+        format!("{turntable}/geometry"),
+        &rerun::Cylinders3D::from_lengths_and_radii([d1], [0.04])
+            .with_centers([[0.0, 0.0, -d1 / 2.0]])
+            .with_colors([metal]),
+    )?;
+    rec.log_static(
+        format!("{upper}/geometry"),
+        &rerun::Capsules3D::from_lengths_and_radii([a2], [0.015])
+            .with_quaternions([quat(Z_TO_X)])
+            .with_colors([metal]),
+    )?;
+    rec.log_static(
+        format!("{upper}/joint"),
+        &rerun::Cylinders3D::from_lengths_and_radii([0.045], [0.02]).with_colors([joint]),
+    )?;
+    rec.log_static(
+        format!("{fore}/geometry"),
+        &rerun::Capsules3D::from_lengths_and_radii([a3], [0.012])
+            .with_quaternions([quat(Z_TO_X)])
+            .with_colors([metal]),
+    )?;
+    rec.log_static(
+        format!("{fore}/joint"),
+        &rerun::Cylinders3D::from_lengths_and_radii([0.04], [0.017]).with_colors([joint]),
+    )?;
+    rec.log_static(
+        format!("{tool}/geometry"),
+        &rerun::Points3D::new([[0.0f32, 0.0, 0.0]])
+            .with_radii([0.012])
+            .with_colors([rerun::Color::from_rgb(255, 170, 0)])
+            .with_labels(["tool"]),
+    )?;
+    Ok(())
+}
+
+/// The workspace maps of the model core, one toggleable entity each.
+fn log_workspace(rec: &RecordingStream, model: &Model) -> LogResult {
+    let maps = wmra_model::workspace::maps(model, &wmra_model::workspace::WorkspaceSettings::default());
+    let palette = [
+        rerun::Color::from_unmultiplied_rgba(80, 160, 255, 120),
+        rerun::Color::from_unmultiplied_rgba(120, 220, 120, 120),
+        rerun::Color::from_unmultiplied_rgba(230, 120, 230, 120),
+        rerun::Color::from_unmultiplied_rgba(240, 200, 80, 120),
+    ];
+    for (i, map) in maps.iter().enumerate() {
+        let name = entity_name(&map.name);
+        rec.log_static(
+            format!("{}/{name}", paths::WORKSPACE),
+            &rerun::Points3D::new(
+                map.points
+                    .iter()
+                    .map(|p| [p.x as f32, p.y as f32, p.z as f32]),
+            )
+            .with_radii([0.002])
+            .with_colors([palette[i % palette.len()]]),
+        )?;
+        rec.log_static(
+            format!("{}/{name}/description", paths::WORKSPACE),
+            &rerun::TextDocument::new(format!(
+                "{}: {} ({} = {:.6} {}, {} points)",
+                map.name,
+                map.description,
+                measure_name(&map.unit),
+                map.measure,
+                map.unit,
+                map.points.len()
+            )),
+        )?;
+    }
+    Ok(())
+}
+
+fn measure_name(unit: &str) -> &'static str {
+    if unit.contains('3') || unit.contains('³') {
+        "volume"
+    } else {
+        "area"
+    }
+}
+
+/// `[A-Za-z0-9_-]` only (entity path part).
+fn entity_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() {
+        "unnamed".into()
+    } else {
+        s
+    }
+}
+
+/// Names, colours and widths of the plotted series (static, on the scalar entities).
+pub fn log_series_styles(rec: &RecordingStream) -> LogResult {
+    use crate::telemetry::paths as p;
+    let base = [
+        [220, 60, 60],
+        [50, 170, 60],
+        [60, 100, 230],
+        [150, 80, 200],
+    ];
+    let lighten = |c: [u8; 3]| c.map(|x| x + (255 - x) / 2);
+    let darken = |c: [u8; 3]| c.map(|x| x / 2);
+    let sets: [(&str, &[&str; 4], &str, f32); 8] = [
+        (p::Q, &wmra_model::JOINT_NAMES, "", 2.0),
+        (p::Q_REF, &wmra_model::JOINT_NAMES, " ref", 1.0),
+        (p::QD, &wmra_model::JOINT_NAMES, " rate", 2.0),
+        (p::QD_REF, &wmra_model::JOINT_NAMES, " rate ref", 1.0),
+        (p::TAU, &p::TAU_NAMES, "", 2.0),
+        (p::TAU_FF, &p::TAU_NAMES, " feed-forward", 1.0),
+        (p::TAU_FB, &p::TAU_NAMES, " feedback", 1.0),
+        (p::ERROR, &wmra_model::JOINT_NAMES, " error", 1.5),
+    ];
+    for (i, (path, names, suffix, width)) in sets.iter().enumerate() {
+        for (j, name) in names.iter().enumerate() {
+            let c = match i {
+                1 | 3 | 5 => lighten(base[j]),
+                6 => darken(base[j]),
+                _ => base[j],
+            };
+            rec.log_static(
+                format!("{path}/{name}"),
+                &rerun::SeriesLines::new()
+                    .with_names([format!("{name}{suffix}")])
+                    .with_colors([rerun::Color::from_rgb(c[0], c[1], c[2])])
+                    .with_widths([*width]),
+            )?;
+        }
+    }
+    rec.log_static(
+        format!("{}/tool", p::ERROR),
+        &rerun::SeriesLines::new()
+            .with_names(["tool position error, m"])
+            .with_colors([rerun::Color::from_rgb(40, 40, 40)])
+            .with_widths([2.0]),
+    )?;
+    Ok(())
+}

@@ -1,0 +1,515 @@
+//! The Rerun side of the bridge: a [`Telemetry`] owns a `RecordingStream` and turns completed
+//! plant steps, plan results, goals, events and clock changes into Rerun data on the
+//! `sim_time` (duration, seconds of sim time) and `step` (sequence) timelines. It never reads
+//! the wall clock (`log_time` is switched off), so a recording looks the same however fast the
+//! run went. A [`Worker`] runs it on its own thread, fed by a bounded channel, off the receive
+//! path.
+//!
+//! Entity paths are the constants of [`paths`]; the static scene is [`crate::scene`], the
+//! default layout [`crate::blueprint`].
+
+use std::collections::HashMap;
+use std::time::Duration;
+
+use rerun::RecordingStream;
+use wmra_model::{kinematics, Model, Vector4, JOINT_NAMES};
+use wmra_proto::v1;
+
+use crate::recorder::StepRecord;
+
+/// Stable entity paths. Everything 3D lives under `world` (= frame 0, z up, metres).
+pub mod paths {
+    /// Frame 0 of the model: the wheelchair's frame, z up, the track along +y.
+    pub const WORLD: &str = "world";
+    /// Frame-0 axes (x red, y green, z blue), static.
+    pub const FRAME0: &str = "world/frame0";
+    /// The track: a line strip along y from y_b min to max, static.
+    pub const TRACK: &str = "world/track";
+    /// The wheelchair (children `seat`, `backrest`, `armrest`, `wheels`, `casters`), static.
+    pub const WHEELCHAIR: &str = "world/wheelchair";
+    /// Parent of the workspace point sets `world/workspace/<name>`, static.
+    pub const WORKSPACE: &str = "world/workspace";
+    /// Link frames, each a `Transform3D` (pose in frame 0) per logged step, with its static
+    /// geometry in the child `<frame>/geometry`: frame B, frame 1, frame 2, frame 3, tool.
+    pub const FRAMES: [&str; 5] = [
+        "world/arm/carriage",
+        "world/arm/turntable",
+        "world/arm/upper_arm",
+        "world/arm/forearm",
+        "world/arm/tool",
+    ];
+    /// The tool's trail: one line strip of the logged tool positions so far.
+    pub const TRAIL: &str = "world/tool_trail";
+    /// Goal targets: Points3D with a label per goal, logged when the plan result arrives.
+    pub const GOAL: &str = "world/goal";
+    /// The accepted path in Cartesian space (the paper's Fig. 7), logged at its start step.
+    pub const PLAN_PATH: &str = "world/plan/path";
+    /// Joint positions `plots/q/<joint>`; references `plots/q_ref/<joint>`.
+    pub const Q: &str = "plots/q";
+    /// Reference positions (TorqueCommand.q_ref).
+    pub const Q_REF: &str = "plots/q_ref";
+    /// Joint velocities.
+    pub const QD: &str = "plots/qd";
+    /// Reference velocities (TorqueCommand.qd_ref).
+    pub const QD_REF: &str = "plots/qd_ref";
+    /// Commanded torques `plots/tau/<tau1|tau2|tau3|F4>`.
+    pub const TAU: &str = "plots/tau";
+    /// Feed-forward part.
+    pub const TAU_FF: &str = "plots/tau_ff";
+    /// Feedback part.
+    pub const TAU_FB: &str = "plots/tau_fb";
+    /// Tracking error `q_ref - q` per joint, and `plots/error/tool` (|FK(q_ref) - tool|, m).
+    pub const ERROR: &str = "plots/error";
+    /// Events as text logs, `events/<source service>`; clock changes on `events/clock`.
+    pub const EVENTS: &str = "events";
+    /// Names of the torque entries, in Theta order.
+    pub const TAU_NAMES: [&str; 4] = ["tau1", "tau2", "tau3", "F4"];
+}
+
+/// The timeline of sim time (a duration, seconds).
+pub const SIM_TIME: &str = "sim_time";
+/// The timeline of plant steps (a sequence).
+pub const STEP: &str = "step";
+
+/// Settings of the telemetry (from [`crate::Params`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TelemetrySettings {
+    /// Most points kept in the tool trail; beyond, every other point is dropped.
+    pub trail_max_points: usize,
+    /// Samples of a planned path drawn in Cartesian space.
+    pub plan_samples: usize,
+    /// Log the workspace point sets.
+    pub workspace: bool,
+    /// Longest wait for the sink when flushing at the end.
+    pub flush_timeout: Duration,
+}
+
+/// Counts of what was logged.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TelemetryStats {
+    /// Plant steps logged.
+    pub steps: u64,
+    /// Plans drawn.
+    pub plans: u64,
+    /// Events logged.
+    pub events: u64,
+    /// Logging calls that failed.
+    pub errors: u64,
+}
+
+/// One message to the logging thread.
+#[derive(Debug, Clone)]
+pub enum Msg {
+    /// A completed (and selected) plant step.
+    Step(StepRecord),
+    /// A plan result, at the step and time it takes effect.
+    Plan {
+        /// Admission step.
+        step: u64,
+        /// Its sim time.
+        t: f64,
+        /// The result.
+        plan: Box<v1::PlanResult>,
+    },
+    /// A goal (its target is drawn when its plan result arrives).
+    Goal(Box<v1::Goal>),
+    /// An event, at the step and time it refers to (or the latest known).
+    Event {
+        /// Step.
+        step: u64,
+        /// Sim time.
+        t: f64,
+        /// The event.
+        event: Box<v1::Event>,
+    },
+    /// A clock change.
+    Clock(Box<v1::ClockStatus>),
+}
+
+/// The Rerun logger.
+#[derive(Debug)]
+pub struct Telemetry {
+    rec: RecordingStream,
+    model: Model,
+    settings: TelemetrySettings,
+    trail: Vec<[f32; 3]>,
+    trail_head: Option<[f32; 3]>,
+    trail_stride: u64,
+    trail_count: u64,
+    goals: HashMap<u64, [f64; 3]>,
+    goal_markers: Vec<([f32; 3], String, rerun::Color)>,
+    stats: TelemetryStats,
+}
+
+type LogResult = Result<(), rerun::RecordingStreamError>;
+
+fn v3(p: &wmra_model::Vector3<f64>) -> [f32; 3] {
+    [p.x as f32, p.y as f32, p.z as f32]
+}
+
+impl Telemetry {
+    /// A logger on `rec` for `model`. Switches off the wall-clock `log_time` timeline.
+    pub fn new(rec: RecordingStream, model: Model, settings: TelemetrySettings) -> Self {
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        Self {
+            rec,
+            model,
+            settings,
+            trail: Vec::new(),
+            trail_head: None,
+            trail_stride: 1,
+            trail_count: 0,
+            goals: HashMap::new(),
+            goal_markers: Vec::new(),
+            stats: TelemetryStats::default(),
+        }
+    }
+
+    /// What has been logged.
+    pub fn stats(&self) -> TelemetryStats {
+        self.stats
+    }
+
+    /// The recording stream.
+    pub fn recording(&self) -> &RecordingStream {
+        &self.rec
+    }
+
+    /// Send the default blueprint and log the static scene (first, so that a bridge joining a
+    /// run mid-way still shows it).
+    pub fn start(&mut self) {
+        let bp = crate::blueprint::default_blueprint();
+        let r = bp.send(
+            &self.rec,
+            rerun::blueprint::BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        );
+        self.count(r);
+        let r = crate::scene::log_static(&self.rec, &self.model, self.settings.workspace);
+        self.count(r);
+        // Out to the sink before any step, so a viewer (or file) has the scene first.
+        self.flush();
+    }
+
+    fn count(&mut self, r: LogResult) {
+        if let Err(e) = r {
+            self.stats.errors += 1;
+            if self.stats.errors.is_power_of_two() {
+                tracing::warn!("rerun logging failed ({} so far): {e}", self.stats.errors);
+            }
+        }
+    }
+
+    fn at(&self, step: u64, t: f64) {
+        self.rec.set_time_sequence(STEP, i64::try_from(step).unwrap_or(i64::MAX));
+        self.rec.set_duration_secs(SIM_TIME, t.max(0.0));
+    }
+
+    /// Handle one message.
+    pub fn handle(&mut self, msg: Msg) {
+        let r = match msg {
+            Msg::Step(r) => self.log_step(&r),
+            Msg::Plan { step, t, plan } => self.log_plan(step, t, &plan),
+            Msg::Goal(g) => {
+                if let Ok(p) = wmra_proto::check::vec3("Goal.target", g.target.as_ref()) {
+                    if self.goals.len() > 10_000 {
+                        self.goals.clear();
+                    }
+                    self.goals.insert(g.id, p);
+                }
+                Ok(())
+            }
+            Msg::Event { step, t, event } => self.log_event(step, t, &event),
+            Msg::Clock(c) => self.log_clock(&c),
+        };
+        self.count(r);
+    }
+
+    /// Log one plant step: link frames, trail, scalars.
+    pub fn log_step(&mut self, r: &StepRecord) -> LogResult {
+        let s = &r.state;
+        self.at(s.step, s.t);
+        let q = Vector4::from(s.q);
+        let frames = kinematics::frames(&self.model, &q);
+        for (path, f) in paths::FRAMES.iter().zip(frames.iter()) {
+            let tr = f.translation.vector;
+            let rq = f.rotation.coords; // (x, y, z, w)
+            self.rec.log(
+                *path,
+                &rerun::Transform3D::from_translation_rotation(
+                    [tr.x as f32, tr.y as f32, tr.z as f32],
+                    rerun::Quaternion::from_xyzw([
+                        rq.x as f32,
+                        rq.y as f32,
+                        rq.z as f32,
+                        rq.w as f32,
+                    ]),
+                ),
+            )?;
+        }
+        let tool = s
+            .tool
+            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .unwrap_or_else(|| v3(&frames[4].translation.vector));
+        self.push_trail(tool);
+        self.rec.log(
+            paths::TRAIL,
+            &rerun::LineStrips3D::new([self.trail.iter().copied().chain(self.trail_head)])
+                .with_colors([rerun::Color::from_rgb(255, 170, 0)])
+                .with_radii([0.002]),
+        )?;
+
+        let t = &r.torque;
+        self.scalars(paths::Q, &JOINT_NAMES, &s.q)?;
+        self.scalars(paths::QD, &JOINT_NAMES, &s.qd)?;
+        self.scalars(paths::TAU, &paths::TAU_NAMES, &t.tau)?;
+        if let Some(v) = &t.q_ref {
+            self.scalars(paths::Q_REF, &JOINT_NAMES, v)?;
+            let err: [f64; 4] = std::array::from_fn(|i| v[i] - s.q[i]);
+            self.scalars(paths::ERROR, &JOINT_NAMES, &err)?;
+            let p_ref = kinematics::tool_position(&self.model, &Vector4::from(*v));
+            let p = frames[4].translation.vector;
+            self.rec.log(
+                format!("{}/tool", paths::ERROR),
+                &rerun::Scalars::single((p_ref - p).norm()),
+            )?;
+        }
+        if let Some(v) = &t.qd_ref {
+            self.scalars(paths::QD_REF, &JOINT_NAMES, v)?;
+        }
+        if let Some(v) = &t.feedforward {
+            self.scalars(paths::TAU_FF, &paths::TAU_NAMES, v)?;
+        }
+        if let Some(v) = &t.feedback {
+            self.scalars(paths::TAU_FB, &paths::TAU_NAMES, v)?;
+        }
+        self.stats.steps += 1;
+        Ok(())
+    }
+
+    fn scalars(&self, base: &str, names: &[&str; 4], v: &[f64; 4]) -> LogResult {
+        for (n, x) in names.iter().zip(v) {
+            self.rec
+                .log(format!("{base}/{n}"), &rerun::Scalars::single(*x))?;
+        }
+        Ok(())
+    }
+
+    /// Keep at most `trail_max_points`: when full, drop every other point and double the
+    /// stride, so the trail covers the whole run at a resolution that depends only on the
+    /// number of steps logged. The latest position always ends the strip.
+    fn push_trail(&mut self, p: [f32; 3]) {
+        if self.trail_count % self.trail_stride == 0 {
+            self.trail.push(p);
+            self.trail_head = None;
+            if self.trail.len() > self.settings.trail_max_points {
+                let mut i = 0usize;
+                self.trail.retain(|_| {
+                    i += 1;
+                    i % 2 == 1
+                });
+                self.trail_stride *= 2;
+            }
+        } else {
+            self.trail_head = Some(p);
+        }
+        self.trail_count += 1;
+    }
+
+    /// Draw a plan result: the goal marker and, for an accepted plan, the Cartesian path.
+    pub fn log_plan(&mut self, step: u64, t: f64, plan: &v1::PlanResult) -> LogResult {
+        self.at(step, t);
+        let requested = self.goals.remove(&plan.goal_id);
+        match &plan.outcome {
+            Some(v1::plan_result::Outcome::Trajectory(traj)) => {
+                let pts = crate::path::cartesian_path(&self.model, traj, self.settings.plan_samples);
+                if !pts.is_empty() {
+                    self.rec.log(
+                        paths::PLAN_PATH,
+                        &rerun::LineStrips3D::new([pts.iter().copied()])
+                            .with_colors([rerun::Color::from_rgb(80, 160, 255)])
+                            .with_radii([0.003])
+                            .with_labels([format!("plan for goal {}", plan.goal_id)]),
+                    )?;
+                }
+                let target = requested.map(|p| p.map(|x| x as f32)).or_else(|| {
+                    wmra_proto::check::joints("Trajectory.target_q", &traj.target_q)
+                        .ok()
+                        .map(|q| v3(&kinematics::tool_position(&self.model, &Vector4::from(q))))
+                });
+                if let Some(p) = target {
+                    self.goal_markers.push((
+                        p,
+                        format!("goal {}", plan.goal_id),
+                        rerun::Color::from_rgb(40, 200, 80),
+                    ));
+                }
+                self.stats.plans += 1;
+            }
+            Some(v1::plan_result::Outcome::Rejected(rej)) => {
+                if let Some(p) = requested {
+                    self.goal_markers.push((
+                        p.map(|x| x as f32),
+                        format!("goal {} rejected: {}", plan.goal_id, rej.code),
+                        rerun::Color::from_rgb(230, 40, 40),
+                    ));
+                }
+            }
+            None => {}
+        }
+        if self.goal_markers.len() > 256 {
+            self.goal_markers.remove(0);
+        }
+        if !self.goal_markers.is_empty() {
+            self.rec.log(
+                paths::GOAL,
+                &rerun::Points3D::new(self.goal_markers.iter().map(|m| m.0))
+                    .with_labels(self.goal_markers.iter().map(|m| m.1.clone()))
+                    .with_colors(self.goal_markers.iter().map(|m| m.2))
+                    .with_radii([0.012]),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Log an event as a text log on `events/<source>`.
+    pub fn log_event(&mut self, step: u64, t: f64, ev: &v1::Event) -> LogResult {
+        self.at(step, t);
+        let level = match v1::Severity::try_from(ev.severity) {
+            Ok(v1::Severity::Error) => rerun::TextLogLevel::ERROR,
+            Ok(v1::Severity::Warn) => rerun::TextLogLevel::WARN,
+            _ => rerun::TextLogLevel::INFO,
+        };
+        let mut text = format!("[{}] {}", ev.code, ev.message);
+        if ev.goal_id != 0 {
+            text.push_str(&format!(" (goal {})", ev.goal_id));
+        }
+        self.rec.log(
+            format!("{}/{}", paths::EVENTS, source_part(&ev.source)),
+            &rerun::TextLog::new(text).with_level(level),
+        )?;
+        self.stats.events += 1;
+        Ok(())
+    }
+
+    /// Log a clock change on `events/clock`.
+    pub fn log_clock(&mut self, c: &v1::ClockStatus) -> LogResult {
+        self.at(c.step, c.t);
+        let phase = v1::ClockPhase::try_from(c.phase)
+            .map(|p| p.as_str_name())
+            .unwrap_or("CLOCK_PHASE_UNKNOWN");
+        let mode = v1::ClockMode::try_from(c.mode)
+            .map(|p| p.as_str_name())
+            .unwrap_or("CLOCK_MODE_UNKNOWN");
+        let mut text = format!(
+            "{} ({}) at step {}: {}",
+            phase.trim_start_matches("CLOCK_PHASE_"),
+            mode.trim_start_matches("CLOCK_MODE_").to_lowercase(),
+            c.step,
+            c.reason
+        );
+        if c.phase == v1::ClockPhase::Finished as i32 {
+            text.push_str(if c.success { " (success)" } else { " (failure)" });
+        }
+        if c.missed_deadlines > 0 {
+            text.push_str(&format!("; {} missed deadlines", c.missed_deadlines));
+        }
+        let level = if c.phase == v1::ClockPhase::Paused as i32
+            || (c.phase == v1::ClockPhase::Finished as i32 && !c.success)
+        {
+            rerun::TextLogLevel::WARN
+        } else {
+            rerun::TextLogLevel::INFO
+        };
+        self.rec.log(
+            format!("{}/clock", paths::EVENTS),
+            &rerun::TextLog::new(text).with_level(level),
+        )
+    }
+
+    /// Flush the sink (bounded by `flush_timeout`).
+    pub fn flush(&mut self) {
+        if let Err(e) = self.rec.flush_with_timeout(self.settings.flush_timeout) {
+            tracing::warn!("rerun flush: {e}");
+        }
+    }
+}
+
+/// An entity-path-safe form of an event's source (`planner/default` → `planner`).
+fn source_part(source: &str) -> String {
+    let head = source.split('/').next().unwrap_or("");
+    let s: String = head
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-')
+        .take(32)
+        .collect();
+    if s.is_empty() || s == "clock" {
+        "unknown".into()
+    } else {
+        s
+    }
+}
+
+/// The logging thread: a [`Telemetry`] fed through a bounded channel, so the receive path
+/// only pays for a channel send. A full channel makes the sender wait (nothing is dropped:
+/// the recording stays a function of the run, not of machine speed).
+#[derive(Debug)]
+pub struct Worker {
+    tx: tokio::sync::mpsc::Sender<Msg>,
+    handle: std::thread::JoinHandle<TelemetryStats>,
+    ready: Option<tokio::sync::oneshot::Receiver<()>>,
+}
+
+impl Worker {
+    /// Start the thread: it sends the blueprint and logs the static scene before anything else.
+    pub fn spawn(mut tel: Telemetry, capacity: usize) -> std::io::Result<Self> {
+        let (tx, mut rx) = tokio::sync::mpsc::channel::<Msg>(capacity.max(1));
+        let (ready_tx, ready) = tokio::sync::oneshot::channel();
+        let handle = std::thread::Builder::new()
+            .name("wmra-bridge-rerun".into())
+            .spawn(move || {
+                tel.start();
+                let _ = ready_tx.send(());
+                while let Some(msg) = rx.blocking_recv() {
+                    tel.handle(msg);
+                }
+                tel.flush();
+                tel.stats()
+            })?;
+        Ok(Self {
+            tx,
+            handle,
+            ready: Some(ready),
+        })
+    }
+
+    /// Wait until the blueprint and the static scene have been logged.
+    pub async fn ready(&mut self) {
+        if let Some(r) = self.ready.take() {
+            let _ = r.await;
+        }
+    }
+
+    /// Queue a message (waits while the queue is full).
+    pub async fn send(&self, msg: Msg) {
+        if self.tx.send(msg).await.is_err() {
+            tracing::warn!("rerun logging thread has stopped");
+        }
+    }
+
+    /// Close the queue, let the thread log what is queued and flush, and return its counts.
+    pub async fn finish(self) -> TelemetryStats {
+        let Self { tx, handle, .. } = self;
+        drop(tx);
+        match tokio::task::spawn_blocking(move || handle.join()).await {
+            Ok(Ok(stats)) => stats,
+            _ => {
+                tracing::error!("rerun logging thread panicked");
+                TelemetryStats::default()
+            }
+        }
+    }
+}

@@ -1,0 +1,155 @@
+//! Which trajectory is active at step `k`: a pure function of the known plan results and `k`,
+//! so that a restarted dynamics service that reloads `plan/history/*` answers as the one it
+//! replaces.
+//!
+//! Rule: among the *accepted* results with admission `step <= k`, the one with the greatest
+//! `(step, goal_id)`. A rejected goal never becomes active (the previous trajectory goes on).
+//! Two goals admitted at the same step are ordered by goal id rather than by their order in
+//! that JointState's `admitted_goals`: a restarted service never sees that state, only the plan
+//! results, and a goal id is unique within a run.
+
+use std::collections::BTreeMap;
+
+use wmra_model::trajectory::Trajectory;
+use wmra_planner::convert::trajectory_from_proto;
+use wmra_proto::check::FieldError;
+use wmra_proto::v1;
+
+/// A plan result as the controller keeps it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnownPlan {
+    /// Admission step.
+    pub step: u64,
+    /// The trajectory; `None` for a rejected goal.
+    pub trajectory: Option<Trajectory>,
+}
+
+impl KnownPlan {
+    /// Check and decode a received result (goal id, outcome, trajectory fields).
+    pub fn from_proto(r: &v1::PlanResult) -> Result<Self, FieldError> {
+        if r.goal_id == 0 {
+            return Err(FieldError::new(
+                "PlanResult.goal_id",
+                "is 0, must be non-zero",
+            ));
+        }
+        let trajectory = match &r.outcome {
+            None => {
+                return Err(FieldError::new(
+                    "PlanResult.outcome",
+                    "is missing: expected a trajectory or a rejection",
+                ))
+            }
+            Some(v1::plan_result::Outcome::Rejected(_)) => None,
+            Some(v1::plan_result::Outcome::Trajectory(t)) => {
+                Some(trajectory_from_proto(t).map_err(|e| {
+                    let rest = e.field.strip_prefix("Trajectory").unwrap_or(&e.field);
+                    FieldError::new(format!("PlanResult.trajectory{rest}"), e.problem)
+                })?)
+            }
+        };
+        Ok(Self {
+            step: r.step,
+            trajectory,
+        })
+    }
+}
+
+/// The active trajectory at step `k` and its goal id (see the module docs).
+pub fn active_plan(plans: &BTreeMap<u64, KnownPlan>, k: u64) -> Option<(u64, &Trajectory)> {
+    plans
+        .iter()
+        .filter(|(_, p)| p.step <= k)
+        .filter_map(|(id, p)| p.trajectory.as_ref().map(|t| ((p.step, *id), t)))
+        .max_by_key(|(key, _)| *key)
+        .map(|((_, id), t)| (id, t))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wmra_model::Vector4;
+
+    fn accepted(step: u64, to: f64) -> KnownPlan {
+        let tr = Trajectory::cubic(
+            step as f64 * 1e-3,
+            Vector4::zeros(),
+            Vector4::repeat(to),
+            1.0,
+        )
+        .expect("valid");
+        KnownPlan {
+            step,
+            trajectory: Some(tr),
+        }
+    }
+
+    fn rejected(step: u64) -> KnownPlan {
+        KnownPlan {
+            step,
+            trajectory: None,
+        }
+    }
+
+    #[test]
+    fn latest_accepted_admission_at_or_before_k_is_active() {
+        let mut plans = BTreeMap::new();
+        assert!(active_plan(&plans, 100).is_none());
+        plans.insert(1, accepted(10, 1.0));
+        plans.insert(2, accepted(50, 2.0));
+        plans.insert(3, rejected(80));
+        plans.insert(4, accepted(200, 4.0));
+        let id = |k| active_plan(&plans, k).map(|(id, _)| id);
+        assert_eq!(id(0), None);
+        assert_eq!(id(9), None);
+        assert_eq!(id(10), Some(1));
+        assert_eq!(id(49), Some(1));
+        assert_eq!(id(50), Some(2));
+        // The rejection at 80 does not stop goal 2.
+        assert_eq!(id(80), Some(2));
+        assert_eq!(id(199), Some(2));
+        assert_eq!(id(200), Some(4));
+        assert_eq!(id(u64::MAX), Some(4));
+    }
+
+    #[test]
+    fn ties_go_to_the_greater_goal_id_whatever_the_insertion_order() {
+        let mut a = BTreeMap::new();
+        a.insert(7, accepted(30, 1.0));
+        a.insert(5, accepted(30, 2.0));
+        let mut b = BTreeMap::new();
+        b.insert(5, accepted(30, 2.0));
+        b.insert(7, accepted(30, 1.0));
+        assert_eq!(active_plan(&a, 30).map(|(id, _)| id), Some(7));
+        assert_eq!(active_plan(&a, 30), active_plan(&b, 30));
+    }
+
+    #[test]
+    fn refused_results_name_the_field() {
+        let ok = v1::PlanResult {
+            header: Some(wmra_proto::header("planner/default")),
+            goal_id: 3,
+            step: 4,
+            outcome: Some(v1::plan_result::Outcome::Rejected(v1::Rejection::default())),
+        };
+        assert_eq!(KnownPlan::from_proto(&ok).expect("ok"), rejected(4));
+        let mut r = ok.clone();
+        r.goal_id = 0;
+        assert_eq!(
+            KnownPlan::from_proto(&r).expect_err("id").field,
+            "PlanResult.goal_id"
+        );
+        let mut r = ok.clone();
+        r.outcome = None;
+        assert_eq!(
+            KnownPlan::from_proto(&r).expect_err("none").field,
+            "PlanResult.outcome"
+        );
+        let mut r = ok;
+        r.outcome = Some(v1::plan_result::Outcome::Trajectory(
+            v1::Trajectory::default(),
+        ));
+        let e = KnownPlan::from_proto(&r).expect_err("empty");
+        assert_eq!(e.field, "PlanResult.trajectory.target_q");
+    }
+}

@@ -1,0 +1,820 @@
+//! Planning one admitted goal: a pure function of the model, the planner's parameters, the
+//! goal and the state at its admission step.
+//!
+//! 1. **IK at every point.** The goal's via points in order, then its target, each solved with
+//!    [`wmra_model::ik::solve`]: `options.ignore_limits` turns the limits off; the track policy
+//!    is `NEAREST` → [`TrackPolicy::Nearest`] from the previous point's `y_b` (the state's for
+//!    the first point), `FIXED` → [`TrackPolicy::Fixed`]`(options.track_position)` (required),
+//!    `MANIPULABILITY` → [`TrackPolicy::Manipulability`]. With the limits off, each angle is
+//!    taken modulo 2 pi nearest to the previous point's (the tool position is the same), so
+//!    that the path never winds round the long way.
+//! 2. **Timing.** With `goal.duration` the whole path takes exactly that long (split over the
+//!    segments in proportion to their shortest durations). Without it every segment takes
+//!    `params.duration_safety` times the shortest duration within the model's velocity limits
+//!    ([`min_duration`], exact for a single segment), at least `params.min_duration`; a
+//!    multi-segment path is then stretched until its sampled peak speed is within
+//!    `limit / duration_safety`. A goal that fixes a duration too short for the limits is
+//!    accepted with a `speed_limit` warning (the plant decides what is physical).
+//! 3. **Path.** One segment: from rest (`qd == 0` exactly) `PATH_KIND_CUBIC` is the paper's
+//!    cubic (eq. 23-26, [`Trajectory::cubic`]); from a moving state it is
+//!    [`Trajectory::cubic_with_velocity`] to rest, so a preempting goal starts at the velocity
+//!    the arm has (velocity-continuous); `PATH_KIND_QUINTIC` is [`Trajectory::quintic`] from
+//!    the state's velocity with start acceleration 0 (the arm's acceleration is not in the
+//!    state, so a preempted quintic is continuous in velocity, not in acceleration) to rest
+//!    with zero acceleration. Several segments: [`Trajectory::via_points`] (C2 cubic spline or
+//!    quintic pieces); from a moving state its first segment is replaced by the Hermite piece
+//!    from the state's `(q, qd)` (acceleration 0 for quintic) to the spline's position and
+//!    velocity at the first via point (and its acceleration, for quintic).
+//! 4. **Checks.** A path that leaves the position limits (limits on) or exceeds a velocity
+//!    limit is accepted with a warning; an IK failure is a [`Rejection`] whose reason is the
+//!    IK error's text, prefixed by the point (`Goal.target` or `Goal.via[i]`).
+
+use std::f64::consts::TAU;
+
+use wmra_model::ik::{self, IkError, IkOptions, TrackPolicy};
+use wmra_model::trajectory::{min_duration, Trajectory, TrajectoryError, ViaKind};
+use wmra_model::{Model, Vector3, Vector4, JOINT_NAMES, NDOF, Y_B};
+use wmra_proto::check::{self, FieldError};
+use wmra_proto::v1;
+
+use crate::Params;
+
+/// Rejection codes, as carried in `PlanResult.rejected.code` and the Error Event.
+pub mod codes {
+    /// The target or a via point is outside the reachable annulus.
+    pub const OUT_OF_REACH: &str = "out_of_reach";
+    /// Reachable, but not with every joint within its limits.
+    pub const JOINT_LIMIT: &str = "joint_limit";
+    /// Reachable from some track position, but from none within the joint limits.
+    pub const NO_TRACK_POSITION: &str = "no_track_position";
+    /// A fixed track position is outside the track.
+    pub const TRACK: &str = "track";
+    /// The goal's fields are invalid (including `TRACK_POLICY_FIXED` without a position).
+    pub const INVALID_GOAL: &str = "invalid_goal";
+}
+
+/// Warning codes of an accepted plan.
+pub mod warnings {
+    /// The path's peak speed exceeds a velocity limit (the goal fixed the duration).
+    pub const SPEED_LIMIT: &str = "speed_limit";
+    /// The path leaves a position limit (a preempted motion overshooting, a spline).
+    pub const PATH_OUTSIDE_LIMITS: &str = "path_outside_limits";
+    /// The arm already moves faster than a velocity limit at the admission step.
+    pub const INITIAL_SPEED: &str = "initial_speed";
+}
+
+/// Samples per segment of the peak-speed and position checks (plus both ends).
+pub const CHECK_SAMPLES: usize = 128;
+
+/// Relative slack of the speed and position checks.
+const CHECK_SLACK: f64 = 1e-9;
+
+/// Where a plan starts: the admission step's time, position and velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Start {
+    /// Sim time of the admission step, s.
+    pub t: f64,
+    /// Joint position `[theta1, theta2, theta3, y_b]` (rad, m).
+    pub q: Vector4<f64>,
+    /// Joint velocity (rad/s, m/s).
+    pub qd: Vector4<f64>,
+}
+
+impl Start {
+    /// A start at rest.
+    pub fn at_rest(t: f64, q: Vector4<f64>) -> Self {
+        Self {
+            t,
+            q,
+            qd: Vector4::zeros(),
+        }
+    }
+
+    /// The start given by a received JointState: `q`, `qd` 4 finite entries, `t` finite.
+    pub fn from_state(s: &v1::JointState) -> Result<Self, FieldError> {
+        let t = check::finite("JointState.t", s.t)?;
+        let q = check::joints("JointState.q", &s.q)?;
+        let qd = check::joints("JointState.qd", &s.qd)?;
+        Ok(Self {
+            t,
+            q: Vector4::from(q),
+            qd: Vector4::from(qd),
+        })
+    }
+}
+
+/// Why a goal was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{code}: {reason}")]
+pub struct Rejection {
+    /// One of [`codes`].
+    pub code: &'static str,
+    /// Human-readable reason naming the field or joint, its value and the bound.
+    pub reason: String,
+}
+
+impl Rejection {
+    fn new(code: &'static str, reason: impl Into<String>) -> Self {
+        Self {
+            code,
+            reason: reason.into(),
+        }
+    }
+
+    fn invalid(e: impl std::fmt::Display) -> Self {
+        Self::new(codes::INVALID_GOAL, e.to_string())
+    }
+
+    /// The rejection for an IK failure at `point` (e.g. `Goal.target`).
+    pub fn from_ik(point: &str, e: &IkError) -> Self {
+        Self::new(ik_code(e), format!("{point}: {e}"))
+    }
+
+    /// The wire form.
+    pub fn to_proto(&self) -> v1::Rejection {
+        v1::Rejection {
+            code: self.code.to_string(),
+            reason: self.reason.clone(),
+        }
+    }
+}
+
+/// The rejection code of an IK error.
+pub fn ik_code(e: &IkError) -> &'static str {
+    match e {
+        IkError::NonFinite { .. } => codes::INVALID_GOAL,
+        IkError::OutOfReach { .. } => codes::OUT_OF_REACH,
+        IkError::JointLimit { .. } => codes::JOINT_LIMIT,
+        IkError::Track { .. } => codes::TRACK,
+        IkError::NoTrackPosition { .. } => codes::NO_TRACK_POSITION,
+    }
+}
+
+/// Something worth an Event about an accepted plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Warning {
+    /// One of [`warnings`].
+    pub code: &'static str,
+    /// Naming the joint, the value and the bound.
+    pub message: String,
+}
+
+/// An accepted plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// The joint trajectory, starting at the admission step's time.
+    pub trajectory: Trajectory,
+    /// The joint target at its end.
+    pub target_q: Vector4<f64>,
+    /// Accepted with these remarks.
+    pub warnings: Vec<Warning>,
+}
+
+/// Plan `goal` from `start` (see the module docs).
+pub fn plan(
+    model: &Model,
+    params: &Params,
+    goal: &v1::Goal,
+    start: &Start,
+) -> Result<Plan, Rejection> {
+    let target = check::goal(goal).map_err(Rejection::invalid)?;
+    for (name, v) in [("q", &start.q), ("qd", &start.qd)] {
+        check::joints(&format!("JointState.{name}"), v.as_slice()).map_err(Rejection::invalid)?;
+    }
+    check::finite("JointState.t", start.t).map_err(Rejection::invalid)?;
+    let opts = goal.options.unwrap_or_default();
+    let limits = !opts.ignore_limits;
+    let policy = match v1::TrackPolicy::try_from(opts.track_policy) {
+        Ok(v1::TrackPolicy::Nearest) => Policy::Nearest,
+        Ok(v1::TrackPolicy::Fixed) => match opts.track_position {
+            Some(y) => Policy::Fixed(y),
+            None => {
+                return Err(Rejection::new(
+                    codes::INVALID_GOAL,
+                    "Goal.options.track_position is missing: TRACK_POLICY_FIXED requires it \
+                     (y_b in m)",
+                ))
+            }
+        },
+        Ok(v1::TrackPolicy::Manipulability) => Policy::Manipulability,
+        Err(_) => {
+            return Err(Rejection::invalid(format!(
+                "Goal.options.track_policy: is {}, must be 0, 1 or 2",
+                opts.track_policy
+            )))
+        }
+    };
+    let kind = match v1::PathKind::try_from(opts.path) {
+        Ok(v1::PathKind::Cubic) => ViaKind::Cubic,
+        Ok(v1::PathKind::Quintic) => ViaKind::Quintic,
+        Err(_) => {
+            return Err(Rejection::invalid(format!(
+                "Goal.options.path: is {}, must be 0 or 1",
+                opts.path
+            )))
+        }
+    };
+
+    // 1. IK at every point, in order.
+    let mut points = Vec::with_capacity(goal.via.len() + 2);
+    points.push(start.q);
+    let targets = goal
+        .via
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (format!("Goal.via[{i}]"), Vector3::new(v.x, v.y, v.z)))
+        .chain(std::iter::once((
+            "Goal.target".to_string(),
+            Vector3::from(target),
+        )));
+    for (name, p) in targets {
+        let prev = points.last().copied().unwrap_or(start.q);
+        let track = match policy {
+            Policy::Nearest => TrackPolicy::Nearest(prev[Y_B]),
+            Policy::Fixed(y) => TrackPolicy::Fixed(y),
+            Policy::Manipulability => TrackPolicy::Manipulability,
+        };
+        let mut q = ik::solve(model, &p, &IkOptions { limits, track })
+            .map_err(|e| Rejection::from_ik(&name, &e))?;
+        if !limits {
+            for i in 0..Y_B {
+                q[i] = nearest_turn(q[i], prev[i]);
+            }
+        }
+        points.push(q);
+    }
+    let target_q = points.last().copied().unwrap_or(start.q);
+
+    // 2. Timing.
+    let vmax = model.limits().velocity;
+    let mut warns = Vec::new();
+    let v0_timing = timing_velocity(&start.qd, &vmax, &mut warns);
+    let tmin: Vec<f64> = points
+        .windows(2)
+        .enumerate()
+        .map(|(k, w)| {
+            let v = if k == 0 { v0_timing } else { Vector4::zeros() };
+            min_duration(&w[0], &w[1], &v, &vmax, kind)
+        })
+        .collect::<Result<_, _>>()
+        .map_err(Rejection::invalid)?;
+    let fixed = goal.duration;
+    let mut durations = match fixed {
+        Some(total) => split(total, &tmin),
+        None => tmin
+            .iter()
+            .map(|t| (params.duration_safety * t).max(params.min_duration))
+            .collect(),
+    };
+
+    // 3. Path.
+    let mut trajectory = build(start, &points, &durations, kind).map_err(Rejection::invalid)?;
+    if fixed.is_none() && points.len() > 2 {
+        // Via velocities make the spline faster than its single-segment estimates: stretch.
+        for _ in 0..8 {
+            let peak = peak_speed(&trajectory);
+            let ratio = (0..NDOF)
+                .map(|j| peak[j] * params.duration_safety / vmax[j])
+                .fold(1.0_f64, f64::max);
+            if ratio <= 1.0 + CHECK_SLACK {
+                break;
+            }
+            for d in &mut durations {
+                *d *= ratio * (1.0 + 1e-6);
+            }
+            trajectory = build(start, &points, &durations, kind).map_err(Rejection::invalid)?;
+        }
+    }
+
+    // 4. Checks.
+    let peak = peak_speed(&trajectory);
+    for j in 0..NDOF {
+        if peak[j] > vmax[j] * (1.0 + CHECK_SLACK) {
+            let why = match fixed {
+                Some(d) => format!("the goal fixed the duration at {d} s"),
+                None => "the arm was already faster at the admission step".to_string(),
+            };
+            warns.push(Warning {
+                code: warnings::SPEED_LIMIT,
+                message: format!(
+                    "{} peaks at {:.6} {}, above its velocity limit {:.6} ({why})",
+                    JOINT_NAMES[j],
+                    peak[j],
+                    speed_unit(j),
+                    vmax[j]
+                ),
+            });
+        }
+    }
+    if limits {
+        let (lo, hi) = excursion(&trajectory);
+        for j in 0..NDOF {
+            let r = model.limits().position[j];
+            let slack = CHECK_SLACK * r.span().max(1.0);
+            if lo[j] < r.min - slack || hi[j] > r.max + slack {
+                warns.push(Warning {
+                    code: warnings::PATH_OUTSIDE_LIMITS,
+                    message: format!(
+                        "{} spans [{:.6}, {:.6}] {} along the path, outside its limits \
+                         [{:.6}, {:.6}]",
+                        JOINT_NAMES[j],
+                        lo[j],
+                        hi[j],
+                        position_unit(j),
+                        r.min,
+                        r.max
+                    ),
+                });
+            }
+        }
+    }
+    Ok(Plan {
+        trajectory,
+        target_q,
+        warnings: warns,
+    })
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Policy {
+    Nearest,
+    Fixed(f64),
+    Manipulability,
+}
+
+/// `a + 2 k pi` nearest to `reference`.
+fn nearest_turn(a: f64, reference: f64) -> f64 {
+    a - TAU * ((a - reference) / TAU).round()
+}
+
+/// The start velocity used for timing: clamped into the velocity limits (with a warning),
+/// since no duration can bring an initial speed above its limit back within it.
+fn timing_velocity(
+    qd: &Vector4<f64>,
+    vmax: &[f64; NDOF],
+    warns: &mut Vec<Warning>,
+) -> Vector4<f64> {
+    let mut v = *qd;
+    for j in 0..NDOF {
+        if v[j].abs() > vmax[j] {
+            warns.push(Warning {
+                code: warnings::INITIAL_SPEED,
+                message: format!(
+                    "{} moves at {:.6} {} at the admission step, above its velocity limit {:.6}",
+                    JOINT_NAMES[j],
+                    v[j],
+                    speed_unit(j),
+                    vmax[j]
+                ),
+            });
+            v[j] = v[j].clamp(-vmax[j], vmax[j]);
+        }
+    }
+    v
+}
+
+/// Split `total` over segments in proportion to their shortest durations (a segment that
+/// needs no time gets a small share, all equal when nothing moves).
+fn split(total: f64, tmin: &[f64]) -> Vec<f64> {
+    let top = tmin.iter().copied().fold(0.0_f64, f64::max);
+    if top <= 0.0 {
+        return vec![total / tmin.len() as f64; tmin.len()];
+    }
+    let weights: Vec<f64> = tmin.iter().map(|t| t.max(1e-3 * top)).collect();
+    let sum: f64 = weights.iter().sum();
+    weights.iter().map(|w| total * w / sum).collect()
+}
+
+/// The path through `points` (the first is the start) with the given segment durations.
+fn build(
+    start: &Start,
+    points: &[Vector4<f64>],
+    durations: &[f64],
+    kind: ViaKind,
+) -> Result<Trajectory, TrajectoryError> {
+    let (t0, q0, v0) = (start.t, start.q, start.qd);
+    let zero = Vector4::zeros();
+    let moving = v0 != zero;
+    if points.len() == 2 {
+        let (qf, tf) = (points[1], durations[0]);
+        return match kind {
+            ViaKind::Cubic if !moving => Trajectory::cubic(t0, q0, qf, tf),
+            ViaKind::Cubic => Trajectory::cubic_with_velocity(t0, q0, v0, qf, zero, tf),
+            ViaKind::Quintic => Trajectory::quintic(t0, q0, v0, zero, qf, zero, zero, tf),
+        };
+    }
+    let mut tr = Trajectory::via_points(t0, points, durations, kind)?;
+    if moving {
+        let via = tr.segments[1].sample_local(0.0);
+        let first = match kind {
+            ViaKind::Cubic => {
+                Trajectory::cubic_with_velocity(t0, q0, v0, points[1], via.qd, durations[0])?
+            }
+            ViaKind::Quintic => {
+                Trajectory::quintic(t0, q0, v0, zero, points[1], via.qd, via.qdd, durations[0])?
+            }
+        };
+        tr.segments[0] = first.segments[0];
+    }
+    Ok(tr)
+}
+
+/// Local times at which a segment of length `d` is checked.
+fn check_times(d: f64) -> impl Iterator<Item = f64> {
+    (0..=CHECK_SAMPLES).map(move |i| d * i as f64 / CHECK_SAMPLES as f64)
+}
+
+/// Sampled peak speed of every coordinate.
+pub fn peak_speed(tr: &Trajectory) -> [f64; NDOF] {
+    let mut peak = [0.0_f64; NDOF];
+    for seg in &tr.segments {
+        for tau in check_times(seg.duration) {
+            let s = seg.sample_local(tau);
+            for (p, v) in peak.iter_mut().zip(s.qd.iter()) {
+                *p = p.max(v.abs());
+            }
+        }
+    }
+    peak
+}
+
+/// Sampled lowest and highest position of every coordinate.
+fn excursion(tr: &Trajectory) -> ([f64; NDOF], [f64; NDOF]) {
+    let mut lo = [f64::INFINITY; NDOF];
+    let mut hi = [f64::NEG_INFINITY; NDOF];
+    for seg in &tr.segments {
+        for tau in check_times(seg.duration) {
+            let s = seg.sample_local(tau);
+            for j in 0..NDOF {
+                lo[j] = lo[j].min(s.q[j]);
+                hi[j] = hi[j].max(s.q[j]);
+            }
+        }
+    }
+    (lo, hi)
+}
+
+fn speed_unit(j: usize) -> &'static str {
+    if j == Y_B {
+        "m/s"
+    } else {
+        "rad/s"
+    }
+}
+
+fn position_unit(j: usize) -> &'static str {
+    if j == Y_B {
+        "m"
+    } else {
+        "rad"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use wmra_model::kinematics::tool_position;
+    use wmra_proto::check::to_vec3;
+
+    fn goal(target: [f64; 3]) -> v1::Goal {
+        v1::Goal {
+            header: Some(wmra_proto::header("test")),
+            id: 1,
+            target: Some(to_vec3(target)),
+            ..Default::default()
+        }
+    }
+
+    fn home() -> Vector4<f64> {
+        Vector4::new(1.0, 0.6, 1.2, 0.2)
+    }
+
+    fn reachable_from(m: &Model, q: Vector4<f64>) -> [f64; 3] {
+        let p = tool_position(m, &q);
+        [p.x, p.y, p.z]
+    }
+
+    #[test]
+    fn rest_to_rest_is_the_papers_cubic() {
+        let m = Model::default();
+        let q0 = home();
+        let qf_expected = Vector4::new(1.3, 0.4, 1.0, 0.2);
+        let mut g = goal(reachable_from(&m, qf_expected));
+        g.duration = Some(2.0);
+        let start = Start::at_rest(0.5, q0);
+        let p = plan(&m, &Params::default(), &g, &start).expect("plans");
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        // NEAREST keeps y_b = 0.2 since the target is reachable there.
+        for j in 0..NDOF {
+            assert_relative_eq!(p.target_q[j], qf_expected[j], epsilon = 1e-9);
+        }
+        assert_eq!(p.trajectory.segments.len(), 1);
+        let seg = &p.trajectory.segments[0];
+        assert_eq!(seg.t0, 0.5);
+        assert_eq!(seg.duration, 2.0);
+        let tf: f64 = 2.0;
+        for j in 0..NDOF {
+            let d = p.target_q[j] - q0[j];
+            let c = seg.joints[j].coeffs;
+            // eq. 23-26
+            assert_eq!(c[0], q0[j], "b0");
+            assert_eq!(c[1], 0.0, "b1");
+            assert_relative_eq!(c[2], 3.0 / (tf * tf) * d, epsilon = 1e-15);
+            assert_relative_eq!(c[3], -2.0 / (tf * tf * tf) * d, epsilon = 1e-15);
+            assert_eq!(c[4], 0.0);
+            assert_eq!(c[5], 0.0);
+        }
+        // The tool ends at the target.
+        let end = tool_position(&m, &p.trajectory.sample(2.5).q);
+        let target = reachable_from(&m, qf_expected);
+        for i in 0..3 {
+            assert_relative_eq!(end[i], target[i], epsilon = 1e-9);
+        }
+    }
+
+    #[test]
+    fn papers_example_pos1_to_pos2_without_limits() {
+        // Section III.B: Pos1 = [31 0 10] cm (arm straight out at y_b = 0) to
+        // Pos2 = [25.1 64.5 17.5] cm with the base at y_b = 54 cm, Table 2's limits left aside.
+        let m = Model::default();
+        let pos1 = Vector3::new(0.31, 0.0, 0.10);
+        let q1 = ik::solve(
+            &m,
+            &pos1,
+            &IkOptions {
+                limits: false,
+                track: TrackPolicy::Fixed(0.0),
+            },
+        )
+        .expect("Pos1 reachable");
+        let mut g = goal([0.251, 0.645, 0.175]);
+        g.duration = Some(5.0);
+        g.options = Some(v1::GoalOptions {
+            ignore_limits: true,
+            track_policy: v1::TrackPolicy::Fixed as i32,
+            track_position: Some(0.54),
+            ..Default::default()
+        });
+        let p = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, q1)).expect("plans");
+        assert_eq!(p.target_q[Y_B], 0.54);
+        let end = tool_position(&m, &p.trajectory.sample(5.0).q);
+        assert_relative_eq!(end, Vector3::new(0.251, 0.645, 0.175), epsilon = 1e-9);
+        let c = p.trajectory.segments[0].joints[Y_B].coeffs;
+        assert_relative_eq!(c[2], 3.0 / 25.0 * 0.54, epsilon = 1e-15);
+        assert_relative_eq!(c[3], -2.0 / 125.0 * 0.54, epsilon = 1e-15);
+    }
+
+    #[test]
+    fn automatic_duration_respects_the_velocity_limits_with_the_safety_factor() {
+        let m = Model::default();
+        let qf = Vector4::new(2.5, 0.3, 0.5, 0.2);
+        let g = goal(reachable_from(&m, qf));
+        let params = Params::default();
+        let p = plan(&m, &params, &g, &Start::at_rest(0.0, home())).expect("plans");
+        let vmax = m.limits().velocity;
+        let d = p.trajectory.duration();
+        let shortest = (0..NDOF)
+            .map(|j| 1.5 * (p.target_q[j] - home()[j]).abs() / vmax[j])
+            .fold(0.0, f64::max);
+        assert_relative_eq!(d, params.duration_safety * shortest, epsilon = 1e-12);
+        let peak = peak_speed(&p.trajectory);
+        for j in 0..NDOF {
+            assert!(peak[j] <= vmax[j] / params.duration_safety + 1e-9, "{j}");
+        }
+    }
+
+    #[test]
+    fn preemption_from_a_moving_state_is_velocity_continuous() {
+        let m = Model::default();
+        let g = goal(reachable_from(&m, Vector4::new(0.8, 0.9, 0.7, 0.3)));
+        let qd = Vector4::new(0.4, -0.3, 0.2, 0.05);
+        let start = Start {
+            t: 1.25,
+            q: home(),
+            qd,
+        };
+        for path in [v1::PathKind::Cubic, v1::PathKind::Quintic] {
+            let mut g = g.clone();
+            g.options = Some(v1::GoalOptions {
+                path: path as i32,
+                ..Default::default()
+            });
+            let p = plan(&m, &Params::default(), &g, &start).expect("plans");
+            let s = p.trajectory.sample(1.25);
+            for j in 0..NDOF {
+                assert_relative_eq!(s.q[j], home()[j], epsilon = 1e-15);
+                assert_relative_eq!(s.qd[j], qd[j], epsilon = 1e-15);
+            }
+            let end = p.trajectory.end_time();
+            let e = p.trajectory.segments[0].sample_local(end - 1.25);
+            for j in 0..NDOF {
+                assert_relative_eq!(e.q[j], p.target_q[j], epsilon = 1e-12);
+                assert!(e.qd[j].abs() < 1e-12, "{path:?} {j}: {}", e.qd[j]);
+            }
+            if path == v1::PathKind::Quintic {
+                assert!(e.qdd.iter().all(|a| a.abs() < 1e-9), "{:?}", e.qdd);
+            }
+            for j in 0..NDOF {
+                assert!(peak_speed(&p.trajectory)[j] <= m.limits().velocity[j] + 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn via_points_are_passed_in_order() {
+        let m = Model::default();
+        let via = [
+            Vector4::new(1.2, 0.5, 1.0, 0.2),
+            Vector4::new(1.5, 0.7, 0.8, 0.2),
+        ];
+        let qf = Vector4::new(1.8, 0.6, 0.6, 0.2);
+        let mut g = goal(reachable_from(&m, qf));
+        g.via = via
+            .iter()
+            .map(|q| to_vec3(reachable_from(&m, *q)))
+            .collect();
+        for (path, moving) in [
+            (v1::PathKind::Cubic, false),
+            (v1::PathKind::Quintic, false),
+            (v1::PathKind::Cubic, true),
+            (v1::PathKind::Quintic, true),
+        ] {
+            let mut g = g.clone();
+            g.options = Some(v1::GoalOptions {
+                path: path as i32,
+                ..Default::default()
+            });
+            let qd = if moving {
+                Vector4::new(0.2, 0.1, -0.1, 0.0)
+            } else {
+                Vector4::zeros()
+            };
+            let start = Start {
+                t: 0.0,
+                q: home(),
+                qd,
+            };
+            let p = plan(&m, &Params::default(), &g, &start).expect("plans");
+            let tr = &p.trajectory;
+            assert_eq!(tr.segments.len(), 3);
+            for (k, q) in via.iter().enumerate() {
+                let t = tr.segments[k + 1].t0;
+                let a = tr.segments[k].sample_local(tr.segments[k].duration);
+                let b = tr.segments[k + 1].sample_local(0.0);
+                for j in 0..NDOF {
+                    assert_relative_eq!(tr.sample(t).q[j], q[j], epsilon = 1e-9);
+                    assert_relative_eq!(a.qd[j], b.qd[j], epsilon = 1e-9);
+                }
+            }
+            assert_relative_eq!(tr.sample(0.0).qd[0], qd[0], epsilon = 1e-15);
+            let peak = peak_speed(tr);
+            for (j, (p, v)) in peak.iter().zip(m.limits().velocity).enumerate() {
+                assert!(*p <= v + 1e-9, "{path:?} {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn fixed_duration_too_short_is_accepted_with_a_warning() {
+        let m = Model::default();
+        let mut g = goal(reachable_from(&m, Vector4::new(2.5, 0.3, 0.5, 0.2)));
+        g.duration = Some(0.05);
+        let p = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect("plans");
+        assert_eq!(p.trajectory.duration(), 0.05);
+        let w = p
+            .warnings
+            .iter()
+            .find(|w| w.code == warnings::SPEED_LIMIT)
+            .expect("warned");
+        assert!(w.message.contains("theta1"), "{}", w.message);
+        assert!(w.message.contains("0.05 s"), "{}", w.message);
+    }
+
+    #[test]
+    fn unreachable_target_is_rejected_as_out_of_reach() {
+        let m = Model::default();
+        let g = goal([2.0, 0.2, 0.1]);
+        let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("far");
+        assert_eq!(e.code, codes::OUT_OF_REACH);
+        assert!(e.reason.starts_with("Goal.target: "), "{}", e.reason);
+        assert!(e.reason.contains("annulus"), "{}", e.reason);
+    }
+
+    #[test]
+    fn out_of_limit_target_names_the_joint_and_bound() {
+        let m = Model::default();
+        // Reachable only with theta2 < 0 (below the shoulder, in front): FIXED at y_b = 0.2.
+        let below = reachable_from(&m, Vector4::new(1.5, -0.6, 0.3, 0.2));
+        let mut g = goal(below);
+        g.options = Some(v1::GoalOptions {
+            track_policy: v1::TrackPolicy::Fixed as i32,
+            track_position: Some(0.2),
+            ..Default::default()
+        });
+        let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("lim");
+        assert_eq!(e.code, codes::JOINT_LIMIT, "{e}");
+        assert!(e.reason.contains("theta"), "{}", e.reason);
+        assert!(e.reason.contains("outside its limits"), "{}", e.reason);
+
+        // The same target with the limits off is planned.
+        g.options = Some(v1::GoalOptions {
+            ignore_limits: true,
+            track_policy: v1::TrackPolicy::Fixed as i32,
+            track_position: Some(0.2),
+            ..Default::default()
+        });
+        plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect("no limits");
+
+        // NEAREST searches the track, finds no in-limit position.
+        g.options = None;
+        let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("lim");
+        assert!(
+            e.code == codes::NO_TRACK_POSITION || e.code == codes::JOINT_LIMIT,
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn fixed_track_outside_the_track_is_rejected() {
+        let m = Model::default();
+        let mut g = goal(reachable_from(&m, home()));
+        g.options = Some(v1::GoalOptions {
+            track_policy: v1::TrackPolicy::Fixed as i32,
+            track_position: Some(0.9),
+            ..Default::default()
+        });
+        let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("trk");
+        assert_eq!(e.code, codes::TRACK, "{e}");
+        assert!(e.reason.contains("0.54"), "{}", e.reason);
+    }
+
+    #[test]
+    fn fixed_without_track_position_is_rejected_naming_the_field() {
+        let m = Model::default();
+        let mut g = goal(reachable_from(&m, home()));
+        g.options = Some(v1::GoalOptions {
+            track_policy: v1::TrackPolicy::Fixed as i32,
+            track_position: None,
+            ..Default::default()
+        });
+        let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("no y");
+        assert_eq!(e.code, codes::INVALID_GOAL);
+        assert!(
+            e.reason.contains("Goal.options.track_position"),
+            "{}",
+            e.reason
+        );
+    }
+
+    #[test]
+    fn unreachable_via_point_names_the_via_point() {
+        let m = Model::default();
+        let mut g = goal(reachable_from(&m, home()));
+        g.via = vec![to_vec3([0.2, 0.2, 0.2]), to_vec3([3.0, 0.0, 0.0])];
+        let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("via");
+        assert_eq!(e.code, codes::OUT_OF_REACH);
+        assert!(e.reason.starts_with("Goal.via[1]: "), "{}", e.reason);
+    }
+
+    #[test]
+    fn invalid_goal_fields_are_rejected() {
+        let m = Model::default();
+        let mut g = goal([0.2, 0.2, 0.2]);
+        g.target = None;
+        let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("bad");
+        assert_eq!(e.code, codes::INVALID_GOAL);
+        assert!(e.reason.contains("Goal.target"), "{}", e.reason);
+    }
+
+    #[test]
+    fn manipulability_policy_moves_the_track() {
+        let m = Model::default();
+        let mut g = goal(reachable_from(&m, home()));
+        g.options = Some(v1::GoalOptions {
+            track_policy: v1::TrackPolicy::Manipulability as i32,
+            ..Default::default()
+        });
+        let p = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect("plans");
+        let mu = wmra_model::kinematics::manipulability;
+        assert!(mu(&m, &p.target_q) >= mu(&m, &home()) - 1e-12);
+    }
+
+    #[test]
+    fn planning_is_deterministic() {
+        let m = Model::default();
+        let mut g = goal(reachable_from(&m, Vector4::new(0.8, 0.9, 0.7, 0.3)));
+        g.via = vec![to_vec3(reachable_from(
+            &m,
+            Vector4::new(1.2, 0.5, 1.0, 0.1),
+        ))];
+        let start = Start {
+            t: 0.3,
+            q: home(),
+            qd: Vector4::new(0.1, 0.0, 0.0, 0.01),
+        };
+        let a = plan(&m, &Params::default(), &g, &start).expect("plans");
+        let b = plan(&m, &Params::default(), &g, &start).expect("plans");
+        assert_eq!(a, b);
+    }
+}
