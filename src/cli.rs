@@ -52,6 +52,8 @@ pub enum Command {
     },
     /// Write the workspace maps (Fig. 4-6) and print their area / volume table.
     Workspace(WorkspaceArgs),
+    /// Reproduce the paper: figures 4-12 as PNG/SVG and a page with the numbers.
+    Report(crate::report_cmd::ReportArgs),
 }
 
 /// `--config FILE.toml` selecting a model.
@@ -453,6 +455,10 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         }
         Command::Workspace(args) => {
             crate::workspace_cmd::run(&args)?;
+            Ok(0)
+        }
+        Command::Report(args) => {
+            crate::report_cmd::run(&args).await?;
             Ok(0)
         }
     }

@@ -5,6 +5,8 @@
 //! - [`goal`]: `wmra goal`, a client sending a goal to a running system.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
 //! - [`bench`]: `wmra bench model`.
+//! - [`workspace_cmd`]: `wmra workspace`.
+//! - [`report_cmd`]: `wmra report`, the paper's figures and numbers (crate `wmra-report`).
 //!
 //! The services themselves are the crates `wmra-planner`, `wmra-dynamics`, `wmra-plant`,
 //! `wmra-bridge`; the numeric core is `wmra-model`; see ARCHITECTURE.md.
@@ -14,4 +16,5 @@ pub mod cli;
 pub mod embedded;
 pub mod goal;
 pub mod model_cmd;
+pub mod report_cmd;
 pub mod workspace_cmd;

@@ -151,7 +151,14 @@ impl RigidBody {
         Self {
             mass,
             com,
-            inertia: [k * (y * y + z * z), k * (x * x + z * z), k * (x * x + y * y), 0.0, 0.0, 0.0],
+            inertia: [
+                k * (y * y + z * z),
+                k * (x * x + z * z),
+                k * (x * x + y * y),
+                0.0,
+                0.0,
+                0.0,
+            ],
         }
     }
     /// A point mass at `com`.
@@ -213,7 +220,12 @@ impl Default for ModelParams {
                     Range::new(10.0 * deg, 120.0 * deg),
                     Range::new(0.0, 0.54),
                 ],
-                velocity: [std::f64::consts::PI, std::f64::consts::PI, std::f64::consts::PI, 0.5],
+                velocity: [
+                    std::f64::consts::PI,
+                    std::f64::consts::PI,
+                    std::f64::consts::PI,
+                    0.5,
+                ],
                 effort: [5.0, 10.0, 5.0, 50.0],
             },
             bodies: Bodies {
@@ -427,7 +439,8 @@ impl Model {
 
     /// Parse a TOML model file's text (see [`ModelConfig`]).
     pub fn from_toml_str(text: &str) -> Result<Self, ModelError> {
-        let cfg: ModelConfig = toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))?;
+        let cfg: ModelConfig =
+            toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))?;
         Self::new(cfg.into_params())
     }
 
@@ -480,7 +493,12 @@ impl Model {
     pub fn to_toml(&self) -> String {
         let p = &self.params;
         let rad = 180.0 / std::f64::consts::PI;
-        let r = |i: usize| [p.limits.position[i].min * rad, p.limits.position[i].max * rad];
+        let r = |i: usize| {
+            [
+                p.limits.position[i].min * rad,
+                p.limits.position[i].max * rad,
+            ]
+        };
         let cfg = ModelConfig {
             geometry: Some(p.geometry),
             limits: Some(LimitsConfig {
@@ -547,7 +565,10 @@ fn validate_body(name: &str, b: &RigidBody) -> Result<(), ModelError> {
     // Physical validity: the principal moments are >= 0 and obey the triangle inequality
     // (each <= the sum of the other two). A point mass (all zero) is allowed.
     let eig = b.inertia_matrix().symmetric_eigen().eigenvalues;
-    let scale = eig.iter().fold(0.0_f64, |a, e| a.max(e.abs())).max(f64::MIN_POSITIVE);
+    let scale = eig
+        .iter()
+        .fold(0.0_f64, |a, e| a.max(e.abs()))
+        .max(f64::MIN_POSITIVE);
     let tol = 1e-12 * scale;
     for (i, e) in eig.iter().enumerate() {
         if *e < -tol {
@@ -562,7 +583,9 @@ fn validate_body(name: &str, b: &RigidBody) -> Result<(), ModelError> {
             return Err(invalid(
                 format!("bodies.{name}.inertia (principal moment {i})"),
                 *e,
-                format!("<= {others} (sum of the other two principal moments: triangle inequality)"),
+                format!(
+                    "<= {others} (sum of the other two principal moments: triangle inequality)"
+                ),
             ));
         }
     }
@@ -574,7 +597,12 @@ fn validate(p: &ModelParams) -> Result<(), ModelError> {
     positive("geometry.d1", g.d1)?;
     positive("geometry.a2", g.a2)?;
     positive("geometry.a3", g.a3)?;
-    const NAMES: [&str; NDOF] = ["limits.theta1", "limits.theta2", "limits.theta3", "limits.track"];
+    const NAMES: [&str; NDOF] = [
+        "limits.theta1",
+        "limits.theta2",
+        "limits.theta3",
+        "limits.track",
+    ];
     for (name, r) in NAMES.iter().zip(p.limits.position.iter()) {
         finite(&format!("{name}.min"), r.min)?;
         finite(&format!("{name}.max"), r.max)?;
@@ -586,11 +614,14 @@ fn validate(p: &ModelParams) -> Result<(), ModelError> {
             });
         }
     }
-    for i in 0..3 {
-        let r = &p.limits.position[i];
+    for (name, r) in NAMES.iter().zip(p.limits.position.iter()).take(3) {
         let tau = 2.0 * std::f64::consts::PI;
         if r.span() > tau + 1e-12 {
-            return Err(invalid(format!("{}.max - min", NAMES[i]), r.span(), "<= 2*pi (360 deg)"));
+            return Err(invalid(
+                format!("{name}.max - min"),
+                r.span(),
+                "<= 2*pi (360 deg)",
+            ));
         }
     }
     for i in 0..NDOF {
@@ -655,8 +686,11 @@ mod tests {
 
     #[test]
     fn empty_range_is_refused() {
-        let err = Model::from_toml_str("[limits]\ntheta2_deg = [90.0, 0.0]\n").expect_err("refused");
-        assert!(matches!(err, ModelError::EmptyRange { ref field, .. } if field == "limits.theta2"));
+        let err =
+            Model::from_toml_str("[limits]\ntheta2_deg = [90.0, 0.0]\n").expect_err("refused");
+        assert!(
+            matches!(err, ModelError::EmptyRange { ref field, .. } if field == "limits.theta2")
+        );
     }
 
     #[test]
@@ -675,6 +709,10 @@ mod tests {
         let f = Model::default().lumped()[3];
         approx::assert_relative_eq!(l.m, f.m + 0.2, epsilon = 1e-15);
         approx::assert_relative_eq!(l.h.x, f.h.x + 0.2 * 0.16, epsilon = 1e-15);
-        approx::assert_relative_eq!(l.j[(1, 1)], f.j[(1, 1)] + 0.2 * 0.16 * 0.16, epsilon = 1e-15);
+        approx::assert_relative_eq!(
+            l.j[(1, 1)],
+            f.j[(1, 1)] + 0.2 * 0.16 * 0.16,
+            epsilon = 1e-15
+        );
     }
 }

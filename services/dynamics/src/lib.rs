@@ -41,7 +41,7 @@ pub const DEFAULT_INSTANCE: &str = "main";
 /// plan_wait_warn = 2.0                # s
 /// history_timeout = 2.0               # s
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
     /// Position gain per coordinate `[theta1, theta2, theta3, y_b]`, s⁻² (finite, >= 0).

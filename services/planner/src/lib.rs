@@ -46,7 +46,7 @@ pub fn effective_planner(name: &str) -> &str {
 /// duration_safety = 1.25   # automatic duration = 1.25 x the shortest within velocity limits
 /// min_duration = 0.25      # s, shortest automatically timed segment
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
     /// When a goal gives no duration, each segment takes this factor (>= 1) times the shortest
