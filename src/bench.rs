@@ -21,7 +21,11 @@ pub struct ModelBench {
 }
 
 /// Random in-limit states (seeded: the same every run).
-pub fn random_states(model: &Model, n: usize, seed: u64) -> Vec<(Vector4<f64>, Vector4<f64>, Vector4<f64>)> {
+pub fn random_states(
+    model: &Model,
+    n: usize,
+    seed: u64,
+) -> Vec<(Vector4<f64>, Vector4<f64>, Vector4<f64>)> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let lim = model.limits().position;
     (0..n)
@@ -61,11 +65,21 @@ pub fn run(model: &Model, budget: Duration) -> ModelBench {
     let n = states.len();
     let inverse_dynamics_ns = time_per_call(budget, |i| {
         let (q, qd, qdd) = &states[i % n];
-        black_box(dynamics::inverse_dynamics(model, black_box(q), black_box(qd), black_box(qdd)));
+        black_box(dynamics::inverse_dynamics(
+            model,
+            black_box(q),
+            black_box(qd),
+            black_box(qdd),
+        ));
     });
     let forward_dynamics_ns = time_per_call(budget, |i| {
         let (q, qd, tau) = &states[i % n];
-        let _ = black_box(dynamics::forward_dynamics(model, black_box(q), black_box(qd), black_box(tau)));
+        let _ = black_box(dynamics::forward_dynamics(
+            model,
+            black_box(q),
+            black_box(qd),
+            black_box(tau),
+        ));
     });
     let rk4_step_ns = time_per_call(budget, |i| {
         let (q, qd, tau) = &states[i % n];

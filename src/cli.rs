@@ -342,7 +342,10 @@ impl RunArgs {
         };
         o.run_id = self.run.clone();
         if !(self.timeout.is_finite() && self.timeout > 0.0) {
-            bail!("--timeout {}: must be a positive number of seconds", self.timeout);
+            bail!(
+                "--timeout {}: must be a positive number of seconds",
+                self.timeout
+            );
         }
         o.timeout = Duration::from_secs_f64(self.timeout);
         Ok(o)

@@ -25,7 +25,8 @@ pub struct RunOptions {
     pub duration: Option<f64>,
     /// Tool via points before the target, m.
     pub via: Vec<[f64; 3]>,
-    /// Goal options (limits, track policy, path kind).
+    /// Goal options (limits, track policy, path kind). With `ignore_limits` the plant runs
+    /// without end stops too ([`Model::without_limits`]).
     pub goal_options: v1::GoalOptions,
     /// Model.
     pub model: Model,
@@ -128,7 +129,11 @@ pub async fn loopback_mesh(run: &str, n: usize) -> anyhow::Result<Vec<zenoh::Ses
             vec![tcp_local(ports[i])],
             ports[..i].iter().map(|p| tcp_local(*p)).collect(),
         );
-        sessions.push(args.open().await.with_context(|| format!("opening session {i}"))?);
+        sessions.push(
+            args.open()
+                .await
+                .with_context(|| format!("opening session {i}"))?,
+        );
     }
     Ok(sessions)
 }
@@ -192,18 +197,35 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
         let s = bridge_s.clone();
         tokio::spawn(async move { wmra_bridge::run(&s, cfg, rec, sig).await })
     };
-    wait_alive(&cli_s, topics.alive(service::PLANNER, "default"), "the planner").await?;
-    wait_alive(&cli_s, topics.alive_any(service::DYNAMICS), "the dynamics service").await?;
+    wait_alive(
+        &cli_s,
+        topics.alive(service::PLANNER, "default"),
+        "the planner",
+    )
+    .await?;
+    wait_alive(
+        &cli_s,
+        topics.alive_any(service::DYNAMICS),
+        "the dynamics service",
+    )
+    .await?;
     wait_alive(&cli_s, topics.alive_any(service::BRIDGE), "the bridge").await?;
 
     let mut plant_params = opts.plant.clone();
     plant_params.start = wmra_plant::StartParam::OnGoal;
     plant_params.stop_at_rest = true;
     let plant = {
+        // `ignore_limits` reproduces the paper's arm, which has no stops: the plant's end stops
+        // (the physical limits) go too, or they would hold the arm off a target beyond them.
+        let model = if opts.goal_options.ignore_limits {
+            opts.model.without_limits()
+        } else {
+            opts.model.clone()
+        };
         let cfg = wmra_plant::Config {
             topics: topics.clone(),
             instance: "main".to_string(),
-            model: opts.model.clone(),
+            model,
             params: plant_params,
         };
         let sig = shutdown.signal();
@@ -220,7 +242,11 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
         planner: String::new(),
         options: Some(opts.goal_options.clone()),
         start_time: Some(0.0),
-        via: opts.via.iter().map(|v| wmra_proto::check::to_vec3(*v)).collect(),
+        via: opts
+            .via
+            .iter()
+            .map(|v| wmra_proto::check::to_vec3(*v))
+            .collect(),
     };
     goal_pub.put(&goal).await?;
     let started = Instant::now();
@@ -230,7 +256,10 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
         Err(_) => {
             cli.event(EventSpec::error(
                 "run_timeout",
-                format!("the run did not finish within {} s", opts.timeout.as_secs_f64()),
+                format!(
+                    "the run did not finish within {} s",
+                    opts.timeout.as_secs_f64()
+                ),
             ))
             .await;
             shutdown.fire();

@@ -17,7 +17,13 @@ pub async fn send(
     wmra_proto::check::goal(&goal).map_err(|e| anyhow::anyhow!("{e}"))?;
     let topics = zenoh.topics()?;
     let session = zenoh.open().await?;
-    let b = Node::join(&session, topics.clone(), service::CLI, &format!("goal-{}", goal.id)).await?;
+    let b = Node::join(
+        &session,
+        topics.clone(),
+        service::CLI,
+        &format!("goal-{}", goal.id),
+    )
+    .await?;
     let clock = b.subscriber::<v1::ClockStatus>(topics.clock()).await?;
     let plans = b.subscriber::<v1::PlanResult>(topics.plan()).await?;
     let node = b.announce().await?;
@@ -25,7 +31,11 @@ pub async fn send(
     // The plant admits goals: make sure one is there to hear this one.
     let mut plant = wmra_bus::Liveness::watch(&session, topics.alive_any(service::PLANT)).await?;
     if !plant.wait_any(Duration::from_secs(30)).await? {
-        bail!("no plant is alive on run {:?} (liveliness {})", topics.run(), topics.alive_any(service::PLANT));
+        bail!(
+            "no plant is alive on run {:?} (liveliness {})",
+            topics.run(),
+            topics.alive_any(service::PLANT)
+        );
     }
     let mut goal = goal;
     goal.header = Some(node.header());

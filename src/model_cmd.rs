@@ -26,10 +26,7 @@ fn vector<const N: usize>(req: &Value, field: &str) -> Result<[f64; N], String> 
         .as_array()
         .ok_or_else(|| format!("{field}: expected an array of {N} numbers, got {v}"))?;
     if arr.len() != N {
-        return Err(format!(
-            "{field}: has {} entries, expected {N}",
-            arr.len()
-        ));
+        return Err(format!("{field}: has {} entries, expected {N}", arr.len()));
     }
     let mut out = [0.0; N];
     for (i, (o, x)) in out.iter_mut().zip(arr).enumerate() {
@@ -44,9 +41,7 @@ fn vector<const N: usize>(req: &Value, field: &str) -> Result<[f64; N], String> 
     Ok(out)
 }
 
-fn matrix_rows<const R: usize, const C: usize>(
-    m: &nalgebra::SMatrix<f64, R, C>,
-) -> Vec<Vec<f64>> {
+fn matrix_rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
     (0..R)
         .map(|i| (0..C).map(|j| m[(i, j)]).collect())
         .collect()
@@ -79,9 +74,9 @@ fn answer_inner(model: &Model, line: &str) -> Result<Value, String> {
             let track = match req.get("track") {
                 None => None,
                 Some(v) => {
-                    let y = v
-                        .as_f64()
-                        .ok_or_else(|| format!("track: expected a number (y_b in metres), got {v}"))?;
+                    let y = v.as_f64().ok_or_else(|| {
+                        format!("track: expected a number (y_b in metres), got {v}")
+                    })?;
                     Some(y)
                 }
             };
@@ -90,7 +85,9 @@ fn answer_inner(model: &Model, line: &str) -> Result<Value, String> {
                 track: match track {
                     Some(y) => TrackPolicy::Fixed(y),
                     // Free base: as near as the limits allow to level with the target.
-                    None => TrackPolicy::Nearest(model.limits().position[wmra_model::Y_B].clamp(p.y)),
+                    None => {
+                        TrackPolicy::Nearest(model.limits().position[wmra_model::Y_B].clamp(p.y))
+                    }
                 },
             };
             let q = ik::solve(model, &p, &opts).map_err(|e| e.to_string())?;
@@ -113,7 +110,8 @@ fn answer_inner(model: &Model, line: &str) -> Result<Value, String> {
             let q = Vector4::from(vector::<4>(&req, "q")?);
             let qd = Vector4::from(vector::<4>(&req, "qd")?);
             let tau = Vector4::from(vector::<4>(&req, "tau")?);
-            let qdd = dynamics::forward_dynamics(model, &q, &qd, &tau).map_err(|e| e.to_string())?;
+            let qdd =
+                dynamics::forward_dynamics(model, &q, &qd, &tau).map_err(|e| e.to_string())?;
             Ok(json!({ "qdd": qdd.as_slice() }))
         }
         other => Err(format!(
@@ -153,7 +151,10 @@ mod tests {
             r#"{"op":"inverse_dynamics","q":[1,0.5,0.5,0.1],"qd":[0,0,0,0],"qdd":[0,0,0,0]}"#,
         );
         assert_eq!(id["tau"], id["gravity_terms"], "at rest tau = G");
-        let fd = answer(&m, r#"{"op":"forward_dynamics","q":[1,0.5,0.5,0.1],"qd":[0,0,0,0],"tau":[0,0,0,0]}"#);
+        let fd = answer(
+            &m,
+            r#"{"op":"forward_dynamics","q":[1,0.5,0.5,0.1],"qd":[0,0,0,0],"tau":[0,0,0,0]}"#,
+        );
         assert_eq!(fd["qdd"].as_array().expect("qdd").len(), 4);
 
         for (line, needle) in [
@@ -165,10 +166,15 @@ mod tests {
             (r#"{"q":[0,0,0,0]}"#, "op: missing"),
             (r#"[1,2]"#, "JSON object"),
             (r#"{"op":"ik","position":[5,0,0]}"#, "reach"),
-            (r#"{"op":"ik","position":[0.2,0.1,0.2],"limits":"no"}"#, "limits"),
+            (
+                r#"{"op":"ik","position":[0.2,0.1,0.2],"limits":"no"}"#,
+                "limits",
+            ),
         ] {
             let v = answer(&m, line);
-            let e = v["error"].as_str().unwrap_or_else(|| panic!("{line} -> {v}"));
+            let e = v["error"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{line} -> {v}"));
             assert!(e.contains(needle), "{line} -> {e}");
         }
     }
@@ -185,7 +191,10 @@ mod tests {
             .collect();
         let p = kinematics::tool_position(&m, &Vector4::from_column_slice(&q));
         approx::assert_relative_eq!(p, Vector3::new(0.2, 0.3, 0.25), epsilon = 1e-9);
-        let v = answer(&m, r#"{"op":"ik","position":[0.31,0,0.1],"track":0,"limits":false}"#);
+        let v = answer(
+            &m,
+            r#"{"op":"ik","position":[0.31,0,0.1],"track":0,"limits":false}"#,
+        );
         assert!(v.get("q").is_some(), "{v}");
     }
 
@@ -197,6 +206,10 @@ mod tests {
         serve(&m, input.as_bytes(), &mut out).expect("serves");
         let lines: Vec<&str> = std::str::from_utf8(&out).expect("utf8").lines().collect();
         assert_eq!(lines.len(), 3);
-        assert!(lines[0].contains("error") && lines[1].contains("position") && lines[2].contains("error"));
+        assert!(
+            lines[0].contains("error")
+                && lines[1].contains("position")
+                && lines[2].contains("error")
+        );
     }
 }

@@ -10,5 +10,8 @@ pub struct ReportArgs {
 
 /// Write the report.
 pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
-    anyhow::bail!("wmra report is not built yet (would write to {})", args.out.display())
+    anyhow::bail!(
+        "wmra report is not built yet (would write to {})",
+        args.out.display()
+    )
 }

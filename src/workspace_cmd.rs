@@ -9,7 +9,8 @@ use wmra_model::workspace::{self, WorkspaceMap, WorkspaceSettings};
 use crate::cli::{MapFormat, WorkspaceArgs};
 
 fn write_map(map: &WorkspaceMap, path: &std::path::Path, format: MapFormat) -> anyhow::Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     match format {
         MapFormat::Csv => {
@@ -19,7 +20,11 @@ fn write_map(map: &WorkspaceMap, path: &std::path::Path, format: MapFormat) -> a
             }
         }
         MapFormat::Ply => {
-            writeln!(w, "ply\nformat ascii 1.0\ncomment wmra workspace map {} ({}), metres", map.name, map.description)?;
+            writeln!(
+                w,
+                "ply\nformat ascii 1.0\ncomment wmra workspace map {} ({}), metres",
+                map.name, map.description
+            )?;
             writeln!(w, "element vertex {}\nproperty double x\nproperty double y\nproperty double z\nend_header", map.points.len())?;
             for p in &map.points {
                 writeln!(w, "{} {} {}", p.x, p.y, p.z)?;

@@ -581,7 +581,9 @@ impl Liveness {
 /// Start `tracing` output on stderr, filtered by `RUST_LOG` (default `info`, Zenoh at `warn`).
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error")
+        tracing_subscriber::EnvFilter::new(
+            "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error",
+        )
     });
     // A second init (tests, embedded runs) is harmless: keep the first subscriber.
     let _ = tracing_subscriber::fmt()

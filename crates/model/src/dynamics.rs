@@ -264,7 +264,7 @@ fn solve_mass(a: &[f64; 10], b: &[f64; 4]) -> Result<[f64; 4], DynamicsError> {
     }
     let inv_d = 1.0 / det_d;
     let (e00, e01, e11) = (m33 * inv_d, -m23 * inv_d, m22 * inv_d); // D⁻¹
-    // W = B D⁻¹, with B = [[m02, m03], [m12, m13]].
+                                                                    // W = B D⁻¹, with B = [[m02, m03], [m12, m13]].
     let w00 = m02 * e00 + m03 * e01;
     let w01 = m02 * e01 + m03 * e11;
     let w10 = m12 * e00 + m13 * e01;

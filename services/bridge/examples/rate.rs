@@ -44,14 +44,16 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
         rerun: RerunSink::None,
     };
     let sa2 = sa.clone();
-    let bridge = tokio::spawn(async move {
-        wmra_bridge::run(&sa2, cfg, rec, std::future::pending()).await
-    });
+    let bridge =
+        tokio::spawn(async move { wmra_bridge::run(&sa2, cfg, rec, std::future::pending()).await });
     let mut live = Liveness::watch(&sb, topics.alive_any("bridge")).await?;
     anyhow::ensure!(live.wait_any(Duration::from_secs(30)).await?, "no bridge");
     tokio::time::sleep(Duration::from_millis(300)).await;
 
-    let plant = Node::join(&sb, topics.clone(), "plant", "rate").await?.announce().await?;
+    let plant = Node::join(&sb, topics.clone(), "plant", "rate")
+        .await?
+        .announce()
+        .await?;
     let state_pub = plant.publisher(topics.state()).await?;
     let torque_pub = plant.publisher(topics.torque()).await?;
     let clock_pub = plant.publisher(topics.clock()).await?;

@@ -46,7 +46,10 @@ pub fn default_blueprint() -> Blueprint {
         .with_origin(format!("/{}", paths::EVENTS))
         .with_contents(["+ $origin/**".to_string()]);
     let plots = Grid::new([
-        series("Joint angles θ1-θ3, rad (Fig. 11)", each(&[paths::Q, paths::Q_REF], &angles)),
+        series(
+            "Joint angles θ1-θ3, rad (Fig. 11)",
+            each(&[paths::Q, paths::Q_REF], &angles),
+        ),
         series(
             "Torques τ1-τ3, N·m (Fig. 12)",
             each(&[paths::TAU, paths::TAU_FF, paths::TAU_FB], &torques),

@@ -191,10 +191,7 @@ struct Bridge {
     notice_counts: HashMap<&'static str, u64>,
 }
 
-fn opt_joints(
-    field: &str,
-    v: &[f64],
-) -> Result<Option<[f64; 4]>, wmra_proto::check::FieldError> {
+fn opt_joints(field: &str, v: &[f64]) -> Result<Option<[f64; 4]>, wmra_proto::check::FieldError> {
     if v.is_empty() {
         Ok(None)
     } else {
@@ -291,8 +288,12 @@ impl Bridge {
         let tau = match check::joints("TorqueCommand.tau", &c.tau) {
             Ok(t) => t,
             Err(e) => {
-                self.refuse(key, format!("TorqueCommand {}: {e}", c.step), "invalid_field")
-                    .await;
+                self.refuse(
+                    key,
+                    format!("TorqueCommand {}: {e}", c.step),
+                    "invalid_field",
+                )
+                .await;
                 let k = c.step;
                 return self.feed(|r, done| r.on_refused(k, &mut |x| done(x))).await;
             }
@@ -328,7 +329,8 @@ impl Bridge {
             qd_ref: parts[3],
             goal_id: c.goal_id,
         };
-        self.feed(|r, done| r.on_torque(rec, &mut |x| done(x))).await
+        self.feed(|r, done| r.on_torque(rec, &mut |x| done(x)))
+            .await
     }
 
     async fn on_plan(&mut self, p: v1::PlanResult) {
@@ -355,7 +357,8 @@ impl Bridge {
         // The plant refused a torque and applied its safe hold for that step.
         if ev.code == "torque_refused" && ev.source == service::PLANT {
             if let Some(k) = ev.step {
-                self.feed(|r, done| r.on_refused(k, &mut |x| done(x))).await?;
+                self.feed(|r, done| r.on_refused(k, &mut |x| done(x)))
+                    .await?;
             }
         }
         let (step, t) = match (ev.step, ev.t) {
@@ -394,7 +397,11 @@ impl Bridge {
 }
 
 /// Ask the planners' queryables for the plans of this run (a bridge joining late draws them).
-async fn plan_history(session: &zenoh::Session, topics: &Topics, timeout: Duration) -> Vec<v1::PlanResult> {
+async fn plan_history(
+    session: &zenoh::Session,
+    topics: &Topics,
+    timeout: Duration,
+) -> Vec<v1::PlanResult> {
     let mut out = Vec::new();
     if timeout.is_zero() {
         return out;
@@ -449,8 +456,11 @@ pub async fn run(
     // the bridge shows up on the bus.
     let worker = match rec {
         Some(rec) => {
-            let mut w = Worker::spawn(Telemetry::new(rec, cfg.model.clone(), p.telemetry()), p.queue)
-                .context("starting the Rerun logging thread")?;
+            let mut w = Worker::spawn(
+                Telemetry::new(rec, cfg.model.clone(), p.telemetry()),
+                p.queue,
+            )
+            .context("starting the Rerun logging thread")?;
             w.ready().await;
             Some(w)
         }

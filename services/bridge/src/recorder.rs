@@ -274,14 +274,13 @@ impl<W: Write> Recorder<W> {
     }
 
     /// A state arrived. Completed steps are written and handed to `done`, in order.
-    pub fn on_state(
-        &mut self,
-        s: StateRec,
-        done: &mut impl FnMut(&StepRecord),
-    ) -> io::Result<()> {
+    pub fn on_state(&mut self, s: StateRec, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
         let next = *self.next.get_or_insert(s.step);
         if s.step < next {
-            if self.last.is_some_and(|l| l.state.step == s.step && l.state != s) {
+            if self
+                .last
+                .is_some_and(|l| l.state.step == s.step && l.state != s)
+            {
                 self.notices.push(Notice::StateConflict { step: s.step });
             }
             return Ok(());
@@ -308,7 +307,10 @@ impl<W: Write> Recorder<W> {
     ) -> io::Result<()> {
         if let Some(next) = self.next {
             if t.step < next {
-                if self.last.is_some_and(|l| l.torque.step == t.step && l.torque != t) {
+                if self
+                    .last
+                    .is_some_and(|l| l.torque.step == t.step && l.torque != t)
+                {
                     self.notices.push(Notice::TorqueConflict { step: t.step });
                 }
                 return Ok(());
@@ -583,9 +585,12 @@ mod tests {
             }
             .line();
             // Bit-exact round trip.
-            for (a, b) in l.q.iter().chain(&l.qd).chain(&l.tau).zip(
-                want.q.iter().chain(&want.qd).chain(&want.tau),
-            ) {
+            for (a, b) in
+                l.q.iter()
+                    .chain(&l.qd)
+                    .chain(&l.tau)
+                    .zip(want.q.iter().chain(&want.qd).chain(&want.tau))
+            {
                 assert_eq!(a.to_bits(), b.to_bits());
             }
             assert_eq!(l.t.to_bits(), want.t.to_bits());
@@ -694,7 +699,10 @@ mod tests {
         rec.on_torque(torque(2), &mut done).expect("io");
         assert_eq!(rec.take_notices(), vec![Notice::Held { step: 1, from: 0 }]);
         let got = lines(rec);
-        assert_eq!(got.iter().map(|l| l.step).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert_eq!(
+            got.iter().map(|l| l.step).collect::<Vec<_>>(),
+            vec![0, 1, 2]
+        );
         assert_eq!(got[1].tau, torque(0).tau);
     }
 

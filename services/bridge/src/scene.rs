@@ -38,7 +38,12 @@ pub const WHEEL_RADIUS: f32 = 0.30;
 pub const CASTER_RADIUS: f32 = 0.08;
 
 /// Rotation taking local +z to +x (a quarter turn about +y), as (x, y, z, w).
-const Z_TO_X: [f32; 4] = [0.0, std::f32::consts::FRAC_1_SQRT_2, 0.0, std::f32::consts::FRAC_1_SQRT_2];
+const Z_TO_X: [f32; 4] = [
+    0.0,
+    std::f32::consts::FRAC_1_SQRT_2,
+    0.0,
+    std::f32::consts::FRAC_1_SQRT_2,
+];
 
 fn quat(xyzw: [f32; 4]) -> rerun::Quaternion {
     rerun::Quaternion::from_xyzw(xyzw)
@@ -60,13 +65,10 @@ pub fn log_static(rec: &RecordingStream, model: &Model, workspace: bool) -> LogR
     let track = model.limits().position[wmra_model::Y_B];
     rec.log_static(
         paths::TRACK,
-        &rerun::LineStrips3D::new([[
-            [0.0, track.min as f32, 0.0],
-            [0.0, track.max as f32, 0.0],
-        ]])
-        .with_colors([rerun::Color::from_rgb(120, 120, 130)])
-        .with_radii([0.006])
-        .with_labels(["track"]),
+        &rerun::LineStrips3D::new([[[0.0, track.min as f32, 0.0], [0.0, track.max as f32, 0.0]]])
+            .with_colors([rerun::Color::from_rgb(120, 120, 130)])
+            .with_radii([0.006])
+            .with_labels(["track"]),
     )?;
     log_wheelchair(rec)?;
     log_series_styles(rec)?;
@@ -117,7 +119,10 @@ fn log_wheelchair(rec: &RecordingStream) -> LogResult {
     rec.log_static(
         format!("{}/casters", paths::WHEELCHAIR),
         &rerun::Cylinders3D::from_lengths_and_radii([0.03, 0.03], [CASTER_RADIUS, CASTER_RADIUS])
-            .with_centers([[-0.04, 0.48, caster_z], [SEAT_X * 2.0 + 0.04, 0.48, caster_z]])
+            .with_centers([
+                [-0.04, 0.48, caster_z],
+                [SEAT_X * 2.0 + 0.04, 0.48, caster_z],
+            ])
             .with_quaternions([quat(Z_TO_X), quat(Z_TO_X)])
             .with_colors([rerun::Color::from_rgb(30, 30, 30)]),
     )?;
@@ -180,7 +185,8 @@ fn log_arm_geometry(rec: &RecordingStream, model: &Model) -> LogResult {
 
 /// The workspace maps of the model core, one toggleable entity each.
 fn log_workspace(rec: &RecordingStream, model: &Model) -> LogResult {
-    let maps = wmra_model::workspace::maps(model, &wmra_model::workspace::WorkspaceSettings::default());
+    let maps =
+        wmra_model::workspace::maps(model, &wmra_model::workspace::WorkspaceSettings::default());
     let palette = [
         rerun::Color::from_unmultiplied_rgba(80, 160, 255, 120),
         rerun::Color::from_unmultiplied_rgba(120, 220, 120, 120),
@@ -245,12 +251,7 @@ fn entity_name(name: &str) -> String {
 /// Names, colours and widths of the plotted series (static, on the scalar entities).
 pub fn log_series_styles(rec: &RecordingStream) -> LogResult {
     use crate::telemetry::paths as p;
-    let base = [
-        [220, 60, 60],
-        [50, 170, 60],
-        [60, 100, 230],
-        [150, 80, 200],
-    ];
+    let base = [[220, 60, 60], [50, 170, 60], [60, 100, 230], [150, 80, 200]];
     let lighten = |c: [u8; 3]| c.map(|x| x + (255 - x) / 2);
     let darken = |c: [u8; 3]| c.map(|x| x / 2);
     let sets: [(&str, &[&str; 4], &str, f32); 8] = [

@@ -204,7 +204,8 @@ impl Telemetry {
     }
 
     fn at(&self, step: u64, t: f64) {
-        self.rec.set_time_sequence(STEP, i64::try_from(step).unwrap_or(i64::MAX));
+        self.rec
+            .set_time_sequence(STEP, i64::try_from(step).unwrap_or(i64::MAX));
         self.rec.set_duration_secs(SIM_TIME, t.max(0.0));
     }
 
@@ -325,7 +326,8 @@ impl Telemetry {
         let requested = self.goals.remove(&plan.goal_id);
         match &plan.outcome {
             Some(v1::plan_result::Outcome::Trajectory(traj)) => {
-                let pts = crate::path::cartesian_path(&self.model, traj, self.settings.plan_samples);
+                let pts =
+                    crate::path::cartesian_path(&self.model, traj, self.settings.plan_samples);
                 if !pts.is_empty() {
                     self.rec.log(
                         paths::PLAN_PATH,
@@ -412,7 +414,11 @@ impl Telemetry {
             c.reason
         );
         if c.phase == v1::ClockPhase::Finished as i32 {
-            text.push_str(if c.success { " (success)" } else { " (failure)" });
+            text.push_str(if c.success {
+                " (success)"
+            } else {
+                " (failure)"
+            });
         }
         if c.missed_deadlines > 0 {
             text.push_str(&format!("; {} missed deadlines", c.missed_deadlines));

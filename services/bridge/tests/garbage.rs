@@ -29,7 +29,9 @@ async fn garbage_on_every_topic_becomes_events() {
         (&rig.clock, rig.topics.clock()),
     ];
     for (p, _) in &pubs {
-        p.put_bytes(b"\xff\xff garbage \x00".to_vec()).await.expect("put");
+        p.put_bytes(b"\xff\xff garbage \x00".to_vec())
+            .await
+            .expect("put");
     }
     // A wrong schema version, a NaN state and a short torque.
     let mut s = state(&rig, 0);
@@ -57,7 +59,9 @@ async fn garbage_on_every_topic_becomes_events() {
     let mut keys = BTreeSet::new();
     let mut codes = BTreeSet::new();
     while keys.len() < pubs.len() || codes.len() < 3 {
-        let ev = within("event", rig.dynamics.recv(&events)).await.expect("open");
+        let ev = within("event", rig.dynamics.recv(&events))
+            .await
+            .expect("open");
         if ev.source != "bridge" {
             continue;
         }

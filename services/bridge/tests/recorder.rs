@@ -59,7 +59,12 @@ async fn jsonl_is_exact_in_order_and_without_duplicates() {
         let s = state(&rig, l.step);
         let c = torque(&rig, l.step);
         assert_eq!(l.t.to_bits(), s.t.to_bits());
-        for (a, b) in l.q.iter().chain(&l.qd).chain(&l.tau).zip(s.q.iter().chain(&s.qd).chain(&c.tau)) {
+        for (a, b) in
+            l.q.iter()
+                .chain(&l.qd)
+                .chain(&l.tau)
+                .zip(s.q.iter().chain(&s.qd).chain(&c.tau))
+        {
             assert_eq!(a.to_bits(), b.to_bits(), "step {}", l.step);
         }
     }

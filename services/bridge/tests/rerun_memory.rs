@@ -60,7 +60,10 @@ fn decode(msgs: &[LogMsg]) -> Decoded {
                     for name in chunk.timelines().keys() {
                         e.timelines.insert(name.as_str().to_string());
                     }
-                    let steps = chunk.timelines().get(&STEP.into()).map(|c| c.times_raw().to_vec());
+                    let steps = chunk
+                        .timelines()
+                        .get(&STEP.into())
+                        .map(|c| c.times_raw().to_vec());
                     let times = chunk
                         .timelines()
                         .get(&SIM_TIME.into())
@@ -92,7 +95,12 @@ fn decode(msgs: &[LogMsg]) -> Decoded {
 
 fn cubic(q0: f64, q1: f64, tf: f64) -> v1::Polynomial {
     v1::Polynomial {
-        coeffs: vec![q0, 0.0, 3.0 * (q1 - q0) / (tf * tf), -2.0 * (q1 - q0) / (tf * tf * tf)],
+        coeffs: vec![
+            q0,
+            0.0,
+            3.0 * (q1 - q0) / (tf * tf),
+            -2.0 * (q1 - q0) / (tf * tf * tf),
+        ],
     }
 }
 
@@ -166,7 +174,11 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
         .chain((60..=160).step_by(10))
         .chain(std::iter::once(163))
         .collect();
-    assert_eq!(summary.telemetry.steps, want_steps.len() as u64, "{summary:?}");
+    assert_eq!(
+        summary.telemetry.steps,
+        want_steps.len() as u64,
+        "{summary:?}"
+    );
     assert_eq!(summary.telemetry.plans, 1);
     assert_eq!(summary.telemetry.errors, 0);
 
@@ -190,10 +202,18 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
         format!("{}/geometry", paths::FRAMES[2]),
         format!("{}/geometry", paths::FRAMES[3]),
     ] {
-        let ent = e.get(&p).unwrap_or_else(|| panic!("{p} missing; have {names:?}"));
-        assert!(ent.static_chunks > 0 && ent.temporal_rows == 0, "{p}: {ent:?}");
+        let ent = e
+            .get(&p)
+            .unwrap_or_else(|| panic!("{p} missing; have {names:?}"));
+        assert!(
+            ent.static_chunks > 0 && ent.temporal_rows == 0,
+            "{p}: {ent:?}"
+        );
     }
-    assert!(e[paths::WORLD].components.iter().any(|c| c.contains("ViewCoordinates")));
+    assert!(e[paths::WORLD]
+        .components
+        .iter()
+        .any(|c| c.contains("ViewCoordinates")));
     assert!(e[paths::TRACK].components.contains("LineStrips3D:strips"));
     assert!(e[&format!("{}/wheels", paths::WHEELCHAIR)]
         .components
@@ -214,8 +234,14 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
     // sim_time being the state's sim time (never the wall clock).
     for f in paths::FRAMES {
         let ent = e.get(f).unwrap_or_else(|| panic!("{f} missing"));
-        assert!(ent.components.contains("Transform3D:translation"), "{f}: {ent:?}");
-        assert!(ent.components.contains("Transform3D:quaternion"), "{f}: {ent:?}");
+        assert!(
+            ent.components.contains("Transform3D:translation"),
+            "{f}: {ent:?}"
+        );
+        assert!(
+            ent.components.contains("Transform3D:quaternion"),
+            "{f}: {ent:?}"
+        );
         assert_eq!(ent.steps, want_steps, "{f}");
         assert_eq!(ent.temporal_rows, want_steps.len(), "{f}");
         assert_eq!(
@@ -258,7 +284,13 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
     assert_eq!(checked, want_steps.len());
 
     // Plots: every series at every logged step, values from the messages.
-    for base in [paths::Q, paths::Q_REF, paths::QD, paths::QD_REF, paths::ERROR] {
+    for base in [
+        paths::Q,
+        paths::Q_REF,
+        paths::QD,
+        paths::QD_REF,
+        paths::ERROR,
+    ] {
         for j in wmra_model::JOINT_NAMES {
             let p = format!("{base}/{j}");
             let ent = e.get(&p).unwrap_or_else(|| panic!("{p} missing"));
@@ -292,7 +324,11 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
         .collect();
     assert_eq!(theta1.len(), want_steps.len());
     for (s, v) in theta1 {
-        assert_eq!(v.to_bits(), state(&rig, s as u64).q[0].to_bits(), "step {s}");
+        assert_eq!(
+            v.to_bits(),
+            state(&rig, s as u64).q[0].to_bits(),
+            "step {s}"
+        );
     }
 
     // Trail, goal marker and the planned path (logged at the admission step).
@@ -306,11 +342,15 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
     assert!(goal.components.contains("Points3D:labels"));
 
     // Events and clock changes as text logs.
-    let ev = e.get(&format!("{}/plant", paths::EVENTS)).expect("plant events");
+    let ev = e
+        .get(&format!("{}/plant", paths::EVENTS))
+        .expect("plant events");
     assert!(ev.components.contains("TextLog:text"));
     assert!(ev.components.contains("TextLog:level"));
     assert!(ev.steps.contains(&60));
-    let clock = e.get(&format!("{}/clock", paths::EVENTS)).expect("clock log");
+    let clock = e
+        .get(&format!("{}/clock", paths::EVENTS))
+        .expect("clock log");
     assert!(clock.steps.contains(&(last as i64)));
 
     // Late join: the static scene reaches the sink before the first step.

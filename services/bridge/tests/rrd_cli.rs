@@ -20,7 +20,8 @@ fn rerun_cli() -> Option<Command> {
     if ok {
         return Some(Command::new("rerun"));
     }
-    let hint = "the Rerun CLI 0.36 is not on the PATH: install it with `pip install rerun-sdk==0.36.3`";
+    let hint =
+        "the Rerun CLI 0.36 is not on the PATH: install it with `pip install rerun-sdk==0.36.3`";
     if std::env::var_os("CI").is_some() {
         panic!("{hint}");
     }
@@ -70,7 +71,11 @@ async fn saved_rrd_verifies_and_lists_the_run() {
         .arg(&file)
         .output()
         .expect("rerun rrd print");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     std::fs::write(file.with_extension("print.txt"), &text).expect("keep the listing");
     for needle in [
@@ -86,7 +91,10 @@ async fn saved_rrd_verifies_and_lists_the_run() {
         "Transform3D",
         "Scalars",
     ] {
-        assert!(text.contains(needle), "{needle} not in `rerun rrd print -vv`:\n{text}");
+        assert!(
+            text.contains(needle),
+            "{needle} not in `rerun rrd print -vv`:\n{text}"
+        );
     }
     // The blueprint store carries the SDK's own `log_time`; the bridge's data must not.
     let recording: String = text

@@ -26,11 +26,8 @@ pub async fn within<F: Future>(what: &str, f: F) -> F::Output {
 
 /// A unique path in the temp directory.
 pub fn temp_path(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "wmra-bridge-test-{}-{}",
-        std::process::id(),
-        name
-    ));
+    let dir =
+        std::env::temp_dir().join(format!("wmra-bridge-test-{}-{}", std::process::id(), name));
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir.join(name)
 }

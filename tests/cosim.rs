@@ -1,0 +1,278 @@
+//! The co-simulation end to end: in one process (`wmra run`'s embedded default) and as separate
+//! OS processes, with the lockstep guarantees of ARCHITECTURE.md.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{assert_bit_identical, read_record, scratch, Mesh};
+use wmra::embedded::{self, RunOptions};
+use wmra_model::integrator::State;
+use wmra_model::{kinematics, Model, Vector3, Vector4};
+use wmra_proto::v1;
+
+const GOAL: [f64; 3] = [0.20, 0.30, 0.25];
+const DURATION: f64 = 1.5;
+
+fn options(run: &str, record: std::path::PathBuf) -> RunOptions {
+    let mut o = RunOptions::new(GOAL);
+    o.duration = Some(DURATION);
+    o.record = Some(record);
+    o.run_id = run.to_string();
+    o.timeout = Duration::from_secs(240);
+    o
+}
+
+async fn in_process(run: &str, record: std::path::PathBuf) -> embedded::RunReport {
+    tokio::time::timeout(
+        Duration::from_secs(300),
+        embedded::run(options(run, record)),
+    )
+    .await
+    .expect("run finishes in time")
+    .expect("run succeeds")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn in_process_run_reaches_the_goal_and_every_step_is_one_rk4_step() {
+    let dir = scratch("inproc");
+    let record = dir.join("run.jsonl");
+    let report = in_process("t-inproc", record.clone()).await;
+    assert!(report.outcome.success, "{}", report.outcome.reason);
+    assert!(
+        report.tool_error < 1e-3,
+        "tool error {} m",
+        report.tool_error
+    );
+
+    let lines = read_record(&record);
+    let params = wmra_plant::Params::default();
+    let model = Model::default();
+    assert_eq!(
+        lines.len() as u64,
+        report.outcome.last_step + 1,
+        "one line per step"
+    );
+    assert_eq!(report.recorded_steps, lines.len() as u64);
+    let last = lines.last().expect("lines");
+    assert!(last.t >= DURATION, "ends after the path: t = {}", last.t);
+    assert!(
+        last.qd.iter().all(|v| v.abs() <= params.rest_velocity),
+        "at rest: {:?}",
+        last.qd
+    );
+    let tool = kinematics::tool_position(&model, &Vector4::from(last.q));
+    assert!((tool - Vector3::from(GOAL)).norm() < 1e-3, "tool {tool:?}");
+
+    // Each recorded step is exactly one plant step (RK4) of the model under the recorded torque.
+    for (k, w) in lines.windows(2).enumerate() {
+        assert_eq!(w[0].step, k as u64, "steps are contiguous");
+        assert_eq!(w[0].t.to_bits(), (k as f64 * params.dt).to_bits());
+        let s = State {
+            q: Vector4::from(w[0].q),
+            qd: Vector4::from(w[0].qd),
+        };
+        let next =
+            wmra_plant::step_once(&model, &params, &s, &Vector4::from(w[0].tau)).expect("step");
+        assert_eq!(next.q, Vector4::from(w[1].q), "q at step {}", k + 1);
+        assert_eq!(next.qd, Vector4::from(w[1].qd), "qd at step {}", k + 1);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_unreachable_goal_fails_with_the_planners_reason() {
+    let mut o = RunOptions::new([1.0, 0.2, 0.2]);
+    o.run_id = "t-unreach".into();
+    o.timeout = Duration::from_secs(120);
+    let report = tokio::time::timeout(Duration::from_secs(180), embedded::run(o))
+        .await
+        .expect("in time")
+        .expect("the run itself works");
+    assert!(!report.outcome.success);
+    assert!(
+        report.outcome.reason.contains("rejected") && report.outcome.reason.contains("reach"),
+        "{}",
+        report.outcome.reason
+    );
+    assert!(report.rejection.is_some());
+
+    // And the CLI exits non-zero with the reason.
+    let out = common::wmra()
+        .args(["run", "--goal", "1.0,0.2,0.2", "--run", "t-unreach-cli"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("reach"), "{err}");
+}
+
+#[test]
+fn the_cli_refuses_bad_goals_naming_the_flag() {
+    for (args, needle) in [
+        (vec!["run", "--goal", "0.2,0.3"], "X,Y,Z"),
+        (vec!["run", "--goal", "0.2,0.3,nan"], "finite"),
+        (
+            vec!["run", "--goal", "0.2,0.3,0.2", "--duration=-1"],
+            "--duration",
+        ),
+        (vec!["run", "--goal", "0.2,0.3,0.2", "--dt", "5"], "dt"),
+        (
+            vec!["run", "--goal", "0.2,0.3,0.2", "--track-policy", "fixed"],
+            "--track",
+        ),
+    ] {
+        let out = common::wmra().args(&args).output().expect("runs");
+        assert!(!out.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+/// Start planner, dynamics, bridge and plant as four processes (members 0..4 of `mesh`).
+fn start_services(
+    mesh: &Mesh,
+    dir: &std::path::Path,
+    record: &std::path::Path,
+) -> Vec<common::Proc> {
+    let rec = record.to_str().expect("utf8 path");
+    vec![
+        mesh.spawn(0, "planner", &[], dir),
+        mesh.spawn(1, "dynamics", &[], dir),
+        mesh.spawn(2, "bridge", &["--record", rec], dir),
+        mesh.spawn(3, "plant", &["--start", "on-goal", "--stop-at-rest"], dir),
+    ]
+}
+
+fn send_goal(mesh: &Mesh, dir: &std::path::Path) -> common::Proc {
+    let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
+    let dur = DURATION.to_string();
+    mesh.spawn(
+        4,
+        "goal",
+        &[
+            &goal,
+            "--duration",
+            &dur,
+            "--start-time",
+            "0",
+            "--id",
+            "1",
+            "--wait",
+            "240",
+        ],
+        dir,
+    )
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn separate_processes_give_a_bit_identical_record() {
+    let dir = scratch("procs");
+    let reference = dir.join("inproc.jsonl");
+    let report = in_process("t-procs-ref", reference.clone()).await;
+    assert!(report.outcome.success);
+
+    let record = dir.join("procs.jsonl");
+    let mesh = Mesh::new("t-procs", 5);
+    let mut services = start_services(&mesh, &dir, &record);
+    let mut goal = send_goal(&mesh, &dir);
+    let status = goal
+        .wait_timeout(Duration::from_secs(240))
+        .expect("goal client finishes");
+    assert!(status.success(), "goal client: see {}", dir.display());
+    // The bridge exits by itself once it has written the FINISHED step.
+    let bridge = services[2].wait_timeout(Duration::from_secs(30));
+    assert!(
+        bridge.is_some_and(|s| s.success()),
+        "bridge exit, logs in {}",
+        dir.display()
+    );
+    let plant = services[3].wait_timeout(Duration::from_secs(30));
+    assert!(
+        plant.is_some_and(|s| s.success()),
+        "plant exit, logs in {}",
+        dir.display()
+    );
+    assert_bit_identical(&read_record(&reference), &read_record(&record));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn killing_dynamics_pauses_sim_time_and_a_restart_resumes_exactly() {
+    let dir = scratch("kill");
+    let reference = dir.join("inproc.jsonl");
+    let report = in_process("t-kill-ref", reference.clone()).await;
+    assert!(report.outcome.success);
+
+    let record = dir.join("killed.jsonl");
+    let mesh = Mesh::new("t-kill", 6);
+    let mut services = start_services(&mesh, &dir, &record);
+
+    // An observer on the bus: the clock phases and the steps published.
+    let session = mesh.args(5).open().await.expect("observer session");
+    let topics = mesh.args(5).topics().expect("topics");
+    let clock = wmra_bus::subscribe::<v1::ClockStatus>(&session, topics.clock())
+        .await
+        .expect("sub");
+    let states = wmra_bus::subscribe::<v1::JointState>(&session, topics.state())
+        .await
+        .expect("sub");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut goal = send_goal(&mesh, &dir);
+
+    // Let it run a little, then kill the dynamics service outright.
+    let mut last_step = 0u64;
+    while last_step < 300 {
+        let s = tokio::time::timeout(Duration::from_secs(60), states.recv_raw())
+            .await
+            .expect("states flow")
+            .expect("open")
+            .expect("valid");
+        last_step = last_step.max(s.step);
+    }
+    services[1].kill();
+
+    // The plant pauses sim time and says so.
+    let paused = tokio::time::timeout(Duration::from_secs(30), async {
+        loop {
+            let c = clock.recv_raw().await.expect("open").expect("valid");
+            if c.phase == v1::ClockPhase::Paused as i32 {
+                return c;
+            }
+        }
+    })
+    .await
+    .expect("PAUSED within 30 s");
+    assert!(paused.step >= 300, "{paused:?}");
+    // Drain, then check that sim time stands still while dynamics is gone.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut max_seen = 0;
+    while let Some(Ok(s)) = states.try_recv_raw() {
+        max_seen = max_seen.max(s.step);
+    }
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    while let Some(Ok(s)) = states.try_recv_raw() {
+        assert!(
+            s.step <= max_seen.max(paused.step),
+            "sim time moved while paused: {}",
+            s.step
+        );
+    }
+
+    // Restart: the run resumes and finishes with no lost or doubled step.
+    services.push(mesh.spawn(1, "dynamics", &["--instance", "restarted"], &dir));
+    let status = goal
+        .wait_timeout(Duration::from_secs(240))
+        .expect("goal client finishes");
+    assert!(status.success(), "goal client, logs in {}", dir.display());
+    let bridge = services[2].wait_timeout(Duration::from_secs(30));
+    assert!(
+        bridge.is_some_and(|s| s.success()),
+        "bridge, logs in {}",
+        dir.display()
+    );
+    let lines = read_record(&record);
+    for (k, l) in lines.iter().enumerate() {
+        assert_eq!(l.step, k as u64, "no lost or doubled step");
+    }
+    assert_bit_identical(&read_record(&reference), &lines);
+    let _ = session.close().await;
+}
