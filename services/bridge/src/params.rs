@@ -33,8 +33,9 @@ pub struct Params {
     /// the run are always logged. Default 10: a 1 kHz plant (dt = 1 ms) is logged at 100 Hz of
     /// sim time. 1..=1_000_000. The JSONL recording always has every step.
     pub every: u64,
-    /// Most points in the tool trail; beyond, every other point is dropped. 2..=1_000_000.
-    pub trail_max_points: usize,
+    /// Logged steps per segment of the tool trail (the tail re-logged at each logged step
+    /// holds at most this many points). 2..=100_000.
+    pub trail_segment: usize,
     /// Samples of a planned path drawn in Cartesian space. 2..=100_000.
     pub plan_samples: usize,
     /// Log the workspace point sets of the model core (static).
@@ -58,7 +59,7 @@ impl Default for Params {
     fn default() -> Self {
         Self {
             every: 10,
-            trail_max_points: 2000,
+            trail_segment: 200,
             plan_samples: 200,
             workspace: true,
             queue: 1024,
@@ -115,7 +116,7 @@ impl Params {
     /// Check every bound; the error names the key, its value and the bound.
     pub fn validate(&self) -> Result<(), ParamsError> {
         in_range("every", self.every, 1, 1_000_000)?;
-        in_range("trail_max_points", self.trail_max_points, 2, 1_000_000)?;
+        in_range("trail_segment", self.trail_segment, 2, 100_000)?;
         in_range("plan_samples", self.plan_samples, 2, 100_000)?;
         in_range("queue", self.queue, 1, 1_000_000)?;
         seconds("finish_timeout", self.finish_timeout)?;
@@ -128,7 +129,7 @@ impl Params {
     /// The telemetry's part.
     pub fn telemetry(&self) -> TelemetrySettings {
         TelemetrySettings {
-            trail_max_points: self.trail_max_points,
+            trail_segment: self.trail_segment,
             plan_samples: self.plan_samples,
             workspace: self.workspace,
             flush_timeout: Duration::from_secs_f64(self.flush_timeout),

@@ -38,7 +38,9 @@ pub mod paths {
         "world/arm/forearm",
         "world/arm/tool",
     ];
-    /// The tool's trail: one line strip of the logged tool positions so far.
+    /// The tool's trail: the logged tool positions as line strips, `world/tool_trail/tail`
+    /// (the latest, re-logged every logged step) and the completed segments
+    /// `world/tool_trail/s00000`, `s00001`, ... (each logged once, when complete).
     pub const TRAIL: &str = "world/tool_trail";
     /// Goal targets: Points3D with a label per goal, logged when the plan result arrives.
     pub const GOAL: &str = "world/goal";
@@ -74,8 +76,8 @@ pub const STEP: &str = "step";
 /// Settings of the telemetry (from [`crate::Params`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TelemetrySettings {
-    /// Most points kept in the tool trail; beyond, every other point is dropped.
-    pub trail_max_points: usize,
+    /// Logged steps per tool-trail segment.
+    pub trail_segment: usize,
     /// Samples of a planned path drawn in Cartesian space.
     pub plan_samples: usize,
     /// Log the workspace point sets.
@@ -133,15 +135,17 @@ pub struct Telemetry {
     model: Model,
     settings: TelemetrySettings,
     trail: Vec<[f32; 3]>,
-    trail_head: Option<[f32; 3]>,
-    trail_stride: u64,
-    trail_count: u64,
+    trail_segments: u64,
     goals: HashMap<u64, [f64; 3]>,
     goal_markers: Vec<([f32; 3], String, rerun::Color)>,
     stats: TelemetryStats,
 }
 
 type LogResult = Result<(), rerun::RecordingStreamError>;
+
+fn trail_color() -> rerun::Color {
+    rerun::Color::from_rgb(255, 170, 0)
+}
 
 fn v3(p: &wmra_model::Vector3<f64>) -> [f32; 3] {
     [p.x as f32, p.y as f32, p.z as f32]
@@ -157,9 +161,7 @@ impl Telemetry {
             model,
             settings,
             trail: Vec::new(),
-            trail_head: None,
-            trail_stride: 1,
-            trail_count: 0,
+            trail_segments: 0,
             goals: HashMap::new(),
             goal_markers: Vec::new(),
             stats: TelemetryStats::default(),
@@ -255,13 +257,7 @@ impl Telemetry {
             .tool
             .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
             .unwrap_or_else(|| v3(&frames[4].translation.vector));
-        self.push_trail(tool);
-        self.rec.log(
-            paths::TRAIL,
-            &rerun::LineStrips3D::new([self.trail.iter().copied().chain(self.trail_head)])
-                .with_colors([rerun::Color::from_rgb(255, 170, 0)])
-                .with_radii([0.002]),
-        )?;
+        self.push_trail(tool)?;
 
         let t = &r.torque;
         self.scalars(paths::Q, &JOINT_NAMES, &s.q)?;
@@ -299,25 +295,29 @@ impl Telemetry {
         Ok(())
     }
 
-    /// Keep at most `trail_max_points`: when full, drop every other point and double the
-    /// stride, so the trail covers the whole run at a resolution that depends only on the
-    /// number of steps logged. The latest position always ends the strip.
-    fn push_trail(&mut self, p: [f32; 3]) {
-        if self.trail_count % self.trail_stride == 0 {
-            self.trail.push(p);
-            self.trail_head = None;
-            if self.trail.len() > self.settings.trail_max_points {
-                let mut i = 0usize;
-                self.trail.retain(|_| {
-                    i += 1;
-                    i % 2 == 1
-                });
-                self.trail_stride *= 2;
-            }
-        } else {
-            self.trail_head = Some(p);
+    /// Extend the trail. The tail (at most `trail_segment` + 1 points) is re-logged at every
+    /// logged step; when it is full it is logged once more as the next segment entity and a
+    /// new tail starts at its last point. So every logged step costs a bounded strip and the
+    /// whole trail stays visible at full resolution, however long the run.
+    fn push_trail(&mut self, p: [f32; 3]) -> LogResult {
+        self.trail.push(p);
+        let full = self.trail.len() > self.settings.trail_segment;
+        if full {
+            self.rec.log(
+                format!("{}/s{:05}", paths::TRAIL, self.trail_segments),
+                &rerun::LineStrips3D::new([self.trail.iter().copied()])
+                    .with_colors([trail_color()])
+                    .with_radii([0.002]),
+            )?;
+            self.trail_segments += 1;
+            self.trail.drain(..self.trail.len() - 1);
         }
-        self.trail_count += 1;
+        self.rec.log(
+            format!("{}/tail", paths::TRAIL),
+            &rerun::LineStrips3D::new([self.trail.iter().copied()])
+                .with_colors([trail_color()])
+                .with_radii([0.002]),
+        )
     }
 
     /// Draw a plan result: the goal marker and, for an accepted plan, the Cartesian path.

@@ -332,8 +332,9 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
     }
 
     // Trail, goal marker and the planned path (logged at the admission step).
-    assert_eq!(e[paths::TRAIL].steps, want_steps);
-    assert!(e[paths::TRAIL].components.contains("LineStrips3D:strips"));
+    let tail = &e[&format!("{}/tail", paths::TRAIL)];
+    assert_eq!(tail.steps, want_steps);
+    assert!(tail.components.contains("LineStrips3D:strips"));
     let path = e.get(paths::PLAN_PATH).expect("planned path");
     assert!(path.components.contains("LineStrips3D:strips"));
     assert_eq!(path.steps, BTreeSet::from([first as i64]));
