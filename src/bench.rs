@@ -92,3 +92,161 @@ pub fn run(model: &Model, budget: Duration) -> ModelBench {
         rk4_step_ns,
     }
 }
+
+/// `wmra bench lockstep`: lockstep steps per second with planner, dynamics and plant in three
+/// processes, next to the raw Zenoh round-trip rate of the same payload in the same run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LockstepBench {
+    /// Plant steps in the measured run.
+    pub steps: u64,
+    /// Lockstep steps per wall second (state → torque → integrate).
+    pub lockstep_steps_per_s: f64,
+    /// Raw ping/pong round trips per second between two processes, JointState-sized payload.
+    pub zenoh_roundtrips_per_s: f64,
+    /// Payload of the round-trip probe, bytes.
+    pub payload_bytes: usize,
+    /// `lockstep_steps_per_s / zenoh_roundtrips_per_s`.
+    pub ratio: f64,
+}
+
+/// A JointState as the plant publishes it mid-run (for the probe's payload size).
+fn typical_state() -> wmra_proto::v1::JointState {
+    wmra_proto::v1::JointState {
+        header: Some(wmra_proto::header("plant/main")),
+        step: 123_456,
+        t: 123.456,
+        q: vec![1.234_567_890_123, 0.723_456_789_012, 1.312_345_678_901, 0.271_234_567_890],
+        qd: vec![0.012_345_678_9, -0.023_456_789_01, 0.034_567_890_12, 0.045_678_901_23],
+        tool: Some(wmra_proto::check::to_vec3([0.123_456_789, 0.234_567_89, 0.345_678_9])),
+        admitted_goals: vec![],
+    }
+}
+
+/// The echo side of the round-trip probe: republish every ping as a pong until shutdown.
+pub async fn pong(zenoh: &wmra_bus::ZenohArgs) -> anyhow::Result<()> {
+    let topics = zenoh.topics()?;
+    let session = zenoh.open().await?;
+    let b = wmra_bus::Node::join(&session, topics.clone(), "cli", "pong").await?;
+    let sub = session
+        .declare_subscriber(topics.bench_ping())
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _node = b.announce().await?;
+    let publ = session
+        .declare_publisher(topics.bench_pong())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    tokio::select! {
+        _ = wmra_bus::shutdown_signal() => {}
+        r = async {
+            while let Ok(s) = sub.recv_async().await {
+                publ.put(s.payload().clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+            }
+            anyhow::Ok(())
+        } => r?,
+    }
+    let _ = session.close().await;
+    Ok(())
+}
+
+/// Run the lockstep benchmark with `exe` (the wmra binary) for a motion of `sim_seconds`.
+pub async fn lockstep(
+    exe: &std::path::Path,
+    sim_seconds: f64,
+    roundtrips: u64,
+) -> anyhow::Result<LockstepBench> {
+    use anyhow::Context;
+    use wmra_proto::v1;
+    let mut mesh = crate::procs::Mesh::new(exe, "bench", 5)?;
+    mesh.rust_log = "warn".into();
+    let topics = mesh.args(3).topics()?;
+    let session = mesh.args(3).open().await?;
+    let clock = wmra_bus::subscribe::<v1::ClockStatus>(&session, topics.clock()).await?;
+    let b = wmra_bus::Node::join(&session, topics.clone(), "cli", "bench").await?;
+    let node = b.announce().await?;
+    let goal_pub = node.publisher(topics.goal()).await?;
+    let mut procs = vec![
+        mesh.spawn(0, &["planner"], &[], None)?,
+        mesh.spawn(1, &["dynamics"], &[], None)?,
+        mesh.spawn(2, &["plant"], &["--start", "on-goal", "--stop-at-rest"], None)?,
+    ];
+    for who in ["planner", "dynamics", "plant"] {
+        let mut l = wmra_bus::Liveness::watch(&session, topics.alive_any(who)).await?;
+        if !l.wait_any(std::time::Duration::from_secs(30)).await? {
+            anyhow::bail!("{who} did not start");
+        }
+    }
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    goal_pub
+        .put(&v1::Goal {
+            header: Some(node.header()),
+            id: 1,
+            target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
+            duration: Some(sim_seconds),
+            start_time: Some(0.0),
+            ..Default::default()
+        })
+        .await?;
+    let mut t_start = None;
+    let finished = tokio::time::timeout(std::time::Duration::from_secs(600), async {
+        loop {
+            let c = node.recv(&clock).await?;
+            if c.phase == v1::ClockPhase::Running as i32 && t_start.is_none() {
+                t_start = Some((std::time::Instant::now(), c.step));
+            }
+            if c.phase == v1::ClockPhase::Finished as i32 {
+                return anyhow::Ok((std::time::Instant::now(), c));
+            }
+        }
+    })
+    .await
+    .context("the lockstep run did not finish within 600 s")??;
+    let (t0, s0) = t_start.context("no RUNNING status seen")?;
+    let steps = finished.1.step - s0;
+    let lockstep_steps_per_s = steps as f64 / finished.0.duration_since(t0).as_secs_f64();
+    for p in &mut procs {
+        p.kill();
+    }
+
+    // Raw round trips of the same payload between this process and an echo process.
+    let payload = wmra_proto::encode(&typical_state());
+    let _echo = mesh.spawn(4, &["bench", "pong"], &[], None)?;
+    let mut l = wmra_bus::Liveness::watch(&session, topics.alive("cli", "pong")).await?;
+    if !l.wait_any(std::time::Duration::from_secs(30)).await? {
+        anyhow::bail!("the echo process did not start");
+    }
+    let pongs = session
+        .declare_subscriber(topics.bench_pong())
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let ping = session
+        .declare_publisher(topics.bench_ping())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    let warmup = 1000;
+    let mut started = std::time::Instant::now();
+    for i in 0..(warmup + roundtrips) {
+        if i == warmup {
+            started = std::time::Instant::now();
+        }
+        ping.put(payload.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        tokio::time::timeout(std::time::Duration::from_secs(10), pongs.recv_async())
+            .await
+            .context("pong timed out")?
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let zenoh_roundtrips_per_s = roundtrips as f64 / started.elapsed().as_secs_f64();
+    let _ = session.close().await;
+    Ok(LockstepBench {
+        steps,
+        lockstep_steps_per_s,
+        zenoh_roundtrips_per_s,
+        payload_bytes: payload.len(),
+        ratio: lockstep_steps_per_s / zenoh_roundtrips_per_s,
+    })
+}

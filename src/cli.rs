@@ -90,6 +90,23 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 1.0)]
         seconds: f64,
     },
+    /// Lockstep steps/s with planner, dynamics and plant as three processes, next to the raw
+    /// Zenoh round-trip rate of the same payload, as one JSON object.
+    Lockstep {
+        /// Sim seconds of the measured motion (1 kHz control: 1000 steps per second).
+        #[arg(long, default_value_t = 20.0)]
+        sim_seconds: f64,
+        /// Raw round trips to time.
+        #[arg(long, default_value_t = 20_000)]
+        roundtrips: u64,
+    },
+    /// (internal) The echo side of the round-trip probe.
+    #[command(hide = true)]
+    Pong {
+        /// Zenoh flags.
+        #[command(flatten)]
+        zenoh: ZenohArgs,
+    },
 }
 
 /// Workspace map output format.
@@ -454,6 +471,26 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             let model = model.load()?;
             let r = crate::bench::run(&model, Duration::from_secs_f64(seconds));
             println!("{}", serde_json::to_string(&r)?);
+            Ok(0)
+        }
+        Command::Bench {
+            what: BenchWhat::Lockstep { sim_seconds, roundtrips },
+        } => {
+            if !(sim_seconds.is_finite() && sim_seconds > 0.0 && sim_seconds <= 3600.0) {
+                bail!("--sim-seconds {sim_seconds}: must be in (0, 3600]");
+            }
+            if roundtrips == 0 {
+                bail!("--roundtrips 0: must be >= 1");
+            }
+            let exe = std::env::current_exe().context("locating the wmra executable")?;
+            let r = crate::bench::lockstep(&exe, sim_seconds, roundtrips).await?;
+            println!("{}", serde_json::to_string(&r)?);
+            Ok(0)
+        }
+        Command::Bench {
+            what: BenchWhat::Pong { zenoh },
+        } => {
+            crate::bench::pong(&zenoh).await?;
             Ok(0)
         }
         Command::Workspace(args) => {

@@ -4,7 +4,8 @@
 //! - [`embedded`]: `wmra run`, all four services in one process over loopback Zenoh.
 //! - [`goal`]: `wmra goal`, a client sending a goal to a running system.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
-//! - [`bench`]: `wmra bench model`.
+//! - [`bench`]: `wmra bench model`, `wmra bench lockstep`.
+//! - [`procs`]: service processes on a loopback mesh (bench and tests).
 //! - [`workspace_cmd`]: `wmra workspace`.
 //! - [`report_cmd`]: `wmra report`, the paper's figures and numbers (crate `wmra-report`).
 //!
@@ -16,5 +17,6 @@ pub mod cli;
 pub mod embedded;
 pub mod goal;
 pub mod model_cmd;
+pub mod procs;
 pub mod report_cmd;
 pub mod workspace_cmd;

@@ -12,6 +12,7 @@
 //! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra run`          |
 //! | `wmra/<run>/control`             | ClockControl   | operators        | plant                       |
 //! | `wmra/<run>/alive/<service>/<instance>` | liveliness token | every service | plant, `wmra run`   |
+//! | `wmra/<run>/bench/ping`, `.../pong` | raw bytes | `wmra bench lockstep` and its echo | each other |
 
 /// Run ids used when none is given.
 pub const DEFAULT_RUN: &str = "default";
@@ -111,6 +112,14 @@ impl Topics {
     /// Clock control.
     pub fn control(&self) -> String {
         self.key("control")
+    }
+    /// Benchmark: the raw round-trip probe's outbound key (`wmra bench lockstep`).
+    pub fn bench_ping(&self) -> String {
+        self.key("bench/ping")
+    }
+    /// Benchmark: the raw round-trip probe's return key.
+    pub fn bench_pong(&self) -> String {
+        self.key("bench/pong")
     }
     /// Liveliness token of one service instance.
     pub fn alive(&self, service: &str, instance: &str) -> String {

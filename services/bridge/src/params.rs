@@ -36,6 +36,9 @@ pub struct Params {
     /// Logged steps per segment of the tool trail (the tail re-logged at each logged step
     /// holds at most this many points). 2..=100_000.
     pub trail_segment: usize,
+    /// Logged steps whose plot values are sent to Rerun together, one chunk per series (a
+    /// live viewer's plots trail the 3D view by at most this many logged steps). 1..=10_000.
+    pub plot_batch: usize,
     /// Samples of a planned path drawn in Cartesian space. 2..=100_000.
     pub plan_samples: usize,
     /// Log the workspace point sets of the model core (static).
@@ -60,6 +63,7 @@ impl Default for Params {
         Self {
             every: 10,
             trail_segment: 200,
+            plot_batch: 20,
             plan_samples: 200,
             workspace: true,
             queue: 1024,
@@ -117,6 +121,7 @@ impl Params {
     pub fn validate(&self) -> Result<(), ParamsError> {
         in_range("every", self.every, 1, 1_000_000)?;
         in_range("trail_segment", self.trail_segment, 2, 100_000)?;
+        in_range("plot_batch", self.plot_batch, 1, 10_000)?;
         in_range("plan_samples", self.plan_samples, 2, 100_000)?;
         in_range("queue", self.queue, 1, 1_000_000)?;
         seconds("finish_timeout", self.finish_timeout)?;
@@ -130,6 +135,7 @@ impl Params {
     pub fn telemetry(&self) -> TelemetrySettings {
         TelemetrySettings {
             trail_segment: self.trail_segment,
+            plot_batch: self.plot_batch,
             plan_samples: self.plan_samples,
             workspace: self.workspace,
             flush_timeout: Duration::from_secs_f64(self.flush_timeout),

@@ -78,6 +78,8 @@ pub const STEP: &str = "step";
 pub struct TelemetrySettings {
     /// Logged steps per tool-trail segment.
     pub trail_segment: usize,
+    /// Logged steps whose scalars are sent together (one chunk per series).
+    pub plot_batch: usize,
     /// Samples of a planned path drawn in Cartesian space.
     pub plan_samples: usize,
     /// Log the workspace point sets.
@@ -136,12 +138,52 @@ pub struct Telemetry {
     settings: TelemetrySettings,
     trail: Vec<[f32; 3]>,
     trail_segments: u64,
+    series: Vec<SeriesBuf>,
+    buffered_steps: usize,
     goals: HashMap<u64, [f64; 3]>,
     goal_markers: Vec<([f32; 3], String, rerun::Color)>,
     stats: TelemetryStats,
 }
 
 type LogResult = Result<(), rerun::RecordingStreamError>;
+
+/// A step as a sequence value.
+fn seq(step: u64) -> i64 {
+    i64::try_from(step).unwrap_or(i64::MAX)
+}
+
+/// Sim time in whole nanoseconds (rounded), as both logging paths stamp it.
+pub fn sim_nanos(t: f64) -> i64 {
+    let n = (t.max(0.0) * 1e9).round();
+    if n >= i64::MAX as f64 {
+        i64::MAX
+    } else {
+        n as i64
+    }
+}
+
+/// The plotted series, in a fixed order: `plots/<base>/<name>`.
+const SERIES_BASES: [(&str, bool); 8] = [
+    (paths::Q, false),
+    (paths::Q_REF, false),
+    (paths::QD, false),
+    (paths::QD_REF, false),
+    (paths::TAU, true),
+    (paths::TAU_FF, true),
+    (paths::TAU_FB, true),
+    (paths::ERROR, false),
+];
+/// Index of `plots/error/tool` in the series table.
+const SERIES_TOOL_ERROR: usize = SERIES_BASES.len() * 4;
+
+/// Scalars waiting to be sent as one chunk per series (`send_columns`).
+#[derive(Debug, Default)]
+struct SeriesBuf {
+    path: String,
+    steps: Vec<i64>,
+    nanos: Vec<i64>,
+    values: Vec<f64>,
+}
 
 fn trail_color() -> rerun::Color {
     rerun::Color::from_rgb(255, 170, 0)
@@ -156,7 +198,23 @@ impl Telemetry {
     pub fn new(rec: RecordingStream, model: Model, settings: TelemetrySettings) -> Self {
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
+        let mut series: Vec<SeriesBuf> = SERIES_BASES
+            .iter()
+            .flat_map(|(base, tau)| {
+                let names = if *tau { paths::TAU_NAMES } else { JOINT_NAMES };
+                names.map(|n| SeriesBuf {
+                    path: format!("{base}/{n}"),
+                    ..SeriesBuf::default()
+                })
+            })
+            .collect();
+        series.push(SeriesBuf {
+            path: format!("{}/tool", paths::ERROR),
+            ..SeriesBuf::default()
+        });
         Self {
+            series,
+            buffered_steps: 0,
             rec,
             model,
             settings,
@@ -226,7 +284,7 @@ impl Telemetry {
                 Ok(())
             }
             Msg::Event { step, t, event } => self.log_event(step, t, &event),
-            Msg::Clock(c) => self.log_clock(&c),
+            Msg::Clock(c) => self.log_clock(&c).and_then(|()| self.flush_plots()),
         };
         self.count(r);
     }
@@ -260,37 +318,63 @@ impl Telemetry {
         self.push_trail(tool)?;
 
         let t = &r.torque;
-        self.scalars(paths::Q, &JOINT_NAMES, &s.q)?;
-        self.scalars(paths::QD, &JOINT_NAMES, &s.qd)?;
-        self.scalars(paths::TAU, &paths::TAU_NAMES, &t.tau)?;
+        let (k, ns) = (seq(s.step), sim_nanos(s.t));
+        let mut plot = |series: usize, v: &[f64; 4]| {
+            for (j, x) in v.iter().enumerate() {
+                let b = &mut self.series[series * 4 + j];
+                b.steps.push(k);
+                b.nanos.push(ns);
+                b.values.push(*x);
+            }
+        };
+        plot(0, &s.q);
+        plot(2, &s.qd);
+        plot(4, &t.tau);
         if let Some(v) = &t.q_ref {
-            self.scalars(paths::Q_REF, &JOINT_NAMES, v)?;
+            plot(1, v);
             let err: [f64; 4] = std::array::from_fn(|i| v[i] - s.q[i]);
-            self.scalars(paths::ERROR, &JOINT_NAMES, &err)?;
-            let p_ref = kinematics::tool_position(&self.model, &Vector4::from(*v));
-            let p = frames[4].translation.vector;
-            self.rec.log(
-                format!("{}/tool", paths::ERROR),
-                &rerun::Scalars::single((p_ref - p).norm()),
-            )?;
+            plot(7, &err);
         }
         if let Some(v) = &t.qd_ref {
-            self.scalars(paths::QD_REF, &JOINT_NAMES, v)?;
+            plot(3, v);
         }
         if let Some(v) = &t.feedforward {
-            self.scalars(paths::TAU_FF, &paths::TAU_NAMES, v)?;
+            plot(5, v);
         }
         if let Some(v) = &t.feedback {
-            self.scalars(paths::TAU_FB, &paths::TAU_NAMES, v)?;
+            plot(6, v);
+        }
+        if let Some(v) = &t.q_ref {
+            let p_ref = kinematics::tool_position(&self.model, &Vector4::from(*v));
+            let b = &mut self.series[SERIES_TOOL_ERROR];
+            b.steps.push(k);
+            b.nanos.push(ns);
+            b.values.push((p_ref - frames[4].translation.vector).norm());
+        }
+        self.buffered_steps += 1;
+        if self.buffered_steps >= self.settings.plot_batch {
+            self.flush_plots()?;
         }
         self.stats.steps += 1;
         Ok(())
     }
 
-    fn scalars(&self, base: &str, names: &[&str; 4], v: &[f64; 4]) -> LogResult {
-        for (n, x) in names.iter().zip(v) {
-            self.rec
-                .log(format!("{base}/{n}"), &rerun::Scalars::single(*x))?;
+    /// Send the buffered scalars, one chunk per series with its `step` and `sim_time`
+    /// columns: far cheaper than a log call per value.
+    fn flush_plots(&mut self) -> LogResult {
+        self.buffered_steps = 0;
+        for b in &mut self.series {
+            if b.values.is_empty() {
+                continue;
+            }
+            let steps = rerun::TimeColumn::new_sequence(STEP, b.steps.drain(..));
+            let times = rerun::TimeColumn::new_duration_nanos(SIM_TIME, b.nanos.drain(..));
+            let values = std::mem::take(&mut b.values);
+            self.rec.send_columns(
+                b.path.as_str(),
+                [steps, times],
+                rerun::Scalars::new(values).columns_of_unit_batches()?,
+            )?;
         }
         Ok(())
     }
@@ -436,8 +520,10 @@ impl Telemetry {
         )
     }
 
-    /// Flush the sink (bounded by `flush_timeout`).
+    /// Send what is buffered and flush the sink (bounded by `flush_timeout`).
     pub fn flush(&mut self) {
+        let r = self.flush_plots();
+        self.count(r);
         if let Err(e) = self.rec.flush_with_timeout(self.settings.flush_timeout) {
             tracing::warn!("rerun flush: {e}");
         }

@@ -250,7 +250,7 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
             "{f}"
         );
         for (s, nanos) in &ent.sim_time_nanos {
-            let want = Duration::from_secs_f64(*s as f64 / 1000.0).as_nanos() as i64;
+            let want = wmra_bridge::telemetry::sim_nanos(*s as f64 / 1000.0);
             assert_eq!(*nanos, want, "{f} step {s}");
         }
     }

@@ -1,0 +1,129 @@
+//! Service processes on loopback: a full mesh of explicit endpoints (multicast scouting off),
+//! each child killed when dropped. Used by `wmra bench lockstep` and the integration tests.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+/// A child process, killed on drop.
+#[derive(Debug)]
+pub struct Proc {
+    /// Subcommand it runs.
+    pub name: String,
+    /// The process.
+    pub child: Child,
+}
+
+impl Proc {
+    /// Kill it and reap it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+    /// Wait for it to exit, up to `t`; kill it then (returns None).
+    pub fn wait_timeout(&mut self, t: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = std::time::Instant::now() + t;
+        loop {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return Some(s);
+            }
+            if std::time::Instant::now() > deadline {
+                self.kill();
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Loopback endpoints for `n` members of one run: member i listens on its own port and
+/// connects to every other (peers retry, so start order does not matter).
+#[derive(Debug, Clone)]
+pub struct Mesh {
+    /// Run id.
+    pub run: String,
+    /// One port per member.
+    pub ports: Vec<u16>,
+    /// The `wmra` executable.
+    pub exe: PathBuf,
+    /// `RUST_LOG` of the children.
+    pub rust_log: String,
+}
+
+impl Mesh {
+    /// Allocate the ports.
+    pub fn new(exe: &Path, run: &str, n: usize) -> std::io::Result<Self> {
+        Ok(Self {
+            run: run.to_string(),
+            ports: wmra_bus::free_local_ports(n)?,
+            exe: exe.to_path_buf(),
+            rust_log: "info,zenoh=warn".into(),
+        })
+    }
+    /// Zenoh flags of member i.
+    pub fn flags(&self, i: usize) -> Vec<String> {
+        let mut v = vec![
+            "--run".to_string(),
+            self.run.clone(),
+            "--mode".into(),
+            "peer".into(),
+            "--no-multicast-scouting".into(),
+            "-l".into(),
+            wmra_bus::tcp_local(self.ports[i]),
+        ];
+        for (j, p) in self.ports.iter().enumerate() {
+            if j != i {
+                v.push("-e".into());
+                v.push(wmra_bus::tcp_local(*p));
+            }
+        }
+        v
+    }
+    /// `ZenohArgs` of member i (a session opened in this process).
+    pub fn args(&self, i: usize) -> wmra_bus::ZenohArgs {
+        wmra_bus::ZenohArgs::loopback(
+            &self.run,
+            vec![wmra_bus::tcp_local(self.ports[i])],
+            self.ports
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, p)| wmra_bus::tcp_local(*p))
+                .collect(),
+        )
+    }
+    /// Start `wmra <subcommand...> <flags of member i> <extra>`, output to `log/<name>-i.log`
+    /// (or discarded when `log` is None).
+    pub fn spawn(
+        &self,
+        i: usize,
+        subcommand: &[&str],
+        extra: &[&str],
+        log: Option<&Path>,
+    ) -> std::io::Result<Proc> {
+        let name = subcommand.join("-");
+        let (out, err) = match log {
+            Some(dir) => {
+                let f = std::fs::File::create(dir.join(format!("{name}-{i}.log")))?;
+                (Stdio::from(f.try_clone()?), Stdio::from(f))
+            }
+            None => (Stdio::null(), Stdio::null()),
+        };
+        let child = Command::new(&self.exe)
+            .args(subcommand)
+            .args(self.flags(i))
+            .args(extra)
+            .env("RUST_LOG", &self.rust_log)
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()?;
+        Ok(Proc { name, child })
+    }
+}
