@@ -276,3 +276,87 @@ async fn killing_dynamics_pauses_sim_time_and_a_restart_resumes_exactly() {
     assert_bit_identical(&read_record(&reference), &lines);
     let _ = session.close().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_router_with_clients_from_deploy_gives_the_same_record() {
+    let dir = scratch("router");
+    let reference = dir.join("inproc.jsonl");
+    assert!(in_process("t-router-ref", reference.clone()).await.outcome.success);
+
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let router_cfg = root.join("deploy/router.json5");
+    let client_cfg = root.join("deploy/client.json5");
+    let port = wmra_bus::free_local_ports(1).expect("port")[0];
+    let ep = wmra_bus::tcp_local(port);
+    let record = dir.join("router.jsonl");
+    let run = ["--run", "t-router"];
+    let spawn = |name: &str, args: Vec<String>| {
+        let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("log");
+        let child = common::wmra()
+            .arg(name)
+            .args(args)
+            .stdout(log.try_clone().expect("log"))
+            .stderr(log)
+            .spawn()
+            .expect("spawn");
+        common::Proc {
+            name: name.to_string(),
+            child,
+        }
+    };
+    let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    let router = router_cfg.to_str().expect("utf8");
+    let client = client_cfg.to_str().expect("utf8");
+    // The plant is the router; everyone else is its client.
+    let mut procs = vec![spawn(
+        "plant",
+        s(&[&run[..], &["--config", router, "-l", &ep, "--start", "on-goal", "--stop-at-rest"]].concat()),
+    )];
+    for (name, extra) in [
+        ("planner", vec![]),
+        ("dynamics", vec![]),
+        ("bridge", vec!["--record", record.to_str().expect("utf8")]),
+    ] {
+        procs.push(spawn(
+            name,
+            s(&[&run[..], &["--config", client, "-e", &ep], &extra[..]].concat()),
+        ));
+    }
+    let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
+    let dur = DURATION.to_string();
+    let mut g = spawn(
+        "goal",
+        s(&[
+            &[goal.as_str()][..],
+            &run[..],
+            &["--config", client, "-e", &ep, "--duration", &dur, "--start-time", "0", "--id", "1", "--wait", "240"],
+        ]
+        .concat()),
+    );
+    // The goal client waits for the plant; the plant waits for a dynamics service.
+    let status = g.wait_timeout(Duration::from_secs(240)).expect("goal client finishes");
+    assert!(status.success(), "logs in {}", dir.display());
+    assert!(procs[3].wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()));
+    assert_bit_identical(&read_record(&reference), &read_record(&record));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn realtime_mode_paces_sim_time_to_the_wall_clock() {
+    let dir = scratch("realtime");
+    let mut o = options("t-realtime", dir.join("rt.jsonl"));
+    o.duration = Some(0.5);
+    o.plant.mode = wmra_plant::ClockModeParam::Realtime;
+    let report = tokio::time::timeout(Duration::from_secs(120), embedded::run(o))
+        .await
+        .expect("in time")
+        .expect("runs");
+    assert!(report.outcome.success, "{}", report.outcome.reason);
+    assert!(report.tool_error < 1e-3, "{}", report.tool_error);
+    // Paced: the wall time is at least the sim time (less the first step).
+    assert!(
+        report.wall_seconds >= report.outcome.t - 0.01,
+        "wall {} s for {} s of sim time",
+        report.wall_seconds,
+        report.outcome.t
+    );
+}
