@@ -102,6 +102,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         topics.torque(),
         topics.control(),
         topics.clock(),
+        topics.admit(),
     ];
     let mut pubs = Vec::new();
     for k in &keys {
@@ -111,13 +112,14 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
     for p in &pubs {
         p.put_bytes(b"\xff\xfe this is not protobuf".to_vec()).await.expect("put");
     }
-    let wrong: [Vec<u8>; 6] = [
+    let wrong: [Vec<u8>; 7] = [
         wrong_schema::<v1::Goal>(|m| m.header = bad_header()),
         wrong_schema::<v1::PlanResult>(|m| m.header = bad_header()),
         wrong_schema::<v1::JointState>(|m| m.header = bad_header()),
         wrong_schema::<v1::TorqueCommand>(|m| m.header = bad_header()),
         wrong_schema::<v1::ClockControl>(|m| m.header = bad_header()),
         wrong_schema::<v1::ClockStatus>(|m| m.header = bad_header()),
+        wrong_schema::<v1::JointState>(|m| m.header = bad_header()),
     ];
     for (p, bytes) in pubs.iter().zip(wrong) {
         p.put_bytes(bytes).await.expect("put");

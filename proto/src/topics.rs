@@ -6,7 +6,8 @@
 //! | `wmra/<run>/goal`                | Goal           | clients, `wmra goal` | plant (admits), planner |
 //! | `wmra/<run>/plan`                | PlanResult     | planner(s)       | dynamics, plant, bridge     |
 //! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (on restart)       |
-//! | `wmra/<run>/state`               | JointState     | plant            | planner, dynamics, bridge   |
+//! | `wmra/<run>/state`               | JointState     | plant            | dynamics, bridge            |
+//! | `wmra/<run>/admit`               | JointState     | plant (states that admit goals) | planner(s)   |
 //! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant, bridge               |
 //! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra run`          |
 //! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra run`          |
@@ -96,6 +97,11 @@ impl Topics {
     /// Joint states.
     pub fn state(&self) -> String {
         self.key("state")
+    }
+    /// The states that admit goals (also on `state`): all a planner needs, so that planners
+    /// are not woken at every control step.
+    pub fn admit(&self) -> String {
+        self.key("admit")
     }
     /// Torque commands.
     pub fn torque(&self) -> String {

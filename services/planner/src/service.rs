@@ -239,7 +239,7 @@ pub async fn run(
     let name = cfg.instance.clone();
     let builder = Node::join(session, topics.clone(), service::PLANNER, &name).await?;
     let goals = builder.subscriber::<v1::Goal>(topics.goal()).await?;
-    let states = builder.subscriber::<v1::JointState>(topics.state()).await?;
+    let states = builder.subscriber::<v1::JointState>(topics.admit()).await?;
     let history_key = topics.plan_history(&name);
     let queryable = session
         .declare_queryable(history_key.clone())

@@ -76,7 +76,7 @@ async fn goal_and_admitting_state_give_a_plan_result() {
     let goals = within("pub", client.publisher(topics.goal()))
         .await
         .expect("pub");
-    let states = within("pub", client.publisher(topics.state()))
+    let states = within("pub", client.publisher(topics.admit()))
         .await
         .expect("pub");
 

@@ -66,6 +66,7 @@ struct Io {
     plan: Sub<v1::PlanResult>,
     control: Sub<v1::ClockControl>,
     state_pub: Pub,
+    admit_pub: Pub,
     clock_pub: Pub,
     dynamics: Liveness,
     planners: Liveness,
@@ -73,9 +74,11 @@ struct Io {
 
 impl Io {
     async fn publish_state(&self, clock: &mut Clock) -> anyhow::Result<()> {
-        self.state_pub
-            .put(&clock.state_message(self.node.header()))
-            .await?;
+        let msg = clock.state_message(self.node.header());
+        self.state_pub.put(&msg).await?;
+        if !msg.admitted_goals.is_empty() {
+            self.admit_pub.put(&msg).await?;
+        }
         Ok(())
     }
 
@@ -182,6 +185,7 @@ pub async fn run(
     let control = builder.subscriber(topics.control()).await?;
     let node = builder.announce().await?;
     let state_pub = node.publisher(topics.state()).await?;
+    let admit_pub = node.publisher(topics.admit()).await?;
     let clock_pub = node.publisher(topics.clock()).await?;
     let dynamics = Liveness::watch(session, topics.alive_any(service::DYNAMICS)).await?;
     let planners = Liveness::watch(session, topics.alive_any(service::PLANNER)).await?;
@@ -192,6 +196,7 @@ pub async fn run(
         plan,
         control,
         state_pub,
+        admit_pub,
         clock_pub,
         dynamics,
         planners,
