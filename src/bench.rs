@@ -115,9 +115,23 @@ fn typical_state() -> wmra_proto::v1::JointState {
         header: Some(wmra_proto::header("plant/main")),
         step: 123_456,
         t: 123.456,
-        q: vec![1.234_567_890_123, 0.723_456_789_012, 1.312_345_678_901, 0.271_234_567_890],
-        qd: vec![0.012_345_678_9, -0.023_456_789_01, 0.034_567_890_12, 0.045_678_901_23],
-        tool: Some(wmra_proto::check::to_vec3([0.123_456_789, 0.234_567_89, 0.345_678_9])),
+        q: vec![
+            1.234_567_890_123,
+            0.723_456_789_012,
+            1.312_345_678_901,
+            0.271_234_567_890,
+        ],
+        qd: vec![
+            0.012_345_678_9,
+            -0.023_456_789_01,
+            0.034_567_890_12,
+            0.045_678_901_23,
+        ],
+        tool: Some(wmra_proto::check::to_vec3([
+            0.123_456_789,
+            0.234_567_89,
+            0.345_678_9,
+        ])),
         admitted_goals: vec![],
     }
 }
@@ -170,7 +184,12 @@ pub async fn lockstep(
     let mut procs = vec![
         mesh.spawn(0, &["planner"], &[], None)?,
         mesh.spawn(1, &["dynamics"], &[], None)?,
-        mesh.spawn(2, &["plant"], &["--start", "on-goal", "--stop-at-rest"], None)?,
+        mesh.spawn(
+            2,
+            &["plant"],
+            &["--start", "on-goal", "--stop-at-rest"],
+            None,
+        )?,
     ];
     for who in ["planner", "dynamics", "plant"] {
         let mut l = wmra_bus::Liveness::watch(&session, topics.alive_any(who)).await?;
@@ -234,7 +253,9 @@ pub async fn lockstep(
         if i == warmup {
             started = std::time::Instant::now();
         }
-        ping.put(payload.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        ping.put(payload.clone())
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         tokio::time::timeout(std::time::Duration::from_secs(10), pongs.recv_async())
             .await
             .context("pong timed out")?

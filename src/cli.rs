@@ -474,7 +474,11 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             Ok(0)
         }
         Command::Bench {
-            what: BenchWhat::Lockstep { sim_seconds, roundtrips },
+            what:
+                BenchWhat::Lockstep {
+                    sim_seconds,
+                    roundtrips,
+                },
         } => {
             if !(sim_seconds.is_finite() && sim_seconds > 0.0 && sim_seconds <= 3600.0) {
                 bail!("--sim-seconds {sim_seconds}: must be in (0, 3600]");

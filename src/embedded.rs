@@ -240,7 +240,7 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
         target: Some(wmra_proto::check::to_vec3(opts.goal)),
         duration: opts.duration,
         planner: String::new(),
-        options: Some(opts.goal_options.clone()),
+        options: Some(opts.goal_options),
         start_time: Some(0.0),
         via: opts
             .via

@@ -1,17 +1,679 @@
-//! `wmra report` (being written by the report work; replaced wholesale).
+//! `wmra report --out DIR`: reproduce the paper's figures 4-12 and the numbers behind its claims.
+//!
+//! This module gathers the data — the workspace maps, the checks of Pos1/Pos2 (eq. 35-36)
+//! against Table 2, the plans, the co-simulation runs (all four services in this process, as
+//! `wmra run`), the track-vs-fixed-base torque comparison — and hands it to the pure
+//! `wmra-report` crate, which draws the figures and writes `report.md` and `numbers.json`.
+//!
+//! The paper's example cannot run under its own limits (Pos1 needs theta3 = 0 < 10°), so two
+//! motions to Pos2 are shown: `paper` reproduces the paper's figure with every limit off (IK,
+//! planner, and the plant's end stops: `Model::without_limits`) from Pos1's pose
+//! q = [0, 0, 0, 0]; `limits` runs under Table 2 from the in-limit pose nearest to Pos1's
+//! solution, to the middle of the only track interval from which Pos2 is reachable in limits.
 
-/// Arguments.
+use std::io::IsTerminal as _;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{anyhow, bail, Context};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use wmra_model::ik::{self, IkOptions, TrackPolicy};
+use wmra_model::workspace::{self, WorkspaceSettings};
+use wmra_model::{dynamics, kinematics, Model, Vector3, Vector4, NDOF, Y_B};
+use wmra_proto::v1;
+use wmra_report::{Comparison, Param, PointCheck, Report, Scenario, SimRun, Trace};
+
+use crate::embedded::{self, RunOptions};
+
+/// The paper's eq. 35: Pos1 = [31, 0, 10] cm.
+pub const POS1: [f64; 3] = [0.31, 0.0, 0.10];
+/// The paper's eq. 36: Pos2 = [25.1, 64.5, 17.5] cm.
+pub const POS2: [f64; 3] = [0.251, 0.645, 0.175];
+
+/// Tool start of the track-vs-fixed-base task, m: in front of the arm at y = 0, 30 cm up.
+pub const COMPARE_FROM: [f64; 3] = [0.12, 0.0, 0.30];
+/// Tool goal of the task, m: the same height and distance from the chair's side, 20 cm further
+/// along the track — reachable from the fixed base too.
+pub const COMPARE_TO: [f64; 3] = [0.12, 0.20, 0.30];
+
+/// Arguments of `wmra report`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ReportArgs {
-    /// Output folder.
+    /// Output folder (created if missing): figures (PNG, SVG), report.md, numbers.json and the
+    /// co-simulation records.
     #[arg(long, value_name = "DIR")]
-    pub out: std::path::PathBuf,
+    pub out: PathBuf,
+    /// Model selection.
+    #[command(flatten)]
+    pub model: crate::cli::ModelArgs,
+    /// Duration of the Pos1 → Pos2 motion, s (the paper gives none).
+    #[arg(long, value_name = "SECONDS", default_value_t = 5.0)]
+    pub duration: f64,
+    /// Duration of the track-vs-fixed-base task, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    pub compare_duration: f64,
+    /// Plant control period, s (also the sampling of the planned paths).
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.001)]
+    pub dt: f64,
+    /// Side of the workspace measuring cells, m.
+    #[arg(long, value_name = "M", default_value_t = 0.005)]
+    pub cell: f64,
+    /// Skip the co-simulation runs (plans and inverse dynamics only).
+    #[arg(long)]
+    pub no_sim: bool,
+    /// Give up on a co-simulation run after this many wall-clock seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
+    pub timeout: f64,
+}
+
+impl ReportArgs {
+    fn validate(&self) -> anyhow::Result<()> {
+        for (flag, v, hi) in [
+            ("--duration", self.duration, 3600.0),
+            ("--compare-duration", self.compare_duration, 3600.0),
+            ("--timeout", self.timeout, 86400.0),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= hi) {
+                bail!("{flag} {v}: must be in (0, {hi}] seconds");
+            }
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1) {
+            bail!("--dt {}: must be in (0, 0.1] seconds", self.dt);
+        }
+        if self.duration / self.dt > 1e7 || self.compare_duration / self.dt > 1e7 {
+            bail!("--duration / --dt: at most 10^7 steps");
+        }
+        if !(self.cell.is_finite() && (1e-3..=0.1).contains(&self.cell)) {
+            bail!("--cell {}: must be in [0.001, 0.1] metres", self.cell);
+        }
+        Ok(())
+    }
+
+    /// The command line that reproduces this report.
+    fn command(&self) -> String {
+        let mut c = format!("wmra report --out {}", self.out.display());
+        if let Some(p) = &self.model.config {
+            c += &format!(" --config {}", p.display());
+        }
+        let d = ReportArgs {
+            out: PathBuf::new(),
+            model: crate::cli::ModelArgs { config: None },
+            duration: 5.0,
+            compare_duration: 2.0,
+            dt: 0.001,
+            cell: 0.005,
+            no_sim: false,
+            timeout: 600.0,
+        };
+        for (flag, v, default) in [
+            ("--duration", self.duration, d.duration),
+            (
+                "--compare-duration",
+                self.compare_duration,
+                d.compare_duration,
+            ),
+            ("--dt", self.dt, d.dt),
+            ("--cell", self.cell, d.cell),
+        ] {
+            if v != default {
+                c += &format!(" {flag} {v}");
+            }
+        }
+        if self.no_sim {
+            c += " --no-sim";
+        }
+        c
+    }
+}
+
+/// Progress on stderr: a bar on a terminal, nothing otherwise.
+fn progress_bar() -> ProgressBar {
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let pb = ProgressBar::with_draw_target(Some(0), target);
+    if let Ok(style) =
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+    {
+        pb.set_style(style);
+    }
+    pb.enable_steady_tick(Duration::from_millis(120));
+    pb
 }
 
 /// Write the report.
 pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
-    anyhow::bail!(
-        "wmra report is not built yet (would write to {})",
-        args.out.display()
+    args.validate()?;
+    let model = args.model.load()?;
+    let model_source = match &args.model.config {
+        Some(p) => format!("`{}`", p.display()),
+        None => "default (Table 2 geometry and limits, our inertial estimates)".to_string(),
+    };
+    let out = args.out.clone();
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+
+    let pb = progress_bar();
+    let sims = if args.no_sim { 0 } else { 2 };
+    pb.set_length(4 + sims);
+
+    pb.set_message("workspace maps (Fig. 4-6)");
+    // Track positions every 2 cm for the point clouds (the measures do not depend on it).
+    let settings = WorkspaceSettings {
+        cell: args.cell,
+        track_samples: 28,
+        ..WorkspaceSettings::default()
+    };
+    let maps = {
+        let m = model.clone();
+        tokio::task::spawn_blocking(move || workspace::maps(&m, &settings))
+            .await
+            .context("workspace task")?
+    };
+    pb.inc(1);
+
+    pb.set_message("Pos1, Pos2 against Table 2; plans");
+    let checks = [("Pos1", POS1), ("Pos2", POS2)]
+        .into_iter()
+        .map(|(name, p)| point_check(&model, name, p))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut setups = Vec::new();
+    let mut notes = Vec::new();
+    match paper_setup(&model, args) {
+        Ok(s) => setups.push(s),
+        Err(e) => notes.push(format!("No run of the paper's example: {e:#}.")),
+    }
+    match limits_setup(&model, args, &checks) {
+        Ok(s) => setups.push(s),
+        Err(e) => notes.push(format!("No run within the limits: {e:#}.")),
+    }
+    pb.inc(1);
+
+    let mut scenarios = Vec::new();
+    for setup in setups {
+        let planned = planned_trace(&setup.model, &setup.plan.trajectory, args.dt, args.duration);
+        let simulated = if args.no_sim {
+            None
+        } else {
+            pb.set_message(format!("co-simulation: {}", setup.title));
+            let sim = simulate(&setup, args, &out).await?;
+            pb.inc(1);
+            Some(sim)
+        };
+        scenarios.push(Scenario {
+            key: setup.key.to_string(),
+            title: setup.title.to_string(),
+            description: setup.description.clone(),
+            limits: setup.limits,
+            start_q: setup.start_q,
+            target_q: setup.plan.target_q,
+            duration: args.duration,
+            planned,
+            simulated,
+        });
+    }
+
+    pb.set_message("arm torques: track vs fixed base");
+    let comparison = match comparison(&model, args) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            notes.push(format!("No track-vs-fixed-base comparison: {e:#}."));
+            None
+        }
+    };
+    pb.inc(1);
+
+    notes.extend([
+        format!(
+            "The paper gives no duration for its example; we use {:.2} s (`--duration`) and the \
+             paper's rest-to-rest cubic (eq. 20-26) in joint space.",
+            args.duration
+        ),
+        "The paper gives no track position for Pos2 and no masses or inertias: the track \
+         position is chosen as stated per run, the inertial parameters are our estimates \
+         (docs/model.md), so the torque values are this model's, not the paper's (whose Fig. 12 \
+         gives no numbers we could compare with)."
+            .to_string(),
+        "The IK uses the corrected eq. 13 (docs/paper-map.md): with the printed sign the tool \
+         would miss the target."
+            .to_string(),
+    ]);
+
+    let parameters = parameters(args, &settings);
+    let report = Report {
+        model: model.clone(),
+        model_source,
+        command: args.command(),
+        parameters,
+        workspace: wmra_report::Workspace { maps, settings },
+        checks,
+        scenarios,
+        comparison,
+        notes,
+    };
+    pb.inc_length(wmra_report::steps(&report) as u64);
+    let written = {
+        let pb = pb.clone();
+        let out = out.clone();
+        tokio::task::spawn_blocking(move || {
+            wmra_report::write(&out, &report, &mut |step: &str| {
+                pb.set_message(format!("wrote {step}"));
+                pb.inc(1);
+            })
+        })
+        .await
+        .context("report task")??
+    };
+    pb.finish_and_clear();
+
+    let n = &written.numbers;
+    println!(
+        "wrote {} files to {} (page: {})",
+        written.files.len(),
+        out.display(),
+        out.join(wmra_report::PAGE).display()
+    );
+    println!(
+        "workspace: fixed base {:.5} m^3, with the track {:.5} m^3, ratio {:.2}",
+        n.workspace.full_fixed_base_m3, n.workspace.full_m3, n.workspace.volume_ratio
+    );
+    for r in &n.runs {
+        println!(
+            "{}: planned peak |tau| = [{:.4}, {:.4}, {:.4}] N·m, |F4| = {:.3} N{}",
+            r.key,
+            r.planned.peak_abs[0],
+            r.planned.peak_abs[1],
+            r.planned.peak_abs[2],
+            r.planned.peak_abs[3],
+            r.simulated
+                .as_ref()
+                .map(|s| format!(
+                    "; commanded [{:.4}, {:.4}, {:.4}] N·m, {:.3} N",
+                    s.commanded.peak_abs[0],
+                    s.commanded.peak_abs[1],
+                    s.commanded.peak_abs[2],
+                    s.commanded.peak_abs[3]
+                ))
+                .unwrap_or_default()
+        );
+    }
+    if let Some(c) = &n.comparison {
+        println!(
+            "arm torques, track moving / fixed base: peak ratio {:.3}; carriage motion adds at most {:.2} % of the peak",
+            c.peak_arm_ratio,
+            c.carriage_motion_share * 100.0
+        );
+    }
+    Ok(())
+}
+
+fn fk(model: &Model, q: &Vector4<f64>) -> Vector3<f64> {
+    kinematics::tool_position(model, q)
+}
+
+fn point_check(model: &Model, name: &str, p: [f64; 3]) -> anyhow::Result<PointCheck> {
+    let target = Vector3::from(p);
+    let free = model.without_limits();
+    let feasible_in_limits = ik::feasible_track(model, &target, true)
+        .with_context(|| format!("{name}: track search"))?;
+    let feasible_no_limits = ik::feasible_track(&free, &target, false)
+        .with_context(|| format!("{name}: track search, limits off"))?;
+    let in_limits = ik::solve(model, &target, &IkOptions::default()).map_err(|e| e.to_string());
+    let no_limits = ik::solve(
+        &free,
+        &target,
+        &IkOptions {
+            limits: false,
+            track: TrackPolicy::Nearest(0.0),
+        },
     )
+    .ok();
+    Ok(PointCheck {
+        name: name.to_string(),
+        target,
+        feasible_in_limits,
+        feasible_no_limits,
+        in_limits,
+        no_limits,
+    })
+}
+
+/// One motion to Pos2, ready to plan and run.
+struct Setup {
+    key: &'static str,
+    title: &'static str,
+    description: String,
+    limits: bool,
+    /// The model every service uses (limits off for the paper's run).
+    model: Model,
+    start_q: Vector4<f64>,
+    options: v1::GoalOptions,
+    plan: wmra_planner::Plan,
+}
+
+fn goal(target: [f64; 3], duration: f64, options: v1::GoalOptions) -> v1::Goal {
+    v1::Goal {
+        header: None,
+        id: 1,
+        target: Some(wmra_proto::check::to_vec3(target)),
+        duration: Some(duration),
+        planner: String::new(),
+        options: Some(options),
+        start_time: Some(0.0),
+        via: Vec::new(),
+    }
+}
+
+fn plan(
+    model: &Model,
+    start_q: &Vector4<f64>,
+    target: [f64; 3],
+    duration: f64,
+    options: v1::GoalOptions,
+) -> anyhow::Result<wmra_planner::Plan> {
+    wmra_planner::plan(
+        model,
+        &wmra_planner::Params::default(),
+        &goal(target, duration, options),
+        &wmra_planner::Start::at_rest(0.0, *start_q),
+    )
+    .map_err(|r| anyhow!("planning to {target:?} from {start_q:?}: {r}"))
+}
+
+/// The paper's example: every limit off, from Pos1's pose.
+fn paper_setup(model: &Model, args: &ReportArgs) -> anyhow::Result<Setup> {
+    let free = model.without_limits();
+    let start_q = ik::solve(
+        &free,
+        &Vector3::from(POS1),
+        &IkOptions {
+            limits: false,
+            track: TrackPolicy::Nearest(0.0),
+        },
+    )
+    .map_err(|e| anyhow!("Pos1 with the limits off: {e}"))?;
+    let options = v1::GoalOptions {
+        ignore_limits: true,
+        track_policy: v1::TrackPolicy::Nearest as i32,
+        track_position: None,
+        path: v1::PathKind::Cubic as i32,
+    };
+    let plan = plan(&free, &start_q, POS2, args.duration, options)?;
+    let description = format!(
+        "reproduces the paper's figure: the limits off in the IK, the planner and the plant \
+         (whose end stops would otherwise hold the arm inside them), from Pos1's pose {} to \
+         Pos2, the track position chosen by the planner's default policy (nearest to the start: \
+         y_b = {:.5} m).",
+        wmra_report::page::pose(&start_q),
+        plan.target_q[Y_B]
+    );
+    Ok(Setup {
+        key: "paper",
+        title: "paper's example (limits off)",
+        description,
+        limits: false,
+        model: free,
+        start_q,
+        options,
+        plan,
+    })
+}
+
+/// The same goal under Table 2: from the in-limit pose nearest to Pos1's solution, to the
+/// middle of Pos2's widest feasible track interval.
+fn limits_setup(model: &Model, args: &ReportArgs, checks: &[PointCheck]) -> anyhow::Result<Setup> {
+    let pos1 = checks
+        .iter()
+        .find(|c| c.name == "Pos1")
+        .context("no Pos1 check")?;
+    let pos2 = checks
+        .iter()
+        .find(|c| c.name == "Pos2")
+        .context("no Pos2 check")?;
+    let (start_q, start_text) = match (&pos1.in_limits, pos1.no_limits) {
+        (Ok(q), _) => (*q, "from Pos1's in-limit pose".to_string()),
+        (Err(_), Some(q)) => {
+            let lim = model.limits().position;
+            let clamped = Vector4::from_fn(|i, _| lim[i].clamp(q[i]));
+            let tool = fk(model, &clamped);
+            (
+                clamped,
+                format!(
+                    "from the in-limit pose nearest to Pos1's (limits-off) solution, each joint \
+                     clamped into Table 2 (the tool at {}, {:.1} mm from Pos1)",
+                    wmra_report::page::point(&tool),
+                    (tool - pos1.target).norm() * 1e3
+                ),
+            )
+        }
+        (Err(e), None) => bail!("Pos1 is out of reach even with the limits off ({e})"),
+    };
+    let widest = pos2
+        .feasible_in_limits
+        .iter()
+        .max_by(|a, b| a.span().total_cmp(&b.span()))
+        .ok_or_else(|| anyhow!("Pos2 is reachable within the limits from no track position"))?;
+    let y_b = widest.mid();
+    let options = v1::GoalOptions {
+        ignore_limits: false,
+        track_policy: v1::TrackPolicy::Fixed as i32,
+        track_position: Some(y_b),
+        path: v1::PathKind::Cubic as i32,
+    };
+    let plan = plan(model, &start_q, POS2, args.duration, options)?;
+    let intervals = pos2.feasible_in_limits.len();
+    let description = format!(
+        "the same goal under the limits (IK, planner, plant end stops), {start_text}, to Pos2 \
+         with the track at the middle of {} [{:.5}, {:.5}] m from which it is reachable in \
+         limits: y_b = {y_b:.5} m, for margin to the joint limits that bound the interval (the \
+         planner's default, nearest to the start, would end at the interval's end, a joint on \
+         its limit).",
+        if intervals == 1 {
+            "the only interval".to_string()
+        } else {
+            format!("the widest of {intervals} intervals")
+        },
+        widest.min,
+        widest.max
+    );
+    Ok(Setup {
+        key: "limits",
+        title: "within Table 2 limits",
+        description,
+        limits: true,
+        model: model.clone(),
+        start_q,
+        options,
+        plan,
+    })
+}
+
+/// `trajectory` sampled at `k dt` for `k = 0 ..= round(duration / dt)`, with the inverse
+/// dynamics (eq. 31) along it.
+fn planned_trace(
+    model: &Model,
+    trajectory: &wmra_model::trajectory::Trajectory,
+    dt: f64,
+    duration: f64,
+) -> Trace {
+    let n = (duration / dt).round() as usize;
+    let mut tr = Trace::default();
+    for k in 0..=n {
+        let t = k as f64 * dt;
+        let s = trajectory.sample(t);
+        tr.t.push(t);
+        tr.q.push(s.q);
+        tr.tau
+            .push(dynamics::inverse_dynamics(model, &s.q, &s.qd, &s.qdd));
+        tr.tool.push(fk(model, &s.q));
+    }
+    tr
+}
+
+/// Run the co-simulation of a setup and read its record back.
+async fn simulate(setup: &Setup, args: &ReportArgs, out: &Path) -> anyhow::Result<SimRun> {
+    let record_name = format!("run_{}.jsonl", setup.key);
+    let record = out.join(&record_name);
+    let mut o = RunOptions::new(POS2);
+    o.duration = Some(args.duration);
+    o.goal_options = setup.options;
+    o.model = setup.model.clone();
+    o.plant.dt = args.dt;
+    o.plant.initial_q = setup.start_q.into();
+    o.plant
+        .validate(&o.model)
+        .with_context(|| format!("plant parameters of the {} run", setup.key))?;
+    o.record = Some(record.clone());
+    o.run_id = format!("report-{}", setup.key);
+    o.timeout = Duration::from_secs_f64(args.timeout);
+    let report = embedded::run(o)
+        .await
+        .with_context(|| format!("co-simulation of the {} run", setup.key))?;
+    if let Some(r) = &report.rejection {
+        bail!("the planner rejected the {} run's goal: {r}", setup.key);
+    }
+    let text = std::fs::read_to_string(&record)
+        .with_context(|| format!("reading {}", record.display()))?;
+    let lines = wmra_bridge::recorder::parse_lines(&text)
+        .with_context(|| format!("parsing {}", record.display()))?;
+    let mut trace = Trace::default();
+    for l in &lines {
+        let q = Vector4::from(l.q);
+        trace.t.push(l.t);
+        trace.q.push(q);
+        trace.tau.push(Vector4::from(l.tau));
+        trace.tool.push(fk(&setup.model, &q));
+    }
+    Ok(SimRun {
+        trace,
+        success: report.outcome.success,
+        reason: report.outcome.reason.clone(),
+        final_tool_error: report.tool_error,
+        steps: report.outcome.last_step,
+        record_file: Some(record_name),
+    })
+}
+
+/// The paper's closing claim put to the test: one tool task (move the tool 20 cm along the
+/// chair's side, [`COMPARE_FROM`] → [`COMPARE_TO`]), on a fixed base (track held) and with the
+/// carriage following the tool (the track does the sideways motion, the arm keeps its pose),
+/// both planned by the planner with the paper's cubic under Table 2; inverse dynamics along
+/// each.
+fn comparison(model: &Model, args: &ReportArgs) -> anyhow::Result<Comparison> {
+    let from = Vector3::from(COMPARE_FROM);
+    let to = Vector3::from(COMPARE_TO);
+    let base = model.limits().position[Y_B].clamp(0.0);
+    let from_q = ik::solve(
+        model,
+        &from,
+        &IkOptions {
+            limits: true,
+            track: TrackPolicy::Fixed(base),
+        },
+    )
+    .map_err(|e| anyhow!("the task's start {}: {e}", wmra_report::page::point(&from)))?;
+    let moved = base + (to.y - from.y);
+    let opts = |y: f64| v1::GoalOptions {
+        ignore_limits: false,
+        track_policy: v1::TrackPolicy::Fixed as i32,
+        track_position: Some(y),
+        path: v1::PathKind::Cubic as i32,
+    };
+    let d = args.compare_duration;
+    let fixed_plan = plan(model, &from_q, COMPARE_TO, d, opts(base))
+        .context("the fixed base cannot do the task")?;
+    let track_plan = plan(model, &from_q, COMPARE_TO, d, opts(moved))
+        .context("the track variant cannot do the task")?;
+    let fixed = planned_trace(model, &fixed_plan.trajectory, args.dt, d);
+    let track = planned_trace(model, &track_plan.trajectory, args.dt, d);
+    let mut still = Trace::default();
+    for &t in &track.t {
+        let mut s = track_plan.trajectory.sample(t);
+        s.q[Y_B] = base;
+        s.qd[Y_B] = 0.0;
+        s.qdd[Y_B] = 0.0;
+        still.t.push(t);
+        still.q.push(s.q);
+        still
+            .tau
+            .push(dynamics::inverse_dynamics(model, &s.q, &s.qd, &s.qdd));
+        still.tool.push(fk(model, &s.q));
+    }
+    let description = format!(
+        "The task: carry the tool 20 cm along the side of the chair at constant height and \
+         distance, a reach both variants can make within Table 2. Both start from the same pose \
+         {} and are planned by the planner (the paper's cubic, limits on). **Fixed base**: the \
+         carriage is held at y_b = {base:.3} m, so the arm turns and reconfigures (end pose {}). \
+         **Track moving**: the carriage follows the tool to y_b = {moved:.3} m and the arm keeps \
+         its pose (end pose {}). Both are evaluated by inverse dynamics along the plan. The third \
+         row keeps the track variant's arm motion but holds the carriage still: the difference \
+         to the track row is what the carriage's acceleration itself costs the arm.",
+        wmra_report::page::pose(&from_q),
+        wmra_report::page::pose(&fixed_plan.target_q),
+        wmra_report::page::pose(&track_plan.target_q),
+    );
+    Ok(Comparison {
+        description,
+        from,
+        to,
+        duration: d,
+        fixed,
+        track,
+        carriage_still: still,
+    })
+}
+
+fn parameters(args: &ReportArgs, ws: &WorkspaceSettings) -> Vec<Param> {
+    let plant = wmra_plant::Params::default();
+    let dynp = wmra_dynamics::Params::default();
+    let planner = wmra_planner::Params::default();
+    let same = |v: &[f64; NDOF]| v.iter().all(|x| *x == v[0]);
+    let gains = if same(&dynp.kp) && same(&dynp.kd) {
+        format!("Kp = {} s⁻², Kd = {} s⁻¹", dynp.kp[0], dynp.kd[0])
+    } else {
+        format!("Kp = {:?} s⁻², Kd = {:?} s⁻¹", dynp.kp, dynp.kd)
+    };
+    vec![
+        Param::new(
+            "Pos1 → Pos2 duration",
+            format!("{} s", args.duration),
+            "ours: the paper gives none (`--duration`)",
+        ),
+        Param::new(
+            "path",
+            "cubic, rest to rest",
+            "eq. 20-26 in joint space (planner)",
+        ),
+        Param::new(
+            "plant period",
+            format!("{} s, {} RK4 sub-step(s)", args.dt, plant.substeps),
+            "lockstep co-simulation (`--dt`)",
+        ),
+        Param::new(
+            "controller",
+            gains,
+            "computed torque: inverse dynamics along the plan + feedback",
+        ),
+        Param::new(
+            "planner duration safety",
+            format!("{}", planner.duration_safety),
+            "unused here: every goal gives its duration",
+        ),
+        Param::new(
+            "track-vs-fixed task duration",
+            format!("{} s", args.compare_duration),
+            "`--compare-duration`",
+        ),
+        Param::new(
+            "workspace",
+            format!(
+                "{} samples per joint, {} track positions, {} mm cells",
+                ws.joint_samples,
+                ws.track_samples,
+                ws.cell * 1e3
+            ),
+            "point clouds from the joint grid; measures by grid membership (`--cell`)",
+        ),
+    ]
 }

@@ -40,7 +40,7 @@ pub fn run(args: &WorkspaceArgs) -> anyhow::Result<()> {
     let model = args.model.load()?;
     let mut settings = WorkspaceSettings::default();
     if let Some(c) = args.cell {
-        if !(c.is_finite() && c >= 1e-3 && c <= 0.1) {
+        if !(c.is_finite() && (1e-3..=0.1).contains(&c)) {
             anyhow::bail!("--cell {c}: must be in [0.001, 0.1] metres");
         }
         settings.cell = c;

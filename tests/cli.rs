@@ -17,15 +17,23 @@ fn model_answers_json_lines_in_order_and_survives_bad_lines() {
         .spawn()
         .expect("spawn");
     let input = concat!(
-        r#"{"op":"fk","q":[0,0,0,0]}"#, "\n",
+        r#"{"op":"fk","q":[0,0,0,0]}"#,
+        "\n",
         "this is not json\n",
-        r#"{"op":"ik","position":[0.2,0.3,0.25]}"#, "\n",
-        r#"{"op":"ik","position":[0.31,0,0.1],"track":0,"limits":false}"#, "\n",
-        r#"{"op":"ik","position":[0.31,0,0.1],"track":0}"#, "\n",
-        r#"{"op":"inverse_dynamics","q":[1,0.5,0.5,0.1],"qd":[0.1,0.2,0.3,0.4],"qdd":[1,1,1,1]}"#, "\n",
-        r#"{"op":"forward_dynamics","q":[1,0.5,0.5,0.1],"qd":[0,0,0,0],"tau":[0,0,0,0]}"#, "\n",
-        r#"{"op":"fk","q":[0,0,0]}"#, "\n",
-        r#"{"op":"teleport"}"#, "\n",
+        r#"{"op":"ik","position":[0.2,0.3,0.25]}"#,
+        "\n",
+        r#"{"op":"ik","position":[0.31,0,0.1],"track":0,"limits":false}"#,
+        "\n",
+        r#"{"op":"ik","position":[0.31,0,0.1],"track":0}"#,
+        "\n",
+        r#"{"op":"inverse_dynamics","q":[1,0.5,0.5,0.1],"qd":[0.1,0.2,0.3,0.4],"qdd":[1,1,1,1]}"#,
+        "\n",
+        r#"{"op":"forward_dynamics","q":[1,0.5,0.5,0.1],"qd":[0,0,0,0],"tau":[0,0,0,0]}"#,
+        "\n",
+        r#"{"op":"fk","q":[0,0,0]}"#,
+        "\n",
+        r#"{"op":"teleport"}"#,
+        "\n",
     );
     child
         .stdin
@@ -44,7 +52,10 @@ fn model_answers_json_lines_in_order_and_survives_bad_lines() {
     let x = lines[0]["position"][0].as_f64().expect("x");
     assert!((x - 0.31).abs() < 1e-12, "stretched arm reaches a2 + a3");
     assert_eq!(lines[0]["transform"].as_array().expect("rows").len(), 4);
-    assert!(lines[1]["error"].as_str().expect("error").contains("malformed"));
+    assert!(lines[1]["error"]
+        .as_str()
+        .expect("error")
+        .contains("malformed"));
     assert_eq!(lines[2]["q"].as_array().expect("q").len(), 4);
     let q: Vec<f64> = lines[3]["q"]
         .as_array()
@@ -52,9 +63,15 @@ fn model_answers_json_lines_in_order_and_survives_bad_lines() {
         .iter()
         .map(|v| v.as_f64().expect("num"))
         .collect();
-    assert!(q.iter().all(|v| v.abs() < 1e-9), "Pos1 with limits off is theta = 0: {q:?}");
     assert!(
-        lines[4]["error"].as_str().expect("error").contains("theta3"),
+        q.iter().all(|v| v.abs() < 1e-9),
+        "Pos1 with limits off is theta = 0: {q:?}"
+    );
+    assert!(
+        lines[4]["error"]
+            .as_str()
+            .expect("error")
+            .contains("theta3"),
         "Pos1 under Table 2 limits: {}",
         lines[4]
     );
@@ -62,8 +79,14 @@ fn model_answers_json_lines_in_order_and_survives_bad_lines() {
         assert!(lines[5].get(key).is_some(), "{key} in {}", lines[5]);
     }
     assert_eq!(lines[6]["qdd"].as_array().expect("qdd").len(), 4);
-    assert!(lines[7]["error"].as_str().expect("error").contains("3 entries"));
-    assert!(lines[8]["error"].as_str().expect("error").contains("unknown"));
+    assert!(lines[7]["error"]
+        .as_str()
+        .expect("error")
+        .contains("3 entries"));
+    assert!(lines[8]["error"]
+        .as_str()
+        .expect("error")
+        .contains("unknown"));
 }
 
 #[test]
@@ -87,11 +110,18 @@ fn model_config_selects_another_model_and_bad_configs_name_the_field() {
     let out = child.wait_with_output().expect("exits");
     let v: serde_json::Value =
         serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).expect("json");
-    assert!((v["position"][0].as_f64().expect("x") - 0.41).abs() < 1e-12, "{v}");
+    assert!(
+        (v["position"][0].as_f64().expect("x") - 0.41).abs() < 1e-12,
+        "{v}"
+    );
 
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "[geometry]\nd1 = 0.1\na2 = -0.15\na3 = 0.16\n").expect("write");
-    let out = wmra().args(["urdf", "--config"]).arg(&bad).output().expect("runs");
+    let out = wmra()
+        .args(["urdf", "--config"])
+        .arg(&bad)
+        .output()
+        .expect("runs");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("geometry.a2") && err.contains("> 0"), "{err}");
@@ -136,9 +166,16 @@ fn workspace_writes_the_maps_and_prints_the_table() {
             .arg(&dir)
             .output()
             .expect("runs");
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let table = String::from_utf8_lossy(&out.stdout);
-        assert!(table.contains("xz_plane") && table.contains("full_fixed_base"), "{table}");
+        assert!(
+            table.contains("xz_plane") && table.contains("full_fixed_base"),
+            "{table}"
+        );
         for name in ["xz_plane", "along_track", "full", "full_fixed_base"] {
             let f = dir.join(format!("{name}.{fmt}"));
             let text = std::fs::read_to_string(&f).expect("map written");
@@ -148,7 +185,10 @@ fn workspace_writes_the_maps_and_prints_the_table() {
             }
         }
     }
-    let out = wmra().args(["workspace", "--cell", "5"]).output().expect("runs");
+    let out = wmra()
+        .args(["workspace", "--cell", "5"])
+        .output()
+        .expect("runs");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--cell"));
 }

@@ -281,7 +281,12 @@ async fn killing_dynamics_pauses_sim_time_and_a_restart_resumes_exactly() {
 async fn a_router_with_clients_from_deploy_gives_the_same_record() {
     let dir = scratch("router");
     let reference = dir.join("inproc.jsonl");
-    assert!(in_process("t-router-ref", reference.clone()).await.outcome.success);
+    assert!(
+        in_process("t-router-ref", reference.clone())
+            .await
+            .outcome
+            .success
+    );
 
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let router_cfg = root.join("deploy/router.json5");
@@ -310,7 +315,19 @@ async fn a_router_with_clients_from_deploy_gives_the_same_record() {
     // The plant is the router; everyone else is its client.
     let mut procs = vec![spawn(
         "plant",
-        s(&[&run[..], &["--config", router, "-l", &ep, "--start", "on-goal", "--stop-at-rest"]].concat()),
+        s(&[
+            &run[..],
+            &[
+                "--config",
+                router,
+                "-l",
+                &ep,
+                "--start",
+                "on-goal",
+                "--stop-at-rest",
+            ],
+        ]
+        .concat()),
     )];
     for (name, extra) in [
         ("planner", vec![]),
@@ -329,14 +346,31 @@ async fn a_router_with_clients_from_deploy_gives_the_same_record() {
         s(&[
             &[goal.as_str()][..],
             &run[..],
-            &["--config", client, "-e", &ep, "--duration", &dur, "--start-time", "0", "--id", "1", "--wait", "240"],
+            &[
+                "--config",
+                client,
+                "-e",
+                &ep,
+                "--duration",
+                &dur,
+                "--start-time",
+                "0",
+                "--id",
+                "1",
+                "--wait",
+                "240",
+            ],
         ]
         .concat()),
     );
     // The goal client waits for the plant; the plant waits for a dynamics service.
-    let status = g.wait_timeout(Duration::from_secs(240)).expect("goal client finishes");
+    let status = g
+        .wait_timeout(Duration::from_secs(240))
+        .expect("goal client finishes");
     assert!(status.success(), "logs in {}", dir.display());
-    assert!(procs[3].wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()));
+    assert!(procs[3]
+        .wait_timeout(Duration::from_secs(30))
+        .is_some_and(|s| s.success()));
     assert_bit_identical(&read_record(&reference), &read_record(&record));
 }
 

@@ -49,7 +49,9 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             params: Default::default(),
         };
         let (sess, sig) = (s[0].clone(), shutdown.signal());
-        tasks.push(tokio::spawn(async move { wmra_planner::run(&sess, cfg, sig).await }));
+        tasks.push(tokio::spawn(async move {
+            wmra_planner::run(&sess, cfg, sig).await
+        }));
         let cfg = wmra_dynamics::Config {
             topics: topics.clone(),
             instance: "main".into(),
@@ -57,7 +59,9 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             params: Default::default(),
         };
         let (sess, sig) = (s[1].clone(), shutdown.signal());
-        tasks.push(tokio::spawn(async move { wmra_dynamics::run(&sess, cfg, sig).await }));
+        tasks.push(tokio::spawn(async move {
+            wmra_dynamics::run(&sess, cfg, sig).await
+        }));
         let cfg = wmra_bridge::Config {
             topics: topics.clone(),
             instance: "main".into(),
@@ -71,13 +75,26 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             wmra_bridge::run(&sess, cfg, None, sig).await.map(|_| ())
         }));
     }
-    let b = Node::join(&s[4], topics.clone(), "cli", "garbage").await.expect("node");
-    let events = b.subscriber::<v1::Event>(topics.event()).await.expect("sub");
-    let plans = b.subscriber::<v1::PlanResult>(topics.plan()).await.expect("sub");
-    let states = b.subscriber::<v1::JointState>(topics.state()).await.expect("sub");
+    let b = Node::join(&s[4], topics.clone(), "cli", "garbage")
+        .await
+        .expect("node");
+    let events = b
+        .subscriber::<v1::Event>(topics.event())
+        .await
+        .expect("sub");
+    let plans = b
+        .subscriber::<v1::PlanResult>(topics.plan())
+        .await
+        .expect("sub");
+    let states = b
+        .subscriber::<v1::JointState>(topics.state())
+        .await
+        .expect("sub");
     let node = b.announce().await.expect("announce");
     for who in ["planner", "dynamics", "bridge"] {
-        let mut l = wmra_bus::Liveness::watch(&s[4], topics.alive_any(who)).await.expect("watch");
+        let mut l = wmra_bus::Liveness::watch(&s[4], topics.alive_any(who))
+            .await
+            .expect("watch");
         assert!(l.wait_any(T).await.expect("live"), "{who} up");
     }
     let plant = {
@@ -90,7 +107,9 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         let (sess, sig) = (s[3].clone(), shutdown.signal());
         tokio::spawn(async move { wmra_plant::run(&sess, cfg, sig).await })
     };
-    let mut l = wmra_bus::Liveness::watch(&s[4], topics.alive_any("plant")).await.expect("watch");
+    let mut l = wmra_bus::Liveness::watch(&s[4], topics.alive_any("plant"))
+        .await
+        .expect("watch");
     assert!(l.wait_any(T).await.expect("live"));
     // The plant runs (holding): states flow.
     let first = next(&node, &states).await;
@@ -110,7 +129,9 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
     }
     tokio::time::sleep(Duration::from_millis(300)).await;
     for p in &pubs {
-        p.put_bytes(b"\xff\xfe this is not protobuf".to_vec()).await.expect("put");
+        p.put_bytes(b"\xff\xfe this is not protobuf".to_vec())
+            .await
+            .expect("put");
     }
     let wrong: [Vec<u8>; 7] = [
         wrong_schema::<v1::Goal>(|m| m.header = bad_header()),
@@ -173,11 +194,27 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             break;
         }
     }
-    assert_eq!(refused_on.len(), keys.len(), "refusals per topic: {refused_on:?}; codes {codes:?}");
-    assert!(codes.contains("decode_error") && codes.contains("schema_mismatch"), "{codes:?}");
-    assert!(codes.contains("goal_refused"), "NaN goal refused: {codes:?}");
-    assert!(codes.contains("out_of_reach"), "unreachable goal: {codes:?}");
-    assert!(codes.iter().any(|c| c.contains("state")), "NaN state refused: {codes:?}");
+    assert_eq!(
+        refused_on.len(),
+        keys.len(),
+        "refusals per topic: {refused_on:?}; codes {codes:?}"
+    );
+    assert!(
+        codes.contains("decode_error") && codes.contains("schema_mismatch"),
+        "{codes:?}"
+    );
+    assert!(
+        codes.contains("goal_refused"),
+        "NaN goal refused: {codes:?}"
+    );
+    assert!(
+        codes.contains("out_of_reach"),
+        "unreachable goal: {codes:?}"
+    );
+    assert!(
+        codes.iter().any(|c| c.contains("state")),
+        "NaN state refused: {codes:?}"
+    );
     let rejected = loop {
         let p = next(&node, &plans).await;
         if p.goal_id == 6 {
@@ -204,7 +241,10 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             break p;
         }
     };
-    assert!(matches!(accepted.outcome, Some(v1::plan_result::Outcome::Trajectory(_))));
+    assert!(matches!(
+        accepted.outcome,
+        Some(v1::plan_result::Outcome::Trajectory(_))
+    ));
     let later = loop {
         let st = next(&node, &states).await;
         if st.step > accepted.step + 100 {
@@ -214,10 +254,16 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
     assert!(later.q.iter().all(|x| x.is_finite()));
 
     shutdown.fire();
-    let out = tokio::time::timeout(T, plant).await.expect("plant stops").expect("no panic");
+    let out = tokio::time::timeout(T, plant)
+        .await
+        .expect("plant stops")
+        .expect("no panic");
     assert!(out.is_ok(), "{out:?}");
     for t in tasks {
-        let r = tokio::time::timeout(T, t).await.expect("stops").expect("no panic");
+        let r = tokio::time::timeout(T, t)
+            .await
+            .expect("stops")
+            .expect("no panic");
         assert!(r.is_ok(), "{r:?}");
     }
 }
@@ -230,13 +276,23 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
     let model = Model::default();
     let shutdown = Shutdown::new();
     // The test is the dynamics service.
-    let b = Node::join(&s[1], topics.clone(), "dynamics", "fake").await.expect("node");
-    let states = b.subscriber::<v1::JointState>(topics.state()).await.expect("sub");
-    let events = b.subscriber::<v1::Event>(topics.event()).await.expect("sub");
+    let b = Node::join(&s[1], topics.clone(), "dynamics", "fake")
+        .await
+        .expect("node");
+    let states = b
+        .subscriber::<v1::JointState>(topics.state())
+        .await
+        .expect("sub");
+    let events = b
+        .subscriber::<v1::Event>(topics.event())
+        .await
+        .expect("sub");
     let node = b.announce().await.expect("announce");
     let torque = node.publisher(topics.torque()).await.expect("pub");
-    let mut params = wmra_plant::Params::default();
-    params.peer_timeout = 0.3;
+    let params = wmra_plant::Params {
+        peer_timeout: 0.3,
+        ..Default::default()
+    };
     let q0 = Vector4::from(params.initial_q);
     let plant = {
         let cfg = wmra_plant::Config {
@@ -274,9 +330,15 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
         };
         torque.put(&answer(st.step, tau)).await.expect("put");
     }
-    assert_eq!(seen, vec![0, 1, 2, 3, 4, 4, 5, 6], "state 4 re-sent once, no step lost or doubled");
+    assert_eq!(
+        seen,
+        vec![0, 1, 2, 3, 4, 4, 5, 6],
+        "state 4 re-sent once, no step lost or doubled"
+    );
     let mut codes = Vec::new();
-    while let Ok(Ok(ev)) = tokio::time::timeout(Duration::from_millis(500), node.recv(&events)).await {
+    while let Ok(Ok(ev)) =
+        tokio::time::timeout(Duration::from_millis(500), node.recv(&events)).await
+    {
         if ev.code == "torque_refused" {
             codes.push(ev.message.clone());
         }
@@ -284,8 +346,18 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
             codes.push("timeout".into());
         }
     }
-    assert!(codes.iter().any(|m| m.contains("tau[0]") && m.contains("finite")), "{codes:?}");
-    assert!(codes.iter().any(|m| m.contains("tau[1] (theta2)") && m.contains("absurd")), "{codes:?}");
+    assert!(
+        codes
+            .iter()
+            .any(|m| m.contains("tau[0]") && m.contains("finite")),
+        "{codes:?}"
+    );
+    assert!(
+        codes
+            .iter()
+            .any(|m| m.contains("tau[1] (theta2)") && m.contains("absurd")),
+        "{codes:?}"
+    );
     assert!(codes.iter().any(|m| m.contains("3 entries")), "{codes:?}");
     assert!(codes.iter().any(|m| m == "timeout"), "{codes:?}");
     // The safe hold kept the arm where it was.
@@ -293,6 +365,9 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
     let q = Vector4::from_column_slice(&last.q);
     assert!((q - q0).amax() < 1e-6, "{q:?}");
     shutdown.fire();
-    let out = tokio::time::timeout(T, plant).await.expect("stops").expect("no panic");
+    let out = tokio::time::timeout(T, plant)
+        .await
+        .expect("stops")
+        .expect("no panic");
     assert!(out.is_ok(), "{out:?}");
 }

@@ -57,7 +57,7 @@ TRIG = {n: sp.Symbol(f"t.{n}", real=True) for n in TRIG_NAMES}
 s1, c1, s2, c2, s3, c3, s23, c23 = (TRIG[n] for n in TRIG_NAMES)
 YB = sp.Symbol("t.yb", real=True)  # y_b enters only the potential energy
 # Gravity in frame-1 axes: g1 = R01^T g = (c1 gx + s1 gy, c1 gy - s1 gx, gz). Writing U on it keeps
-# G compact; the generated code defines g1x, g1y where used (GRAV1 below).
+# G compact; the generated code defines g1x, g1y where used (see BINDINGS).
 G1X, G1Y = sp.Symbol("g1x", real=True), sp.Symbol("g1y", real=True)
 
 QD = [sp.Symbol(f"qd[{i}]", real=True) for i in range(4)]
@@ -288,7 +288,11 @@ def pr(e: sp.Expr, parent: int = 0) -> str:
     raise ValueError(f"cannot print {e!r} ({type(e)})")
 
 
-def emit_fn(name: str, doc: str, args: str, outputs: list[tuple[str, sp.Expr]], ret=None) -> str:
+def emit_fn(
+    name: str, doc: str, args: str, outputs: list[tuple[str, sp.Expr]], ret=None
+) -> tuple[str, int]:
+    """One Rust function computing `outputs` (target, expression) after `cse`; returns its text
+    and its operation count."""
     exprs = [e for _, e in outputs]
     subs, red = sp.cse(exprs, symbols=sp.numbered_symbols("x"), optimizations="basic")
     lines = []
@@ -321,7 +325,8 @@ def emit_fn(name: str, doc: str, args: str, outputs: list[tuple[str, sp.Expr]], 
 UPPER = [(i, j) for i in range(4) for j in range(i, 4)]
 
 
-def generate() -> str:
+def generate() -> tuple[str, dict[str, int]]:
+    """The whole generated file and the operation count of each function."""
     mm, cor, vel, grav, pot = derive()
     out = []
     out.append(
@@ -336,7 +341,6 @@ def generate() -> str:
 //! (mass `m`, first moment `h`, inertia `j` about the frame origin, body axes).
 //! Mass matrix entries are stored as the upper triangle, row by row:
 //! `[m00, m01, m02, m03, m11, m12, m13, m22, m23, m33]`.
-#![allow(clippy::neg_multiply, clippy::double_parens, clippy::precedence)]
 
 use crate::model::Model;
 

@@ -24,8 +24,7 @@ pub fn wmra() -> Command {
 
 /// Parse a JSONL record.
 pub fn read_record(path: &Path) -> Vec<Line> {
-    let text =
-        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     wmra_bridge::parse_lines(&text).expect("record parses")
 }
 
@@ -34,17 +33,16 @@ pub struct Mesh(pub wmra::procs::Mesh);
 
 impl Mesh {
     pub fn new(run: &str, n: usize) -> Self {
-        Self(
-            wmra::procs::Mesh::new(Path::new(env!("CARGO_BIN_EXE_wmra")), run, n)
-                .expect("ports"),
-        )
+        Self(wmra::procs::Mesh::new(Path::new(env!("CARGO_BIN_EXE_wmra")), run, n).expect("ports"))
     }
     pub fn args(&self, i: usize) -> wmra_bus::ZenohArgs {
         self.0.args(i)
     }
     /// Start `wmra <service> ...` as member i, logging into `log`.
     pub fn spawn(&self, i: usize, service: &str, extra: &[&str], log: &Path) -> Proc {
-        self.0.spawn(i, &[service], extra, Some(log)).expect("spawn wmra")
+        self.0
+            .spawn(i, &[service], extra, Some(log))
+            .expect("spawn wmra")
     }
 }
 

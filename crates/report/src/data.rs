@@ -227,8 +227,7 @@ impl Report {
                 sim.trace
                     .validate(&format!("scenario {} simulated", s.key))?;
             }
-            if s.key.is_empty() || !s.key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-            {
+            if s.key.is_empty() || !s.key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
                 return Err(ReportError::Input {
                     what: "scenario key".to_string(),
                     message: format!("{:?} must be non-empty ASCII letters, digits or _", s.key),

@@ -111,8 +111,16 @@ impl CheckNumbers {
             name: c.name.clone(),
             target: c.target.into(),
             reachable_in_limits: !c.feasible_in_limits.is_empty(),
-            feasible_track_in_limits: c.feasible_in_limits.iter().map(|r| [r.min, r.max]).collect(),
-            feasible_track_no_limits: c.feasible_no_limits.iter().map(|r| [r.min, r.max]).collect(),
+            feasible_track_in_limits: c
+                .feasible_in_limits
+                .iter()
+                .map(|r| [r.min, r.max])
+                .collect(),
+            feasible_track_no_limits: c
+                .feasible_no_limits
+                .iter()
+                .map(|r| [r.min, r.max])
+                .collect(),
             no_limits_q: c.no_limits.map(Into::into),
         }
     }
@@ -317,7 +325,11 @@ mod tests {
     fn tracking_error_interpolates() {
         let mut plan = trace(&[[0.0; 4]; 3]);
         plan.t = vec![0.0, 0.05, 0.1];
-        plan.tool = vec![Vector3::zeros(), Vector3::new(0.5, 0.0, 0.0), Vector3::zeros()];
+        plan.tool = vec![
+            Vector3::zeros(),
+            Vector3::new(0.5, 0.0, 0.0),
+            Vector3::zeros(),
+        ];
         let mut sim = trace(&[[0.0; 4]; 2]);
         sim.tool = vec![Vector3::zeros(), Vector3::new(1.0, 0.0, 0.0)];
         // At t = 0.05 the simulation is at 0.5 (interpolated): no error there; at t = 0.1 it is

@@ -166,7 +166,7 @@ impl Clock {
             goal.planner.as_str()
         };
         let key = format!("{}{}", self.planner_alive_prefix, planner);
-        if !alive.iter().any(|k| *k == key) {
+        if !alive.contains(&key) {
             return Err(format!(
                 "goal {} refused: Goal.planner = {planner:?} names no live planner (no liveliness token {key})",
                 goal.id

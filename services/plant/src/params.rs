@@ -147,12 +147,12 @@ impl Params {
         if !(1..=1000).contains(&self.substeps) {
             return Err(bad("substeps", self.substeps, "in 1..=1000"));
         }
-        for i in 0..NDOF {
+        for (i, name) in JOINT_NAMES.iter().enumerate() {
             let r = model.limits().position[i];
             let v = self.initial_q[i];
             if !v.is_finite() || !r.contains(v, 0.0) {
                 return Err(bad(
-                    &format!("initial_q[{i}] ({})", JOINT_NAMES[i]),
+                    &format!("initial_q[{i}] ({name})"),
                     v,
                     &format!("within the limit [{}, {}]", r.min, r.max),
                 ));
