@@ -8,9 +8,10 @@
 //!
 //! The expressions come from a symbolic Lagrangian derivation (`tools/derive_dynamics.py`,
 //! emitted into the private module `dynamics_generated`), written on the lumped inertial
-//! parameters of [`Model::lumped`], which the generated code reads straight off the model. The paper writes the gravity term as `G(Theta) g`; here the
-//! gravity vector of [`Model::gravity`] is folded into `G`, which is therefore a plain vector
-//! of generalised forces, `G = dU/dTheta`.
+//! parameters of [`Model::lumped`], which the generated code reads straight off the model.
+//! The paper writes the gravity term as `G(Theta) g`; here the gravity vector of
+//! [`Model::gravity`] is folded into `G`, which is therefore a plain vector of generalised
+//! forces, `G = dU/dTheta`.
 //!
 //! [`crate::rnea`] computes the same quantities by an independent Newton-Euler recursion; the
 //! tests hold the two together.
@@ -93,52 +94,6 @@ fn trig(q: &Vector4<f64>) -> gen::Trig {
         c23: c2 * c3 - s2 * s3,
         yb: q[3],
     }
-}
-
-/// `(sin x, cos x)` with one shared argument reduction, about three times faster than
-/// `f64::sin_cos` (two libm calls) and as accurate (absolute error below 2.5e-16 for
-/// |x| < 2^19, checked against std in the tests). Cody-Waite reduction `x = k pi/2 + r`,
-/// `|r| <= pi/4`, with a 33-bit head of pi/2 (so `k * PIO2_HI` and `x - k * PIO2_HI` are
-/// exact), then fdlibm's minimax kernels (`__kernel_sin`, `__kernel_cos`) on r. Larger or
-/// non-finite arguments go to std.
-#[inline(always)]
-fn sin_cos(x: f64) -> (f64, f64) {
-    const PIO2_HI: f64 = 1.5707963267341256; // first 33 bits of pi/2
-    const PIO2_LO: f64 = 6.077100506506192e-11; // pi/2 - PIO2_HI
-    const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
-    const S1: f64 = -0.16666666666666632;
-    const S2: f64 = 0.00833333333332249;
-    const S3: f64 = -0.0001984126982985795;
-    const S4: f64 = 2.7557313707070068e-06;
-    const S5: f64 = -2.5050760253406863e-08;
-    const S6: f64 = 1.58969099521155e-10;
-    const C1: f64 = 0.0416666666666666;
-    const C2: f64 = -0.001388888888887411;
-    const C3: f64 = 2.480158728947673e-05;
-    const C4: f64 = -2.7557314351390663e-07;
-    const C5: f64 = 2.087572321298175e-09;
-    const C6: f64 = -1.1359647557788195e-11;
-    if x.is_nan() || x.abs() >= 524_288.0 {
-        return x.sin_cos();
-    }
-    let kf = (x * std::f64::consts::FRAC_2_PI + ROUND) - ROUND;
-    let r = (x - kf * PIO2_HI) - kf * PIO2_LO;
-    let z = r * r;
-    let sin_r = r + z * r * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-    let hz = 0.5 * z;
-    let w = 1.0 - hz;
-    let cos_r =
-        w + (((1.0 - w) - hz) + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))));
-    // Quadrant k mod 4: (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s).
-    // Branch-free: the quadrant of a random angle is unpredictable.
-    let n = kf as i64 as u64;
-    let swap = (n & 1).wrapping_neg(); // all ones in odd quadrants
-    let (sb, cb) = (sin_r.to_bits(), cos_r.to_bits());
-    let s = (sb & !swap) | (cb & swap);
-    let c = (cb & !swap) | (sb & swap);
-    let flip_s = (n & 2) << 62;
-    let flip_c = (n.wrapping_add(1) & 2) << 62;
-    (f64::from_bits(s ^ flip_s), f64::from_bits(c ^ flip_c))
 }
 
 #[inline(always)]
@@ -333,37 +288,6 @@ pub fn energy(m: &Model, q: &Vector4<f64>, qd: &Vector4<f64>) -> Energy {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
-
-    #[test]
-    fn fast_sin_cos_matches_std() {
-        let mut worst = 0.0_f64;
-        let mut check = |x: f64| {
-            let (s, c) = sin_cos(x);
-            let (s0, c0) = x.sin_cos();
-            worst = worst.max((s - s0).abs()).max((c - c0).abs());
-        };
-        // A deterministic sweep (Weyl sequence) over several ranges, plus special points.
-        let mut u = 0.5_f64;
-        for i in 0..200_000 {
-            u = (u + 0.618_033_988_749_894_9) % 1.0;
-            let span = [4.0, 40.0, 4000.0, 500_000.0][i % 4];
-            check((2.0 * u - 1.0) * span);
-        }
-        for k in -40..=40 {
-            let x = f64::from(k) * std::f64::consts::FRAC_PI_4;
-            check(x);
-            check(x.next_up());
-            check(x.next_down());
-        }
-        for x in [
-            0.0, -0.0, 1e-300, 5e-324, 524_287.9, 524_288.0, 1e10, -1e300,
-        ] {
-            check(x);
-        }
-        assert!(worst <= 2.5e-16, "worst absolute error {worst:e}");
-        assert!(sin_cos(f64::NAN).0.is_nan() && sin_cos(f64::INFINITY).1.is_nan());
-        assert_eq!(sin_cos(0.0), (0.0, 1.0));
-    }
 
     fn packed(a: &Matrix4<f64>) -> [f64; 10] {
         [

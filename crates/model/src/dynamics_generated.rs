@@ -9,7 +9,6 @@
 //! (mass `m`, first moment `h`, inertia `j` about the frame origin, body axes).
 //! Mass matrix entries are stored as the upper triangle, row by row:
 //! `[m00, m01, m02, m03, m11, m12, m13, m22, m23, m33]`.
-#![allow(clippy::neg_multiply, clippy::double_parens, clippy::precedence)]
 
 use crate::model::Model;
 

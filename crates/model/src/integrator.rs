@@ -102,9 +102,10 @@ impl Default for EndStops {
     /// limits (1.1e-3, 1.4e-3, 2.0e-4 kg·m²; 0.98 kg). The actuator bounds (5, 10, 5 N·m; 50 N)
     /// then push 5, 10, 25 mrad and 0.1 mm past a stop. The damping is a damping ratio of 0.5 at
     /// that inertia (`c_i = sqrt(k_i m_i)`; lower with a payload). With `|λ| h ≤ 1000 rad/s · h`,
-    /// RK4 is stable at dt = 1 ms even without substeps (|λ h| ≤ 1 < 2.6) and accurate to well
-    /// under 1 % per contact with `plant_step(.., dt = 1 ms, substeps >= 4)` (|λ h| ≤ 0.25).
-    /// A much lighter model needs stiffer substepping or softer stops.
+    /// RK4 is stable at dt = 1 ms even without substeps (|λ h| ≤ 1 < 2.6), and with
+    /// `plant_step(.., dt = 1 ms, substeps >= 4)` (|λ h| ≤ 0.25) a contact's peak penetration is
+    /// within 1 % of a 64-substep reference (both tested). A much lighter model needs more
+    /// substeps or softer stops.
     fn default() -> Self {
         Self {
             stiffness: [1000.0, 1000.0, 200.0, 5.0e5],

@@ -158,8 +158,9 @@ fn energy_drift_over_a_million_steps_is_bounded() {
     );
     // Not vacuous: the arm really moved and traded energy.
     assert!(max_kinetic > 0.1 * scale, "max kinetic {max_kinetic}");
-    // Measured: 1.6e-5 J (4.4e-6 m g L; the motion is chaotic, so the last digits depend on
-    // rounding). RK4 loses energy slowly and steadily; bound it with a 10x margin.
+    // Measured: 1.6e-5 to 1.8e-5 J (4.4e-6 to 5.0e-6 m g L; the motion is chaotic, so the
+    // figure moves with rounding). RK4 loses energy slowly and steadily; bound it with a 10x
+    // margin.
     assert!(
         max_drift < 5e-5 * scale,
         "drift {max_drift:e} J vs scale {scale} J"

@@ -72,7 +72,7 @@ fn check(name: &str, model: &Model, seed: u64) -> [f64; 4] {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("pinocchio-{name}"));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let urdf = dir.join("wmra.urdf");
-    std::fs::write(&urdf, dev_urdf(model)).expect("write URDF");
+    std::fs::write(&urdf, wmra_model::urdf::to_urdf(model)).expect("write URDF");
 
     let mut rng = common::rng(seed);
     let states: Vec<_> = (0..STATES)
@@ -141,40 +141,10 @@ fn closed_form_dynamics_agree_with_pinocchio() {
     check("payload", &common::payload_model(), 2);
     // Random bodies (rotated inertias), a payload and a tilted gravity vector.
     check("random", &common::random_model(3, true), 3);
-}
-
-fn dev_urdf(m: &Model) -> String {
-    let g = m.geometry();
-    let b = m.bodies();
-    let inertial = |r: &wmra_model::RigidBody| {
-        let [ixx, iyy, izz, ixy, ixz, iyz] = r.inertia;
-        format!("<inertial><origin xyz=\"{:e} {:e} {:e}\" rpy=\"0 0 0\"/><mass value=\"{:e}\"/><inertia ixx=\"{ixx:e}\" iyy=\"{iyy:e}\" izz=\"{izz:e}\" ixy=\"{ixy:e}\" ixz=\"{ixz:e}\" iyz=\"{iyz:e}\"/></inertial>", r.com[0], r.com[1], r.com[2], r.mass)
-    };
-    let lim = "<limit lower=\"-100\" upper=\"100\" effort=\"100\" velocity=\"100\"/>";
-    let payload = b.payload.map(|p| inertial(&p)).unwrap_or_default();
-    format!(
-        r#"<?xml version="1.0"?>
-<robot name="wmra">
-<link name="world"/>
-<joint name="y_b" type="prismatic"><parent link="world"/><child link="carriage"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>{lim}</joint>
-<link name="carriage">{}</link>
-<joint name="theta1" type="revolute"><parent link="carriage"/><child link="turntable"/><origin xyz="0 0 {:e}" rpy="0 0 0"/><axis xyz="0 0 1"/>{lim}</joint>
-<link name="turntable">{}</link>
-<joint name="theta2" type="revolute"><parent link="turntable"/><child link="upper_arm"/><origin xyz="0 0 0" rpy="{:e} 0 0"/><axis xyz="0 0 1"/>{lim}</joint>
-<link name="upper_arm">{}</link>
-<joint name="theta3" type="revolute"><parent link="upper_arm"/><child link="forearm"/><origin xyz="{:e} 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>{lim}</joint>
-<link name="forearm">{}</link>
-<joint name="tool" type="fixed"><parent link="forearm"/><child link="end_effector"/><origin xyz="{:e} 0 0" rpy="0 0 0"/></joint>
-<link name="end_effector">{payload}</link>
-</robot>
-"#,
-        inertial(&b.carriage),
-        g.d1,
-        inertial(&b.turntable),
-        std::f64::consts::FRAC_PI_2,
-        inertial(&b.upper_arm),
-        g.a2,
-        inertial(&b.forearm),
-        g.a3
-    )
+    // No limits: the URDF's angles become `continuous` joints (Pinocchio's nq = 2, cos/sin).
+    check(
+        "unlimited",
+        &common::random_model(4, false).without_limits(),
+        4,
+    );
 }
