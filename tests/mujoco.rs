@@ -1,0 +1,105 @@
+//! The URDF export loads in MuJoCo and MuJoCo's dynamics of it agree with ours: mass matrix,
+//! bias forces (C qd + G) and forward dynamics, on seeded random states.
+//!
+//! Needs `python3` with `mujoco` (`pip install mujoco==4.0.1`, in tools/requirements.txt).
+//! Without it the test prints a loud skip message and passes, unless `CI` is set or
+//! `WMRA_REQUIRE_MUJOCO=1`, when it fails with the install hint.
+
+mod common;
+
+use std::process::Command;
+
+use serde_json::{json, Value};
+use wmra_model::{dynamics, Matrix4, Model, Vector4};
+
+const TOL: f64 = 1e-8;
+
+fn mujoco_available() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import mujoco"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return true;
+    }
+    let required = std::env::var_os("CI").is_some()
+        || std::env::var("WMRA_REQUIRE_MUJOCO").is_ok_and(|v| v == "1");
+    assert!(
+        !required,
+        "python3 cannot import mujoco, and CI / WMRA_REQUIRE_MUJOCO=1 requires it: pip install mujoco==4.0.1"
+    );
+    eprintln!("\n======== SKIPPED: MuJoCo cross-check (pip install mujoco==4.0.1) ========\n");
+    false
+}
+
+fn v4(v: &Value) -> Vector4<f64> {
+    Vector4::from_fn(|i, _| v[i].as_f64().expect("number"))
+}
+
+fn check(name: &str, model: &Model) {
+    let dir = common::scratch(&format!("mujoco-{name}"));
+    let urdf = dir.join("wmra.urdf");
+    std::fs::write(&urdf, wmra_model::urdf::to_urdf(model)).expect("write");
+    let states = wmra::bench::random_states(model, 200, 11);
+    let spec = json!({
+        "urdf": urdf,
+        "states": states.iter().map(|(q, qd, tau)| json!({
+            "q": q.as_slice(), "qd": qd.as_slice(), "tau": tau.as_slice()
+        })).collect::<Vec<_>>(),
+    });
+    let input = dir.join("in.json");
+    std::fs::write(&input, spec.to_string()).expect("write");
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/mujoco_check.py");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(&input)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let res: Value = serde_json::from_slice(&out.stdout).expect("json");
+    let mut worst = [0.0f64; 3];
+    for ((q, qd, tau), r) in states
+        .iter()
+        .zip(res["results"].as_array().expect("results"))
+    {
+        let m_mj = Matrix4::from_fn(|i, j| r["M"][i][j].as_f64().expect("number"));
+        let t = dynamics::terms(model, q, qd);
+        let bias = t.velocity + t.gravity;
+        let qdd = dynamics::forward_dynamics(model, q, qd, tau).expect("forward dynamics");
+        let errs = [
+            (t.mass_matrix - m_mj).norm() / m_mj.norm(),
+            (bias - v4(&r["bias"])).norm() / v4(&r["bias"]).norm().max(1e-12),
+            (qdd - v4(&r["qacc"])).norm() / v4(&r["qacc"]).norm().max(1e-12),
+        ];
+        for (w, e) in worst.iter_mut().zip(errs) {
+            *w = w.max(e);
+        }
+    }
+    eprintln!(
+        "MuJoCo {} ({name}): worst relative error M {:.1e}, C qd + G {:.1e}, forward dynamics {:.1e}",
+        res["mujoco_version"], worst[0], worst[1], worst[2]
+    );
+    assert!(
+        worst.iter().all(|e| *e < TOL),
+        "{name}: {worst:?} (tolerance {TOL})"
+    );
+}
+
+#[test]
+fn mujoco_loads_the_urdf_and_agrees_with_our_dynamics() {
+    if !mujoco_available() {
+        return;
+    }
+    check("default", &Model::default());
+    let mut p = wmra_model::ModelParams::default();
+    p.bodies.payload = Some(wmra_model::RigidBody::solid_box(
+        0.2,
+        [0.01, 0.0, 0.02],
+        [0.05, 0.04, 0.06],
+    ));
+    check("payload", &Model::new(p).expect("valid"));
+}
