@@ -4,8 +4,13 @@
 //! `ClockStatus FINISHED`. The time runs from the first put to `run` returning (every line
 //! written and flushed, the Rerun file flushed).
 //!
+//! Then the same in lockstep: a fake plant publishes `JointState k` and waits for
+//! `TorqueCommand k` from a fake dynamics (an echo on a third peer) before step `k+1`, without
+//! a bridge, with a recording bridge, and with a bridge also logging to Rerun: the lockstep
+//! rate must not drop.
+//!
 //! ```text
-//! cargo run --release -p wmra-bridge --example rate -- [STEPS]
+//! cargo run --release -p wmra-bridge --example rate -- [STEPS [ROUNDS]]
 //! ```
 
 use std::time::{Duration, Instant};
@@ -14,7 +19,7 @@ use wmra_bridge::{open_rerun, Config, Params, RerunSink, APP_ID};
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, ZenohArgs};
 use wmra_proto::v1;
 
-async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<()> {
+async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<f64> {
     let run = format!("rate-{}", std::process::id());
     let ports = free_local_ports(2)?;
     let a = ZenohArgs::loopback(&run, vec![tcp_local(ports[0])], vec![]);
@@ -112,7 +117,161 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
     let _ = std::fs::remove_dir_all(&dir);
     let _ = sb.close().await;
     let _ = sa.close().await;
-    Ok(())
+    Ok(steps as f64 / secs)
+}
+
+fn state_msg(h: v1::Header, k: u64) -> v1::JointState {
+    let t = k as f64 * 1e-3;
+    let s = (t * 3.0).sin();
+    v1::JointState {
+        header: Some(h),
+        step: k,
+        t,
+        q: vec![1.0 + 0.3 * s, 0.6, 0.9 - 0.2 * s, 0.1 + 0.05 * s],
+        qd: vec![0.9 * s, 0.0, -0.6 * s, 0.15 * s],
+        tool: None,
+        admitted_goals: vec![],
+    }
+}
+
+fn torque_msg(h: v1::Header, k: u64) -> v1::TorqueCommand {
+    let s = (k as f64 * 3e-3).sin();
+    v1::TorqueCommand {
+        header: Some(h),
+        step: k,
+        tau: vec![0.1 * s, 1.2, 0.4, 3.0 * s],
+        feedforward: vec![0.1 * s, 1.1, 0.4, 3.0 * s],
+        feedback: vec![0.0, 0.1, 0.0, 0.0],
+        q_ref: vec![1.0 + 0.3 * s, 0.6, 0.9 - 0.2 * s, 0.1 + 0.05 * s],
+        qd_ref: vec![0.9 * s, 0.0, -0.6 * s, 0.15 * s],
+        goal_id: 1,
+    }
+}
+
+/// Lockstep plant/dynamics pair, optionally watched by a bridge (`Some(rrd)`: with Rerun).
+async fn lockstep(label: &str, steps: u64, bridge: Option<bool>) -> anyhow::Result<f64> {
+    let run = format!("lock-{}", std::process::id());
+    let ports = free_local_ports(3)?;
+    let eps: Vec<String> = ports.iter().map(|p| tcp_local(*p)).collect();
+    let pa = ZenohArgs::loopback(&run, vec![eps[0].clone()], vec![]);
+    let da = ZenohArgs::loopback(&run, vec![eps[1].clone()], vec![eps[0].clone()]);
+    let ba = ZenohArgs::loopback(
+        &run,
+        vec![eps[2].clone()],
+        vec![eps[0].clone(), eps[1].clone()],
+    );
+    let plant_s = pa.open().await?;
+    let dyn_s = da.open().await?;
+    let topics = pa.topics()?;
+    let dir = std::env::temp_dir().join(format!("wmra-bridge-lock-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+
+    let mut bridge_task = None;
+    let mut bridge_session = None;
+    if let Some(rrd) = bridge {
+        let bs = ba.open().await?;
+        let rec = if rrd {
+            open_rerun(&RerunSink::Save(dir.join("lock.rrd")), APP_ID)?
+        } else {
+            None
+        };
+        let cfg = Config {
+            topics: topics.clone(),
+            instance: "rate".into(),
+            model: wmra_model::Model::default(),
+            params: Params {
+                history_timeout: 0.0,
+                ..Params::default()
+            },
+            record: Some(dir.join("lock.jsonl")),
+            rerun: RerunSink::None,
+        };
+        let bs2 = bs.clone();
+        bridge_task = Some(tokio::spawn(async move {
+            wmra_bridge::run(&bs2, cfg, rec, std::future::pending()).await
+        }));
+        let mut live = Liveness::watch(&plant_s, topics.alive_any("bridge")).await?;
+        anyhow::ensure!(live.wait_any(Duration::from_secs(30)).await?, "no bridge");
+        bridge_session = Some(bs);
+    }
+
+    // The fake dynamics: answer every state with its torque.
+    let dynamics = Node::join(&dyn_s, topics.clone(), "dynamics", "rate").await?;
+    let states: wmra_bus::Sub<v1::JointState> = dynamics.subscriber(topics.state()).await?;
+    let dynamics = dynamics.announce().await?;
+    let torque_pub = dynamics.publisher(topics.torque()).await?;
+    let echo = tokio::spawn(async move {
+        while let Ok(s) = dynamics.recv(&states).await {
+            let last = s.step + 1 == steps;
+            if torque_pub
+                .put(&torque_msg(dynamics.header(), s.step))
+                .await
+                .is_err()
+                || last
+            {
+                break;
+            }
+        }
+    });
+    let plant = Node::join(&plant_s, topics.clone(), "plant", "rate").await?;
+    let torques: wmra_bus::Sub<v1::TorqueCommand> = plant.subscriber(topics.torque()).await?;
+    let plant = plant.announce().await?;
+    let state_pub = plant.publisher(topics.state()).await?;
+    let clock_pub = plant.publisher(topics.clock()).await?;
+    let mut live = Liveness::watch(&plant_s, topics.alive_any("dynamics")).await?;
+    anyhow::ensure!(live.wait_any(Duration::from_secs(30)).await?, "no dynamics");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+
+    let start = Instant::now();
+    for k in 0..steps {
+        state_pub.put(&state_msg(plant.header(), k)).await?;
+        loop {
+            let c = plant.recv(&torques).await?;
+            if c.step == k {
+                break;
+            }
+        }
+    }
+    let lockstep_secs = start.elapsed().as_secs_f64();
+    clock_pub
+        .put(&v1::ClockStatus {
+            header: Some(plant.header()),
+            mode: v1::ClockMode::Lockstep as i32,
+            phase: v1::ClockPhase::Finished as i32,
+            step: steps - 1,
+            t: (steps - 1) as f64 * 1e-3,
+            reason: "rate test".into(),
+            missed_deadlines: 0,
+            success: true,
+        })
+        .await?;
+    let _ = echo.await;
+    let mut note = String::new();
+    if let Some(task) = bridge_task {
+        let summary = task.await??;
+        anyhow::ensure!(summary.steps_written == steps, "{summary:?}");
+        note = format!(
+            "(bridge done {:.3} s after the last step; {} steps logged to Rerun)",
+            start.elapsed().as_secs_f64() - lockstep_secs,
+            summary.telemetry.steps
+        );
+    }
+    println!(
+        "{label:<34} {steps:>7} steps in {lockstep_secs:6.3} s = {:>8.0} steps/s  {note}",
+        steps as f64 / lockstep_secs
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    if let Some(bs) = bridge_session {
+        let _ = bs.close().await;
+    }
+    let _ = dyn_s.close().await;
+    let _ = plant_s.close().await;
+    Ok(steps as f64 / lockstep_secs)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 4)]
@@ -122,8 +281,43 @@ async fn main() -> anyhow::Result<()> {
         .map(|s| s.parse())
         .transpose()?
         .unwrap_or(50_000);
-    once("JSONL only", steps, 10, false).await?;
-    once("JSONL + Rerun .rrd, every = 10", steps, 10, true).await?;
-    once("JSONL + Rerun .rrd, every = 1", steps, 1, true).await?;
+    let rounds: usize = std::env::args()
+        .nth(2)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(3);
+    // Rounds interleave the configurations, so a busy machine affects them alike.
+    let mut thr = vec![Vec::new(); 3];
+    let mut lock = vec![Vec::new(); 3];
+    for round in 0..rounds {
+        println!("round {}:", round + 1);
+        thr[0].push(once("bridge alone: JSONL", steps, 10, false).await?);
+        thr[1].push(once("bridge alone: JSONL + .rrd, every 10", steps, 10, true).await?);
+        thr[2].push(once("bridge alone: JSONL + .rrd, every 1", steps, 1, true).await?);
+        lock[0].push(lockstep("lockstep, no bridge", steps, None).await?);
+        lock[1].push(lockstep("lockstep + bridge: JSONL", steps, Some(false)).await?);
+        lock[2].push(lockstep("lockstep + bridge: JSONL + .rrd /10", steps, Some(true)).await?);
+    }
+    println!("median of {rounds} rounds, {steps} steps each (steps/s):");
+    for (name, v) in [
+        "bridge alone, JSONL only",
+        "bridge alone, JSONL + .rrd, every = 10",
+        "bridge alone, JSONL + .rrd, every = 1",
+    ]
+    .iter()
+    .zip(thr)
+    {
+        println!("  {name:<44} {:>8.0}", median(v));
+    }
+    for (name, v) in [
+        "lockstep plant<->dynamics, no bridge",
+        "lockstep + bridge (JSONL)",
+        "lockstep + bridge (JSONL + .rrd, every = 10)",
+    ]
+    .iter()
+    .zip(lock)
+    {
+        println!("  {name:<44} {:>8.0}", median(v));
+    }
     Ok(())
 }

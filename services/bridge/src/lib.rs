@@ -74,14 +74,39 @@ pub fn open_rerun(sink: &RerunSink, app_id: &str) -> anyhow::Result<Option<Recor
         RerunSink::Save(path) => b
             .save(path)
             .with_context(|| format!("--save {}", path.display()))?,
-        RerunSink::Connect(url) => b
-            .connect_grpc_opts(url.clone())
-            .with_context(|| format!("--connect-viewer {url}"))?,
+        RerunSink::Connect(url) => {
+            viewer_reachable(url).with_context(|| format!("--connect-viewer {url}"))?;
+            b.connect_grpc_opts(url.clone())
+                .with_context(|| format!("--connect-viewer {url}"))?
+        }
         RerunSink::Spawn => b.spawn().context(
             "--spawn: could not start the Rerun viewer; install it with `pip install rerun-sdk==0.36.3`",
         )?,
     };
     Ok(Some(rec))
+}
+
+/// Refuse a viewer URL nobody listens on: the SDK's gRPC client would queue data and, once its
+/// queue is full, block the logging thread until a viewer appears.
+fn viewer_reachable(url: &str) -> anyhow::Result<()> {
+    use std::net::{TcpStream, ToSocketAddrs};
+    let rest = url
+        .split_once("://")
+        .map(|(_, r)| r)
+        .ok_or_else(|| anyhow::anyhow!("not a URL like {DEFAULT_VIEWER_URL}"))?;
+    let authority = rest.split('/').next().unwrap_or(rest);
+    let addrs: Vec<_> = authority
+        .to_socket_addrs()
+        .with_context(|| format!("{authority:?} is not a host:port"))?
+        .collect();
+    for a in &addrs {
+        if TcpStream::connect_timeout(a, Duration::from_secs(1)).is_ok() {
+            return Ok(());
+        }
+    }
+    anyhow::bail!(
+        "no Rerun viewer listens at {authority}: start one with `rerun` (pip install rerun-sdk==0.36.3), or use --spawn or --save FILE.rrd"
+    )
 }
 
 /// Everything the bridge needs.
@@ -145,6 +170,17 @@ enum Incoming {
     Closed(String),
     Shutdown,
     FinishTimeout,
+}
+
+/// The run has ended at `step` (ClockStatus FINISHED); the bridge is completing its lines.
+struct Finishing {
+    step: u64,
+    success: bool,
+    reason: String,
+    /// Give up on missing lines at this instant (moved on by every state or torque).
+    deadline: Instant,
+    /// Every line is written: stop at this instant.
+    linger_until: Option<Instant>,
 }
 
 /// Sim times of recent states, to time events and plan results that name only a step.
@@ -250,7 +286,7 @@ impl Bridge {
     async fn log_step(&mut self, r: StepRecord) {
         self.last_logged = Some(r.state.step);
         if let Some(w) = &self.worker {
-            w.send(telemetry::Msg::Step(r)).await;
+            w.send(telemetry::Msg::Step(Box::new(r))).await;
         }
     }
 
@@ -333,6 +369,32 @@ impl Bridge {
             .await
     }
 
+    /// Take the states and torques already queued without going back through `select!`
+    /// (which re-arms six subscriptions per message): a cheap receive path at high rates.
+    async fn drain_ready(&mut self, subs: &Subs) -> anyhow::Result<()> {
+        for _ in 0..1024 {
+            let mut any = false;
+            if let Some(r) = subs.torque.try_recv_raw() {
+                any = true;
+                match r {
+                    Ok(c) => self.on_torque(subs.torque.key(), c).await?,
+                    Err(e) => self.refuse(subs.torque.key(), &e, e.code()).await,
+                }
+            }
+            if let Some(r) = subs.state.try_recv_raw() {
+                any = true;
+                match r {
+                    Ok(s) => self.on_state(subs.state.key(), s).await?,
+                    Err(e) => self.refuse(subs.state.key(), &e, e.code()).await,
+                }
+            }
+            if !any {
+                break;
+            }
+        }
+        Ok(())
+    }
+
     async fn on_plan(&mut self, p: v1::PlanResult) {
         let (step, t) = match &p.outcome {
             Some(v1::plan_result::Outcome::Trajectory(tr))
@@ -354,13 +416,6 @@ impl Bridge {
 
     async fn on_event(&mut self, ev: v1::Event) -> anyhow::Result<()> {
         self.events_received += 1;
-        // The plant refused a torque and applied its safe hold for that step.
-        if ev.code == "torque_refused" && ev.source == service::PLANT {
-            if let Some(k) = ev.step {
-                self.feed(|r, done| r.on_refused(k, &mut |x| done(x)))
-                    .await?;
-            }
-        }
         let (step, t) = match (ev.step, ev.t) {
             (Some(s), Some(t)) if t.is_finite() && t >= 0.0 => (s, t),
             (Some(s), _) => self.times.of(s),
@@ -459,6 +514,7 @@ pub async fn run(
             let mut w = Worker::spawn(
                 Telemetry::new(rec, cfg.model.clone(), p.telemetry()),
                 p.queue,
+                Duration::from_secs_f64(p.stall_timeout),
             )
             .context("starting the Rerun logging thread")?;
             w.ready().await;
@@ -500,23 +556,32 @@ pub async fn run(
 
     tokio::pin!(shutdown);
     let finish_timeout = Duration::from_secs_f64(p.finish_timeout);
-    // (step, success, reason, deadline) of the FINISHED status.
-    let mut finishing: Option<(u64, bool, String, Instant)> = None;
+    let linger = Duration::from_secs_f64(p.linger);
+    let mut finishing: Option<Finishing> = None;
     let far = Instant::now() + Duration::from_secs(86400 * 365);
     // The wait after FINISHED ends `finish_timeout` after the last state or torque received
     // (messages may still be queued behind a slow sink: they are not given up).
-    let extend = |f: &mut Option<(u64, bool, String, Instant)>| {
+    let extend = |f: &mut Option<Finishing>| {
         if let Some(f) = f {
-            f.3 = Instant::now() + finish_timeout;
+            f.deadline = Instant::now() + finish_timeout;
         }
     };
     let (through, finished, success, reason) = loop {
-        if let Some((k, ok, why, _)) = &finishing {
-            if b.recorder.done_through(*k) || b.recorder.next_step().is_none() {
-                break (Some(*k), true, *ok, why.clone());
+        if let Some(f) = &mut finishing {
+            if b.recorder.done_through(f.step) || b.recorder.next_step().is_none() {
+                // Every line is there: listen a little longer for what follows FINISHED
+                // (the plant's run_finished Event), then stop.
+                let until = *f
+                    .linger_until
+                    .get_or_insert_with(|| Instant::now() + linger);
+                if Instant::now() >= until {
+                    break (Some(f.step), true, f.success, f.reason.clone());
+                }
             }
         }
-        let deadline = finishing.as_ref().map_or(far, |f| f.3);
+        let deadline = finishing
+            .as_ref()
+            .map_or(far, |f| f.linger_until.unwrap_or(f.deadline));
         let closed = |key: &str| Incoming::Closed(key.to_string());
         let inc = tokio::select! {
             _ = &mut shutdown => Incoming::Shutdown,
@@ -534,20 +599,23 @@ pub async fn run(
                 break (None, false, false, format!("subscription to {key} closed"))
             }
             Incoming::FinishTimeout => {
-                if let Some((k, ok, why, _)) = finishing.take() {
+                if let Some(f) = finishing.take_if(|f| f.linger_until.is_none()) {
                     tracing::warn!(
-                        "run finished at step {k} but steps are still incomplete {} s (finish_timeout) after the last one received",
+                        "run finished at step {} but steps are still incomplete {} s (finish_timeout) after the last one received",
+                        f.step,
                         p.finish_timeout
                     );
-                    break (Some(k), true, ok, why);
+                    break (Some(f.step), true, f.success, f.reason);
                 }
             }
             Incoming::State(Ok(s)) => {
                 b.on_state(subs.state.key(), s).await?;
+                b.drain_ready(&subs).await?;
                 extend(&mut finishing);
             }
             Incoming::Torque(Ok(c)) => {
                 b.on_torque(subs.torque.key(), c).await?;
+                b.drain_ready(&subs).await?;
                 extend(&mut finishing);
             }
             Incoming::Plan(Ok(pl)) => b.on_plan(pl).await,
@@ -561,12 +629,13 @@ pub async fn run(
                 b.recorder
                     .set_realtime(c.mode == v1::ClockMode::Realtime as i32);
                 if c.phase == v1::ClockPhase::Finished as i32 && finishing.is_none() {
-                    finishing = Some((
-                        c.step,
-                        c.success,
-                        c.reason.clone(),
-                        Instant::now() + finish_timeout,
-                    ));
+                    finishing = Some(Finishing {
+                        step: c.step,
+                        success: c.success,
+                        reason: c.reason.clone(),
+                        deadline: Instant::now() + finish_timeout,
+                        linger_until: None,
+                    });
                 }
                 if let Some(w) = &b.worker {
                     w.send(telemetry::Msg::Clock(Box::new(c))).await;

@@ -49,11 +49,18 @@ pub struct Params {
     /// way, counted from the last one received; then the missing steps are reported and the
     /// run ends. [0, 3600].
     pub finish_timeout: f64,
+    /// Wall seconds to keep listening once every line through the FINISHED step is written,
+    /// for the Events that follow (the plant's `run_finished`). [0, 3600].
+    pub linger: f64,
     /// Wall seconds to wait at start for the planners' plan history (a late-joining bridge
     /// draws the paths already planned). 0 disables the query. [0, 3600].
     pub history_timeout: f64,
     /// Wall seconds to wait for the Rerun sink when flushing at the end. [0, 3600].
     pub flush_timeout: f64,
+    /// Wall seconds a full Rerun queue may hold up the receive path; beyond, the sink counts as
+    /// stuck and Rerun data is dropped (counted, reported) until it takes data again. The JSONL
+    /// recording is never affected. [0, 3600].
+    pub stall_timeout: f64,
     /// Incomplete steps held in memory before the oldest is given up as a gap. 16..=10_000_000.
     pub max_pending_steps: usize,
 }
@@ -68,8 +75,10 @@ impl Default for Params {
             workspace: true,
             queue: 1024,
             finish_timeout: 2.0,
+            linger: 0.2,
             history_timeout: 1.0,
             flush_timeout: 10.0,
+            stall_timeout: 10.0,
             max_pending_steps: 100_000,
         }
     }
@@ -125,8 +134,10 @@ impl Params {
         in_range("plan_samples", self.plan_samples, 2, 100_000)?;
         in_range("queue", self.queue, 1, 1_000_000)?;
         seconds("finish_timeout", self.finish_timeout)?;
+        seconds("linger", self.linger)?;
         seconds("history_timeout", self.history_timeout)?;
         seconds("flush_timeout", self.flush_timeout)?;
+        seconds("stall_timeout", self.stall_timeout)?;
         in_range("max_pending_steps", self.max_pending_steps, 16, 10_000_000)?;
         Ok(())
     }

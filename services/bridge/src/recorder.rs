@@ -121,11 +121,6 @@ pub enum Notice {
         /// What was missing.
         missing: &'static str,
     },
-    /// A step already written turned out to carry a torque the plant refused.
-    RefusedRecorded {
-        /// The step.
-        step: u64,
-    },
     /// A step written with the torque held from an earlier step (real-time mode).
     Held {
         /// The step.
@@ -143,7 +138,6 @@ impl Notice {
             Notice::TorqueConflict { .. } => "torque_conflict",
             Notice::Gap { .. } => "recording_gap",
             Notice::Held { .. } => "torque_held",
-            Notice::RefusedRecorded { .. } => "refused_torque_recorded",
         }
     }
     /// The step it refers to.
@@ -151,7 +145,6 @@ impl Notice {
         match self {
             Notice::StateConflict { step }
             | Notice::TorqueConflict { step }
-            | Notice::RefusedRecorded { step }
             | Notice::Held { step, .. } => *step,
             Notice::Gap { from, .. } => *from,
         }
@@ -173,10 +166,6 @@ impl std::fmt::Display for Notice {
                 f,
                 "steps {from}..={to} are not in the recording: {missing} never arrived"
             ),
-            Notice::RefusedRecorded { step } => write!(
-                f,
-                "step {step} is recorded with the torque the plant refused (it applied its safe hold, which no message carries)"
-            ),
             Notice::Held { step, from } => write!(
                 f,
                 "step {step} recorded with the torque of step {from} (real-time zero-order hold)"
@@ -194,10 +183,8 @@ pub struct Recorder<W: Write> {
     next: Option<u64>,
     states: BTreeMap<u64, StateRec>,
     torques: BTreeMap<u64, TorqueRec>,
-    /// Steps whose torque the plant refused (it applied its safe hold instead).
+    /// Steps whose torque was invalid (the plant applied its safe hold instead).
     refused: std::collections::BTreeSet<u64>,
-    /// Recent steps given up because their torque was refused.
-    given_up: std::collections::BTreeSet<u64>,
     /// The first step completed.
     first: Option<u64>,
     /// The last step completed, kept to compare duplicates against and for the telemetry.
@@ -221,7 +208,6 @@ impl<W: Write> Recorder<W> {
             states: BTreeMap::new(),
             torques: BTreeMap::new(),
             refused: std::collections::BTreeSet::new(),
-            given_up: std::collections::BTreeSet::new(),
             first: None,
             last: None,
             held: None,
@@ -326,18 +312,16 @@ impl<W: Write> Recorder<W> {
         self.drain(done)
     }
 
-    /// The torque of step `k` was refused (invalid, or the plant's `torque_refused` Event): the
-    /// plant applied its safe hold, which no message carries, so step `k` cannot be recorded.
-    /// It is given up (and reported) once the state of step `k + 1` shows the plant moved on.
+    /// The torque of step `k` arrived but is invalid (not 4 finite numbers): the plant refuses
+    /// it too and applies its safe hold, which no message carries, so step `k` cannot be
+    /// recorded. It is given up (and reported) once the state of step `k + 1` shows the plant
+    /// moved on. (A finite torque the plant finds absurd is recorded as sent: the bridge cannot
+    /// tell, and the plant's own `torque_refused` Event says so.)
     pub fn on_refused(&mut self, k: u64, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
-        if self.next.is_some_and(|n| k < n) {
-            let written = self.first.is_some_and(|f| k >= f) && !self.given_up.contains(&k);
-            if written {
-                self.notices.push(Notice::RefusedRecorded { step: k });
-            }
+        // Already done, or a valid torque came first (the first one counts, as at the plant).
+        if self.next.is_some_and(|n| k < n) || self.torques.contains_key(&k) {
             return Ok(());
         }
-        self.torques.remove(&k);
         self.refused.insert(k);
         if self.refused.len() > self.max_pending {
             self.refused.pop_first();
@@ -387,10 +371,7 @@ impl<W: Write> Recorder<W> {
             }
             return Ok(());
         };
-        loop {
-            let Some(state) = self.states.get(&next).copied() else {
-                break;
-            };
+        while let Some(state) = self.states.get(&next).copied() {
             let torque = match self.torques.get(&next).copied() {
                 Some(t) => t,
                 None if self.refused.contains(&next) => {
@@ -404,10 +385,6 @@ impl<W: Write> Recorder<W> {
                     });
                     self.states.remove(&next);
                     self.refused.remove(&next);
-                    self.given_up.insert(next);
-                    if self.given_up.len() > 1024 {
-                        self.given_up.pop_first();
-                    }
                     next += 1;
                     self.next = Some(next);
                     continue;

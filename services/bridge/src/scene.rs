@@ -194,7 +194,7 @@ fn log_workspace(rec: &RecordingStream, model: &Model) -> LogResult {
         rerun::Color::from_unmultiplied_rgba(240, 200, 80, 120),
     ];
     for (i, map) in maps.iter().enumerate() {
-        let name = entity_name(&map.name);
+        let name = entity_name(map.name);
         rec.log_static(
             format!("{}/{name}", paths::WORKSPACE),
             &rerun::Points3D::new(
@@ -211,7 +211,7 @@ fn log_workspace(rec: &RecordingStream, model: &Model) -> LogResult {
                 "{}: {} ({} = {:.6} {}, {} points)",
                 map.name,
                 map.description,
-                measure_name(&map.unit),
+                measure_name(map.unit),
                 map.measure,
                 map.unit,
                 map.points.len()

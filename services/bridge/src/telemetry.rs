@@ -99,13 +99,15 @@ pub struct TelemetryStats {
     pub events: u64,
     /// Logging calls that failed.
     pub errors: u64,
+    /// Messages dropped because the sink was stuck (see [`Worker`]).
+    pub dropped: u64,
 }
 
 /// One message to the logging thread.
 #[derive(Debug, Clone)]
 pub enum Msg {
     /// A completed (and selected) plant step.
-    Step(StepRecord),
+    Step(Box<StepRecord>),
     /// A plan result, at the step and time it takes effect.
     Plan {
         /// Admission step.
@@ -264,9 +266,9 @@ impl Telemetry {
     }
 
     fn at(&self, step: u64, t: f64) {
+        self.rec.set_time_sequence(STEP, seq(step));
         self.rec
-            .set_time_sequence(STEP, i64::try_from(step).unwrap_or(i64::MAX));
-        self.rec.set_duration_secs(SIM_TIME, t.max(0.0));
+            .set_time(SIM_TIME, rerun::TimeCell::from_duration_nanos(sim_nanos(t)));
     }
 
     /// Handle one message.
@@ -547,19 +549,34 @@ fn source_part(source: &str) -> String {
 
 /// The logging thread: a [`Telemetry`] fed through a bounded channel, so the receive path
 /// only pays for a channel send. A full channel makes the sender wait (nothing is dropped:
-/// the recording stays a function of the run, not of machine speed).
+/// the recording stays a function of the run, not of machine speed) — unless the sink takes
+/// nothing for `stall_timeout` (a gRPC viewer that went away mid-connect, a blocked disk):
+/// then Rerun messages are dropped, counted and reported, while the sink stays full, so that a
+/// stuck sink can never hold up the run or the JSONL recording.
 #[derive(Debug)]
 pub struct Worker {
     tx: tokio::sync::mpsc::Sender<Msg>,
-    handle: std::thread::JoinHandle<TelemetryStats>,
+    handle: Option<std::thread::JoinHandle<()>>,
+    done: tokio::sync::oneshot::Receiver<TelemetryStats>,
     ready: Option<tokio::sync::oneshot::Receiver<()>>,
+    stall_timeout: Duration,
+    finish_timeout: Duration,
+    stalled: std::sync::atomic::AtomicBool,
+    dropped: std::sync::atomic::AtomicU64,
 }
 
 impl Worker {
     /// Start the thread: it sends the blueprint and logs the static scene before anything else.
-    pub fn spawn(mut tel: Telemetry, capacity: usize) -> std::io::Result<Self> {
+    /// `stall_timeout`: how long a full queue may block a sender before messages are dropped.
+    pub fn spawn(
+        mut tel: Telemetry,
+        capacity: usize,
+        stall_timeout: Duration,
+    ) -> std::io::Result<Self> {
         let (tx, mut rx) = tokio::sync::mpsc::channel::<Msg>(capacity.max(1));
         let (ready_tx, ready) = tokio::sync::oneshot::channel();
+        let (done_tx, done) = tokio::sync::oneshot::channel();
+        let finish_timeout = tel.settings.flush_timeout + Duration::from_secs(5);
         let handle = std::thread::Builder::new()
             .name("wmra-bridge-rerun".into())
             .spawn(move || {
@@ -569,12 +586,20 @@ impl Worker {
                     tel.handle(msg);
                 }
                 tel.flush();
-                tel.stats()
+                let stats = tel.stats();
+                // Dropping the stream finalises a file sink (its footer).
+                drop(tel);
+                let _ = done_tx.send(stats);
             })?;
         Ok(Self {
             tx,
-            handle,
+            handle: Some(handle),
+            done,
             ready: Some(ready),
+            stall_timeout,
+            finish_timeout,
+            stalled: std::sync::atomic::AtomicBool::new(false),
+            dropped: std::sync::atomic::AtomicU64::new(0),
         })
     }
 
@@ -585,23 +610,78 @@ impl Worker {
         }
     }
 
-    /// Queue a message (waits while the queue is full).
+    /// Queue a message (waits while the queue is full, at most `stall_timeout`).
     pub async fn send(&self, msg: Msg) {
-        if self.tx.send(msg).await.is_err() {
-            tracing::warn!("rerun logging thread has stopped");
+        use std::sync::atomic::Ordering::Relaxed;
+        use tokio::sync::mpsc::error::{SendTimeoutError, TrySendError};
+        if self.stalled.load(Relaxed) {
+            match self.tx.try_send(msg) {
+                Ok(()) => {
+                    self.stalled.store(false, Relaxed);
+                    tracing::warn!(
+                        "the Rerun sink takes data again ({} messages were dropped)",
+                        self.dropped.load(Relaxed)
+                    );
+                }
+                Err(TrySendError::Full(_)) => {
+                    self.dropped.fetch_add(1, Relaxed);
+                }
+                Err(TrySendError::Closed(_)) => {}
+            }
+            return;
+        }
+        match self.tx.send_timeout(msg, self.stall_timeout).await {
+            Ok(()) => {}
+            Err(SendTimeoutError::Timeout(_)) => {
+                self.stalled.store(true, Relaxed);
+                self.dropped.fetch_add(1, Relaxed);
+                tracing::error!(
+                    "the Rerun sink has taken nothing for {:.1} s (stall_timeout): dropping Rerun \
+                     data while it is stuck; the JSONL recording is not affected",
+                    self.stall_timeout.as_secs_f64()
+                );
+            }
+            Err(SendTimeoutError::Closed(_)) => {
+                tracing::warn!("rerun logging thread has stopped");
+            }
         }
     }
 
-    /// Close the queue, let the thread log what is queued and flush, and return its counts.
+    /// Close the queue, let the thread log what is queued, flush and close the stream, and
+    /// return its counts. Waits at most `flush_timeout` + 5 s; a thread stuck in its sink
+    /// after that is left behind (with a warning) rather than holding up the end of the run.
     pub async fn finish(self) -> TelemetryStats {
-        let Self { tx, handle, .. } = self;
+        let Self {
+            tx,
+            handle,
+            done,
+            finish_timeout,
+            dropped,
+            ..
+        } = self;
         drop(tx);
-        match tokio::task::spawn_blocking(move || handle.join()).await {
-            Ok(Ok(stats)) => stats,
-            _ => {
+        let got = tokio::time::timeout(finish_timeout, done).await;
+        let mut stats = match got {
+            Ok(Ok(stats)) => {
+                // The thread has nothing left to do but return.
+                if let Some(h) = handle {
+                    let _ = tokio::task::spawn_blocking(move || h.join()).await;
+                }
+                stats
+            }
+            Err(_) => {
+                tracing::error!(
+                    "the Rerun sink did not finish within {:.1} s: leaving it behind",
+                    finish_timeout.as_secs_f64()
+                );
+                TelemetryStats::default()
+            }
+            Ok(Err(_)) => {
                 tracing::error!("rerun logging thread panicked");
                 TelemetryStats::default()
             }
-        }
+        };
+        stats.dropped = dropped.into_inner();
+        stats
     }
 }

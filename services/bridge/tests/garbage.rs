@@ -46,6 +46,28 @@ async fn garbage_on_every_topic_becomes_events() {
     let mut c = torque(&rig, 0);
     c.tau.pop();
     rig.put_torque(&c).await;
+
+    // Nine refusals, each an Event from the bridge naming the key.
+    let mut keys = BTreeSet::new();
+    let mut codes = BTreeSet::new();
+    let mut seen = 0;
+    while seen < 9 {
+        let ev = within("event", rig.dynamics.recv(&events))
+            .await
+            .expect("open");
+        if ev.source != "bridge" {
+            continue;
+        }
+        seen += 1;
+        codes.insert(ev.code.clone());
+        for (_, key) in &pubs {
+            if ev.message.contains(&format!("on {key}:")) {
+                keys.insert(key.clone());
+            }
+        }
+    }
+    assert_eq!(keys.len(), pubs.len(), "{keys:?}");
+
     // Then a proper step 0 and the end.
     rig.put_state(&state(&rig, 0)).await;
     rig.put_torque(&torque(&rig, 0)).await;
@@ -55,23 +77,6 @@ async fn garbage_on_every_topic_becomes_events() {
     assert!(summary.finished, "{summary:?}");
     assert_eq!(summary.steps_written, 1);
     assert_eq!(summary.refused, 9, "{summary:?}");
-
-    let mut keys = BTreeSet::new();
-    let mut codes = BTreeSet::new();
-    while keys.len() < pubs.len() || codes.len() < 3 {
-        let ev = within("event", rig.dynamics.recv(&events))
-            .await
-            .expect("open");
-        if ev.source != "bridge" {
-            continue;
-        }
-        codes.insert(ev.code.clone());
-        for (_, key) in &pubs {
-            if ev.message.contains(&format!("on {key}:")) {
-                keys.insert(key.clone());
-            }
-        }
-    }
     assert!(codes.contains("decode_error"), "{codes:?}");
     assert!(codes.contains("schema_mismatch"), "{codes:?}");
     assert!(codes.contains("invalid_field"), "{codes:?}");

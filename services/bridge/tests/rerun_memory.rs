@@ -5,7 +5,6 @@
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::time::Duration;
 
 use common::*;
 use rerun::log::{Chunk, LogMsg};
@@ -167,6 +166,20 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
         rig.put_torque(&torque(&rig, k)).await;
     }
     rig.finished(last, last as f64 / 1000.0).await;
+    // The plant's Event that follows FINISHED still makes it into the recording.
+    rig.event
+        .put(&v1::Event {
+            header: Some(rig.plant.header()),
+            severity: v1::Severity::Info as i32,
+            source: "plant".into(),
+            code: "run_finished".into(),
+            message: "goal reached, at rest".into(),
+            step: Some(last),
+            t: Some(last as f64 / 1000.0),
+            goal_id: 0,
+        })
+        .await
+        .expect("event");
     let summary = within("bridge run", h).await.expect("join").expect("run");
     assert_eq!(summary.steps_written, last - first + 1);
     // 57 (first seen), 60, 70, ..., 160, and 163 (the last step).
@@ -349,6 +362,10 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
     assert!(ev.components.contains("TextLog:text"));
     assert!(ev.components.contains("TextLog:level"));
     assert!(ev.steps.contains(&60));
+    assert!(
+        ev.steps.contains(&(last as i64)),
+        "run_finished after FINISHED"
+    );
     let clock = e
         .get(&format!("{}/clock", paths::EVENTS))
         .expect("clock log");
