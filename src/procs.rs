@@ -66,8 +66,13 @@ impl Mesh {
             rust_log: "info,zenoh=warn".into(),
         })
     }
-    /// Zenoh flags of member i.
+    /// Zenoh flags of member i, connecting to every other member.
     pub fn flags(&self, i: usize) -> Vec<String> {
+        let others: Vec<usize> = (0..self.ports.len()).filter(|j| *j != i).collect();
+        self.flags_to(i, &others)
+    }
+    /// Zenoh flags of member i, connecting only to the members `connect`.
+    pub fn flags_to(&self, i: usize, connect: &[usize]) -> Vec<String> {
         let mut v = vec![
             "--run".to_string(),
             self.run.clone(),
@@ -77,11 +82,9 @@ impl Mesh {
             "-l".into(),
             wmra_bus::tcp_local(self.ports[i]),
         ];
-        for (j, p) in self.ports.iter().enumerate() {
-            if j != i {
-                v.push("-e".into());
-                v.push(wmra_bus::tcp_local(*p));
-            }
+        for j in connect {
+            v.push("-e".into());
+            v.push(wmra_bus::tcp_local(self.ports[*j]));
         }
         v
     }
@@ -107,6 +110,18 @@ impl Mesh {
         extra: &[&str],
         log: Option<&Path>,
     ) -> std::io::Result<Proc> {
+        self.spawn_with(i, subcommand, self.flags(i), extra, log)
+    }
+
+    /// As [`Mesh::spawn`] with the given Zenoh flags.
+    pub fn spawn_with(
+        &self,
+        i: usize,
+        subcommand: &[&str],
+        flags: Vec<String>,
+        extra: &[&str],
+        log: Option<&Path>,
+    ) -> std::io::Result<Proc> {
         let name = subcommand.join("-");
         let (out, err) = match log {
             Some(dir) => {
@@ -117,7 +132,7 @@ impl Mesh {
         };
         let child = Command::new(&self.exe)
             .args(subcommand)
-            .args(self.flags(i))
+            .args(flags)
             .args(extra)
             .env("RUST_LOG", &self.rust_log)
             .stdin(Stdio::null())

@@ -394,3 +394,59 @@ async fn realtime_mode_paces_sim_time_to_the_wall_clock() {
         report.outcome.t
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_readme_chain_where_the_goal_client_knows_only_the_plant_works() {
+    let dir = scratch("chain");
+    let reference = dir.join("inproc.jsonl");
+    assert!(
+        in_process("t-chain-ref", reference.clone())
+            .await
+            .outcome
+            .success
+    );
+    let record = dir.join("chain.jsonl");
+    let mesh = Mesh::new("t-chain", 5);
+    let m = &mesh.0;
+    let rec = record.to_str().expect("utf8");
+    // As in the README: each connects to the ones started before it; the client only to the plant.
+    let spawn = |i: usize, cmd: &str, to: &[usize], extra: &[&str]| {
+        m.spawn_with(i, &[cmd], m.flags_to(i, to), extra, Some(&dir))
+            .expect("spawn")
+    };
+    let _p = spawn(0, "planner", &[], &[]);
+    let _d = spawn(1, "dynamics", &[0], &[]);
+    let mut b = spawn(2, "bridge", &[0, 1], &["--record", rec]);
+    let _pl = spawn(
+        3,
+        "plant",
+        &[0, 1, 2],
+        &["--start", "on-goal", "--stop-at-rest"],
+    );
+    let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
+    let dur = DURATION.to_string();
+    let mut g = spawn(
+        4,
+        "goal",
+        &[3],
+        &[
+            &goal,
+            "--duration",
+            &dur,
+            "--start-time",
+            "0",
+            "--id",
+            "1",
+            "--wait",
+            "240",
+        ],
+    );
+    let status = g
+        .wait_timeout(Duration::from_secs(240))
+        .expect("goal client finishes");
+    assert!(status.success(), "logs in {}", dir.display());
+    assert!(b
+        .wait_timeout(Duration::from_secs(30))
+        .is_some_and(|s| s.success()));
+    assert_bit_identical(&read_record(&reference), &read_record(&record));
+}

@@ -4,6 +4,7 @@
 //! | key                              | message        | publisher        | subscribers                 |
 //! |----------------------------------|----------------|------------------|-----------------------------|
 //! | `wmra/<run>/goal`                | Goal           | clients, `wmra goal` | plant (admits), planner |
+//! | `wmra/<run>/goal/admitted`       | Goal           | plant (each admitted goal) | planner(s)        |
 //! | `wmra/<run>/plan`                | PlanResult     | planner(s)       | dynamics, plant, bridge     |
 //! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (on restart)       |
 //! | `wmra/<run>/state`               | JointState     | plant            | dynamics, bridge            |
@@ -81,6 +82,11 @@ impl Topics {
     /// Goals.
     pub fn goal(&self) -> String {
         self.key("goal")
+    }
+    /// Goals as the plant admitted them, re-published by the plant just before the state that
+    /// admits them: a planner that never heard the client (not connected to it) still gets them.
+    pub fn admitted_goal(&self) -> String {
+        self.key("goal/admitted")
     }
     /// Plan results.
     pub fn plan(&self) -> String {

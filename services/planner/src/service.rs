@@ -111,6 +111,12 @@ impl Planner {
         out
     }
 
+    /// True when the goal `id` has been received (accepted, refused, or addressed to another
+    /// planner).
+    pub fn knows(&self, id: u64) -> bool {
+        self.goals.contains_key(&id) || self.refused.contains_key(&id) || self.foreign.contains(&id)
+    }
+
     /// A received JointState.
     pub fn on_state(&mut self, state: &v1::JointState) -> Vec<Output> {
         let ours: Vec<u64> = state
@@ -239,6 +245,9 @@ pub async fn run(
     let name = cfg.instance.clone();
     let builder = Node::join(session, topics.clone(), service::PLANNER, &name).await?;
     let goals = builder.subscriber::<v1::Goal>(topics.goal()).await?;
+    let admitted = builder
+        .subscriber::<v1::Goal>(topics.admitted_goal())
+        .await?;
     let states = builder.subscriber::<v1::JointState>(topics.admit()).await?;
     let history_key = topics.plan_history(&name);
     let queryable = session
@@ -258,6 +267,12 @@ pub async fn run(
             r = goals.recv_raw() => match r.context("goal subscription")? {
                 Ok(goal) => planner.on_goal(goal),
                 Err(e) => vec![refused(goals.key(), &e)],
+            },
+            r = admitted.recv_raw() => match r.context("admitted-goal subscription")? {
+                // The plant's copy: only news when the client's own publication never came.
+                Ok(goal) if !planner.knows(goal.id) => planner.on_goal(goal),
+                Ok(_) => Vec::new(),
+                Err(e) => vec![refused(admitted.key(), &e)],
             },
             r = states.recv_raw() => match r.context("state subscription")? {
                 Ok(state) => planner.on_state(&state),

@@ -52,6 +52,8 @@ pub struct Clock {
     /// Admission step of every admitted goal, and the goals of each step in admission order.
     goal_step: BTreeMap<u64, u64>,
     by_step: BTreeMap<u64, Vec<u64>>,
+    /// The admitted goals as received (forwarded to planners with their admitting state).
+    goal_msgs: BTreeMap<u64, v1::Goal>,
     plans: BTreeMap<u64, PlanInfo>,
     missed: u64,
     user_paused: bool,
@@ -75,6 +77,7 @@ impl Clock {
             published: None,
             goal_step: BTreeMap::new(),
             by_step: BTreeMap::new(),
+            goal_msgs: BTreeMap::new(),
             plans: BTreeMap::new(),
             missed: 0,
             user_paused: false,
@@ -195,11 +198,19 @@ impl Clock {
         };
         self.goal_step.insert(goal.id, step);
         self.by_step.entry(step).or_default().push(goal.id);
+        self.goal_msgs.insert(goal.id, goal.clone());
         Ok(Admission {
             step,
             t: step as f64 * dt,
             late_by,
         })
+    }
+
+    /// The Goal messages of `ids` (admitted goals), in that order.
+    pub fn admitted_goal_messages(&self, ids: &[u64]) -> Vec<v1::Goal> {
+        ids.iter()
+            .filter_map(|id| self.goal_msgs.get(id).cloned())
+            .collect()
     }
 
     /// Record a planner's answer (its end time, or its rejection).

@@ -67,6 +67,7 @@ struct Io {
     control: Sub<v1::ClockControl>,
     state_pub: Pub,
     admit_pub: Pub,
+    admitted_pub: Pub,
     clock_pub: Pub,
     dynamics: Liveness,
     planners: Liveness,
@@ -75,10 +76,14 @@ struct Io {
 impl Io {
     async fn publish_state(&self, clock: &mut Clock) -> anyhow::Result<()> {
         let msg = clock.state_message(self.node.header());
-        self.state_pub.put(&msg).await?;
         if !msg.admitted_goals.is_empty() {
+            // Forward the admitted goals first, for planners that never heard their client.
+            for g in clock.admitted_goal_messages(&msg.admitted_goals) {
+                self.admitted_pub.put(&g).await?;
+            }
             self.admit_pub.put(&msg).await?;
         }
+        self.state_pub.put(&msg).await?;
         Ok(())
     }
 
@@ -186,6 +191,7 @@ pub async fn run(
     let node = builder.announce().await?;
     let state_pub = node.publisher(topics.state()).await?;
     let admit_pub = node.publisher(topics.admit()).await?;
+    let admitted_pub = node.publisher(topics.admitted_goal()).await?;
     let clock_pub = node.publisher(topics.clock()).await?;
     let dynamics = Liveness::watch(session, topics.alive_any(service::DYNAMICS)).await?;
     let planners = Liveness::watch(session, topics.alive_any(service::PLANNER)).await?;
@@ -197,6 +203,7 @@ pub async fn run(
         control,
         state_pub,
         admit_pub,
+        admitted_pub,
         clock_pub,
         dynamics,
         planners,
