@@ -269,6 +269,51 @@ async fn lockstep(label: &str, steps: u64, bridge: Option<bool>) -> anyhow::Resu
     Ok(steps as f64 / lockstep_secs)
 }
 
+/// CPU time of the logging thread per logged step (`Telemetry::log_step` into an `.rrd`),
+/// without Zenoh: (on the calling thread, until the file is closed), microseconds.
+fn telemetry_cost(n: u64) -> anyhow::Result<(f64, f64)> {
+    let dir = std::env::temp_dir().join(format!("wmra-bridge-cost-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let rec = rerun::RecordingStreamBuilder::new("wmra_cost").save(dir.join("cost.rrd"))?;
+    let params = Params {
+        workspace: false,
+        ..Params::default()
+    };
+    let mut tel =
+        wmra_bridge::Telemetry::new(rec, wmra_model::Model::default(), params.telemetry());
+    tel.start();
+    let t0 = Instant::now();
+    for k in 0..n {
+        let s = (k as f64 * 3e-2).sin();
+        let q = [1.0 + 0.3 * s, 0.6, 0.9 - 0.2 * s, 0.1 + 0.05 * s];
+        let r = wmra_bridge::StepRecord {
+            state: wmra_bridge::StateRec {
+                step: k * 10,
+                t: k as f64 * 1e-2,
+                q,
+                qd: q,
+                tool: None,
+            },
+            torque: wmra_bridge::TorqueRec {
+                step: k * 10,
+                tau: q,
+                feedforward: Some(q),
+                feedback: Some(q),
+                q_ref: Some(q),
+                qd_ref: Some(q),
+                goal_id: 1,
+            },
+        };
+        tel.log_step(&r)?;
+    }
+    let logged = t0.elapsed().as_secs_f64();
+    tel.flush();
+    drop(tel);
+    let closed = t0.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok((logged / n as f64 * 1e6, closed / n as f64 * 1e6))
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -298,6 +343,10 @@ async fn main() -> anyhow::Result<()> {
         lock[1].push(lockstep("lockstep + bridge: JSONL", steps, Some(false)).await?);
         lock[2].push(lockstep("lockstep + bridge: JSONL + .rrd /10", steps, Some(true)).await?);
     }
+    let (logged, closed) = telemetry_cost(steps / 4)?;
+    println!(
+        "Rerun cost per logged step: {logged:.1} us on the logging thread, {closed:.1} us until the .rrd is closed"
+    );
     println!("median of {rounds} rounds, {steps} steps each (steps/s):");
     for (name, v) in [
         "bridge alone, JSONL only",

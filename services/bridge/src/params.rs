@@ -36,9 +36,12 @@ pub struct Params {
     /// Logged steps per segment of the tool trail (the tail re-logged at each logged step
     /// holds at most this many points). 2..=100_000.
     pub trail_segment: usize,
-    /// Logged steps whose plot values are sent to Rerun together, one chunk per series (a
-    /// live viewer's plots trail the 3D view by at most this many logged steps). 1..=10_000.
-    pub plot_batch: usize,
+    /// Logged steps whose link poses and plot values are sent to Rerun together, one chunk
+    /// per entity (`send_columns`); only the chunking changes, not the data. 1..=100_000.
+    pub column_batch: usize,
+    /// Wall seconds after which a partial batch is sent anyway: the latency of a live viewer.
+    /// (0, 60].
+    pub live_interval: f64,
     /// Samples of a planned path drawn in Cartesian space. 2..=100_000.
     pub plan_samples: usize,
     /// Log the workspace point sets of the model core (static).
@@ -70,7 +73,8 @@ impl Default for Params {
         Self {
             every: 10,
             trail_segment: 200,
-            plot_batch: 20,
+            column_batch: 200,
+            live_interval: 0.1,
             plan_samples: 200,
             workspace: true,
             queue: 1024,
@@ -130,7 +134,14 @@ impl Params {
     pub fn validate(&self) -> Result<(), ParamsError> {
         in_range("every", self.every, 1, 1_000_000)?;
         in_range("trail_segment", self.trail_segment, 2, 100_000)?;
-        in_range("plot_batch", self.plot_batch, 1, 10_000)?;
+        in_range("column_batch", self.column_batch, 1, 100_000)?;
+        if !(self.live_interval > 0.0 && self.live_interval <= 60.0) {
+            return Err(bad(
+                "live_interval",
+                self.live_interval,
+                "a number of seconds in (0, 60]",
+            ));
+        }
         in_range("plan_samples", self.plan_samples, 2, 100_000)?;
         in_range("queue", self.queue, 1, 1_000_000)?;
         seconds("finish_timeout", self.finish_timeout)?;
@@ -146,7 +157,8 @@ impl Params {
     pub fn telemetry(&self) -> TelemetrySettings {
         TelemetrySettings {
             trail_segment: self.trail_segment,
-            plot_batch: self.plot_batch,
+            column_batch: self.column_batch,
+            live_interval: Duration::from_secs_f64(self.live_interval),
             plan_samples: self.plan_samples,
             workspace: self.workspace,
             flush_timeout: Duration::from_secs_f64(self.flush_timeout),

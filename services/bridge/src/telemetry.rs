@@ -78,8 +78,10 @@ pub const STEP: &str = "step";
 pub struct TelemetrySettings {
     /// Logged steps per tool-trail segment.
     pub trail_segment: usize,
-    /// Logged steps whose scalars are sent together (one chunk per series).
-    pub plot_batch: usize,
+    /// Logged steps whose transforms and scalars are sent together (one chunk per entity).
+    pub column_batch: usize,
+    /// Wall time after which a partial batch is sent anyway (a live viewer's latency).
+    pub live_interval: Duration,
     /// Samples of a planned path drawn in Cartesian space.
     pub plan_samples: usize,
     /// Log the workspace point sets.
@@ -141,7 +143,9 @@ pub struct Telemetry {
     trail: Vec<[f32; 3]>,
     trail_segments: u64,
     series: Vec<SeriesBuf>,
+    poses: Vec<PoseBuf>,
     buffered_steps: usize,
+    last_send: std::time::Instant,
     goals: HashMap<u64, [f64; 3]>,
     goal_markers: Vec<([f32; 3], String, rerun::Color)>,
     stats: TelemetryStats,
@@ -187,6 +191,16 @@ struct SeriesBuf {
     values: Vec<f64>,
 }
 
+/// Link-frame poses waiting to be sent as one chunk per frame.
+#[derive(Debug, Default)]
+struct PoseBuf {
+    path: String,
+    steps: Vec<i64>,
+    nanos: Vec<i64>,
+    translations: Vec<[f32; 3]>,
+    rotations: Vec<rerun::Quaternion>,
+}
+
 fn trail_color() -> rerun::Color {
     rerun::Color::from_rgb(255, 170, 0)
 }
@@ -216,7 +230,15 @@ impl Telemetry {
         });
         Self {
             series,
+            poses: paths::FRAMES
+                .iter()
+                .map(|p| PoseBuf {
+                    path: (*p).to_string(),
+                    ..PoseBuf::default()
+                })
+                .collect(),
             buffered_steps: 0,
+            last_send: std::time::Instant::now(),
             rec,
             model,
             settings,
@@ -286,7 +308,7 @@ impl Telemetry {
                 Ok(())
             }
             Msg::Event { step, t, event } => self.log_event(step, t, &event),
-            Msg::Clock(c) => self.log_clock(&c).and_then(|()| self.flush_plots()),
+            Msg::Clock(c) => self.log_clock(&c).and_then(|()| self.send_columns()),
         };
         self.count(r);
     }
@@ -297,21 +319,19 @@ impl Telemetry {
         self.at(s.step, s.t);
         let q = Vector4::from(s.q);
         let frames = kinematics::frames(&self.model, &q);
-        for (path, f) in paths::FRAMES.iter().zip(frames.iter()) {
+        let (k, ns) = (seq(s.step), sim_nanos(s.t));
+        for (b, f) in self.poses.iter_mut().zip(frames.iter()) {
             let tr = f.translation.vector;
             let rq = f.rotation.coords; // (x, y, z, w)
-            self.rec.log(
-                *path,
-                &rerun::Transform3D::from_translation_rotation(
-                    [tr.x as f32, tr.y as f32, tr.z as f32],
-                    rerun::Quaternion::from_xyzw([
-                        rq.x as f32,
-                        rq.y as f32,
-                        rq.z as f32,
-                        rq.w as f32,
-                    ]),
-                ),
-            )?;
+            b.steps.push(k);
+            b.nanos.push(ns);
+            b.translations.push([tr.x as f32, tr.y as f32, tr.z as f32]);
+            b.rotations.push(rerun::Quaternion::from_xyzw([
+                rq.x as f32,
+                rq.y as f32,
+                rq.z as f32,
+                rq.w as f32,
+            ]));
         }
         let tool = s
             .tool
@@ -320,7 +340,6 @@ impl Telemetry {
         self.push_trail(tool)?;
 
         let t = &r.torque;
-        let (k, ns) = (seq(s.step), sim_nanos(s.t));
         let mut plot = |series: usize, v: &[f64; 4]| {
             for (j, x) in v.iter().enumerate() {
                 let b = &mut self.series[series * 4 + j];
@@ -354,17 +373,34 @@ impl Telemetry {
             b.values.push((p_ref - frames[4].translation.vector).norm());
         }
         self.buffered_steps += 1;
-        if self.buffered_steps >= self.settings.plot_batch {
-            self.flush_plots()?;
+        if self.buffered_steps >= self.settings.column_batch
+            || self.last_send.elapsed() >= self.settings.live_interval
+        {
+            self.send_columns()?;
         }
         self.stats.steps += 1;
         Ok(())
     }
 
-    /// Send the buffered scalars, one chunk per series with its `step` and `sim_time`
-    /// columns: far cheaper than a log call per value.
-    fn flush_plots(&mut self) -> LogResult {
+    /// Send the buffered link poses and scalars, one chunk per entity with its `step` and
+    /// `sim_time` columns: far cheaper than a log call per value. The batch size only changes
+    /// how the data is chunked, never what is logged.
+    fn send_columns(&mut self) -> LogResult {
         self.buffered_steps = 0;
+        self.last_send = std::time::Instant::now();
+        for b in &mut self.poses {
+            if b.steps.is_empty() {
+                continue;
+            }
+            let steps = rerun::TimeColumn::new_sequence(STEP, b.steps.drain(..));
+            let times = rerun::TimeColumn::new_duration_nanos(SIM_TIME, b.nanos.drain(..));
+            let columns = rerun::Transform3D::new()
+                .with_many_translation(b.translations.drain(..))
+                .with_many_quaternion(b.rotations.drain(..))
+                .columns_of_unit_batches()?;
+            self.rec
+                .send_columns(b.path.as_str(), [steps, times], columns)?;
+        }
         for b in &mut self.series {
             if b.values.is_empty() {
                 continue;
@@ -524,7 +560,7 @@ impl Telemetry {
 
     /// Send what is buffered and flush the sink (bounded by `flush_timeout`).
     pub fn flush(&mut self) {
-        let r = self.flush_plots();
+        let r = self.send_columns();
         self.count(r);
         if let Err(e) = self.rec.flush_with_timeout(self.settings.flush_timeout) {
             tracing::warn!("rerun flush: {e}");
@@ -557,7 +593,8 @@ fn source_part(source: &str) -> String {
 pub struct Worker {
     tx: tokio::sync::mpsc::Sender<Msg>,
     handle: Option<std::thread::JoinHandle<()>>,
-    done: tokio::sync::oneshot::Receiver<TelemetryStats>,
+    stats: std::sync::Arc<std::sync::Mutex<TelemetryStats>>,
+    done: tokio::sync::oneshot::Receiver<()>,
     ready: Option<tokio::sync::oneshot::Receiver<()>>,
     stall_timeout: Duration,
     finish_timeout: Duration,
@@ -576,6 +613,8 @@ impl Worker {
         let (tx, mut rx) = tokio::sync::mpsc::channel::<Msg>(capacity.max(1));
         let (ready_tx, ready) = tokio::sync::oneshot::channel();
         let (done_tx, done) = tokio::sync::oneshot::channel();
+        let stats = std::sync::Arc::new(std::sync::Mutex::new(TelemetryStats::default()));
+        let stats_out = stats.clone();
         let finish_timeout = tel.settings.flush_timeout + Duration::from_secs(5);
         let handle = std::thread::Builder::new()
             .name("wmra-bridge-rerun".into())
@@ -586,14 +625,17 @@ impl Worker {
                     tel.handle(msg);
                 }
                 tel.flush();
-                let stats = tel.stats();
+                if let Ok(mut s) = stats_out.lock() {
+                    *s = tel.stats();
+                }
                 // Dropping the stream finalises a file sink (its footer).
                 drop(tel);
-                let _ = done_tx.send(stats);
+                let _ = done_tx.send(());
             })?;
         Ok(Self {
             tx,
             handle: Some(handle),
+            stats,
             done,
             ready: Some(ready),
             stall_timeout,
@@ -654,33 +696,27 @@ impl Worker {
         let Self {
             tx,
             handle,
+            stats,
             done,
             finish_timeout,
             dropped,
             ..
         } = self;
         drop(tx);
-        let got = tokio::time::timeout(finish_timeout, done).await;
-        let mut stats = match got {
-            Ok(Ok(stats)) => {
+        match tokio::time::timeout(finish_timeout, done).await {
+            Ok(Ok(())) => {
                 // The thread has nothing left to do but return.
                 if let Some(h) = handle {
                     let _ = tokio::task::spawn_blocking(move || h.join()).await;
                 }
-                stats
             }
-            Err(_) => {
-                tracing::error!(
-                    "the Rerun sink did not finish within {:.1} s: leaving it behind",
-                    finish_timeout.as_secs_f64()
-                );
-                TelemetryStats::default()
-            }
-            Ok(Err(_)) => {
-                tracing::error!("rerun logging thread panicked");
-                TelemetryStats::default()
-            }
-        };
+            Err(_) => tracing::error!(
+                "the Rerun sink did not finish within {:.1} s: leaving it behind",
+                finish_timeout.as_secs_f64()
+            ),
+            Ok(Err(_)) => tracing::error!("rerun logging thread panicked"),
+        }
+        let mut stats = stats.lock().map(|s| *s).unwrap_or_default();
         stats.dropped = dropped.into_inner();
         stats
     }

@@ -16,7 +16,8 @@ async fn garbage_on_every_topic_becomes_events() {
     let events: Sub<v1::Event> = wmra_bus::subscribe(&rig.session, rig.topics.event())
         .await
         .expect("sub");
-    let path = temp_path("garbage.jsonl");
+    let tmp_path = TempFile::new("garbage.jsonl");
+    let path = tmp_path.path();
     let cfg = rig.config(Params::default(), Some(path.clone()));
     let h = rig.start(cfg, None).await;
 
@@ -82,5 +83,4 @@ async fn garbage_on_every_topic_becomes_events() {
     assert!(codes.contains("invalid_field"), "{codes:?}");
     let text = std::fs::read_to_string(&path).expect("read");
     assert_eq!(text.lines().count(), 1);
-    let _ = std::fs::remove_file(&path);
 }

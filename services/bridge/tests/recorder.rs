@@ -9,7 +9,8 @@ use wmra_bridge::Params;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn jsonl_is_exact_in_order_and_without_duplicates() {
     let mut rig = Rig::new("bridge-rec").await;
-    let path = temp_path("run.jsonl");
+    let tmp_path = TempFile::new("run.jsonl");
+    let path = tmp_path.path();
     let cfg = rig.config(Params::default(), Some(path.clone()));
     let h = rig.start(cfg, None).await;
 
@@ -68,7 +69,6 @@ async fn jsonl_is_exact_in_order_and_without_duplicates() {
             assert_eq!(a.to_bits(), b.to_bits(), "step {}", l.step);
         }
     }
-    let _ = std::fs::remove_file(&path);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -79,7 +79,8 @@ async fn late_join_and_shutdown_flush() {
         rig.put_state(&state(&rig, k)).await;
         rig.put_torque(&torque(&rig, k)).await;
     }
-    let path = temp_path("late.jsonl");
+    let tmp_path = TempFile::new("late.jsonl");
+    let path = tmp_path.path();
     let cfg = rig.config(Params::default(), Some(path.clone()));
     let h = rig.start(cfg, None).await;
     // The torque of a state the bridge missed, then the run goes on.
@@ -103,5 +104,4 @@ async fn late_join_and_shutdown_flush() {
         .map(|l| l.step)
         .collect();
     assert_eq!(steps, vec![4, 5, 6, 7]);
-    let _ = std::fs::remove_file(&path);
 }

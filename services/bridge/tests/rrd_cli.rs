@@ -33,7 +33,8 @@ fn rerun_cli() -> Option<Command> {
 async fn saved_rrd_verifies_and_lists_the_run() {
     let Some(_) = rerun_cli() else { return };
     let mut rig = Rig::new("bridge-rrd").await;
-    let file = temp_path("run.rrd");
+    let tmp_file = TempFile::new("run.rrd");
+    let file = tmp_file.path();
     let rec = open_rerun(&RerunSink::Save(file.clone()), APP_ID).expect("open rrd");
     let params = Params {
         every: 5,
@@ -77,7 +78,6 @@ async fn saved_rrd_verifies_and_lists_the_run() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8_lossy(&out.stdout).to_string();
-    std::fs::write(file.with_extension("print.txt"), &text).expect("keep the listing");
     for needle in [
         paths::FRAMES[0],
         paths::FRAMES[4],
@@ -128,5 +128,4 @@ async fn saved_rrd_verifies_and_lists_the_run() {
     };
     assert_eq!(rows(paths::FRAMES[4]), 6);
     assert_eq!(rows("plots/q/theta1"), 6);
-    let _ = std::fs::remove_file(&file);
 }

@@ -21,7 +21,10 @@ fn parse(argv: &[&str]) -> Result<Args, clap::Error> {
 #[test]
 fn flags_choose_the_sink() {
     let a = parse(&["--connect-viewer"]).expect("parses");
-    assert_eq!(a.rerun_sink(), RerunSink::Connect(DEFAULT_VIEWER_URL.into()));
+    assert_eq!(
+        a.rerun_sink(),
+        RerunSink::Connect(DEFAULT_VIEWER_URL.into())
+    );
     assert_eq!(DEFAULT_VIEWER_URL, "rerun+http://127.0.0.1:9876/proxy");
     let a = parse(&["--connect-viewer", "rerun+http://10.0.0.2:9876/proxy"]).expect("parses");
     assert_eq!(
@@ -31,7 +34,10 @@ fn flags_choose_the_sink() {
     let a = parse(&["--save", "x.rrd", "--every", "3", "--record", "r.jsonl"]).expect("parses");
     assert_eq!(a.rerun_sink(), RerunSink::Save("x.rrd".into()));
     assert_eq!(a.every, Some(3));
-    assert_eq!(parse(&["--spawn"]).expect("parses").rerun_sink(), RerunSink::Spawn);
+    assert_eq!(
+        parse(&["--spawn"]).expect("parses").rerun_sink(),
+        RerunSink::Spawn
+    );
     assert_eq!(parse(&[]).expect("parses").rerun_sink(), RerunSink::None);
     // Zenoh's -e/--connect stays Zenoh's.
     let a = parse(&["-e", "tcp/127.0.0.1:7447"]).expect("parses");
@@ -61,12 +67,17 @@ async fn a_stuck_sink_does_not_hold_the_run_or_the_recording() {
     let rec = rerun::RecordingStreamBuilder::new("wmra_test")
         .buffered()
         .expect("stream");
-    // A sink that never returns (a viewer that hangs, a blocked disk).
-    rec.set_sink(Box::new(rerun::sink::CallbackSink::new(|_| {
-        std::thread::sleep(Duration::from_secs(3600))
+    // A sink that takes the stream's first messages and then never returns (a viewer that
+    // hangs, a blocked disk).
+    let calls = std::sync::atomic::AtomicUsize::new(0);
+    rec.set_sink(Box::new(rerun::sink::CallbackSink::new(move |_| {
+        if calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed) >= 2 {
+            std::thread::sleep(Duration::from_secs(3600));
+        }
     })));
     let mut rig = Rig::new("bridge-stuck").await;
-    let path = temp_path("stuck.jsonl");
+    let tmp_path = TempFile::new("stuck.jsonl");
+    let path = tmp_path.path();
     let params = Params {
         every: 1,
         workspace: false,
@@ -86,8 +97,13 @@ async fn a_stuck_sink_does_not_hold_the_run_or_the_recording() {
     rig.finished(299, 0.299).await;
     let summary = within("bridge run", h).await.expect("join").expect("run");
     assert_eq!(summary.steps_written, 300);
+    // The logging thread did its part before the sink got stuck on closing.
+    assert_eq!(summary.telemetry.steps, 300, "{summary:?}");
     let text = std::fs::read_to_string(&path).expect("read");
     assert_eq!(text.lines().count(), 300);
-    assert!(t0.elapsed() < Duration::from_secs(19), "took {:?}", t0.elapsed());
-    let _ = std::fs::remove_file(&path);
+    assert!(
+        t0.elapsed() < Duration::from_secs(19),
+        "took {:?}",
+        t0.elapsed()
+    );
 }

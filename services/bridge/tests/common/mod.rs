@@ -24,12 +24,31 @@ pub async fn within<F: Future>(what: &str, f: F) -> F::Output {
     }
 }
 
-/// A unique path in the temp directory.
-pub fn temp_path(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("wmra-bridge-test-{}-{}", std::process::id(), name));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir.join(name)
+/// A file path in a fresh temp directory, removed (with the directory) on drop.
+pub struct TempFile {
+    dir: PathBuf,
+    path: PathBuf,
+}
+
+impl TempFile {
+    pub fn new(name: &str) -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("wmra-bridge-test-{}-{}", std::process::id(), name));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        Self {
+            path: dir.join(name),
+            dir,
+        }
+    }
+    pub fn path(&self) -> PathBuf {
+        self.path.clone()
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
 }
 
 pub struct Rig {
