@@ -312,8 +312,21 @@ async fn a_router_with_clients_from_deploy_gives_the_same_record() {
     let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
     let router = router_cfg.to_str().expect("utf8");
     let client = client_cfg.to_str().expect("utf8");
-    // The plant is the router; everyone else is its client.
-    let mut procs = vec![spawn(
+    // The plant is the router; everyone else is its client. The clients start first: they
+    // must wait for their router rather than give up.
+    let mut procs = Vec::new();
+    for (name, extra) in [
+        ("planner", vec![]),
+        ("dynamics", vec![]),
+        ("bridge", vec!["--record", record.to_str().expect("utf8")]),
+    ] {
+        procs.push(spawn(
+            name,
+            s(&[&run[..], &["--config", client, "-e", &ep], &extra[..]].concat()),
+        ));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    procs.push(spawn(
         "plant",
         s(&[
             &run[..],
@@ -328,17 +341,7 @@ async fn a_router_with_clients_from_deploy_gives_the_same_record() {
             ],
         ]
         .concat()),
-    )];
-    for (name, extra) in [
-        ("planner", vec![]),
-        ("dynamics", vec![]),
-        ("bridge", vec!["--record", record.to_str().expect("utf8")]),
-    ] {
-        procs.push(spawn(
-            name,
-            s(&[&run[..], &["--config", client, "-e", &ep], &extra[..]].concat()),
-        ));
-    }
+    ));
     let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
     let dur = DURATION.to_string();
     let mut g = spawn(
@@ -368,9 +371,12 @@ async fn a_router_with_clients_from_deploy_gives_the_same_record() {
         .wait_timeout(Duration::from_secs(240))
         .expect("goal client finishes");
     assert!(status.success(), "logs in {}", dir.display());
-    assert!(procs[3]
-        .wait_timeout(Duration::from_secs(30))
-        .is_some_and(|s| s.success()));
+    for i in [2, 3] {
+        let ok = procs[i]
+            .wait_timeout(Duration::from_secs(30))
+            .is_some_and(|s| s.success());
+        assert!(ok, "{} exits 0, logs in {}", procs[i].name, dir.display());
+    }
     assert_bit_identical(&read_record(&reference), &read_record(&record));
 }
 
