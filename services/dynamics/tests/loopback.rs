@@ -44,6 +44,8 @@ struct Client {
     torque: Sub<v1::TorqueCommand>,
     events: Sub<v1::Event>,
     state: Pub,
+    /// States that admit goals also go here, as the plant sends them (the planner's topic).
+    admit: Pub,
     plan: Pub,
     goal: Pub,
 }
@@ -63,6 +65,9 @@ impl Client {
         let state = within("pub", node.publisher(topics.state()))
             .await
             .expect("pub");
+        let admit = within("pub", node.publisher(topics.admit()))
+            .await
+            .expect("pub");
         let plan = within("pub", node.publisher(topics.plan()))
             .await
             .expect("pub");
@@ -74,6 +79,7 @@ impl Client {
             torque,
             events,
             state,
+            admit,
             plan,
             goal,
         }
@@ -291,6 +297,7 @@ async fn restarted_dynamics_reloads_history_and_answers_identically() {
         };
         within("put", c.goal.put(&goal)).await.expect("put");
         let s10 = state(10, q0(), Vector4::zeros(), vec![7]);
+        within("put", c.admit.put(&s10)).await.expect("put");
         let s11 = state(
             11,
             q0() + Vector4::new(1e-4, -2e-4, 3e-4, 1e-5),
