@@ -15,6 +15,6 @@ trap 'kill "${pids[@]}" 2>/dev/null || true' EXIT
 "$wmra" planner  --config "$cfg" --run dist -l "$(ep ${p[0]})" & pids+=($!)
 "$wmra" dynamics --config "$cfg" --run dist -l "$(ep ${p[1]})" -e "$(ep ${p[0]})" & pids+=($!)
 "$wmra" bridge   --config "$cfg" --run dist -l "$(ep ${p[2]})" -e "$(ep ${p[0]})" -e "$(ep ${p[1]})" --record "$record" & pids+=($!)
-"$wmra" plant    --config "$cfg" --run dist -l "$(ep ${p[3]})" -e "$(ep ${p[0]})" -e "$(ep ${p[1]})" -e "$(ep ${p[2]})" --start on-goal --stop-at-rest & pids+=($!)
+"$wmra" plant    --config "$cfg" --run dist -l "$(ep ${p[3]})" -e "$(ep ${p[0]})" -e "$(ep ${p[1]})" -e "$(ep ${p[2]})" --start on-goal --stop-at-rest --wait-for bridge & pids+=($!)
 "$wmra" goal "$goal" --duration "$duration" --start-time 0 --id 1 --wait 600 \
   --config "$cfg" --run dist -l "$(ep ${p[4]})" -e "$(ep ${p[0]})" -e "$(ep ${p[1]})" -e "$(ep ${p[2]})" -e "$(ep ${p[3]})"

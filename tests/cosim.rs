@@ -139,7 +139,18 @@ fn start_services(
         mesh.spawn(0, "planner", &[], dir),
         mesh.spawn(1, "dynamics", &[], dir),
         mesh.spawn(2, "bridge", &["--record", rec], dir),
-        mesh.spawn(3, "plant", &["--start", "on-goal", "--stop-at-rest"], dir),
+        mesh.spawn(
+            3,
+            "plant",
+            &[
+                "--start",
+                "on-goal",
+                "--stop-at-rest",
+                "--wait-for",
+                "bridge",
+            ],
+            dir,
+        ),
     ]
 }
 
@@ -338,6 +349,8 @@ async fn a_router_with_clients_from_deploy_gives_the_same_record() {
                 "--start",
                 "on-goal",
                 "--stop-at-rest",
+                "--wait-for",
+                "bridge",
             ],
         ]
         .concat()),
@@ -427,7 +440,13 @@ async fn the_readme_chain_where_the_goal_client_knows_only_the_plant_works() {
         3,
         "plant",
         &[0, 1, 2],
-        &["--start", "on-goal", "--stop-at-rest"],
+        &[
+            "--start",
+            "on-goal",
+            "--stop-at-rest",
+            "--wait-for",
+            "bridge",
+        ],
     );
     let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
     let dur = DURATION.to_string();

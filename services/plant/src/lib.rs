@@ -232,6 +232,28 @@ pub async fn run(
             }
         }
     }
+    for name in &cfg.params.wait_for {
+        let key = topics.alive_any(name);
+        let mut live = Liveness::watch(session, key.clone()).await?;
+        io.publish_clock(
+            &clock,
+            v1::ClockPhase::Waiting,
+            &format!("waiting for {name}"),
+            false,
+        )
+        .await?;
+        tokio::select! {
+            _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before start")),
+            up = live.wait_any(startup) => {
+                if !up? {
+                    anyhow::bail!(
+                        "wait_for: no {name} appeared on {key} within startup_timeout = {} s",
+                        cfg.params.startup_timeout
+                    );
+                }
+            }
+        }
+    }
     if cfg.params.start == StartParam::OnGoal {
         io.publish_clock(
             &clock,
@@ -532,6 +554,9 @@ pub struct Args {
     /// Finish the run once the goals are reached and the arm is at rest.
     #[arg(long)]
     pub stop_at_rest: bool,
+    /// Also wait for this service (e.g. `bridge`) before stepping (repeatable).
+    #[arg(long, value_name = "SERVICE")]
+    pub wait_for: Vec<String>,
 }
 
 impl Args {
@@ -560,6 +585,7 @@ impl Args {
         if self.stop_at_rest {
             params.stop_at_rest = true;
         }
+        params.wait_for.extend(self.wait_for);
         params.validate(&model)?;
         Ok(Config {
             topics: self.zenoh.topics()?,

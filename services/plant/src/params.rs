@@ -84,6 +84,9 @@ pub struct Params {
     pub torque_bound_factor: f64,
     /// Safe hold: gravity compensation plus a deceleration of every coordinate at this rate, 1/s.
     pub hold_deceleration: f64,
+    /// Services (by name, e.g. `"bridge"`) that must be alive, as seen by the plant, before it
+    /// starts stepping — so that a recorder misses no step. The dynamics service always is.
+    pub wait_for: Vec<String>,
     /// End-stop stiffness override (default: `EndStops::default()`).
     pub end_stop_stiffness: Option<[f64; NDOF]>,
     /// End-stop damping override.
@@ -106,6 +109,7 @@ impl Default for Params {
             startup_timeout: 30.0,
             torque_bound_factor: 10.0,
             hold_deceleration: 20.0,
+            wait_for: Vec::new(),
             end_stop_stiffness: None,
             end_stop_damping: None,
         }
@@ -181,6 +185,15 @@ impl Params {
                 self.hold_deceleration,
                 ">= 0 and finite",
             ));
+        }
+        for (i, name) in self.wait_for.iter().enumerate() {
+            if wmra_proto::topics::validate_name(name).is_err() {
+                return Err(bad(
+                    &format!("wait_for[{i}]"),
+                    format!("{name:?}"),
+                    "a service name of [A-Za-z0-9_-]",
+                ));
+            }
         }
         for (name, arr) in [
             ("end_stop_stiffness", self.end_stop_stiffness),
