@@ -72,10 +72,7 @@ impl ModelArgs {
 }
 
 fn load_model(path: Option<&Path>) -> anyhow::Result<Model> {
-    match path {
-        Some(p) => Model::from_file(p).with_context(|| format!("model {}", p.display())),
-        None => Ok(Model::default()),
-    }
+    Model::from_optional_file(path).context("model")
 }
 
 /// `wmra bench ...`.

@@ -453,6 +453,15 @@ impl Model {
         Self::from_toml_str(&text)
     }
 
+    /// Read a model file, or the default model when there is none (what every `--model` /
+    /// `--config` flag does).
+    pub fn from_optional_file(path: Option<&Path>) -> Result<Self, ModelError> {
+        match path {
+            Some(p) => Self::from_file(p),
+            None => Ok(Self::default()),
+        }
+    }
+
     /// The parameters this model was built from.
     pub fn params(&self) -> &ModelParams {
         &self.params

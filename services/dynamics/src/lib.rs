@@ -192,10 +192,7 @@ impl Args {
     /// Read the files, apply the overrides, validate.
     pub fn into_config(self) -> anyhow::Result<Config> {
         let topics = self.zenoh.topics()?;
-        let model = match &self.model {
-            Some(p) => Model::from_file(p).with_context(|| format!("--model {}", p.display()))?,
-            None => Model::default(),
-        };
+        let model = Model::from_optional_file(self.model.as_deref()).context("--model")?;
         let mut params = match &self.params {
             Some(p) => Params::from_file(p).with_context(|| format!("--params {}", p.display()))?,
             None => Params::default(),
