@@ -133,6 +133,12 @@ fn typical_state() -> wmra_proto::v1::JointState {
             0.345_678_9,
         ])),
         admitted_goals: vec![],
+        applied_tau: vec![
+            0.123_456_789_01,
+            0.234_567_890_12,
+            0.345_678_901_23,
+            0.456_789_012_34,
+        ],
     }
 }
 

@@ -141,6 +141,7 @@ mod tests {
             qd: vec![0.0; 4],
             tool: None,
             admitted_goals: vec![],
+            applied_tau: Vec::new(),
         };
         let back: v1::JointState = decode(&encode(&s)).expect("decodes");
         assert_eq!(back, s);

@@ -75,6 +75,7 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
                 qd: vec![0.9 * s, 0.0, -0.6 * s, 0.15 * s],
                 tool: None,
                 admitted_goals: vec![],
+                applied_tau: Vec::new(),
             })
             .await?;
         torque_pub
@@ -131,6 +132,7 @@ fn state_msg(h: v1::Header, k: u64) -> v1::JointState {
         qd: vec![0.9 * s, 0.0, -0.6 * s, 0.15 * s],
         tool: None,
         admitted_goals: vec![],
+        applied_tau: Vec::new(),
     }
 }
 

@@ -310,6 +310,14 @@ impl Bridge {
         match checked {
             Ok(rec) => {
                 self.times.push(rec.step, rec.t);
+                // What the plant held over the previous step fills a command that never came.
+                if let (Some(k), Ok(tau)) = (
+                    s.step.checked_sub(1),
+                    check::joints("JointState.applied_tau", &s.applied_tau),
+                ) {
+                    self.feed(|r, done| r.on_applied(k, tau, &mut |x| done(x)))
+                        .await?;
+                }
                 self.feed(|r, done| r.on_state(rec, &mut |x| done(x))).await
             }
             Err(e) => {

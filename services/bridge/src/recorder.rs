@@ -293,9 +293,11 @@ impl<W: Write> Recorder<W> {
     ) -> io::Result<()> {
         if let Some(next) = self.next {
             if t.step < next {
+                // Only the torque itself can conflict: a step filled from the plant's
+                // `applied_tau` has no telemetry parts, and the command arriving later is fine.
                 if self
                     .last
-                    .is_some_and(|l| l.torque.step == t.step && l.torque != t)
+                    .is_some_and(|l| l.torque.step == t.step && l.torque.tau != t.tau)
                 {
                     self.notices.push(Notice::TorqueConflict { step: t.step });
                 }
@@ -312,10 +314,39 @@ impl<W: Write> Recorder<W> {
         self.drain(done)
     }
 
+    /// The plant's own account of the torque it held over step `k` (`JointState k+1`'s
+    /// `applied_tau`). It fills step `k` when the dynamics service's command never reached the
+    /// bridge (a killed dynamics process, a refused NaN command); a command already known is
+    /// kept as it is.
+    pub fn on_applied(
+        &mut self,
+        k: u64,
+        tau: [f64; 4],
+        done: &mut impl FnMut(&StepRecord),
+    ) -> io::Result<()> {
+        if self.next.is_some_and(|n| k < n) || self.torques.contains_key(&k) {
+            return Ok(());
+        }
+        self.refused.remove(&k);
+        self.torques.insert(
+            k,
+            TorqueRec {
+                step: k,
+                tau,
+                feedforward: None,
+                feedback: None,
+                q_ref: None,
+                qd_ref: None,
+                goal_id: 0,
+            },
+        );
+        self.drain(done)
+    }
+
     /// The torque of step `k` arrived but is invalid (not 4 finite numbers): the plant refuses
-    /// it too and applies its safe hold, which no message carries, so step `k` cannot be
-    /// recorded. It is given up (and reported) once the state of step `k + 1` shows the plant
-    /// moved on. (A finite torque the plant finds absurd is recorded as sent: the bridge cannot
+    /// it too and applies its safe hold, which `JointState k+1`'s `applied_tau` then carries
+    /// ([`Recorder::on_applied`]); without it (an older plant) step `k` is given up and
+    /// reported once the state of step `k + 1` shows the plant moved on. (A finite torque the plant finds absurd is recorded as sent: the bridge cannot
     /// tell, and the plant's own `torque_refused` Event says so.)
     pub fn on_refused(&mut self, k: u64, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
         // Already done, or a valid torque came first (the first one counts, as at the plant).
@@ -534,6 +565,31 @@ mod tests {
     fn lines(rec: Recorder<Vec<u8>>) -> Vec<Line> {
         let bytes = rec.into_inner().expect("output");
         parse_lines(std::str::from_utf8(&bytes).expect("utf8")).expect("parses")
+    }
+
+    #[test]
+    fn the_plants_applied_torque_fills_a_command_that_never_came() {
+        let mut rec = Recorder::new(Some(Vec::new()), 1000);
+        let mut seen = Vec::new();
+        let mut done = |r: &StepRecord| seen.push(r.state.step);
+        rec.on_state(state(0), &mut done).expect("io");
+        rec.on_torque(torque(0), &mut done).expect("io");
+        // The command for step 1 is lost (its sender was killed); state 2 says what was held.
+        rec.on_state(state(1), &mut done).expect("io");
+        rec.on_applied(1, torque(1).tau, &mut done).expect("io");
+        rec.on_state(state(2), &mut done).expect("io");
+        // The lost command turning up late, or the plant repeating a known one, changes nothing.
+        rec.on_torque(torque(1), &mut done).expect("io");
+        rec.on_applied(0, torque(0).tau, &mut done).expect("io");
+        rec.on_torque(torque(2), &mut done).expect("io");
+        rec.finish(2, &mut done).expect("io");
+        assert!(rec.take_notices().is_empty(), "no conflict, no gap");
+        assert_eq!(seen, vec![0, 1, 2]);
+        let got = lines(rec);
+        assert_eq!(
+            got[1].tau.map(f64::to_bits),
+            torque(1).tau.map(f64::to_bits)
+        );
     }
 
     #[test]

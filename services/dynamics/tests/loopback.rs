@@ -35,6 +35,7 @@ fn state(step: u64, q: Vector4<f64>, qd: Vector4<f64>, admitted: Vec<u64>) -> v1
         qd: qd.iter().copied().collect(),
         tool: None,
         admitted_goals: admitted,
+        applied_tau: Vec::new(),
     }
 }
 

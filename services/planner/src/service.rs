@@ -348,6 +348,7 @@ mod tests {
             qd: vec![0.0; 4],
             tool: None,
             admitted_goals: admitted,
+            applied_tau: Vec::new(),
         }
     }
 

@@ -111,6 +111,7 @@ async fn goal_and_admitting_state_give_a_plan_result() {
         qd: vec![0.0; 4],
         tool: None,
         admitted_goals: vec![42],
+        applied_tau: Vec::new(),
     };
     within("put", states.put(&state)).await.expect("put");
     let result = within("plan", client.recv(&plans)).await.expect("open");

@@ -56,6 +56,8 @@ pub struct Clock {
     goal_msgs: BTreeMap<u64, v1::Goal>,
     plans: BTreeMap<u64, PlanInfo>,
     missed: u64,
+    /// The torque held over the last integrated step.
+    applied: Option<Vector4<f64>>,
     user_paused: bool,
     stop: bool,
     planner_alive_prefix: String,
@@ -80,6 +82,7 @@ impl Clock {
             goal_msgs: BTreeMap::new(),
             plans: BTreeMap::new(),
             missed: 0,
+            applied: None,
             user_paused: false,
             stop: false,
             planner_alive_prefix: topics.alive(service::PLANNER, ""),
@@ -143,14 +146,19 @@ impl Clock {
     pub fn state_message(&mut self, header: v1::Header) -> v1::JointState {
         self.published = Some(self.step);
         let admitted = self.by_step.get(&self.step).cloned().unwrap_or_default();
-        crate::state_message(
+        let mut msg = crate::state_message(
             &self.model,
             header,
             self.step,
             self.t(),
             &self.state,
             admitted,
-        )
+        );
+        msg.applied_tau = self
+            .applied
+            .map(|t| t.iter().copied().collect())
+            .unwrap_or_default();
+        msg
     }
 
     /// Admit a goal: checks its fields and that a planner of its name is alive (`alive` holds
@@ -339,6 +347,7 @@ impl Clock {
             self.params.dt,
             self.params.substeps,
         )?;
+        self.applied = Some(*tau);
         self.step += 1;
         Ok(())
     }
@@ -427,6 +436,20 @@ mod tests {
             }
             v => panic!("{v:?}"),
         }
+    }
+
+    #[test]
+    fn states_carry_the_torque_applied_over_the_previous_step() {
+        let mut c = clock();
+        assert!(c
+            .state_message(wmra_proto::header("p"))
+            .applied_tau
+            .is_empty());
+        let tau = c.hold_torque();
+        c.advance(&tau).expect("step");
+        let msg = c.state_message(wmra_proto::header("p"));
+        assert_eq!(msg.step, 1);
+        assert_eq!(msg.applied_tau, tau.iter().copied().collect::<Vec<_>>());
     }
 
     #[test]

@@ -621,6 +621,7 @@ pub fn state_message(
         qd: s.qd.iter().copied().collect(),
         tool: Some(wmra_proto::check::to_vec3([tool.x, tool.y, tool.z])),
         admitted_goals: admitted,
+        applied_tau: Vec::new(),
     }
 }
 

@@ -190,6 +190,7 @@ pub fn state(rig: &Rig, step: u64) -> v1::JointState {
         qd: vec![0.0, -0.0, 1e-300, std::f64::consts::PI],
         tool: None,
         admitted_goals: vec![],
+        applied_tau: Vec::new(),
     }
 }
 
