@@ -33,6 +33,26 @@ async fn in_process(run: &str, record: std::path::PathBuf) -> embedded::RunRepor
     .expect("run succeeds")
 }
 
+/// A scratch folder for `name` and the in-process record every other run is held against.
+async fn reference(name: &str) -> (std::path::PathBuf, Vec<wmra_bridge::Line>) {
+    let dir = scratch(name);
+    let path = dir.join("inproc.jsonl");
+    let report = in_process(&format!("t-{name}-ref"), path.clone()).await;
+    assert!(report.outcome.success, "{}", report.outcome.reason);
+    (dir, read_record(&path))
+}
+
+/// `p` exits by itself, with status 0, within 30 s.
+fn assert_exits_ok(p: &mut common::Proc, dir: &std::path::Path) {
+    let status = p.wait_timeout(Duration::from_secs(30));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{} did not exit 0, logs in {}",
+        p.name,
+        dir.display()
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn in_process_run_reaches_the_goal_and_every_step_is_one_rk4_step() {
     let dir = scratch("inproc");
@@ -177,11 +197,7 @@ fn send_goal(mesh: &Mesh, dir: &std::path::Path) -> common::Proc {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn separate_processes_give_a_bit_identical_record() {
-    let dir = scratch("procs");
-    let reference = dir.join("inproc.jsonl");
-    let report = in_process("t-procs-ref", reference.clone()).await;
-    assert!(report.outcome.success);
-
+    let (dir, reference) = reference("procs").await;
     let record = dir.join("procs.jsonl");
     let mesh = Mesh::new("t-procs", 5);
     let mut services = start_services(&mesh, &dir, &record);
@@ -190,28 +206,15 @@ async fn separate_processes_give_a_bit_identical_record() {
         .wait_timeout(Duration::from_secs(240))
         .expect("goal client finishes");
     assert!(status.success(), "goal client: see {}", dir.display());
-    // The bridge exits by itself once it has written the FINISHED step.
-    let bridge = services[2].wait_timeout(Duration::from_secs(30));
-    assert!(
-        bridge.is_some_and(|s| s.success()),
-        "bridge exit, logs in {}",
-        dir.display()
-    );
-    let plant = services[3].wait_timeout(Duration::from_secs(30));
-    assert!(
-        plant.is_some_and(|s| s.success()),
-        "plant exit, logs in {}",
-        dir.display()
-    );
-    assert_bit_identical(&read_record(&reference), &read_record(&record));
+    // The bridge and the plant exit by themselves once the FINISHED step is written.
+    assert_exits_ok(&mut services[2], &dir);
+    assert_exits_ok(&mut services[3], &dir);
+    assert_bit_identical(&reference, &read_record(&record));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn killing_dynamics_pauses_sim_time_and_a_restart_resumes_exactly() {
-    let dir = scratch("kill");
-    let reference = dir.join("inproc.jsonl");
-    let report = in_process("t-kill-ref", reference.clone()).await;
-    assert!(report.outcome.success);
+    let (dir, reference) = reference("kill").await;
 
     let record = dir.join("killed.jsonl");
     let mesh = Mesh::new("t-kill", 6);
@@ -274,30 +277,18 @@ async fn killing_dynamics_pauses_sim_time_and_a_restart_resumes_exactly() {
         .wait_timeout(Duration::from_secs(240))
         .expect("goal client finishes");
     assert!(status.success(), "goal client, logs in {}", dir.display());
-    let bridge = services[2].wait_timeout(Duration::from_secs(30));
-    assert!(
-        bridge.is_some_and(|s| s.success()),
-        "bridge, logs in {}",
-        dir.display()
-    );
+    assert_exits_ok(&mut services[2], &dir);
     let lines = read_record(&record);
     for (k, l) in lines.iter().enumerate() {
         assert_eq!(l.step, k as u64, "no lost or doubled step");
     }
-    assert_bit_identical(&read_record(&reference), &lines);
+    assert_bit_identical(&reference, &lines);
     let _ = session.close().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn a_router_with_clients_from_deploy_gives_the_same_record() {
-    let dir = scratch("router");
-    let reference = dir.join("inproc.jsonl");
-    assert!(
-        in_process("t-router-ref", reference.clone())
-            .await
-            .outcome
-            .success
-    );
+    let (dir, reference) = reference("router").await;
 
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let router_cfg = root.join("deploy/router.json5");
@@ -384,13 +375,9 @@ async fn a_router_with_clients_from_deploy_gives_the_same_record() {
         .wait_timeout(Duration::from_secs(240))
         .expect("goal client finishes");
     assert!(status.success(), "logs in {}", dir.display());
-    for i in [2, 3] {
-        let ok = procs[i]
-            .wait_timeout(Duration::from_secs(30))
-            .is_some_and(|s| s.success());
-        assert!(ok, "{} exits 0, logs in {}", procs[i].name, dir.display());
-    }
-    assert_bit_identical(&read_record(&reference), &read_record(&record));
+    assert_exits_ok(&mut procs[2], &dir);
+    assert_exits_ok(&mut procs[3], &dir);
+    assert_bit_identical(&reference, &read_record(&record));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
@@ -416,14 +403,7 @@ async fn realtime_mode_paces_sim_time_to_the_wall_clock() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_readme_chain_where_the_goal_client_knows_only_the_plant_works() {
-    let dir = scratch("chain");
-    let reference = dir.join("inproc.jsonl");
-    assert!(
-        in_process("t-chain-ref", reference.clone())
-            .await
-            .outcome
-            .success
-    );
+    let (dir, reference) = reference("chain").await;
     let record = dir.join("chain.jsonl");
     let mesh = Mesh::new("t-chain", 5);
     let m = &mesh.0;
@@ -470,8 +450,6 @@ async fn the_readme_chain_where_the_goal_client_knows_only_the_plant_works() {
         .wait_timeout(Duration::from_secs(240))
         .expect("goal client finishes");
     assert!(status.success(), "logs in {}", dir.display());
-    assert!(b
-        .wait_timeout(Duration::from_secs(30))
-        .is_some_and(|s| s.success()));
-    assert_bit_identical(&read_record(&reference), &read_record(&record));
+    assert_exits_ok(&mut b, &dir);
+    assert_bit_identical(&reference, &read_record(&record));
 }
