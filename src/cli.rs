@@ -305,17 +305,16 @@ pub fn parse_xyz(s: &str) -> Result<[f64; 3], String> {
     Ok(out)
 }
 
-fn read_toml<T: serde::de::DeserializeOwned + Default>(
+/// A service's parameter file (read and validated by the service's own `Params::from_file`),
+/// or its defaults.
+fn params_file<T: Default, E: std::error::Error + Send + Sync + 'static>(
     path: Option<&Path>,
     flag: &str,
+    read: impl FnOnce(&Path) -> Result<T, E>,
 ) -> anyhow::Result<T> {
     match path {
         None => Ok(T::default()),
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("{flag} {}", p.display()))?;
-            toml::from_str(&text).with_context(|| format!("{flag} {}", p.display()))
-        }
+        Some(p) => read(p).with_context(|| format!("{flag} {}", p.display())),
     }
 }
 
@@ -327,23 +326,44 @@ impl RunArgs {
         o.duration = self.goal_options.duration;
         o.via = self.goal_options.via.clone();
         o.goal_options = self.goal_options.options()?;
-        o.plant = read_toml(self.plant_params.as_deref(), "--plant-params")?;
+        o.plant = params_file(
+            self.plant_params.as_deref(),
+            "--plant-params",
+            wmra_plant::Params::from_file,
+        )?;
         if let Some(dt) = self.dt {
             o.plant.dt = dt;
         }
         if let Some(n) = self.substeps {
             o.plant.substeps = n;
         }
-        o.plant.validate(&o.model)?;
-        o.planner = read_toml(self.planner_params.as_deref(), "--planner-params")?;
-        o.dynamics = read_toml(self.dynamics_params.as_deref(), "--dynamics-params")?;
-        o.bridge = read_toml(self.bridge_params.as_deref(), "--bridge-params")?;
+        o.plant
+            .validate(&o.model)
+            .context("plant parameters (--plant-params, --dt, --substeps)")?;
+        o.planner = params_file(
+            self.planner_params.as_deref(),
+            "--planner-params",
+            wmra_planner::Params::from_file,
+        )?;
+        o.dynamics = params_file(
+            self.dynamics_params.as_deref(),
+            "--dynamics-params",
+            wmra_dynamics::Params::from_file,
+        )?;
+        o.bridge = params_file(
+            self.bridge_params.as_deref(),
+            "--bridge-params",
+            wmra_bridge::Params::from_file,
+        )?;
         if let Some(n) = self.every {
             if n == 0 {
                 bail!("--every 0: must be >= 1 (log every Nth step)");
             }
             o.bridge.every = n;
         }
+        o.bridge
+            .validate()
+            .context("bridge parameters (--bridge-params, --every)")?;
         o.record = self.record.clone();
         o.rerun = if let Some(p) = &self.save {
             wmra_bridge::RerunSink::Save(p.clone())

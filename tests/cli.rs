@@ -192,3 +192,33 @@ fn workspace_writes_the_maps_and_prints_the_table() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--cell"));
 }
+
+#[test]
+fn run_refuses_service_parameter_files_out_of_bounds_naming_flag_and_field() {
+    let dir = scratch("cli-params");
+    for (flag, text, needle) in [
+        (
+            "--planner-params",
+            "duration_safety = 0.5\n",
+            "duration_safety",
+        ),
+        ("--dynamics-params", "kd = [1.0, -1.0, 0.0, 0.0]\n", "kd"),
+        ("--plant-params", "dt = 0.5\n", "dt"),
+        ("--bridge-params", "every = 0\n", "every"),
+        ("--planner-params", "speed = 1.0\n", "speed"),
+    ] {
+        let f = dir.join("p.toml");
+        std::fs::write(&f, text).expect("write");
+        let out = wmra()
+            .args(["run", "--goal", "0.2,0.3,0.25", flag])
+            .arg(&f)
+            .output()
+            .expect("runs");
+        assert!(!out.status.success(), "{flag} {text:?} must be refused");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(flag) && err.contains(needle),
+            "{flag} {text:?}: {err}"
+        );
+    }
+}

@@ -278,6 +278,8 @@ pub async fn run(
     cfg: Config,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
+    // A config built in code (the embedded run, tests) is checked like one read from a file.
+    cfg.params.validate()?;
     let topics = cfg.topics.clone();
     let instance = cfg.instance.clone();
     let wait_warn = Duration::from_secs_f64(cfg.params.plan_wait_warn);

@@ -240,6 +240,8 @@ pub async fn run(
     cfg: Config,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
+    // A config built in code (the embedded run, tests) is checked like one read from a file.
+    cfg.params.validate()?;
     use anyhow::Context as _;
     let topics = cfg.topics.clone();
     let name = cfg.instance.clone();
