@@ -3,7 +3,10 @@
 //! pose to one goal and back to rest.
 //!
 //! The services are exactly the ones that run as separate processes; only the wiring (ports,
-//! shutdown) lives here.
+//! shutdown) lives here. The plant itself waits for the bridge's token on its own session (as
+//! `wmra plant --wait-for bridge` does), so the record holds every step from 0; a record that
+//! does not is an error. When the run fails early, the services already started are shut down
+//! and their tasks ended ([`Services`], a drop guard).
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -82,8 +85,44 @@ pub struct RunReport {
     pub wall_seconds: f64,
     /// Lines the bridge recorded.
     pub recorded_steps: u64,
-    /// The planner's reason, when it rejected the goal.
+    /// Why the goal ended rejected (the planner's reason, or the contract's), when it did.
     pub rejection: Option<String>,
+}
+
+type ServiceTask = tokio::task::JoinHandle<anyhow::Result<()>>;
+
+/// The services of one run: fired and aborted when dropped (a run that fails early leaves
+/// nothing behind).
+#[derive(Debug, Default)]
+pub struct Services {
+    shutdown: Shutdown,
+    tasks: Vec<(&'static str, ServiceTask)>,
+}
+
+impl Services {
+    /// Stop them: fire the shutdown and wait (at most `timeout` each) for the tasks.
+    pub async fn stop(mut self, timeout: Duration) -> anyhow::Result<()> {
+        self.shutdown.fire();
+        for (name, task) in std::mem::take(&mut self.tasks) {
+            match tokio::time::timeout(timeout, task).await {
+                Ok(joined) => joined.with_context(|| format!("{name} task"))??,
+                Err(_) => tracing::warn!(
+                    "{name} did not stop within {} s of the shutdown",
+                    timeout.as_secs_f64()
+                ),
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Services {
+    fn drop(&mut self) {
+        self.shutdown.fire();
+        for (_, t) in &self.tasks {
+            t.abort();
+        }
+    }
 }
 
 /// A shutdown signal shared by the services of one run.
@@ -153,38 +192,57 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
     let [plant_s, dyn_s, plan_s, bridge_s, cli_s]: [zenoh::Session; 5] = sessions
         .try_into()
         .map_err(|_| anyhow::anyhow!("expected 5 sessions"))?;
-    let shutdown = Shutdown::new();
+    let result = run_on(&opts, &topics, [&plant_s, &dyn_s, &plan_s, &bridge_s, &cli_s]).await;
+    for s in [plant_s, dyn_s, plan_s, bridge_s, cli_s] {
+        let _ = s.close().await;
+    }
+    result
+}
 
-    // The client side: a node to publish the goal and hear the planner.
-    let cli_b = Node::join(&cli_s, topics.clone(), service::CLI, "run").await?;
-    let plans = cli_b.subscriber::<v1::PlanResult>(topics.plan()).await?;
-    let cli = cli_b.announce().await?;
+async fn run_on(
+    opts: &RunOptions,
+    topics: &Topics,
+    [plant_s, dyn_s, plan_s, bridge_s, cli_s]: [&zenoh::Session; 5],
+) -> anyhow::Result<RunReport> {
+    let mut services = Services::default();
+
+    // The client side: a node to publish the goal.
+    let cli = Node::join(cli_s, topics.clone(), service::CLI, "run")
+        .await?
+        .announce()
+        .await?;
     let goal_pub = cli.publisher(topics.goal()).await?;
 
-    let planner = {
+    {
         let cfg = wmra_planner::Config {
             topics: topics.clone(),
             instance: "default".to_string(),
             model: opts.model.clone(),
             params: opts.planner.clone(),
         };
-        let sig = shutdown.signal();
+        let sig = services.shutdown.signal();
         let s = plan_s.clone();
-        tokio::spawn(async move { wmra_planner::run(&s, cfg, sig).await })
-    };
-    let dynamics = {
+        services.tasks.push((
+            "planner",
+            tokio::spawn(async move { wmra_planner::run(&s, cfg, sig).await }),
+        ));
+    }
+    {
         let cfg = wmra_dynamics::Config {
             topics: topics.clone(),
             instance: "main".to_string(),
             model: opts.model.clone(),
             params: opts.dynamics.clone(),
         };
-        let sig = shutdown.signal();
+        let sig = services.shutdown.signal();
         let s = dyn_s.clone();
-        tokio::spawn(async move { wmra_dynamics::run(&s, cfg, sig).await })
-    };
+        services.tasks.push((
+            "dynamics",
+            tokio::spawn(async move { wmra_dynamics::run(&s, cfg, sig).await }),
+        ));
+    }
     let bridge = {
-        let rec = wmra_bridge::open_rerun(&opts.rerun, "wmra")?;
+        let rec = wmra_bridge::open_rerun_async(&opts.rerun, "wmra").await?;
         let cfg = wmra_bridge::Config {
             topics: topics.clone(),
             instance: "main".to_string(),
@@ -193,27 +251,28 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
             record: opts.record.clone(),
             rerun: opts.rerun.clone(),
         };
-        let sig = shutdown.signal();
+        let sig = services.shutdown.signal();
         let s = bridge_s.clone();
-        tokio::spawn(async move { wmra_bridge::run(&s, cfg, rec, sig).await })
+        AbortOnDrop::new(tokio::spawn(async move {
+            wmra_bridge::run(&s, cfg, rec, sig).await
+        }))
     };
+    wait_alive(cli_s, topics.alive(service::PLANNER, "default"), "the planner").await?;
     wait_alive(
-        &cli_s,
-        topics.alive(service::PLANNER, "default"),
-        "the planner",
-    )
-    .await?;
-    wait_alive(
-        &cli_s,
+        cli_s,
         topics.alive_any(service::DYNAMICS),
         "the dynamics service",
     )
     .await?;
-    wait_alive(&cli_s, topics.alive_any(service::BRIDGE), "the bridge").await?;
 
     let mut plant_params = opts.plant.clone();
     plant_params.start = wmra_plant::StartParam::OnGoal;
     plant_params.stop_at_rest = true;
+    // The plant waits for the recorder on its own session: it then has the bridge's
+    // subscriptions before it publishes step 0.
+    if !plant_params.wait_for.iter().any(|w| w == service::BRIDGE) {
+        plant_params.wait_for.push(service::BRIDGE.to_string());
+    }
     let plant = {
         // `ignore_limits` reproduces the paper's arm, which has no stops: the plant's end stops
         // (the physical limits) go too, or they would hold the arm off a target beyond them.
@@ -228,11 +287,13 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
             model,
             params: plant_params,
         };
-        let sig = shutdown.signal();
+        let sig = services.shutdown.signal();
         let s = plant_s.clone();
-        tokio::spawn(async move { wmra_plant::run(&s, cfg, sig).await })
+        AbortOnDrop::new(tokio::spawn(async move {
+            wmra_plant::run(&s, cfg, sig).await
+        }))
     };
-    wait_alive(&cli_s, topics.alive_any(service::PLANT), "the plant").await?;
+    wait_alive(cli_s, topics.alive_any(service::PLANT), "the plant").await?;
 
     let goal = v1::Goal {
         header: Some(cli.header()),
@@ -251,7 +312,7 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
     goal_pub.put(&goal).await?;
     let started = Instant::now();
 
-    let outcome = match tokio::time::timeout(opts.timeout, plant).await {
+    let outcome = match tokio::time::timeout(opts.timeout, plant.join()).await {
         Ok(joined) => joined.context("plant task")??,
         Err(_) => {
             cli.event(EventSpec::error(
@@ -262,7 +323,6 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
                 ),
             ))
             .await;
-            shutdown.fire();
             bail!(
                 "the run did not finish within --timeout {} s",
                 opts.timeout.as_secs_f64()
@@ -271,34 +331,19 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
     };
     let wall_seconds = started.elapsed().as_secs_f64();
     // The bridge ends by itself once it has written through the FINISHED step.
-    let summary = match tokio::time::timeout(Duration::from_secs(60), bridge).await {
-        Ok(joined) => Some(joined.context("bridge task")??),
-        Err(_) => None,
-    };
-    shutdown.fire();
-    for (name, task) in [("planner", planner), ("dynamics", dynamics)] {
-        match tokio::time::timeout(Duration::from_secs(10), task).await {
-            Ok(joined) => joined.with_context(|| format!("{name} task"))??,
-            Err(_) => tracing::warn!("{name} did not stop within 10 s"),
-        }
-    }
-    let mut rejection = None;
-    while let Some(p) = plans.try_recv_raw() {
-        if let Ok(v1::PlanResult {
-            outcome: Some(v1::plan_result::Outcome::Rejected(r)),
-            ..
-        }) = p
-        {
-            rejection = Some(format!("{} ({})", r.reason, r.code));
-        }
-    }
+    let summary = tokio::time::timeout(Duration::from_secs(60), bridge.join())
+        .await
+        .context("the bridge did not finish writing the record within 60 s of the end of the run")?
+        .context("bridge task")??;
+    services.stop(Duration::from_secs(10)).await?;
     drop(cli);
-    for s in [plant_s, dyn_s, plan_s, bridge_s, cli_s] {
-        let _ = s.close().await;
+    if let Some(why) = &summary.incomplete {
+        bail!("{why}");
     }
-    let summary = summary.context("the bridge did not finish writing the record within 60 s")?;
     let tool = kinematics::tool_position(&opts.model, &outcome.final_state.q);
     let tool_error = (tool - Vector3::from(opts.goal)).norm();
+    let rejection = (!outcome.success && outcome.reason.contains("was rejected"))
+        .then(|| outcome.reason.clone());
     Ok(RunReport {
         outcome,
         tool,
@@ -307,4 +352,28 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
         recorded_steps: summary.steps_written,
         rejection,
     })
+}
+
+/// A task aborted when dropped before it was joined.
+#[derive(Debug)]
+struct AbortOnDrop<T>(Option<tokio::task::JoinHandle<T>>);
+
+impl<T> AbortOnDrop<T> {
+    fn new(h: tokio::task::JoinHandle<T>) -> Self {
+        Self(Some(h))
+    }
+    async fn join(mut self) -> anyhow::Result<T> {
+        match self.0.take() {
+            Some(h) => Ok(h.await?),
+            None => bail!("task already joined"),
+        }
+    }
+}
+
+impl<T> Drop for AbortOnDrop<T> {
+    fn drop(&mut self) {
+        if let Some(h) = &self.0 {
+            h.abort();
+        }
+    }
 }

@@ -1,51 +1,103 @@
-//! `wmra goal`: send a goal to a running system, optionally waiting for the run to finish.
+//! `wmra goal`: send a goal to a running system and hear what became of it.
+//!
+//! The plant answers every goal with an Event on `event`: `goal_admitted` (with its step) or
+//! `goal_refused` (with the reason: a field out of bounds, a planner that is not alive). An
+//! admitted goal that then ends rejected — by its planner, or because its PlanResult broke the
+//! contract or never came — gets `goal_rejected`. With `--wait` the command also waits for the
+//! plant's `ClockStatus FINISHED`. Every wait is bounded and names what it waited for.
 
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use wmra_bus::{Node, ZenohArgs};
+use wmra_bus::{Liveness, Node, ZenohArgs};
 use wmra_proto::topics::service;
 use wmra_proto::v1;
 
-/// Send `goal` on the bus of `zenoh` and, with `wait`, wait for the plant's FINISHED status.
-/// Returns the FINISHED status (or None without `wait`).
+/// How long the plant has to say whether it admitted the goal (its `planner_timeout` is
+/// 1 s by default).
+pub const ADMISSION_WAIT: Duration = Duration::from_secs(10);
+/// How long to wait for a plant to be reachable.
+pub const PLANT_WAIT: Duration = Duration::from_secs(30);
+
+/// What became of a goal.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GoalOutcome {
+    /// Admitted at this step (without `wait`).
+    Admitted {
+        /// The admitting step.
+        step: u64,
+    },
+    /// The run finished (with `wait`): the plant's FINISHED status.
+    Finished(v1::ClockStatus),
+}
+
+/// Send `goal` on the bus of `zenoh`; the error names the plant's reason when it refuses or
+/// rejects the goal. With `wait`, wait for the plant's FINISHED status.
 pub async fn send(
     zenoh: &ZenohArgs,
     goal: v1::Goal,
     wait: Option<Duration>,
-) -> anyhow::Result<Option<v1::ClockStatus>> {
-    wmra_proto::check::goal(&goal).map_err(|e| anyhow::anyhow!("{e}"))?;
+) -> anyhow::Result<GoalOutcome> {
+    wmra_proto::valid::goal(&goal).map_err(|e| anyhow::anyhow!("{e}"))?;
     let topics = zenoh.topics()?;
     let session = zenoh.open().await?;
-    let b = Node::join(
-        &session,
-        topics.clone(),
-        service::CLI,
-        &format!("goal-{}", goal.id),
-    )
-    .await?;
+    let result = send_on(&session, &topics, goal, wait).await;
+    let _ = session.close().await;
+    result
+}
+
+async fn send_on(
+    session: &zenoh::Session,
+    topics: &wmra_proto::topics::Topics,
+    goal: v1::Goal,
+    wait: Option<Duration>,
+) -> anyhow::Result<GoalOutcome> {
+    let id = goal.id;
+    let b = Node::join(session, topics.clone(), service::CLI, &format!("goal-{id}")).await?;
     let clock = b.subscriber::<v1::ClockStatus>(topics.clock()).await?;
-    let plans = b.subscriber::<v1::PlanResult>(topics.plan()).await?;
+    let events = b.subscriber::<v1::Event>(topics.event()).await?;
     let node = b.announce().await?;
     let publ = node.publisher(topics.goal()).await?;
     // The plant admits goals: make sure one is there to hear this one.
-    let mut plant = wmra_bus::Liveness::watch(&session, topics.alive_any(service::PLANT)).await?;
-    if !plant.wait_any(Duration::from_secs(30)).await? {
+    let mut plant = Liveness::watch(session, topics.alive_any(service::PLANT)).await?;
+    if !plant.wait_any(PLANT_WAIT).await? {
         bail!(
-            "no plant is alive on run {:?} (liveliness {})",
+            "no plant is alive on run {:?}: no liveliness token {} within {} s",
             topics.run(),
-            topics.alive_any(service::PLANT)
+            topics.alive_any(service::PLANT),
+            PLANT_WAIT.as_secs()
         );
     }
     let mut goal = goal;
     goal.header = Some(node.header());
-    let id = goal.id;
     publ.put(&goal).await?;
+
+    // First the plant's word on the goal.
+    let step = tokio::time::timeout(ADMISSION_WAIT, async {
+        loop {
+            let ev = node.recv(&events).await?;
+            if ev.goal_id != id {
+                continue;
+            }
+            match ev.code.as_str() {
+                "goal_admitted" | "goal_late" => return anyhow::Ok(ev.step.unwrap_or(0)),
+                "goal_refused" => bail!("goal {id} refused by the plant: {}", ev.message),
+                _ => {}
+            }
+        }
+    })
+    .await
+    .with_context(|| {
+        format!(
+            "no goal_admitted / goal_refused Event for goal {id} on {} within {} s",
+            topics.event(),
+            ADMISSION_WAIT.as_secs()
+        )
+    })??;
     let Some(wait) = wait else {
-        let _ = session.close().await;
-        return Ok(None);
+        return Ok(GoalOutcome::Admitted { step });
     };
-    let result = tokio::time::timeout(wait, async {
+    let status = tokio::time::timeout(wait, async {
         loop {
             tokio::select! {
                 c = node.recv(&clock) => {
@@ -54,11 +106,13 @@ pub async fn send(
                         return anyhow::Ok(c);
                     }
                 }
-                p = node.recv(&plans) => {
-                    let p = p?;
-                    if p.goal_id == id {
-                        if let Some(v1::plan_result::Outcome::Rejected(r)) = &p.outcome {
-                            eprintln!("goal {id} rejected by the planner: {} ({})", r.reason, r.code);
+                ev = node.recv(&events) => {
+                    let ev = ev?;
+                    if ev.goal_id == id {
+                        match ev.code.as_str() {
+                            "goal_rejected" => bail!("{}", ev.message),
+                            "plan_refused" | "plan_timeout" => eprintln!("{}: {}", ev.code, ev.message),
+                            _ => {}
                         }
                     }
                 }
@@ -66,7 +120,12 @@ pub async fn send(
         }
     })
     .await
-    .with_context(|| format!("no FINISHED clock status within {} s", wait.as_secs_f64()))??;
-    let _ = session.close().await;
-    Ok(Some(result))
+    .with_context(|| {
+        format!(
+            "goal {id} admitted at step {step}, but no FINISHED ClockStatus on {} within --wait {} s",
+            topics.clock(),
+            wait.as_secs_f64()
+        )
+    })??;
+    Ok(GoalOutcome::Finished(status))
 }

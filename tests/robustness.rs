@@ -30,6 +30,7 @@ fn bad_header() -> Option<v1::Header> {
     Some(v1::Header {
         schema: 999,
         source: "test".into(),
+        epoch: 0,
     })
 }
 
@@ -121,7 +122,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         topics.torque(),
         topics.control(),
         topics.clock(),
-        topics.admit(),
+        topics.admission("default"),
     ];
     let mut pubs = Vec::new();
     for k in &keys {
@@ -140,7 +141,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         wrong_schema::<v1::TorqueCommand>(|m| m.header = bad_header()),
         wrong_schema::<v1::ClockControl>(|m| m.header = bad_header()),
         wrong_schema::<v1::ClockStatus>(|m| m.header = bad_header()),
-        wrong_schema::<v1::JointState>(|m| m.header = bad_header()),
+        wrong_schema::<v1::Admission>(|m| m.header = bad_header()),
     ];
     for (p, bytes) in pubs.iter().zip(wrong) {
         p.put_bytes(bytes).await.expect("put");
@@ -304,9 +305,13 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
         let (sess, sig) = (s[0].clone(), shutdown.signal());
         tokio::spawn(async move { wmra_plant::run(&sess, cfg, sig).await })
     };
-    let answer = |step: u64, tau: Vec<f64>| v1::TorqueCommand {
-        header: Some(wmra_proto::header("dynamics/fake")),
-        step,
+    // Answers carry the state's epoch, as the dynamics service's do.
+    let answer = |st: &v1::JointState, tau: Vec<f64>| v1::TorqueCommand {
+        header: Some(wmra_proto::header_in(
+            "dynamics/fake",
+            wmra_proto::epoch_of(st),
+        )),
+        step: st.step,
         tau,
         ..Default::default()
     };
@@ -328,7 +333,7 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
             }
             _ => g.iter().copied().collect(),
         };
-        torque.put(&answer(st.step, tau)).await.expect("put");
+        torque.put(&answer(&st, tau)).await.expect("put");
     }
     assert_eq!(
         seen,

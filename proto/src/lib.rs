@@ -1,12 +1,17 @@
-//! `wmra-proto`: the messages wmra services exchange over Zenoh and the one table of key
-//! expressions they use.
+//! `wmra-proto`: the contract between wmra services — the messages they exchange over Zenoh,
+//! the one table of key expressions, and the one definition of a valid message.
 //!
-//! - [`v1`]: the prost types generated from `proto/wmra/v1/wmra.proto` (Goal, PlanResult,
-//!   JointState, TorqueCommand, Event, ClockStatus, ClockControl).
+//! - [`v1`]: the prost types generated from `proto/wmra/v1/wmra.proto` (Goal, Admission,
+//!   PlanResult, JointState, TorqueCommand, Event, ClockStatus, ClockControl).
 //! - [`topics`]: every key expression, namespaced by a run id. No service writes a key string
 //!   of its own.
-//! - [`check`]: receipt checks shared by every service: schema version, vector lengths,
-//!   finiteness, with errors naming the field and the bound.
+//! - [`valid`]: the validator of each message (what every receiver checks, returning model
+//!   types), the default planner name and [`valid::effective_planner`].
+//! - [`codec`]: the conversion between model trajectories and their wire form.
+//! - [`check`]: the field checks the validators are made of (vector lengths, finiteness,
+//!   goal bounds), with errors naming the field and the bound.
+//!
+//! [`decode`] checks the schema version; the validators check the fields.
 
 /// Generated message types (package `wmra.v1`).
 #[allow(
@@ -20,17 +25,31 @@ pub mod v1 {
 }
 
 pub mod check;
+pub mod codec;
 pub mod topics;
+pub mod valid;
 
 /// The schema version this build speaks; every message's `Header.schema` must equal it.
-pub const SCHEMA_VERSION: u32 = 1;
+/// 2: one-way goal flow (Admission), run epochs, goal status on TorqueCommand.
+pub const SCHEMA_VERSION: u32 = 2;
 
-/// A header for a message published by `source`.
+/// A header for a message published by `source` outside any run (epoch 0).
 pub fn header(source: &str) -> v1::Header {
+    header_in(source, 0)
+}
+
+/// A header for a message published by `source` in run generation `epoch`.
+pub fn header_in(source: &str, epoch: u64) -> v1::Header {
     v1::Header {
         schema: SCHEMA_VERSION,
         source: source.to_string(),
+        epoch,
     }
+}
+
+/// The epoch of a message's header (0 when absent).
+pub fn epoch_of<T: Headed>(msg: &T) -> u64 {
+    msg.header().map_or(0, |h| h.epoch)
 }
 
 /// Messages that carry a [`v1::Header`].
@@ -53,6 +72,7 @@ macro_rules! headed {
 }
 headed!(
     Goal,
+    Admission,
     PlanResult,
     JointState,
     TorqueCommand,
@@ -150,6 +170,7 @@ mod tests {
         wrong.header = Some(v1::Header {
             schema: 99,
             source: "x".into(),
+            epoch: 0,
         });
         let err = decode::<v1::JointState>(&encode(&wrong)).expect_err("schema refused");
         assert_eq!(err.code(), "schema_mismatch");

@@ -3,15 +3,18 @@
 //!
 //! | key                              | message        | publisher        | subscribers                 |
 //! |----------------------------------|----------------|------------------|-----------------------------|
-//! | `wmra/<run>/goal`                | Goal           | clients, `wmra goal` | plant (admits), planner |
-//! | `wmra/<run>/goal/admitted`       | Goal           | plant (each admitted goal) | planner(s)        |
-//! | `wmra/<run>/plan`                | PlanResult     | planner(s)       | dynamics, plant, bridge     |
-//! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (on restart)       |
+//! Data flows one way: client → plant → planner → dynamics → plant.
+//!
+//! | key                              | message        | publisher        | subscribers                 |
+//! |----------------------------------|----------------|------------------|-----------------------------|
+//! | `wmra/<run>/goal`                | Goal           | clients, `wmra goal` | plant (admits)          |
+//! | `wmra/<run>/admission/<planner>` | Admission      | plant (each admitted goal, with its state) | that planner, bridge |
+//! | `wmra/<run>/plan`                | PlanResult     | planner(s)       | dynamics, bridge            |
+//! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (new epoch, restart), bridge (late join) |
 //! | `wmra/<run>/state`               | JointState     | plant            | dynamics, bridge            |
-//! | `wmra/<run>/admit`               | JointState     | plant (states that admit goals) | planner(s)   |
 //! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant, bridge               |
-//! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra run`          |
-//! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra run`          |
+//! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra goal`, `wmra run` |
+//! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra goal`, `wmra run` |
 //! | `wmra/<run>/control`             | ClockControl   | operators        | plant                       |
 //! | `wmra/<run>/alive/<service>/<instance>` | liveliness token | every service | plant, `wmra run`   |
 //! | `wmra/<run>/bench/ping`, `.../pong` | raw bytes | `wmra bench lockstep` and its echo | each other |
@@ -79,14 +82,17 @@ impl Topics {
     fn key(&self, topic: &str) -> String {
         format!("wmra/{}/{}", self.run, topic)
     }
-    /// Goals.
+    /// Goals (clients → plant).
     pub fn goal(&self) -> String {
         self.key("goal")
     }
-    /// Goals as the plant admitted them, re-published by the plant just before the state that
-    /// admits them: a planner that never heard the client (not connected to it) still gets them.
-    pub fn admitted_goal(&self) -> String {
-        self.key("goal/admitted")
+    /// Admissions of goals addressed to `planner` (plant → that planner).
+    pub fn admission(&self, planner: &str) -> String {
+        self.key(&format!("admission/{planner}"))
+    }
+    /// Selector for every planner's admissions (the bridge draws the goals from them).
+    pub fn admission_all(&self) -> String {
+        self.key("admission/*")
     }
     /// Plan results.
     pub fn plan(&self) -> String {
@@ -103,11 +109,6 @@ impl Topics {
     /// Joint states.
     pub fn state(&self) -> String {
         self.key("state")
-    }
-    /// The states that admit goals (also on `state`): all a planner needs, so that planners
-    /// are not woken at every control step.
-    pub fn admit(&self) -> String {
-        self.key("admit")
     }
     /// Torque commands.
     pub fn torque(&self) -> String {
@@ -157,6 +158,7 @@ mod tests {
         assert_eq!(t.state(), "wmra/r1/state");
         assert_eq!(t.alive("plant", "main"), "wmra/r1/alive/plant/main");
         assert_eq!(t.plan_history_all(), "wmra/r1/plan/history/*");
+        assert_eq!(t.admission("line"), "wmra/r1/admission/line");
     }
 
     #[test]

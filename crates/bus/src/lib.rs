@@ -9,6 +9,12 @@
 //!   version, and turn every refused payload into an [`Event`](wmra_proto::v1::Event).
 //! - [`Liveness`]: watches which instances of a service are alive.
 //! - [`free_local_ports`]: loopback ports for the embedded single-process run and for tests.
+//! - [`kit`]: the service kit — one params trait and error, one set of service flags, one
+//!   `serve` main, one refusal Event.
+
+pub mod kit;
+
+pub use kit::{refused, serve, ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
 
 use std::collections::BTreeSet;
 use std::marker::PhantomData;
@@ -481,6 +487,21 @@ impl<T: Headed> Sub<T> {
                 key: self.key.clone(),
             })?;
         Ok(decode::<T>(&sample.payload().to_bytes()))
+    }
+    /// The next payload with its bytes (for a receiver that reads a refused payload further).
+    pub async fn recv_raw_bytes(
+        &self,
+    ) -> Result<(Vec<u8>, Result<T, wmra_proto::DecodeError>), BusError> {
+        let sample = self
+            .inner
+            .recv_async()
+            .await
+            .map_err(|_| BusError::Closed {
+                key: self.key.clone(),
+            })?;
+        let bytes = sample.payload().to_bytes().to_vec();
+        let msg = decode::<T>(&bytes);
+        Ok((bytes, msg))
     }
     /// A payload already queued, without waiting.
     pub fn try_recv_raw(&self) -> Option<Result<T, wmra_proto::DecodeError>> {

@@ -78,18 +78,7 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
                 applied_tau: Vec::new(),
             })
             .await?;
-        torque_pub
-            .put(&v1::TorqueCommand {
-                header: Some(plant.header()),
-                step: k,
-                tau: vec![0.1 * s, 1.2, 0.4, 3.0 * s],
-                feedforward: vec![0.1 * s, 1.1, 0.4, 3.0 * s],
-                feedback: vec![0.0, 0.1, 0.0, 0.0],
-                q_ref: vec![1.0 + 0.3 * s, 0.6, 0.9 - 0.2 * s, 0.1 + 0.05 * s],
-                qd_ref: vec![0.9 * s, 0.0, -0.6 * s, 0.15 * s],
-                goal_id: 1,
-            })
-            .await?;
+        torque_pub.put(&torque_msg(plant.header(), k)).await?;
     }
     clock_pub
         .put(&v1::ClockStatus {
@@ -147,6 +136,7 @@ fn torque_msg(h: v1::Header, k: u64) -> v1::TorqueCommand {
         q_ref: vec![1.0 + 0.3 * s, 0.6, 0.9 - 0.2 * s, 0.1 + 0.05 * s],
         qd_ref: vec![0.9 * s, 0.0, -0.6 * s, 0.15 * s],
         goal_id: 1,
+        ..Default::default()
     }
 }
 

@@ -1,6 +1,8 @@
 //! `wmra-bridge`: the bus's recorder and its window into Rerun.
 //!
-//! It subscribes to `state`, `torque`, `plan`, `goal`, `event` and `clock` and
+//! It subscribes to `state`, `torque`, `plan`, `admission/*`, `event` and `clock` (checking
+//! each message with `wmra_proto::valid`, and keeping to the run epoch of the first state or
+//! clock status it sees) and
 //! - writes the JSON-lines recording of the run (`--record FILE.jsonl`): one line per plant
 //!   step, `{"step":k,"t":s,"q":[4],"qd":[4],"tau":[4]}`, in step order, with the torque held
 //!   from that state to the next; numbers round-trip bit-exactly ([`recorder`]);
@@ -11,103 +13,46 @@
 //!   only every `every`-th step is logged, so it does not hold up a lockstep run.
 //!
 //! The run ends at `ClockStatus FINISHED` (every line through its step written and flushed)
-//! or on shutdown. Modules: [`params`] (TOML parameters), [`recorder`] (pairing and JSONL, no
-//! I/O of its own), [`telemetry`] (Rerun logging, entity paths in [`telemetry::paths`]),
-//! [`scene`] (static geometry), [`blueprint`] (the layout), [`path`] (trajectory → Cartesian
-//! path); this file wires them to Zenoh.
+//! or on shutdown. A record that does not hold every step from 0 through the FINISHED step is
+//! a failure: an Event `record_incomplete` and an error from [`main`] (and `wmra run`).
+//! Modules: [`params`] (TOML parameters), [`recorder`] (pairing and JSONL, no I/O of its own),
+//! [`jsonl`] (the file, written on its own thread), [`telemetry`] (Rerun logging), [`names`]
+//! (entity paths and timelines), [`scene`] (static geometry), [`blueprint`] (the layout),
+//! [`path`] (trajectory → Cartesian path), [`rerun_sink`] (where Rerun data goes), [`args`]
+//! (the command line); this file wires them to Zenoh.
 
+pub mod args;
 pub mod blueprint;
+pub mod jsonl;
+pub mod names;
 pub mod params;
 pub mod path;
 pub mod recorder;
+pub mod rerun_sink;
 pub mod scene;
 pub mod telemetry;
 
 use std::collections::{HashMap, VecDeque};
-use std::fs::File;
 use std::future::Future;
-use std::io::BufWriter;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
 use rerun::RecordingStream;
 use tokio::time::Instant;
-use wmra_bus::{EventSpec, Node, Sub, ZenohArgs};
+use wmra_bus::{EventSpec, Node, ServiceParams, Sub};
 use wmra_model::Model;
 use wmra_proto::topics::{service, Topics};
-use wmra_proto::{check, v1, DecodeError};
+use wmra_proto::{v1, valid, DecodeError};
 
-pub use params::{Params, ParamsError};
+pub use args::{main, Args};
+pub use jsonl::JsonlFile;
+pub use params::Params;
+pub use rerun_sink::{open_rerun, open_rerun_async, RerunSink, APP_ID, DEFAULT_VIEWER_URL};
+pub use wmra_bus::ParamsError;
 pub use recorder::{parse_lines, Line, Notice, Recorder, StateRec, StepRecord, TorqueRec};
-pub use telemetry::{paths, Telemetry, TelemetryStats, Worker, SIM_TIME, STEP};
-
-/// Where the Rerun data goes.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
-pub enum RerunSink {
-    /// No Rerun output.
-    #[default]
-    None,
-    /// Write an `.rrd` file.
-    Save(PathBuf),
-    /// Stream to a running viewer over gRPC, e.g. `rerun+http://127.0.0.1:9876/proxy`.
-    Connect(String),
-    /// Start a viewer (`rerun` on the PATH, from `pip install rerun-sdk==0.36.3`) and stream
-    /// to it.
-    Spawn,
-}
-
-/// The default viewer URL (`rerun+http://127.0.0.1:9876/proxy`).
-pub const DEFAULT_VIEWER_URL: &str = rerun::DEFAULT_CONNECT_URL;
-
-/// The application id of wmra recordings.
-pub const APP_ID: &str = "wmra";
-
-/// Open the recording stream for `sink` (`None` for [`RerunSink::None`]). The caller passes it
-/// to [`run`]; tests pass `RecordingStream::memory()` instead.
-pub fn open_rerun(sink: &RerunSink, app_id: &str) -> anyhow::Result<Option<RecordingStream>> {
-    let app = rerun::ApplicationId::try_new(app_id)
-        .map_err(|e| anyhow::anyhow!("rerun application id {app_id:?}: {e}"))?;
-    let b = rerun::RecordingStreamBuilder::new(app);
-    let rec = match sink {
-        RerunSink::None => return Ok(None),
-        RerunSink::Save(path) => b
-            .save(path)
-            .with_context(|| format!("--save {}", path.display()))?,
-        RerunSink::Connect(url) => {
-            viewer_reachable(url).with_context(|| format!("--connect-viewer {url}"))?;
-            b.connect_grpc_opts(url.clone())
-                .with_context(|| format!("--connect-viewer {url}"))?
-        }
-        RerunSink::Spawn => b.spawn().context(
-            "--spawn: could not start the Rerun viewer; install it with `pip install rerun-sdk==0.36.3`",
-        )?,
-    };
-    Ok(Some(rec))
-}
-
-/// Refuse a viewer URL nobody listens on: the SDK's gRPC client would queue data and, once its
-/// queue is full, block the logging thread until a viewer appears.
-fn viewer_reachable(url: &str) -> anyhow::Result<()> {
-    use std::net::{TcpStream, ToSocketAddrs};
-    let rest = url
-        .split_once("://")
-        .map(|(_, r)| r)
-        .ok_or_else(|| anyhow::anyhow!("not a URL like {DEFAULT_VIEWER_URL}"))?;
-    let authority = rest.split('/').next().unwrap_or(rest);
-    let addrs: Vec<_> = authority
-        .to_socket_addrs()
-        .with_context(|| format!("{authority:?} is not a host:port"))?
-        .collect();
-    for a in &addrs {
-        if TcpStream::connect_timeout(a, Duration::from_secs(1)).is_ok() {
-            return Ok(());
-        }
-    }
-    anyhow::bail!(
-        "no Rerun viewer listens at {authority}: start one with `rerun` (pip install rerun-sdk==0.36.3), or use --spawn or --save FILE.rrd"
-    )
-}
+pub use names::{paths, SIM_TIME, STEP};
+pub use telemetry::{Telemetry, TelemetryStats, Worker};
 
 /// Everything the bridge needs.
 #[derive(Debug, Clone)]
@@ -122,7 +67,7 @@ pub struct Config {
     pub params: Params,
     /// The JSON-lines recording to write.
     pub record: Option<PathBuf>,
-    /// Where Rerun data goes (used by [`main`] to call [`open_rerun`]).
+    /// Where Rerun data goes (used by [`main`] to call [`open_rerun_async`]).
     pub rerun: RerunSink,
 }
 
@@ -145,6 +90,11 @@ pub struct Summary {
     pub steps_missing: u64,
     /// Payloads refused (decode errors, schema mismatches, invalid fields).
     pub refused: u64,
+    /// Messages of another run epoch than this record's, left out.
+    pub other_epoch: u64,
+    /// Why the record is not complete (every step from 0, or from the first with
+    /// `allow_late_start`, through the FINISHED step), when it is not; `None` without a record.
+    pub incomplete: Option<String>,
     /// Events received on the bus.
     pub events_received: u64,
     /// What went to Rerun.
@@ -155,7 +105,7 @@ struct Subs {
     state: Sub<v1::JointState>,
     torque: Sub<v1::TorqueCommand>,
     plan: Sub<v1::PlanResult>,
-    goal: Sub<v1::Goal>,
+    admission: Sub<v1::Admission>,
     event: Sub<v1::Event>,
     clock: Sub<v1::ClockStatus>,
 }
@@ -164,7 +114,7 @@ enum Incoming {
     State(Result<v1::JointState, DecodeError>),
     Torque(Result<v1::TorqueCommand, DecodeError>),
     Plan(Result<v1::PlanResult, DecodeError>),
-    Goal(Result<v1::Goal, DecodeError>),
+    Admission(Result<v1::Admission, DecodeError>),
     Event(Result<v1::Event, DecodeError>),
     Clock(Result<v1::ClockStatus, DecodeError>),
     Closed(String),
@@ -215,7 +165,12 @@ impl Times {
 /// The receive loop's state.
 struct Bridge {
     node: Node,
-    recorder: Recorder<BufWriter<File>>,
+    recorder: Recorder<JsonlFile>,
+    /// The run epoch this record belongs to (from the first state or clock status).
+    epoch: Option<u64>,
+    other_epoch: u64,
+    /// Plan history drawn once the epoch is known.
+    history: Vec<v1::PlanResult>,
     worker: Option<Worker>,
     every: u64,
     times: Times,
@@ -225,14 +180,6 @@ struct Bridge {
     events_received: u64,
     steps_missing: u64,
     notice_counts: HashMap<&'static str, u64>,
-}
-
-fn opt_joints(field: &str, v: &[f64]) -> Result<Option<[f64; 4]>, wmra_proto::check::FieldError> {
-    if v.is_empty() {
-        Ok(None)
-    } else {
-        check::joints(field, v).map(Some)
-    }
 }
 
 impl Bridge {
@@ -251,7 +198,7 @@ impl Bridge {
     async fn feed(
         &mut self,
         f: impl FnOnce(
-            &mut Recorder<BufWriter<File>>,
+            &mut Recorder<JsonlFile>,
             &mut dyn FnMut(&StepRecord),
         ) -> std::io::Result<()>,
     ) -> anyhow::Result<()> {
@@ -290,48 +237,66 @@ impl Bridge {
         }
     }
 
-    async fn on_state(&mut self, key: &str, s: v1::JointState) -> anyhow::Result<()> {
-        let checked = (|| {
-            let q = check::joints("JointState.q", &s.q)?;
-            let qd = check::joints("JointState.qd", &s.qd)?;
-            check::finite("JointState.t", s.t)?;
-            let tool = match &s.tool {
-                Some(v) => Some(check::vec3("JointState.tool", Some(v))?),
-                None => None,
-            };
-            Ok::<_, wmra_proto::check::FieldError>(StateRec {
-                step: s.step,
-                t: s.t,
-                q,
-                qd,
-                tool,
-            })
-        })();
-        match checked {
-            Ok(rec) => {
-                self.times.push(rec.step, rec.t);
-                // What the plant held over the previous step fills a command that never came.
-                if let (Some(k), Ok(tau)) = (
-                    s.step.checked_sub(1),
-                    check::joints("JointState.applied_tau", &s.applied_tau),
-                ) {
-                    self.feed(|r, done| r.on_applied(k, tau, &mut |x| done(x)))
-                        .await?;
-                }
-                self.feed(|r, done| r.on_state(rec, &mut |x| done(x))).await
+    /// True when `epoch` is this record's run (the first one seen fixes it); a message of
+    /// another run is counted and left out.
+    fn ours(&mut self, epoch: u64) -> bool {
+        match self.epoch {
+            None => {
+                self.epoch = Some(epoch);
+                true
             }
-            Err(e) => {
-                self.refuse(key, format!("JointState {}: {e}", s.step), "invalid_field")
-                    .await;
-                Ok(())
+            Some(e) if e == epoch => true,
+            Some(_) => {
+                self.other_epoch += 1;
+                false
             }
         }
     }
 
-    async fn on_torque(&mut self, key: &str, c: v1::TorqueCommand) -> anyhow::Result<()> {
-        let tau = match check::joints("TorqueCommand.tau", &c.tau) {
-            Ok(t) => t,
+    async fn on_state(&mut self, key: &str, s: v1::JointState) -> anyhow::Result<()> {
+        let v = match valid::joint_state(&s) {
+            Ok(v) => v,
             Err(e) => {
+                self.refuse(key, format!("JointState {}: {e}", s.step), "invalid_field")
+                    .await;
+                return Ok(());
+            }
+        };
+        if !self.ours(v.epoch) {
+            return Ok(());
+        }
+        if !self.history.is_empty() {
+            for plan in std::mem::take(&mut self.history) {
+                if wmra_proto::epoch_of(&plan) == v.epoch {
+                    self.on_plan(plan).await;
+                }
+            }
+        }
+        let rec = StateRec {
+            step: v.step,
+            t: v.t,
+            q: v.q.into(),
+            qd: v.qd.into(),
+            tool: v.tool,
+        };
+        self.times.push(rec.step, rec.t);
+        // What the plant held over the previous step fills a command that never came.
+        if let (Some(k), Some(tau)) = (s.step.checked_sub(1), v.applied_tau) {
+            let tau: [f64; 4] = tau.into();
+            self.feed(|r, done| r.on_applied(k, tau, &mut |x| done(x)))
+                .await?;
+        }
+        self.feed(|r, done| r.on_state(rec, &mut |x| done(x))).await
+    }
+
+    async fn on_torque(&mut self, key: &str, c: v1::TorqueCommand) -> anyhow::Result<()> {
+        if self.epoch.is_some() && !self.ours(wmra_proto::epoch_of(&c)) {
+            return Ok(());
+        }
+        let v = match valid::torque_command(&c) {
+            Ok(v) => v,
+            Err(e) => {
+                // The plant refuses it too, and its next state's applied_tau fills the step.
                 self.refuse(
                     key,
                     format!("TorqueCommand {}: {e}", c.step),
@@ -342,36 +307,15 @@ impl Bridge {
                 return self.feed(|r, done| r.on_refused(k, &mut |x| done(x))).await;
             }
         };
-        let mut parts = [None; 4];
-        for (i, (field, v)) in [
-            ("TorqueCommand.feedforward", &c.feedforward),
-            ("TorqueCommand.feedback", &c.feedback),
-            ("TorqueCommand.q_ref", &c.q_ref),
-            ("TorqueCommand.qd_ref", &c.qd_ref),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            match opt_joints(field, v) {
-                Ok(p) => parts[i] = p,
-                Err(e) => {
-                    self.refuse(
-                        key,
-                        format!("TorqueCommand {}: {e} (telemetry part left out)", c.step),
-                        "invalid_field",
-                    )
-                    .await;
-                }
-            }
-        }
+        let a = |x: Option<wmra_model::Vector4<f64>>| x.map(<[f64; 4]>::from);
         let rec = TorqueRec {
-            step: c.step,
-            tau,
-            feedforward: parts[0],
-            feedback: parts[1],
-            q_ref: parts[2],
-            qd_ref: parts[3],
-            goal_id: c.goal_id,
+            step: v.step,
+            tau: v.tau.into(),
+            feedforward: a(v.feedforward),
+            feedback: a(v.feedback),
+            q_ref: a(v.q_ref),
+            qd_ref: a(v.qd_ref),
+            goal_id: v.goal_id,
         };
         self.feed(|r, done| r.on_torque(rec, &mut |x| done(x)))
             .await
@@ -452,6 +396,12 @@ impl Bridge {
                 self.log_step(last).await;
             }
         }
+        if let Some(file) = self.recorder.take_output() {
+            tokio::task::spawn_blocking(move || file.finish())
+                .await
+                .context("the JSONL writer")?
+                .context("writing the JSONL recording")?;
+        }
         Ok(match self.worker.take() {
             Some(w) => w.finish().await,
             None => TelemetryStats::default(),
@@ -469,8 +419,12 @@ async fn plan_history(
     if timeout.is_zero() {
         return out;
     }
+    // Every reply of every planner: a planner keeps all its results under one key, which the
+    // default consolidation (latest per key) would cut down to one.
     let replies = match session
         .get(topics.plan_history_all())
+        .target(zenoh::query::QueryTarget::All)
+        .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(timeout)
         .await
     {
@@ -505,14 +459,13 @@ pub async fn run(
     rec: Option<RecordingStream>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<Summary> {
-    cfg.params.validate()?;
+    cfg.params.validate(&cfg.model)?;
     let p = cfg.params.clone();
     let topics = cfg.topics.clone();
     let out = match &cfg.record {
-        Some(path) => Some(BufWriter::with_capacity(
-            1 << 16,
-            File::create(path).with_context(|| format!("--record {}", path.display()))?,
-        )),
+        Some(path) => Some(
+            JsonlFile::create(path).with_context(|| format!("--record {}", path.display()))?,
+        ),
         None => None,
     };
     // The blueprint and the static scene go out first (the workspace maps take a moment), before
@@ -535,7 +488,7 @@ pub async fn run(
         state: builder.subscriber(topics.state()).await?,
         torque: builder.subscriber(topics.torque()).await?,
         plan: builder.subscriber(topics.plan()).await?,
-        goal: builder.subscriber(topics.goal()).await?,
+        admission: builder.subscriber(topics.admission_all()).await?,
         event: builder.subscriber(topics.event()).await?,
         clock: builder.subscriber(topics.clock()).await?,
     };
@@ -543,6 +496,9 @@ pub async fn run(
     let mut b = Bridge {
         node,
         recorder: Recorder::new(out, p.max_pending_steps),
+        epoch: None,
+        other_epoch: 0,
+        history: Vec::new(),
         worker,
         every: p.every,
         times: Times::default(),
@@ -554,12 +510,12 @@ pub async fn run(
         notice_counts: HashMap::new(),
     };
     if b.worker.is_some() {
-        for plan in plan_history(session, &topics, Duration::from_secs_f64(p.history_timeout)).await
-        {
-            if plan.outcome.is_some() {
-                b.on_plan(plan).await;
-            }
-        }
+        // Drawn once the first state says which run this is.
+        b.history = plan_history(session, &topics, Duration::from_secs_f64(p.history_timeout))
+            .await
+            .into_iter()
+            .filter(|plan| plan.outcome.is_some())
+            .collect();
     }
 
     tokio::pin!(shutdown);
@@ -598,7 +554,7 @@ pub async fn run(
             r = subs.state.recv_raw() => r.map_or_else(|_| closed(subs.state.key()), Incoming::State),
             r = subs.clock.recv_raw() => r.map_or_else(|_| closed(subs.clock.key()), Incoming::Clock),
             r = subs.plan.recv_raw() => r.map_or_else(|_| closed(subs.plan.key()), Incoming::Plan),
-            r = subs.goal.recv_raw() => r.map_or_else(|_| closed(subs.goal.key()), Incoming::Goal),
+            r = subs.admission.recv_raw() => r.map_or_else(|_| closed(subs.admission.key()), Incoming::Admission),
             r = subs.event.recv_raw() => r.map_or_else(|_| closed(subs.event.key()), Incoming::Event),
         };
         match inc {
@@ -626,13 +582,22 @@ pub async fn run(
                 b.drain_ready(&subs).await?;
                 extend(&mut finishing);
             }
-            Incoming::Plan(Ok(pl)) => b.on_plan(pl).await,
-            Incoming::Goal(Ok(g)) => {
-                if let Some(w) = &b.worker {
-                    w.send(telemetry::Msg::Goal(Box::new(g))).await;
+            Incoming::Plan(Ok(pl)) => {
+                if b.epoch.is_none_or(|e| e == wmra_proto::epoch_of(&pl)) {
+                    b.on_plan(pl).await;
                 }
             }
+            Incoming::Admission(Ok(a)) => match valid::admission(&a) {
+                Ok(v) if b.epoch.is_none_or(|e| e == v.epoch) => {
+                    if let Some(w) = &b.worker {
+                        w.send(telemetry::Msg::Goal(Box::new(v.goal))).await;
+                    }
+                }
+                Ok(_) => b.other_epoch += 1,
+                Err(e) => b.refuse(subs.admission.key(), e, "invalid_field").await,
+            },
             Incoming::Event(Ok(ev)) => b.on_event(ev).await?,
+            Incoming::Clock(Ok(c)) if !b.ours(wmra_proto::epoch_of(&c)) => {}
             Incoming::Clock(Ok(c)) => {
                 b.recorder
                     .set_realtime(c.mode == v1::ClockMode::Realtime as i32);
@@ -653,21 +618,40 @@ pub async fn run(
             Incoming::State(Err(e)) => b.refuse(subs.state.key(), &e, e.code()).await,
             Incoming::Torque(Err(e)) => b.refuse(subs.torque.key(), &e, e.code()).await,
             Incoming::Plan(Err(e)) => b.refuse(subs.plan.key(), &e, e.code()).await,
-            Incoming::Goal(Err(e)) => b.refuse(subs.goal.key(), &e, e.code()).await,
+            Incoming::Admission(Err(e)) => b.refuse(subs.admission.key(), &e, e.code()).await,
             Incoming::Event(Err(e)) => b.refuse(subs.event.key(), &e, e.code()).await,
             Incoming::Clock(Err(e)) => b.refuse(subs.clock.key(), &e, e.code()).await,
         }
     };
     let telemetry = b.close(through).await?;
+    let first_step = b.recorder.first();
+    let last_step = b.recorder.last().map(|r| r.state.step);
+    let incomplete = cfg.record.as_ref().and_then(|path| {
+        completeness(
+            first_step,
+            last_step,
+            through,
+            b.steps_missing,
+            p.allow_late_start,
+        )
+        .map(|why| format!("the record {} is incomplete: {why}", path.display()))
+    });
+    if let Some(why) = &incomplete {
+        b.node
+            .event(EventSpec::error("record_incomplete", why.clone()))
+            .await;
+    }
     let summary = Summary {
         steps_written: b.recorder.steps_written(),
-        first_step: b.recorder.first(),
-        last_step: b.recorder.last().map(|r| r.state.step),
+        first_step,
+        last_step,
         finished,
         success,
         reason,
         steps_missing: b.steps_missing,
         refused: b.refused,
+        other_epoch: b.other_epoch,
+        incomplete,
         events_received: b.events_received,
         telemetry,
     };
@@ -675,93 +659,32 @@ pub async fn run(
     Ok(summary)
 }
 
-/// CLI arguments of the bridge (also `wmra bridge`).
-#[derive(Debug, Clone, clap::Args)]
-pub struct Args {
-    /// Zenoh flags.
-    #[command(flatten)]
-    pub zenoh: ZenohArgs,
-    /// Model file (TOML); default: the uArm-like model of docs/model.md.
-    #[arg(long, value_name = "FILE.toml")]
-    pub model: Option<PathBuf>,
-    /// Bridge parameters (TOML, see `Params`); flags below override it.
-    #[arg(long, value_name = "FILE.toml")]
-    pub params: Option<PathBuf>,
-    /// Instance name.
-    #[arg(long, default_value = "main")]
-    pub instance: String,
-    /// Write the JSON-lines recording, one line per plant step.
-    #[arg(long, value_name = "FILE.jsonl")]
-    pub record: Option<PathBuf>,
-    /// Save the Rerun recording to a file.
-    #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["connect_viewer", "spawn"])]
-    pub save: Option<PathBuf>,
-    /// Stream to a running Rerun viewer (default URL rerun+http://127.0.0.1:9876/proxy).
-    #[arg(
-        long,
-        value_name = "URL",
-        num_args = 0..=1,
-        default_missing_value = DEFAULT_VIEWER_URL,
-        conflicts_with = "spawn"
-    )]
-    pub connect_viewer: Option<String>,
-    /// Start a Rerun viewer and stream to it (`pip install rerun-sdk==0.36.3`).
-    #[arg(long)]
-    pub spawn: bool,
-    /// Log every Nth plant step to Rerun (overrides `every` of --params).
-    #[arg(long, value_name = "N")]
-    pub every: Option<u64>,
-}
-
-impl Args {
-    /// The Rerun sink these flags ask for.
-    pub fn rerun_sink(&self) -> RerunSink {
-        if let Some(p) = &self.save {
-            RerunSink::Save(p.clone())
-        } else if let Some(url) = &self.connect_viewer {
-            RerunSink::Connect(url.clone())
-        } else if self.spawn {
-            RerunSink::Spawn
-        } else {
-            RerunSink::None
-        }
+/// Why a record is not complete — every step from 0 (or from its first, with `late_ok`)
+/// through the FINISHED step `through` (the last step written when the run did not finish),
+/// with no gap — or `None` when it is.
+pub fn completeness(
+    first: Option<u64>,
+    last: Option<u64>,
+    through: Option<u64>,
+    missing: u64,
+    late_ok: bool,
+) -> Option<String> {
+    let Some(first) = first else {
+        return Some("no step was recorded".to_string());
+    };
+    if first != 0 && !late_ok {
+        return Some(format!(
+            "it starts at step {first}, not 0 (the recorder missed the first steps; allow_late_start = true accepts that)"
+        ));
     }
-
-    /// Build the configuration (reads the files).
-    pub fn into_config(self) -> anyhow::Result<Config> {
-        let model = Model::from_optional_file(self.model.as_deref()).context("--model")?;
-        let mut params = match &self.params {
-            Some(p) => Params::from_file(p).with_context(|| format!("--params {}", p.display()))?,
-            None => Params::default(),
-        };
-        if let Some(n) = self.every {
-            params.every = n;
-        }
-        params.validate()?;
-        let rerun = self.rerun_sink();
-        Ok(Config {
-            topics: self.zenoh.topics()?,
-            instance: self.instance,
-            model,
-            params,
-            record: self.record,
-            rerun,
-        })
+    if missing > 0 {
+        return Some(format!("{missing} step(s) are missing (see the recording_gap Events)"));
+    }
+    match (through, last) {
+        (Some(t), Some(l)) if l < t => Some(format!(
+            "it ends at step {l}, the run finished at step {t}"
+        )),
+        _ => None,
     }
 }
 
-/// The bridge as a program: open the session and the Rerun sink from the flags, and run until
-/// the run finishes or Ctrl-C / SIGTERM.
-pub async fn main(args: Args) -> anyhow::Result<Summary> {
-    let session = args.zenoh.open().await?;
-    let cfg = args.into_config()?;
-    let rec = open_rerun(&cfg.rerun, APP_ID)?;
-    if let Some(rec) = &rec {
-        if let Err(e) = rec.send_recording_name(cfg.topics.run()) {
-            tracing::warn!("rerun recording name: {e}");
-        }
-    }
-    let out = run(&session, cfg, rec, wmra_bus::shutdown_signal()).await;
-    let _ = session.close().await;
-    out
-}

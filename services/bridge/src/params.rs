@@ -1,29 +1,12 @@
 //! The bridge's parameters (a TOML file; every key optional) and their validation.
 
-use std::path::Path;
 use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
+use wmra_bus::{ParamsError, ServiceParams};
+use wmra_model::Model;
 
 use crate::telemetry::TelemetrySettings;
-
-/// A parameter is out of bounds, or the file does not parse.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ParamsError {
-    /// Out of bounds.
-    #[error("bridge params: {field} = {value} is invalid: must be {bound}")]
-    Invalid {
-        /// Key.
-        field: String,
-        /// Value as given.
-        value: String,
-        /// The bound.
-        bound: String,
-    },
-    /// Not parseable.
-    #[error("bridge params: {0}")]
-    Parse(String),
-}
 
 /// Bridge parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,6 +49,10 @@ pub struct Params {
     pub stall_timeout: f64,
     /// Incomplete steps held in memory before the oldest is given up as a gap. 16..=10_000_000.
     pub max_pending_steps: usize,
+    /// Accept a JSONL record that does not start at step 0 (a recorder started after the
+    /// run). Default false: such a record, like one with a gap, is a failure (an Event
+    /// `record_incomplete` and a non-zero exit).
+    pub allow_late_start: bool,
 }
 
 impl Default for Params {
@@ -84,16 +71,13 @@ impl Default for Params {
             flush_timeout: 10.0,
             stall_timeout: 10.0,
             max_pending_steps: 100_000,
+            allow_late_start: false,
         }
     }
 }
 
 fn bad(field: &str, value: impl std::fmt::Display, bound: &str) -> ParamsError {
-    ParamsError::Invalid {
-        field: field.to_string(),
-        value: value.to_string(),
-        bound: bound.to_string(),
-    }
+    Params::invalid(field, value, bound)
 }
 
 fn in_range<T: PartialOrd + std::fmt::Display + Copy>(
@@ -117,21 +101,11 @@ fn seconds(field: &str, v: f64) -> Result<(), ParamsError> {
     }
 }
 
-impl Params {
-    /// Parse a TOML file's text.
-    pub fn from_toml_str(text: &str) -> Result<Self, ParamsError> {
-        toml::from_str(text).map_err(|e| ParamsError::Parse(e.to_string()))
-    }
-
-    /// Read and parse a TOML file.
-    pub fn from_file(path: &Path) -> Result<Self, ParamsError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ParamsError::Parse(format!("{}: {e}", path.display())))?;
-        Self::from_toml_str(&text)
-    }
+impl ServiceParams for Params {
+    const SERVICE: &'static str = "bridge";
 
     /// Check every bound; the error names the key, its value and the bound.
-    pub fn validate(&self) -> Result<(), ParamsError> {
+    fn validate(&self, _model: &Model) -> Result<(), ParamsError> {
         in_range("every", self.every, 1, 1_000_000)?;
         in_range("trail_segment", self.trail_segment, 2, 100_000)?;
         in_range("column_batch", self.column_batch, 1, 100_000)?;
@@ -152,7 +126,9 @@ impl Params {
         in_range("max_pending_steps", self.max_pending_steps, 16, 10_000_000)?;
         Ok(())
     }
+}
 
+impl Params {
     /// The telemetry's part.
     pub fn telemetry(&self) -> TelemetrySettings {
         TelemetrySettings {
@@ -172,8 +148,9 @@ mod tests {
 
     #[test]
     fn defaults_are_valid_and_files_override() {
-        Params::default().validate().expect("valid");
-        let p = Params::from_toml_str("every = 1\nworkspace = false\n").expect("parses");
+        let m = Model::default();
+        Params::default().validate(&m).expect("valid");
+        let p = Params::from_toml_str("every = 1\nworkspace = false\n", &m).expect("parses");
         assert_eq!(p.every, 1);
         assert!(!p.workspace);
         assert_eq!(p.plan_samples, Params::default().plan_samples);
@@ -185,7 +162,8 @@ mod tests {
             every: 0,
             ..Params::default()
         };
-        let e = p.validate().expect_err("every = 0");
+        let m = Model::default();
+        let e = p.validate(&m).expect_err("every = 0");
         assert!(e.to_string().contains("every = 0"), "{e}");
         assert!(e.to_string().contains("[1, 1000000]"), "{e}");
         let p = Params {
@@ -193,11 +171,11 @@ mod tests {
             ..Params::default()
         };
         assert!(p
-            .validate()
+            .validate(&m)
             .expect_err("nan")
             .to_string()
             .contains("finish_timeout"));
-        let e = Params::from_toml_str("evry = 3").expect_err("unknown key");
+        let e = Params::parse("evry = 3").expect_err("unknown key");
         assert!(e.to_string().contains("evry"), "{e}");
     }
 }

@@ -393,6 +393,11 @@ impl<W: Write> Recorder<W> {
         self.out
     }
 
+    /// Take the output out (to finish it): later lines are only paired, not written.
+    pub fn take_output(&mut self) -> Option<W> {
+        self.out.take()
+    }
+
     /// Write consecutive complete steps from `next`.
     fn drain(&mut self, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
         let Some(mut next) = self.next else {

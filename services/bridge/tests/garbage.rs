@@ -25,7 +25,7 @@ async fn garbage_on_every_topic_becomes_events() {
         (&rig.state, rig.topics.state()),
         (&rig.torque, rig.topics.torque()),
         (&rig.plan, rig.topics.plan()),
-        (&rig.goal, rig.topics.goal()),
+        (&rig.admission, rig.topics.admission("default")),
         (&rig.event, rig.topics.event()),
         (&rig.clock, rig.topics.clock()),
     ];
@@ -39,6 +39,7 @@ async fn garbage_on_every_topic_becomes_events() {
     s.header = Some(v1::Header {
         schema: 99,
         source: "plant/x".into(),
+        epoch: 0,
     });
     rig.put_state(&s).await;
     let mut s = state(&rig, 0);

@@ -126,8 +126,16 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
         target: Some(wmra_proto::check::to_vec3([0.1, 0.3, 0.2])),
         ..Default::default()
     };
-    rig.goal.put(&goal).await.expect("goal");
     let q0 = state(&rig, first).q;
+    let admission = v1::Admission {
+        header: Some(rig.plant.header()),
+        step: first,
+        t: first as f64 / 1000.0,
+        q: q0.clone(),
+        qd: vec![0.0; 4],
+        goal: Some(goal),
+    };
+    rig.admission.put(&admission).await.expect("admission");
     let t0 = first as f64 / 1000.0;
     let plan = v1::PlanResult {
         header: Some(rig.dynamics.header()),

@@ -11,9 +11,7 @@
 use std::collections::BTreeMap;
 
 use wmra_model::trajectory::Trajectory;
-use wmra_planner::convert::trajectory_from_proto;
-use wmra_proto::check::FieldError;
-use wmra_proto::v1;
+use wmra_proto::valid::{PlanOutcome, PlanView};
 
 /// A plan result as the controller keeps it.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,36 +20,31 @@ pub struct KnownPlan {
     pub step: u64,
     /// The trajectory; `None` for a rejected goal.
     pub trajectory: Option<Trajectory>,
+    /// Why the goal was rejected (code, reason): by its planner, or by this service
+    /// (`plan_refused`, `plan_timeout`).
+    pub rejection: Option<(String, String)>,
 }
 
 impl KnownPlan {
-    /// Check and decode a received result (goal id, outcome, trajectory fields).
-    pub fn from_proto(r: &v1::PlanResult) -> Result<Self, FieldError> {
-        if r.goal_id == 0 {
-            return Err(FieldError::new(
-                "PlanResult.goal_id",
-                "is 0, must be non-zero",
-            ));
+    /// The plan of a valid PlanResult.
+    pub fn from_view(v: &PlanView) -> Self {
+        match &v.outcome {
+            PlanOutcome::Accepted { trajectory, .. } => Self {
+                step: v.step,
+                trajectory: Some(trajectory.clone()),
+                rejection: None,
+            },
+            PlanOutcome::Rejected { code, reason } => Self::rejected(v.step, code, reason),
         }
-        let trajectory = match &r.outcome {
-            None => {
-                return Err(FieldError::new(
-                    "PlanResult.outcome",
-                    "is missing: expected a trajectory or a rejection",
-                ))
-            }
-            Some(v1::plan_result::Outcome::Rejected(_)) => None,
-            Some(v1::plan_result::Outcome::Trajectory(t)) => {
-                Some(trajectory_from_proto(t).map_err(|e| {
-                    let rest = e.field.strip_prefix("Trajectory").unwrap_or(&e.field);
-                    FieldError::new(format!("PlanResult.trajectory{rest}"), e.problem)
-                })?)
-            }
-        };
-        Ok(Self {
-            step: r.step,
-            trajectory,
-        })
+    }
+
+    /// A rejected goal admitted at `step`.
+    pub fn rejected(step: u64, code: &str, reason: &str) -> Self {
+        Self {
+            step,
+            trajectory: None,
+            rejection: Some((code.to_string(), reason.to_string())),
+        }
     }
 }
 
@@ -63,6 +56,16 @@ pub fn active_plan(plans: &BTreeMap<u64, KnownPlan>, k: u64) -> Option<(u64, &Tr
         .filter_map(|(id, p)| p.trajectory.as_ref().map(|t| ((p.step, *id), t)))
         .max_by_key(|(key, _)| *key)
         .map(|((_, id), t)| (id, t))
+}
+
+/// The latest goal admitted at or before step `k` (greatest admission step, then goal id),
+/// accepted or not.
+pub fn latest_goal(plans: &BTreeMap<u64, KnownPlan>, k: u64) -> Option<(u64, &KnownPlan)> {
+    plans
+        .iter()
+        .filter(|(_, p)| p.step <= k)
+        .max_by_key(|(id, p)| (p.step, **id))
+        .map(|(id, p)| (*id, p))
 }
 
 #[cfg(test)]
@@ -81,14 +84,12 @@ mod tests {
         KnownPlan {
             step,
             trajectory: Some(tr),
+            rejection: None,
         }
     }
 
     fn rejected(step: u64) -> KnownPlan {
-        KnownPlan {
-            step,
-            trajectory: None,
-        }
+        KnownPlan::rejected(step, "out_of_reach", "far")
     }
 
     #[test]
@@ -125,31 +126,16 @@ mod tests {
     }
 
     #[test]
-    fn refused_results_name_the_field() {
-        let ok = v1::PlanResult {
-            header: Some(wmra_proto::header("planner/default")),
-            goal_id: 3,
-            step: 4,
-            outcome: Some(v1::plan_result::Outcome::Rejected(v1::Rejection::default())),
-        };
-        assert_eq!(KnownPlan::from_proto(&ok).expect("ok"), rejected(4));
-        let mut r = ok.clone();
-        r.goal_id = 0;
-        assert_eq!(
-            KnownPlan::from_proto(&r).expect_err("id").field,
-            "PlanResult.goal_id"
-        );
-        let mut r = ok.clone();
-        r.outcome = None;
-        assert_eq!(
-            KnownPlan::from_proto(&r).expect_err("none").field,
-            "PlanResult.outcome"
-        );
-        let mut r = ok;
-        r.outcome = Some(v1::plan_result::Outcome::Trajectory(
-            v1::Trajectory::default(),
-        ));
-        let e = KnownPlan::from_proto(&r).expect_err("empty");
-        assert_eq!(e.field, "PlanResult.trajectory.target_q");
+    fn the_latest_goal_counts_rejections_too() {
+        let mut plans = BTreeMap::new();
+        assert!(latest_goal(&plans, 10).is_none());
+        plans.insert(1, accepted(10, 1.0));
+        plans.insert(3, rejected(80));
+        plans.insert(2, accepted(80, 2.0));
+        let id = |k| latest_goal(&plans, k).map(|(id, _)| id);
+        assert_eq!(id(9), None);
+        assert_eq!(id(10), Some(1));
+        assert_eq!(id(80), Some(3), "same step: the greater id");
+        assert_eq!(active_plan(&plans, 80).map(|(id, _)| id), Some(2));
     }
 }

@@ -34,7 +34,7 @@ use std::f64::consts::TAU;
 use wmra_model::ik::{self, IkError, IkOptions, TrackPolicy};
 use wmra_model::trajectory::{min_duration, Trajectory, TrajectoryError, ViaKind};
 use wmra_model::{Model, Vector3, Vector4, JOINT_NAMES, NDOF, Y_B};
-use wmra_proto::check::{self, FieldError};
+use wmra_proto::check;
 use wmra_proto::v1;
 
 use crate::Params;
@@ -90,16 +90,13 @@ impl Start {
         }
     }
 
-    /// The start given by a received JointState: `q`, `qd` 4 finite entries, `t` finite.
-    pub fn from_state(s: &v1::JointState) -> Result<Self, FieldError> {
-        let t = check::finite("JointState.t", s.t)?;
-        let q = check::joints("JointState.q", &s.q)?;
-        let qd = check::joints("JointState.qd", &s.qd)?;
-        Ok(Self {
-            t,
-            q: Vector4::from(q),
-            qd: Vector4::from(qd),
-        })
+    /// The start given by a received Admission (validated by `wmra_proto::valid::admission`).
+    pub fn from_admission(a: &wmra_proto::valid::AdmissionView) -> Self {
+        Self {
+            t: a.t,
+            q: a.q,
+            qd: a.qd,
+        }
     }
 }
 

@@ -1,53 +1,50 @@
-//! The planner on the bus: [`Planner`] is the message-driven state (goals by id, states waiting
-//! for their goal, the results published so far), free of Zenoh so that it is unit-tested;
-//! [`run`] wires it to the `goal`, `state`, `plan` topics and the `plan/history/<name>`
-//! queryable.
+//! The planner on the bus: [`Planner`] is the message-driven state (the results published so
+//! far, per run epoch), free of Zenoh so that it is unit-tested; [`run`] wires it to its
+//! `admission/<name>` key, the `plan` topic and the `plan/history/<name>` queryable.
+//!
+//! Rules (docs and ARCHITECTURE.md): an Admission is answered once per (epoch, goal); a repeat
+//! of it (the plant re-sent the state) gets the same PlanResult again; the PlanResult carries
+//! the Admission's epoch, so a new run on the same run id starts a fresh history.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::future::Future;
 
 use wmra_bus::{EventSpec, Node};
+use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::service;
-use wmra_proto::{check, v1};
+use wmra_proto::{v1, valid};
 
-use crate::convert::trajectory_to_proto;
-use crate::plan::{codes, plan, Start};
-use crate::{effective_planner, Config};
+use crate::plan::{plan, Start};
+use crate::Config;
+
+/// Run generations whose results the history keeps (older ones are dropped).
+pub const KEPT_EPOCHS: usize = 8;
 
 /// What the planner wants done after a message.
 #[derive(Debug, Clone)]
 pub enum Output {
-    /// Publish on `plan` (new, or re-published for a repeated state).
+    /// Publish on `plan` (new, or re-published for a repeated admission).
     Publish(v1::PlanResult),
     /// Publish an Event.
     Event(EventSpec<'static>),
 }
 
-/// A state that admitted a goal whose Goal message has not arrived yet.
-#[derive(Debug, Clone, Copy)]
-struct Waiting {
-    step: u64,
-    start: Start,
-}
-
-/// The planner's state: a pure function of the messages it has received.
-#[derive(Debug)]
-pub struct Planner {
-    cfg: Config,
-    source: String,
-    /// Valid goals addressed to this planner, by id.
-    goals: BTreeMap<u64, v1::Goal>,
-    /// Goals addressed to this planner that failed `check::goal`, by id, with the reason (an
-    /// admitted one is answered with an `invalid_goal` rejection).
-    refused: BTreeMap<u64, String>,
-    /// Ids of goals addressed to other planners.
-    foreign: BTreeSet<u64>,
-    /// Admitted goals whose Goal message is still to come.
-    waiting: BTreeMap<u64, Waiting>,
+/// The results of one run generation.
+#[derive(Debug, Default)]
+struct Epoch {
     /// Every result published, by goal id.
     published: BTreeMap<u64, v1::PlanResult>,
     /// The same results in publication order (the history queryable's answer).
     history: Vec<v1::PlanResult>,
+}
+
+/// The planner's state: a pure function of the admissions it has received.
+#[derive(Debug)]
+pub struct Planner {
+    cfg: Config,
+    source: String,
+    /// Results per epoch, in the order the epochs were first seen (at most [`KEPT_EPOCHS`]).
+    epochs: Vec<(u64, Epoch)>,
 }
 
 impl Planner {
@@ -57,177 +54,104 @@ impl Planner {
         Self {
             cfg,
             source,
-            goals: BTreeMap::new(),
-            refused: BTreeMap::new(),
-            foreign: BTreeSet::new(),
-            waiting: BTreeMap::new(),
-            published: BTreeMap::new(),
-            history: Vec::new(),
+            epochs: Vec::new(),
         }
     }
 
-    /// Every result published so far, in order.
-    pub fn history(&self) -> &[v1::PlanResult] {
-        &self.history
+    /// Every result published so far (all kept epochs, each in publication order).
+    pub fn history(&self) -> impl Iterator<Item = &v1::PlanResult> {
+        self.epochs.iter().flat_map(|(_, e)| e.history.iter())
     }
 
-    /// A received Goal.
-    pub fn on_goal(&mut self, goal: v1::Goal) -> Vec<Output> {
-        let id = goal.id;
-        if effective_planner(&goal.planner) != self.cfg.instance {
-            if id != 0 {
-                self.foreign.insert(id);
-                self.waiting.remove(&id);
-            }
-            return Vec::new();
-        }
-        if self.goals.contains_key(&id) || self.refused.contains_key(&id) {
-            return vec![Output::Event(
-                EventSpec::warn(
-                    "duplicate_goal",
-                    format!("Goal.id = {id} is already known to this planner: ignored"),
-                )
-                .goal(id),
-            )];
-        }
-        let mut out = Vec::new();
-        match check::goal(&goal) {
-            Ok(_) => {
-                self.goals.insert(id, goal);
-            }
-            Err(e) => {
-                out.push(Output::Event(
-                    EventSpec::warn(codes::INVALID_GOAL, format!("refused a goal: {e}")).goal(id),
-                ));
-                if id == 0 {
-                    return out;
+    fn epoch(&mut self, epoch: u64) -> &mut Epoch {
+        let i = match self.epochs.iter().position(|(e, _)| *e == epoch) {
+            Some(i) => i,
+            None => {
+                if self.epochs.len() >= KEPT_EPOCHS {
+                    self.epochs.remove(0);
                 }
-                self.refused.insert(id, e.to_string());
+                self.epochs.push((epoch, Epoch::default()));
+                self.epochs.len() - 1
             }
-        }
-        if let Some(w) = self.waiting.remove(&id) {
-            out.extend(self.answer(id, w.step, &w.start));
-        }
-        out
+        };
+        &mut self.epochs[i].1
     }
 
-    /// True when the goal `id` has been received (accepted, refused, or addressed to another
-    /// planner).
-    pub fn knows(&self, id: u64) -> bool {
-        self.goals.contains_key(&id) || self.refused.contains_key(&id) || self.foreign.contains(&id)
-    }
-
-    /// A received JointState.
-    pub fn on_state(&mut self, state: &v1::JointState) -> Vec<Output> {
-        let ours: Vec<u64> = state
-            .admitted_goals
-            .iter()
-            .copied()
-            .filter(|id| !self.foreign.contains(id))
-            .collect();
-        if ours.is_empty() {
-            return Vec::new();
-        }
-        let start = match Start::from_state(state) {
-            Ok(s) => s,
+    /// A received Admission.
+    pub fn on_admission(&mut self, a: &v1::Admission) -> Vec<Output> {
+        let adm = match valid::admission(a) {
+            Ok(v) => v,
             Err(e) => {
+                let id = a.goal.as_ref().map_or(0, |g| g.id);
                 return vec![Output::Event(
                     EventSpec::warn(
-                        "invalid_state",
-                        format!(
-                            "refused JointState {} admitting goals {ours:?}: {e}",
-                            state.step
-                        ),
+                        "invalid_admission",
+                        format!("refused Admission {} (goal {id}): {e}", a.step),
                     )
-                    .at(state.step, state.t),
-                )]
+                    .goal(id)
+                    .at(a.step, a.t),
+                )];
             }
         };
-        let mut out = Vec::new();
-        for id in ours {
-            if let Some(done) = self.published.get(&id) {
-                if done.step == state.step {
-                    // The plant re-sent the state: answer again with the same result.
-                    out.push(Output::Publish(done.clone()));
-                } else {
-                    out.push(Output::Event(
-                        EventSpec::warn(
-                            "readmitted_goal",
-                            format!(
-                                "goal {id} was planned at step {}, JointState {} admits it \
-                                 again: ignored",
-                                done.step, state.step
-                            ),
-                        )
-                        .goal(id)
-                        .at(state.step, state.t),
-                    ));
-                }
-            } else if self.goals.contains_key(&id) || self.refused.contains_key(&id) {
-                out.extend(self.answer(id, state.step, &start));
-            } else {
-                self.waiting.insert(
-                    id,
-                    Waiting {
-                        step: state.step,
-                        start,
-                    },
-                );
-            }
+        if adm.view.planner != self.cfg.instance {
+            // Not ours (only a wildcard put reaches this key with another planner's goal).
+            return Vec::new();
         }
-        out
-    }
-
-    /// Plan goal `id` (known, valid or refused) admitted at `step`, record and publish it.
-    fn answer(&mut self, id: u64, step: u64, start: &Start) -> Vec<Output> {
-        let header = Some(wmra_proto::header(&self.source));
-        let mut out = Vec::new();
-        let outcome = if let Some(reason) = self.refused.get(&id) {
-            let reason = reason.clone();
-            out.push(Output::Event(
-                EventSpec::error(codes::INVALID_GOAL, reason.clone())
-                    .goal(id)
-                    .at(step, start.t),
-            ));
-            v1::plan_result::Outcome::Rejected(v1::Rejection {
-                code: codes::INVALID_GOAL.to_string(),
-                reason,
-            })
-        } else if let Some(goal) = self.goals.get(&id) {
-            match plan(&self.cfg.model, &self.cfg.params, goal, start) {
-                Ok(p) => {
-                    for w in p.warnings {
-                        out.push(Output::Event(
-                            EventSpec::warn(w.code, format!("goal {id}: {}", w.message))
-                                .goal(id)
-                                .at(step, start.t),
-                        ));
-                    }
-                    v1::plan_result::Outcome::Trajectory(trajectory_to_proto(
-                        &p.trajectory,
-                        &p.target_q,
-                    ))
-                }
-                Err(r) => {
-                    out.push(Output::Event(
-                        EventSpec::error(r.code, format!("goal {id} rejected: {}", r.reason))
-                            .goal(id)
-                            .at(step, start.t),
-                    ));
-                    v1::plan_result::Outcome::Rejected(r.to_proto())
-                }
+        let id = adm.view.id;
+        let source = self.source.clone();
+        let done = self.epoch(adm.epoch).published.get(&id).cloned();
+        if let Some(done) = done {
+            if done.step == adm.step {
+                // The plant re-sent the state: answer again with the same result.
+                return vec![Output::Publish(done)];
             }
-        } else {
-            return out;
+            return vec![Output::Event(
+                EventSpec::warn(
+                    "readmitted_goal",
+                    format!(
+                        "goal {id} was planned at step {}, an Admission at step {} admits it \
+                         again: ignored",
+                        done.step, adm.step
+                    ),
+                )
+                .goal(id)
+                .at(adm.step, adm.t),
+            )];
+        }
+        let start = Start::from_admission(&adm);
+        let mut out = Vec::new();
+        let outcome = match plan(&self.cfg.model, &self.cfg.params, &adm.goal, &start) {
+            Ok(p) => {
+                for w in p.warnings {
+                    out.push(Output::Event(
+                        EventSpec::warn(w.code, format!("goal {id}: {}", w.message))
+                            .goal(id)
+                            .at(adm.step, adm.t),
+                    ));
+                }
+                v1::plan_result::Outcome::Trajectory(trajectory_to_proto(
+                    &p.trajectory,
+                    &p.target_q,
+                ))
+            }
+            Err(r) => {
+                out.push(Output::Event(
+                    EventSpec::error(r.code, format!("goal {id} rejected: {}", r.reason))
+                        .goal(id)
+                        .at(adm.step, adm.t),
+                ));
+                v1::plan_result::Outcome::Rejected(r.to_proto())
+            }
         };
         let result = v1::PlanResult {
-            header,
+            header: Some(wmra_proto::header_in(&source, adm.epoch)),
             goal_id: id,
-            step,
+            step: adm.step,
             outcome: Some(outcome),
         };
-        self.published.insert(id, result.clone());
-        self.history.push(result.clone());
+        let e = self.epoch(adm.epoch);
+        e.published.insert(id, result.clone());
+        e.history.push(result.clone());
         // The result goes out before its Events.
         out.insert(0, Output::Publish(result));
         out
@@ -240,17 +164,16 @@ pub async fn run(
     cfg: Config,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
-    // A config built in code (the embedded run, tests) is checked like one read from a file.
-    cfg.params.validate()?;
     use anyhow::Context as _;
+    use wmra_bus::ServiceParams as _;
+    // A config built in code (the embedded run, tests) is checked like one read from a file.
+    cfg.params.validate(&cfg.model)?;
     let topics = cfg.topics.clone();
     let name = cfg.instance.clone();
     let builder = Node::join(session, topics.clone(), service::PLANNER, &name).await?;
-    let goals = builder.subscriber::<v1::Goal>(topics.goal()).await?;
-    let admitted = builder
-        .subscriber::<v1::Goal>(topics.admitted_goal())
+    let admissions = builder
+        .subscriber::<v1::Admission>(topics.admission(&name))
         .await?;
-    let states = builder.subscriber::<v1::JointState>(topics.admit()).await?;
     let history_key = topics.plan_history(&name);
     let queryable = session
         .declare_queryable(history_key.clone())
@@ -266,19 +189,9 @@ pub async fn run(
         let outputs = tokio::select! {
             biased;
             () = &mut shutdown => break,
-            r = goals.recv_raw() => match r.context("goal subscription")? {
-                Ok(goal) => planner.on_goal(goal),
-                Err(e) => vec![refused(goals.key(), &e)],
-            },
-            r = admitted.recv_raw() => match r.context("admitted-goal subscription")? {
-                // The plant's copy: only news when the client's own publication never came.
-                Ok(goal) if !planner.knows(goal.id) => planner.on_goal(goal),
-                Ok(_) => Vec::new(),
-                Err(e) => vec![refused(admitted.key(), &e)],
-            },
-            r = states.recv_raw() => match r.context("state subscription")? {
-                Ok(state) => planner.on_state(&state),
-                Err(e) => vec![refused(states.key(), &e)],
+            r = admissions.recv_raw() => match r.context("admission subscription")? {
+                Ok(a) => planner.on_admission(&a),
+                Err(e) => vec![Output::Event(wmra_bus::refused(admissions.key(), &e, e.code()))],
             },
             q = queryable.recv_async() => {
                 let query = q.map_err(|e| anyhow::anyhow!("history queryable closed: {e}"))?;
@@ -299,14 +212,6 @@ pub async fn run(
     }
     tracing::info!(planner = %name, "planner stopped");
     Ok(())
-}
-
-/// The Event for a payload refused on `key` (as [`Node::recv`] would publish it).
-pub(crate) fn refused(key: &str, e: &wmra_proto::DecodeError) -> Output {
-    Output::Event(EventSpec::warn(
-        e.code(),
-        format!("refused a message on {key}: {e}"),
-    ))
 }
 
 #[cfg(test)]
@@ -341,16 +246,14 @@ mod tests {
         }
     }
 
-    fn state(step: u64, admitted: Vec<u64>) -> v1::JointState {
-        v1::JointState {
-            header: Some(wmra_proto::header("plant/main")),
+    fn admission(epoch: u64, step: u64, g: v1::Goal) -> v1::Admission {
+        v1::Admission {
+            header: Some(wmra_proto::header_in("plant/main", epoch)),
             step,
             t: step as f64 * 1e-3,
             q: vec![1.0, 0.6, 1.2, 0.2],
             qd: vec![0.0; 4],
-            tool: None,
-            admitted_goals: admitted,
-            applied_tau: Vec::new(),
+            goal: Some(g),
         }
     }
 
@@ -373,10 +276,9 @@ mod tests {
     }
 
     #[test]
-    fn goal_then_state_plans_once_and_repeats_on_resend() {
+    fn an_admission_is_planned_once_and_repeated_on_resend() {
         let mut p = planner("default");
-        assert!(p.on_goal(goal(5, "")).is_empty());
-        let out = p.on_state(&state(10, vec![5]));
+        let out = p.on_admission(&admission(7, 10, goal(5, "")));
         let r = published(&out);
         assert_eq!(r.len(), 1);
         assert_eq!((r[0].goal_id, r[0].step), (5, 10));
@@ -384,75 +286,67 @@ mod tests {
             r[0].outcome,
             Some(v1::plan_result::Outcome::Trajectory(_))
         ));
-        assert_eq!(
-            r[0].header.as_ref().map(|h| h.source.as_str()),
-            Some("planner/default")
-        );
-        let again = p.on_state(&state(10, vec![5]));
-        assert_eq!(published(&again), r);
-        assert_eq!(p.history().len(), 1);
-        // States that admit nothing are ignored.
-        assert!(p.on_state(&state(11, vec![])).is_empty());
-    }
-
-    #[test]
-    fn state_before_goal_is_remembered() {
-        let mut p = planner("default");
-        assert!(p.on_state(&state(3, vec![8])).is_empty());
-        let out = p.on_goal(goal(8, "default"));
-        let r = published(&out);
-        assert_eq!(r.len(), 1);
-        assert_eq!(r[0].step, 3);
+        let h = r[0].header.as_ref().expect("header");
+        assert_eq!((h.source.as_str(), h.epoch), ("planner/default", 7));
         if let Some(v1::plan_result::Outcome::Trajectory(t)) = &r[0].outcome {
-            assert_eq!(t.segments[0].t0, 3e-3);
-        } else {
-            panic!("not a trajectory: {:?}", r[0]);
+            assert_eq!(t.segments[0].t0, 10e-3);
         }
+        let again = p.on_admission(&admission(7, 10, goal(5, "")));
+        assert_eq!(published(&again), r);
+        assert_eq!(p.history().count(), 1);
+        // Admitted again at another step: an Event, no new plan.
+        let out = p.on_admission(&admission(7, 11, goal(5, "")));
+        assert_eq!(events(&out)[0].code, "readmitted_goal");
+        assert_eq!(p.history().count(), 1);
     }
 
     #[test]
-    fn goals_of_other_planners_are_ignored() {
-        let mut p = planner("left");
-        assert!(p.on_state(&state(1, vec![4])).is_empty());
-        assert!(p.on_goal(goal(4, "")).is_empty());
-        assert!(p.on_state(&state(2, vec![4])).is_empty());
-        assert!(p.on_goal(goal(6, "left")).is_empty());
-        assert_eq!(published(&p.on_state(&state(3, vec![4, 6]))).len(), 1);
-    }
-
-    #[test]
-    fn duplicate_goal_is_an_event() {
+    fn a_new_epoch_is_a_new_run() {
         let mut p = planner("default");
-        p.on_goal(goal(2, ""));
-        let out = p.on_goal(goal(2, ""));
-        let ev = events(&out);
-        assert_eq!(ev.len(), 1);
-        assert_eq!(ev[0].code, "duplicate_goal");
-        assert_eq!(ev[0].goal_id, 2);
+        p.on_admission(&admission(1, 0, goal(1, "")));
+        let out = p.on_admission(&admission(2, 0, goal(1, "")));
+        let r = published(&out);
+        assert_eq!(r.len(), 1, "goal 1 of run 2 is planned afresh");
+        assert_eq!(r[0].header.as_ref().map(|h| h.epoch), Some(2));
+        assert_eq!(p.history().count(), 2);
+        for e in 3..(3 + KEPT_EPOCHS as u64) {
+            p.on_admission(&admission(e, 0, goal(1, "")));
+        }
+        assert_eq!(p.history().count(), KEPT_EPOCHS);
     }
 
     #[test]
-    fn invalid_goal_is_an_event_and_rejected_if_admitted() {
+    fn admissions_for_other_planners_are_ignored() {
+        let mut p = planner("left");
+        assert!(p.on_admission(&admission(1, 1, goal(4, ""))).is_empty());
+        assert_eq!(
+            published(&p.on_admission(&admission(1, 3, goal(6, "left")))).len(),
+            1
+        );
+    }
+
+    #[test]
+    fn invalid_admissions_are_events() {
         let mut p = planner("default");
         let mut g = goal(9, "");
         g.duration = Some(-1.0);
-        let out = p.on_goal(g);
+        let out = p.on_admission(&admission(1, 4, g));
         let ev = events(&out);
-        assert_eq!(ev[0].code, "invalid_goal");
-        assert!(ev[0].message.contains("Goal.duration"), "{}", ev[0].message);
+        assert_eq!(ev[0].code, "invalid_admission");
+        assert!(
+            ev[0].message.contains("Admission.goal.duration"),
+            "{}",
+            ev[0].message
+        );
         assert!(published(&out).is_empty());
-        let out = p.on_state(&state(4, vec![9]));
-        let r = published(&out);
-        match &r[0].outcome {
-            Some(v1::plan_result::Outcome::Rejected(rej)) => {
-                assert_eq!(rej.code, "invalid_goal");
-                assert!(rej.reason.contains("Goal.duration"));
-            }
-            o => panic!("{o:?}"),
-        }
-        // id 0 is refused and not remembered.
-        let out = p.on_goal(goal(0, ""));
-        assert_eq!(events(&out)[0].code, "invalid_goal");
+        let mut a = admission(1, 2, goal(1, ""));
+        a.qd = vec![0.0, f64::NAN, 0.0, 0.0];
+        let out = p.on_admission(&a);
+        assert!(
+            events(&out)[0].message.contains("Admission.qd[1]"),
+            "{}",
+            events(&out)[0].message
+        );
     }
 
     #[test]
@@ -460,8 +354,7 @@ mod tests {
         let mut p = planner("default");
         let mut g = goal(3, "");
         g.target = Some(to_vec3([3.0, 0.0, 0.0]));
-        p.on_goal(g);
-        let out = p.on_state(&state(7, vec![3]));
+        let out = p.on_admission(&admission(1, 7, g));
         assert!(matches!(out[0], Output::Publish(_)));
         let r = published(&out);
         match &r[0].outcome {
@@ -472,22 +365,5 @@ mod tests {
         assert_eq!(ev[0].severity, v1::Severity::Error);
         assert_eq!(ev[0].code, "out_of_reach");
         assert_eq!((ev[0].goal_id, ev[0].step), (3, Some(7)));
-    }
-
-    #[test]
-    fn invalid_state_admitting_a_goal_is_an_event() {
-        let mut p = planner("default");
-        p.on_goal(goal(1, ""));
-        let mut s = state(2, vec![1]);
-        s.qd = vec![0.0, f64::NAN, 0.0, 0.0];
-        let out = p.on_state(&s);
-        let ev = events(&out);
-        assert_eq!(ev[0].code, "invalid_state");
-        assert!(
-            ev[0].message.contains("JointState.qd[1]"),
-            "{}",
-            ev[0].message
-        );
-        assert!(published(&out).is_empty());
     }
 }

@@ -1,12 +1,13 @@
 //! The planner over two loopback Zenoh sessions (multicast scouting off, explicit endpoints):
-//! a goal and a JointState admitting it yield a PlanResult, the history queryable answers it,
-//! garbage on `goal` yields an Event and nothing else.
+//! an Admission yields a PlanResult carrying its epoch, the history queryable answers it,
+//! garbage on `admission/<name>` yields an Event and nothing else.
 
 use std::time::Duration;
 
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Sub, ZenohArgs};
 use wmra_model::{Model, Vector4};
-use wmra_planner::{trajectory_from_proto, Config, Params};
+use wmra_planner::{Config, Params};
+use wmra_proto::codec::trajectory_from_proto;
 use wmra_proto::check::to_vec3;
 use wmra_proto::v1;
 
@@ -29,7 +30,7 @@ async fn event_from(node: &Node, events: &Sub<v1::Event>, source: &str) -> v1::E
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn goal_and_admitting_state_give_a_plan_result() {
+async fn an_admission_gives_a_plan_result() {
     let ports = free_local_ports(2).expect("ports");
     let run = "planner-loopback";
     let a = ZenohArgs::loopback(run, vec![tcp_local(ports[0])], vec![]);
@@ -73,26 +74,23 @@ async fn goal_and_admitting_state_give_a_plan_result() {
     assert!(within("alive", alive.wait_any(T)).await.expect("live"));
     tokio::time::sleep(Duration::from_millis(200)).await;
 
-    let goals = within("pub", client.publisher(topics.goal()))
-        .await
-        .expect("pub");
-    let states = within("pub", client.publisher(topics.admit()))
+    let admissions = within("pub", client.publisher(topics.admission("default")))
         .await
         .expect("pub");
 
-    // Garbage on `goal`: an Event, no crash.
-    within("put", goals.put_bytes(b"\xff\x00garbage".to_vec()))
+    // Garbage on `admission/default`: an Event, no crash.
+    within("put", admissions.put_bytes(b"\xff\x00garbage".to_vec()))
         .await
         .expect("put");
     let ev = event_from(&client, &events, "planner/default").await;
     assert_eq!(ev.code, "decode_error");
     assert!(
-        ev.message.contains("wmra/planner-loopback/goal"),
+        ev.message.contains("wmra/planner-loopback/admission/default"),
         "{}",
         ev.message
     );
 
-    // A goal, then the state admitting it.
+    // The admission of a goal.
     let m = Model::default();
     let p = wmra_model::kinematics::tool_position(&m, &Vector4::new(1.3, 0.4, 1.0, 0.2));
     let goal = v1::Goal {
@@ -102,20 +100,18 @@ async fn goal_and_admitting_state_give_a_plan_result() {
         duration: Some(1.5),
         ..Default::default()
     };
-    within("put", goals.put(&goal)).await.expect("put");
-    let state = v1::JointState {
-        header: Some(wmra_proto::header("plant/main")),
+    let admission = v1::Admission {
+        header: Some(wmra_proto::header_in("plant/main", 77)),
         step: 100,
         t: 0.1,
         q: vec![1.0, 0.6, 1.2, 0.2],
         qd: vec![0.0; 4],
-        tool: None,
-        admitted_goals: vec![42],
-        applied_tau: Vec::new(),
+        goal: Some(goal),
     };
-    within("put", states.put(&state)).await.expect("put");
+    within("put", admissions.put(&admission)).await.expect("put");
     let result = within("plan", client.recv(&plans)).await.expect("open");
     assert_eq!((result.goal_id, result.step), (42, 100));
+    assert_eq!(result.header.as_ref().map(|h| h.epoch), Some(77));
     let Some(v1::plan_result::Outcome::Trajectory(tr)) = &result.outcome else {
         panic!("not a trajectory: {result:?}");
     };
@@ -141,8 +137,8 @@ async fn goal_and_admitting_state_give_a_plan_result() {
     }
     assert_eq!(got, vec![result.clone()]);
 
-    // Garbage on `state` as well; the planner keeps going.
-    within("put", states.put_bytes(vec![0x0a, 0x80]))
+    // More garbage; the planner keeps going.
+    within("put", admissions.put_bytes(vec![0x0a, 0x80]))
         .await
         .expect("put");
     let ev = event_from(&client, &events, "planner/default").await;

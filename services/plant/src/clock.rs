@@ -1,13 +1,13 @@
 //! The plant's bookkeeping, with no I/O: the state and step, goal admission, torque acceptance,
-//! plan end times, and the end-of-run test. [`crate::run`] drives it from the bus.
+//! where the goals stand (as the torque stream says), and the end-of-run test. [`crate::run`]
+//! drives it from the bus.
 
 use std::collections::BTreeMap;
 
 use wmra_model::dynamics;
 use wmra_model::integrator::{plant_step, EndStops, State};
 use wmra_model::{Model, Vector4, JOINT_NAMES, NDOF};
-use wmra_proto::topics::{service, Topics};
-use wmra_proto::{check, v1};
+use wmra_proto::{v1, valid};
 
 use crate::params::{ClockModeParam, Params};
 
@@ -34,10 +34,12 @@ pub enum TorqueVerdict {
     Refuse(String, Vector4<f64>),
 }
 
-#[derive(Debug, Clone, PartialEq)]
-enum PlanInfo {
-    Accepted { end_time: f64 },
-    Rejected { reason: String },
+/// Where the goals stand, as the last accepted TorqueCommand says.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct GoalStatus {
+    latest_goal_id: u64,
+    rejected: Option<(String, String)>,
+    reference_done: bool,
 }
 
 /// The plant's state and bookkeeping.
@@ -46,26 +48,30 @@ pub struct Clock {
     model: Model,
     params: Params,
     stops: EndStops,
+    epoch: u64,
     step: u64,
     state: State,
     published: Option<u64>,
     /// Admission step of every admitted goal, and the goals of each step in admission order.
     goal_step: BTreeMap<u64, u64>,
     by_step: BTreeMap<u64, Vec<u64>>,
-    /// The admitted goals as received (forwarded to planners with their admitting state).
-    goal_msgs: BTreeMap<u64, v1::Goal>,
-    plans: BTreeMap<u64, PlanInfo>,
+    /// The admitted goals as received (forwarded to planners with their admitting state) and
+    /// the planner of each.
+    goal_msgs: BTreeMap<u64, (v1::Goal, String)>,
+    /// What the torque stream says of the goals.
+    status: GoalStatus,
+    /// Goals whose rejection was already reported.
+    reported: std::collections::BTreeSet<u64>,
     missed: u64,
     /// The torque held over the last integrated step.
     applied: Option<Vector4<f64>>,
     user_paused: bool,
     stop: bool,
-    planner_alive_prefix: String,
 }
 
 impl Clock {
-    /// A clock at step 0 in the initial state of `params`.
-    pub fn new(model: Model, params: Params, topics: &Topics) -> Self {
+    /// A clock at step 0 in the initial state of `params`, for run generation `epoch`.
+    pub fn new(model: Model, params: Params, epoch: u64) -> Self {
         let state = State {
             q: Vector4::from(params.initial_q),
             qd: Vector4::from(params.initial_qd),
@@ -74,19 +80,25 @@ impl Clock {
             stops: params.end_stops(),
             model,
             params,
+            epoch,
             step: 0,
             state,
             published: None,
             goal_step: BTreeMap::new(),
             by_step: BTreeMap::new(),
             goal_msgs: BTreeMap::new(),
-            plans: BTreeMap::new(),
+            status: GoalStatus::default(),
+            reported: std::collections::BTreeSet::new(),
             missed: 0,
             applied: None,
             user_paused: false,
             stop: false,
-            planner_alive_prefix: topics.alive(service::PLANNER, ""),
         }
+    }
+
+    /// The run generation.
+    pub fn epoch(&self) -> u64 {
+        self.epoch
     }
 
     /// Parameters.
@@ -145,7 +157,22 @@ impl Clock {
     /// admitted at a later step).
     pub fn state_message(&mut self, header: v1::Header) -> v1::JointState {
         self.published = Some(self.step);
-        let admitted = self.by_step.get(&self.step).cloned().unwrap_or_default();
+        let admitted = self
+            .by_step
+            .get(&self.step)
+            .map(|ids| {
+                ids.iter()
+                    .map(|id| v1::AdmittedGoal {
+                        goal_id: *id,
+                        planner: self
+                            .goal_msgs
+                            .get(id)
+                            .map(|(_, p)| p.clone())
+                            .unwrap_or_default(),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
         let mut msg = crate::state_message(
             &self.model,
             header,
@@ -161,40 +188,35 @@ impl Clock {
         msg
     }
 
-    /// Admit a goal: checks its fields and that a planner of its name is alive (`alive` holds
-    /// the live liveliness keys of planners), and picks its step.
-    pub fn admit(&mut self, goal: &v1::Goal, alive: &[String]) -> Result<Admission, String> {
-        check::goal(goal).map_err(|e| format!("goal refused: {e}"))?;
+    /// Check a goal's fields and that it is new: `Ok` gives the planner it needs alive.
+    pub fn check_goal(&self, goal: &v1::Goal) -> Result<String, String> {
+        let view = valid::goal(goal).map_err(|e| format!("goal refused: {e}"))?;
         if self.goal_step.contains_key(&goal.id) {
             return Err(format!(
                 "goal refused: Goal.id = {} was already used in this run",
                 goal.id
             ));
         }
-        let planner = if goal.planner.is_empty() {
-            "default"
-        } else {
-            goal.planner.as_str()
-        };
-        let key = format!("{}{}", self.planner_alive_prefix, planner);
-        if !alive.contains(&key) {
-            return Err(format!(
-                "goal {} refused: Goal.planner = {planner:?} names no live planner (no liveliness token {key})",
-                goal.id
-            ));
+        if let Some(start) = goal.start_time {
+            let max_t = self.params.max_steps as f64 * self.params.dt;
+            if start > max_t {
+                return Err(format!(
+                    "goal {} refused: Goal.start_time = {start} s is beyond the run's end (max_steps · dt = {max_t} s)",
+                    goal.id
+                ));
+            }
         }
+        Ok(view.planner)
+    }
+
+    /// Admit a goal whose planner is alive (after [`Clock::check_goal`]) and pick its step.
+    pub fn admit(&mut self, goal: &v1::Goal) -> Result<Admission, String> {
+        let planner = self.check_goal(goal)?;
         let next = self.published.map_or(0, |p| p + 1);
         let dt = self.params.dt;
         let (step, late_by) = match goal.start_time {
             None => (next, None),
             Some(start) => {
-                let max_t = self.params.max_steps as f64 * dt;
-                if start > max_t {
-                    return Err(format!(
-                        "goal {} refused: Goal.start_time = {start} s is beyond the run's end (max_steps · dt = {max_t} s)",
-                        goal.id
-                    ));
-                }
                 // The first step at or after start_time (a hair of slack for start = k·dt).
                 let wanted = ((start / dt) - 1e-9).ceil().max(0.0) as u64;
                 if wanted >= next {
@@ -206,7 +228,7 @@ impl Clock {
         };
         self.goal_step.insert(goal.id, step);
         self.by_step.entry(step).or_default().push(goal.id);
-        self.goal_msgs.insert(goal.id, goal.clone());
+        self.goal_msgs.insert(goal.id, (goal.clone(), planner));
         Ok(Admission {
             step,
             t: step as f64 * dt,
@@ -214,88 +236,74 @@ impl Clock {
         })
     }
 
-    /// The Goal messages of `ids` (admitted goals), in that order.
-    pub fn admitted_goal_messages(&self, ids: &[u64]) -> Vec<v1::Goal> {
+    /// The Admissions of the goals admitted at the current step, with their planners (sent
+    /// before its JointState, and again whenever it is re-sent).
+    pub fn admission_messages(&self, header: &v1::Header) -> Vec<(String, v1::Admission)> {
+        let Some(ids) = self.by_step.get(&self.step) else {
+            return Vec::new();
+        };
         ids.iter()
-            .filter_map(|id| self.goal_msgs.get(id).cloned())
+            .filter_map(|id| self.goal_msgs.get(id))
+            .map(|(goal, planner)| {
+                (
+                    planner.clone(),
+                    v1::Admission {
+                        header: Some(header.clone()),
+                        step: self.step,
+                        t: self.t(),
+                        q: self.state.q.iter().copied().collect(),
+                        qd: self.state.qd.iter().copied().collect(),
+                        goal: Some(goal.clone()),
+                    },
+                )
+            })
             .collect()
     }
 
-    /// Record a planner's answer (its end time, or its rejection).
-    pub fn record_plan(&mut self, plan: &v1::PlanResult) -> Result<(), String> {
-        if !self.goal_step.contains_key(&plan.goal_id) {
-            return Err(format!(
-                "PlanResult.goal_id = {} is not a goal admitted by this plant",
-                plan.goal_id
-            ));
-        }
-        let info = match &plan.outcome {
-            Some(v1::plan_result::Outcome::Trajectory(tr)) => {
-                let mut end = f64::NEG_INFINITY;
-                for (i, s) in tr.segments.iter().enumerate() {
-                    let e = s.t0 + s.duration;
-                    if !e.is_finite() || s.duration < 0.0 {
-                        return Err(format!(
-                            "PlanResult.trajectory.segments[{i}]: t0 = {}, duration = {} must be finite with duration >= 0",
-                            s.t0, s.duration
-                        ));
-                    }
-                    end = end.max(e);
-                }
-                if tr.segments.is_empty() {
-                    return Err("PlanResult.trajectory.segments is empty".into());
-                }
-                PlanInfo::Accepted { end_time: end }
-            }
-            Some(v1::plan_result::Outcome::Rejected(r)) => PlanInfo::Rejected {
-                reason: format!("{} ({})", r.reason, r.code),
-            },
-            None => return Err("PlanResult.outcome is missing".into()),
-        };
-        self.plans.insert(plan.goal_id, info);
-        Ok(())
-    }
-
-    /// An admitted goal (at or before the current step) whose plan is not known yet.
-    pub fn missing_plan(&self) -> Option<u64> {
-        self.goal_step
-            .iter()
-            .find(|(id, s)| **s <= self.step && !self.plans.contains_key(id))
-            .map(|(id, _)| *id)
-    }
-
-    /// The latest goal admitted at or before the current step.
+    /// The latest goal admitted at or before the current step (greatest step, then id: the
+    /// dynamics service's order).
     fn latest_goal(&self) -> Option<u64> {
         self.by_step
             .range(..=self.step)
             .next_back()
-            .and_then(|(_, ids)| ids.last().copied())
+            .and_then(|(_, ids)| ids.iter().max().copied())
     }
 
-    /// The end-of-run test (for `stop_at_rest`): `Some((success, reason))` when the latest
-    /// admitted goal was rejected, or when its path has ended and the arm is at rest.
+    /// A rejection of the latest goal that the torque stream reported and that was not
+    /// reported before: `(goal id, "reason (code)")`, once per goal.
+    pub fn new_rejection(&mut self) -> Option<(u64, String)> {
+        let id = self.status.latest_goal_id;
+        let (code, reason) = self.status.rejected.as_ref()?;
+        if id == 0 || !self.reported.insert(id) {
+            return None;
+        }
+        Some((id, format!("{reason} ({code})")))
+    }
+
+    /// The end-of-run test (for `stop_at_rest`), from the last torque's goal status:
+    /// `Some((success, reason))` when the latest admitted goal was rejected, or when its path
+    /// has ended and the arm is at rest.
     pub fn finished(&self) -> Option<(bool, String)> {
         let id = self.latest_goal()?;
-        match self.plans.get(&id)? {
-            PlanInfo::Rejected { reason } => Some((
-                false,
-                format!("goal {id} was rejected by the planner: {reason}"),
-            )),
-            PlanInfo::Accepted { end_time } => {
-                let t = self.t();
-                let vmax = self.state.qd.amax();
-                if t + 1e-12 >= *end_time && vmax <= self.params.rest_velocity {
-                    Some((
-                        true,
-                        format!(
-                            "goal {id} reached: at rest at step {} (t = {t:.6} s, max |qd| = {vmax:.3e} <= rest_velocity = {})",
-                            self.step, self.params.rest_velocity
-                        ),
-                    ))
-                } else {
-                    None
-                }
-            }
+        if self.status.latest_goal_id != id {
+            // The dynamics service has not heard of it yet.
+            return None;
+        }
+        if let Some((code, reason)) = &self.status.rejected {
+            return Some((false, format!("goal {id} was rejected: {reason} ({code})")));
+        }
+        let vmax = self.state.qd.amax();
+        if self.status.reference_done && vmax <= self.params.rest_velocity {
+            let t = self.t();
+            Some((
+                true,
+                format!(
+                    "goal {id} reached: at rest at step {} (t = {t:.6} s, max |qd| = {vmax:.3e} <= rest_velocity = {})",
+                    self.step, self.params.rest_velocity
+                ),
+            ))
+        } else {
+            None
         }
     }
 
@@ -307,13 +315,15 @@ impl Clock {
         t.gravity + t.velocity - t.mass_matrix * (s.qd * self.params.hold_deceleration)
     }
 
-    /// Judge a torque command received while waiting for the current step.
-    pub fn check_torque(&self, cmd: &v1::TorqueCommand) -> TorqueVerdict {
-        if cmd.step != self.step {
+    /// Judge a torque command received while waiting for the current step (commands of other
+    /// epochs or steps are ignored). An accepted command's goal status is kept for
+    /// [`Clock::finished`].
+    pub fn check_torque(&mut self, cmd: &v1::TorqueCommand) -> TorqueVerdict {
+        if cmd.step != self.step || wmra_proto::epoch_of(cmd) != self.epoch {
             return TorqueVerdict::Ignore;
         }
-        let tau = match check::joints("TorqueCommand.tau", &cmd.tau) {
-            Ok(t) => t,
+        let view = match valid::torque_command(cmd) {
+            Ok(v) => v,
             Err(e) => {
                 return TorqueVerdict::Refuse(
                     format!("step {}: {e}", self.step),
@@ -321,6 +331,7 @@ impl Clock {
                 )
             }
         };
+        let tau = view.tau;
         let effort = &self.model.limits().effort;
         for i in 0..NDOF {
             let bound = self.params.torque_bound_factor * effort[i];
@@ -334,7 +345,12 @@ impl Clock {
                 );
             }
         }
-        TorqueVerdict::Accept(Vector4::from(tau))
+        self.status = GoalStatus {
+            latest_goal_id: view.latest_goal_id,
+            rejected: view.latest_goal_rejected,
+            reference_done: view.reference_done,
+        };
+        TorqueVerdict::Accept(tau)
     }
 
     /// Integrate the current step under `tau` (held over the step) and move to the next.
@@ -356,13 +372,10 @@ impl Clock {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use wmra_proto::check;
 
     fn clock() -> Clock {
-        Clock::new(
-            Model::default(),
-            Params::default(),
-            &Topics::new("t").expect("topics"),
-        )
+        Clock::new(Model::default(), Params::default(), 5)
     }
     fn goal(id: u64, start: Option<f64>) -> v1::Goal {
         v1::Goal {
@@ -373,38 +386,64 @@ mod tests {
             ..Default::default()
         }
     }
-    const ALIVE: &str = "wmra/t/alive/planner/default";
+    fn torque(c: &Clock, latest: u64, done: bool, rejected: Option<&str>) -> v1::TorqueCommand {
+        v1::TorqueCommand {
+            header: Some(wmra_proto::header_in("dynamics/main", 5)),
+            step: c.step(),
+            tau: c.hold_torque().iter().copied().collect(),
+            latest_goal_id: latest,
+            reference_done: done,
+            latest_goal_rejected: rejected.map(|r| v1::Rejection {
+                code: "out_of_reach".into(),
+                reason: r.into(),
+            }),
+            ..Default::default()
+        }
+    }
 
     #[test]
     fn goals_are_admitted_at_the_right_step() {
         let mut c = clock();
-        let alive = vec![ALIVE.to_string()];
-        let a = c.admit(&goal(1, Some(0.0)), &alive).expect("admitted");
+        let a = c.admit(&goal(1, Some(0.0))).expect("admitted");
         assert_eq!((a.step, a.late_by), (0, None));
-        let _ = c.state_message(wmra_proto::header("p"));
+        let msg = c.state_message(wmra_proto::header_in("p", 5));
+        assert_eq!(
+            msg.admitted_goals,
+            vec![v1::AdmittedGoal {
+                goal_id: 1,
+                planner: "default".into()
+            }]
+        );
+        let adm = c.admission_messages(&wmra_proto::header_in("p", 5));
+        assert_eq!(adm.len(), 1);
+        assert_eq!(adm[0].0, "default");
+        assert_eq!(adm[0].1.step, 0);
+        assert_eq!(adm[0].1.goal.as_ref().map(|g| g.id), Some(1));
         // Step 0 is published: a goal for t = 0 is now late, admitted at step 1.
-        let a = c.admit(&goal(2, Some(0.0)), &alive).expect("admitted");
+        let a = c.admit(&goal(2, Some(0.0))).expect("admitted");
         assert_eq!(a.step, 1);
         assert!(a.late_by.is_some());
-        let a = c.admit(&goal(3, Some(0.5)), &alive).expect("admitted");
+        let a = c.admit(&goal(3, Some(0.5))).expect("admitted");
         assert_eq!(a.step, 500);
-        let a = c.admit(&goal(4, None), &alive).expect("admitted");
+        let a = c.admit(&goal(4, None)).expect("admitted");
         assert_eq!(a.step, 1);
-        assert!(c.admit(&goal(4, None), &alive).is_err(), "duplicate id");
-        let e = c.admit(&goal(5, None), &[]).expect_err("no planner");
-        assert!(e.contains("Goal.planner"), "{e}");
+        assert!(c.admit(&goal(4, None)).is_err(), "duplicate id");
         let mut bad = goal(6, None);
         bad.target = None;
         assert!(c
-            .admit(&bad, &alive)
+            .check_goal(&bad)
             .expect_err("no target")
             .contains("Goal.target"));
+        let mut named = goal(7, None);
+        named.planner = "line".into();
+        assert_eq!(c.check_goal(&named).expect("valid"), "line");
     }
 
     #[test]
     fn torque_checks() {
-        let c = clock();
+        let mut c = clock();
         let ok = v1::TorqueCommand {
+            header: Some(wmra_proto::header_in("d", 5)),
             step: 0,
             tau: vec![0.0, 0.1, 0.2, 0.0],
             ..Default::default()
@@ -415,6 +454,11 @@ mod tests {
             ..ok.clone()
         };
         assert_eq!(c.check_torque(&stale), TorqueVerdict::Ignore);
+        let other_run = v1::TorqueCommand {
+            header: Some(wmra_proto::header_in("d", 4)),
+            ..ok.clone()
+        };
+        assert_eq!(c.check_torque(&other_run), TorqueVerdict::Ignore);
         let nan = v1::TorqueCommand {
             tau: vec![f64::NAN, 0.0, 0.0, 0.0],
             ..ok.clone()
@@ -464,52 +508,31 @@ mod tests {
     }
 
     #[test]
-    fn end_of_run_needs_the_plan_and_rest() {
+    fn the_end_of_run_comes_from_the_torque_stream() {
         let mut c = clock();
-        let alive = vec![ALIVE.to_string()];
-        c.admit(&goal(1, Some(0.0)), &alive).expect("admitted");
-        assert_eq!(c.missing_plan(), Some(1));
+        c.admit(&goal(1, Some(0.0))).expect("admitted");
         assert_eq!(c.finished(), None);
-        let plan = v1::PlanResult {
-            goal_id: 1,
-            step: 0,
-            outcome: Some(v1::plan_result::Outcome::Trajectory(v1::Trajectory {
-                segments: vec![v1::Segment {
-                    t0: 0.0,
-                    duration: 0.002,
-                    joints: vec![],
-                }],
-                target_q: vec![],
-            })),
-            ..Default::default()
-        };
-        c.record_plan(&plan).expect("recorded");
-        assert_eq!(c.missing_plan(), None);
-        assert_eq!(c.finished(), None, "path not over at t = 0");
-        let hold = c.hold_torque();
-        c.advance(&hold).expect("step");
-        c.advance(&hold).expect("step");
+        // The dynamics service has not heard of goal 1 yet.
+        let t = torque(&c, 0, false, None);
+        assert!(matches!(c.check_torque(&t), TorqueVerdict::Accept(_)));
+        assert_eq!(c.finished(), None);
+        let t = torque(&c, 1, false, None);
+        c.check_torque(&t);
+        assert_eq!(c.finished(), None, "path not over");
+        let t = torque(&c, 1, true, None);
+        c.check_torque(&t);
         let (ok, why) = c.finished().expect("over and at rest");
         assert!(ok, "{why}");
 
         let mut c = clock();
-        c.admit(&goal(1, Some(0.0)), &alive).expect("admitted");
-        let rej = v1::PlanResult {
-            goal_id: 1,
-            outcome: Some(v1::plan_result::Outcome::Rejected(v1::Rejection {
-                code: "out_of_reach".into(),
-                reason: "too far by 0.2 m".into(),
-            })),
-            ..Default::default()
-        };
-        c.record_plan(&rej).expect("recorded");
+        c.admit(&goal(1, Some(0.0))).expect("admitted");
+        let t = torque(&c, 1, false, Some("too far by 0.2 m"));
+        c.check_torque(&t);
         let (ok, why) = c.finished().expect("rejected ends the run");
         assert!(!ok && why.contains("too far by 0.2 m"), "{why}");
-        assert!(c
-            .record_plan(&v1::PlanResult {
-                goal_id: 77,
-                ..Default::default()
-            })
-            .is_err());
+        let (id, reason) = c.new_rejection().expect("reported once");
+        assert_eq!(id, 1);
+        assert!(reason.contains("(out_of_reach)"), "{reason}");
+        assert!(c.new_rejection().is_none());
     }
 }

@@ -3,43 +3,39 @@
 //! It integrates the forward dynamics of `wmra-model` with its RK4 plant step (joint limits and
 //! the track's ends are physical: one-sided spring-dampers inside the ODE, see
 //! `wmra_model::integrator::end_stop_forces`), publishes a `JointState` per control step, admits
-//! goals at a step, and in lockstep mode (the default) integrates step `k → k+1` only once the
-//! `TorqueCommand` for step `k` is there. See ARCHITECTURE.md for the protocol.
+//! goals at a step (forwarding each to its planner as an `Admission`), and in lockstep mode (the
+//! default) integrates step `k → k+1` only once the `TorqueCommand` for step `k` is there; it
+//! learns where the goals stand from that torque stream alone. See ARCHITECTURE.md for the
+//! protocol.
 //!
 //! Modules: [`params`] (the TOML parameters and their validation), [`clock`] (the pure
-//! bookkeeping: admission, torque acceptance, the end-of-run test — no I/O), and this file's
-//! [`run`], which wires them to Zenoh.
+//! bookkeeping: admission, torque acceptance, the end-of-run test — no I/O), [`goals`] (goals
+//! waiting for their planner's token, bounded by `planner_timeout`), and this file's [`run`],
+//! which wires them to Zenoh.
 
 pub mod clock;
+pub mod goals;
 pub mod params;
 
+use std::collections::HashMap;
 use std::future::Future;
-use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Context;
 use tokio::time::Instant;
-use wmra_bus::{EventSpec, Liveness, Node, Pub, Sub, ZenohArgs};
+use wmra_bus::{EventSpec, Liveness, Node, Pub, ServiceArgs, ServiceConfig, ServiceParams, Sub};
 use wmra_model::integrator::{plant_step, State};
 use wmra_model::{kinematics, Model, Vector4};
-use wmra_proto::topics::{service, Topics};
+use wmra_proto::topics::service;
 use wmra_proto::v1;
 
 pub use clock::{Clock, TorqueVerdict};
-pub use params::{ClockModeParam, Params, ParamsError, StartParam};
+pub use goals::WaitingGoals;
+pub use params::{ClockModeParam, Params, StartParam};
+pub use wmra_bus::ParamsError;
 
-/// Everything the plant needs.
-#[derive(Debug, Clone)]
-pub struct Config {
-    /// Keys of the run.
-    pub topics: Topics,
-    /// Instance name (liveliness token `alive/plant/<instance>`).
-    pub instance: String,
-    /// The model to integrate.
-    pub model: Model,
-    /// Parameters.
-    pub params: Params,
-}
+/// Everything the plant needs (instance: liveliness token `alive/plant/<instance>`; the model
+/// is the one it integrates).
+pub type Config = ServiceConfig<Params>;
 
 /// How a run of the plant ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,26 +59,37 @@ struct Io {
     node: Node,
     torque: Sub<v1::TorqueCommand>,
     goal: Sub<v1::Goal>,
-    plan: Sub<v1::PlanResult>,
     control: Sub<v1::ClockControl>,
     state_pub: Pub,
-    admit_pub: Pub,
-    admitted_pub: Pub,
+    /// One publisher per planner addressed so far (`admission/<planner>`).
+    admission_pubs: HashMap<String, Pub>,
     clock_pub: Pub,
     dynamics: Liveness,
     planners: Liveness,
+    /// Goals waiting for their planner's token.
+    waiting: WaitingGoals,
+    epoch: u64,
 }
 
 impl Io {
-    async fn publish_state(&self, clock: &mut Clock) -> anyhow::Result<()> {
-        let msg = clock.state_message(self.node.header());
-        if !msg.admitted_goals.is_empty() {
-            // Forward the admitted goals first, for planners that never heard their client.
-            for g in clock.admitted_goal_messages(&msg.admitted_goals) {
-                self.admitted_pub.put(&g).await?;
+    fn header(&self) -> v1::Header {
+        wmra_proto::header_in(self.node.source(), self.epoch)
+    }
+
+    async fn publish_state(&mut self, clock: &mut Clock) -> anyhow::Result<()> {
+        let header = self.header();
+        // The admissions first: a planner plans from them while the dynamics service waits.
+        for (planner, a) in clock.admission_messages(&header) {
+            if !self.admission_pubs.contains_key(&planner) {
+                let key = self.node.topics().admission(&planner);
+                let p = self.node.publisher(key).await?;
+                self.admission_pubs.insert(planner.clone(), p);
             }
-            self.admit_pub.put(&msg).await?;
+            if let Some(p) = self.admission_pubs.get(&planner) {
+                p.put(&a).await?;
+            }
         }
+        let msg = clock.state_message(header);
         self.state_pub.put(&msg).await?;
         Ok(())
     }
@@ -95,7 +102,7 @@ impl Io {
         success: bool,
     ) -> anyhow::Result<()> {
         let msg = v1::ClockStatus {
-            header: Some(self.node.header()),
+            header: Some(self.header()),
             mode: clock.mode() as i32,
             phase: phase as i32,
             step: clock.step(),
@@ -108,23 +115,37 @@ impl Io {
         Ok(())
     }
 
+    /// A goal from a client: refused at once when its fields are invalid, admitted when its
+    /// planner is alive, else it waits (at most `planner_timeout`) for that planner's token.
     async fn on_goal(&mut self, clock: &mut Clock, goal: v1::Goal) {
-        // A planner that has just started may not be in the liveliness view yet: give its token
-        // a moment before refusing the goal for want of a planner.
-        let name = if goal.planner.is_empty() {
-            "default"
-        } else {
-            goal.planner.as_str()
-        };
-        if wmra_proto::topics::validate_name(name).is_ok() {
-            let key = self.node.topics().alive(service::PLANNER, name);
-            let wait = Duration::from_secs_f64(clock.params().peer_timeout.min(2.0));
-            if let Err(e) = self.planners.wait_key(&key, wait).await {
-                tracing::warn!("planner liveliness: {e}");
+        match clock.check_goal(&goal) {
+            Err(reason) => self.refuse_goal(goal.id, reason).await,
+            Ok(planner) => {
+                if self.waiting.contains(goal.id) {
+                    self.refuse_goal(
+                        goal.id,
+                        format!(
+                            "goal refused: Goal.id = {} is already waiting for planner {planner:?}",
+                            goal.id
+                        ),
+                    )
+                    .await;
+                    return;
+                }
+                let key = self.node.topics().alive(service::PLANNER, &planner);
+                self.planners.poll();
+                if self.planners.alive().contains(&key) {
+                    self.admit(clock, &goal).await;
+                } else {
+                    let wait = Duration::from_secs_f64(clock.params().planner_timeout);
+                    self.waiting.push(goal, planner, key, Instant::now() + wait);
+                }
             }
         }
-        let alive = self.planners.alive().iter().cloned().collect::<Vec<_>>();
-        match clock.admit(&goal, &alive) {
+    }
+
+    async fn admit(&mut self, clock: &mut Clock, goal: &v1::Goal) {
+        match clock.admit(goal) {
             Ok(adm) => {
                 let mut ev = EventSpec::info(
                     "goal_admitted",
@@ -152,18 +173,51 @@ impl Io {
                 }
                 self.node.event(ev).await;
             }
-            Err(reason) => {
-                self.node
-                    .event(EventSpec::error("goal_refused", reason).goal(goal.id))
-                    .await;
-            }
+            Err(reason) => self.refuse_goal(goal.id, reason).await,
         }
     }
 
-    async fn on_plan(&mut self, clock: &mut Clock, plan: v1::PlanResult) {
-        if let Err(reason) = clock.record_plan(&plan) {
+    async fn refuse_goal(&self, id: u64, reason: String) {
+        self.node
+            .event(EventSpec::error("goal_refused", reason).goal(id))
+            .await;
+    }
+
+    /// Admit the waiting goals whose planner is alive now; refuse those past their deadline.
+    async fn settle_waiting(&mut self, clock: &mut Clock) {
+        self.planners.poll();
+        let alive = self.planners.alive().clone();
+        let (ready, expired) = self.waiting.settle(&alive, Instant::now());
+        for goal in ready {
+            self.admit(clock, &goal).await;
+        }
+        for (goal, planner) in expired {
+            let names: Vec<String> = alive
+                .iter()
+                .filter_map(|k| k.rsplit('/').next().map(str::to_string))
+                .collect();
+            self.refuse_goal(
+                goal.id,
+                format!(
+                    "goal {} refused: Goal.planner = {planner:?} names no live planner: no liveliness token {} within planner_timeout = {} s (planners alive: {names:?})",
+                    goal.id,
+                    self.node.topics().alive(service::PLANNER, &planner),
+                    clock.params().planner_timeout
+                ),
+            )
+            .await;
+        }
+    }
+
+    /// Report a rejection the torque stream carries (once per goal).
+    async fn report_rejection(&self, clock: &mut Clock) {
+        if let Some((id, reason)) = clock.new_rejection() {
             self.node
-                .event(EventSpec::warn("plan_refused", reason).goal(plan.goal_id))
+                .event(
+                    EventSpec::error("goal_rejected", format!("goal {id} was rejected: {reason}"))
+                        .goal(id)
+                        .at(clock.step(), clock.t()),
+                )
                 .await;
         }
     }
@@ -183,15 +237,13 @@ pub async fn run(
 ) -> anyhow::Result<Outcome> {
     cfg.params.validate(&cfg.model)?;
     let topics = cfg.topics.clone();
+    let epoch = cfg.params.epoch.unwrap_or_else(wall_epoch);
     let builder = Node::join(session, topics.clone(), service::PLANT, &cfg.instance).await?;
     let torque = builder.subscriber(topics.torque()).await?;
     let goal = builder.subscriber(topics.goal()).await?;
-    let plan = builder.subscriber(topics.plan()).await?;
     let control = builder.subscriber(topics.control()).await?;
     let node = builder.announce().await?;
     let state_pub = node.publisher(topics.state()).await?;
-    let admit_pub = node.publisher(topics.admit()).await?;
-    let admitted_pub = node.publisher(topics.admitted_goal()).await?;
     let clock_pub = node.publisher(topics.clock()).await?;
     let dynamics = Liveness::watch(session, topics.alive_any(service::DYNAMICS)).await?;
     let planners = Liveness::watch(session, topics.alive_any(service::PLANNER)).await?;
@@ -199,16 +251,17 @@ pub async fn run(
         node,
         torque,
         goal,
-        plan,
         control,
         state_pub,
-        admit_pub,
-        admitted_pub,
+        admission_pubs: HashMap::new(),
         clock_pub,
         dynamics,
         planners,
+        waiting: WaitingGoals::default(),
+        epoch,
     };
-    let mut clock = Clock::new(cfg.model.clone(), cfg.params.clone(), &topics);
+    tracing::info!(run = topics.run(), epoch, "plant starting");
+    let mut clock = Clock::new(cfg.model.clone(), cfg.params.clone(), epoch);
     tokio::pin!(shutdown);
 
     // Waiting: for a dynamics instance, then (start = on_goal) for the first goal.
@@ -263,10 +316,12 @@ pub async fn run(
         )
         .await?;
         while !clock.has_goals() {
+            let next = io.waiting.next_deadline();
             tokio::select! {
                 _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before the first goal")),
                 g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(&mut clock, g).await; }
-                p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(&mut clock, p).await; }
+                ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(&mut clock).await; }
+                _ = sleep_until(next), if next.is_some() => io.settle_waiting(&mut clock).await,
             }
         }
     }
@@ -315,6 +370,7 @@ pub async fn run(
                 Wait::Shutdown => return Ok(ended(&clock, false, "shutdown")),
             }
         };
+        io.report_rejection(&mut clock).await;
 
         if clock.stop_requested() {
             io.publish_clock(
@@ -327,18 +383,7 @@ pub async fn run(
             return Ok(ended(&clock, true, "stopped by a STOP command"));
         }
         if cfg.params.stop_at_rest {
-            // The end-of-run test needs every admitted goal's plan: wait for them (the dynamics
-            // service had them before answering, so they are on their way).
-            while let Some(goal_id) = clock.missing_plan() {
-                tokio::select! {
-                    _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown")),
-                    p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(&mut clock, p).await; }
-                    _ = tokio::time::sleep(Duration::from_secs_f64(cfg.params.peer_timeout)) => {
-                        io.node.event(EventSpec::warn("waiting_for_plan",
-                            format!("step {k}: waiting for the plan of goal {goal_id} to decide the end of the run")).goal(goal_id).at(k, clock.t())).await;
-                    }
-                }
-            }
+            // The torque of this step says where the goals stand: nothing else to wait for.
             if let Some((success, reason)) = clock.finished() {
                 io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, success)
                     .await?;
@@ -370,6 +415,22 @@ pub async fn run(
     }
 }
 
+/// A run generation from the wall clock (nanoseconds since 1970, never 0): distinct for runs
+/// started apart on a run id.
+fn wall_epoch() -> u64 {
+    let ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_nanos() as u64);
+    ns.max(1)
+}
+
+async fn sleep_until(at: Option<Instant>) {
+    match at {
+        Some(t) => tokio::time::sleep_until(t).await,
+        None => std::future::pending().await,
+    }
+}
+
 fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
     Outcome {
         last_step: clock.step(),
@@ -382,7 +443,7 @@ fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
 }
 
 /// Take a torque command for the current step (checked; a refused one gives the safe hold).
-async fn accept(io: &Io, clock: &Clock, cmd: &v1::TorqueCommand) -> Option<Vector4<f64>> {
+async fn accept(io: &Io, clock: &mut Clock, cmd: &v1::TorqueCommand) -> Option<Vector4<f64>> {
     match clock.check_torque(cmd) {
         TorqueVerdict::Accept(tau) => Some(tau),
         TorqueVerdict::Ignore => None,
@@ -458,6 +519,7 @@ async fn wait_lockstep(
                 return Ok(Wait::Torque(t));
             }
         }
+        let next_goal = io.waiting.next_deadline();
         tokio::select! {
             _ = shutdown.as_mut() => return Ok(Wait::Shutdown),
             c = io.node.recv(&io.torque), if tau.is_none() => {
@@ -465,8 +527,9 @@ async fn wait_lockstep(
                 tau = accept(io, clock, &c).await;
             }
             g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
-            p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(clock, p).await; }
             c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
+            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
+            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
             ch = io.dynamics.changed() => {
                 ch?;
                 if !io.dynamics.any() && !peer_paused && tau.is_none() {
@@ -508,6 +571,7 @@ async fn wait_realtime(
 ) -> anyhow::Result<Option<Wait>> {
     let mut tau: Option<Vector4<f64>> = None;
     loop {
+        let next_goal = io.waiting.next_deadline();
         tokio::select! {
             _ = shutdown.as_mut() => return Ok(Some(Wait::Shutdown)),
             c = io.node.recv(&io.torque), if tau.is_none() => {
@@ -515,8 +579,9 @@ async fn wait_realtime(
                 tau = accept(io, clock, &c).await;
             }
             g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
-            p = io.node.recv(&io.plan) => { let p = p?; io.on_plan(clock, p).await; }
             c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
+            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
+            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
             _ = tokio::time::sleep_until(deadline) => {
                 return Ok(tau.map(Wait::Torque));
             }
@@ -527,18 +592,9 @@ async fn wait_realtime(
 /// CLI arguments of the plant (also `wmra plant`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
-    /// Zenoh flags.
+    /// Zenoh flags, model, parameter file (see `Params`), instance name (default `main`).
     #[command(flatten)]
-    pub zenoh: ZenohArgs,
-    /// Model file (TOML); default: the uArm-like model of docs/model.md.
-    #[arg(long, value_name = "FILE.toml")]
-    pub model: Option<PathBuf>,
-    /// Plant parameters (TOML, see `Params`); flags below override it.
-    #[arg(long, value_name = "FILE.toml")]
-    pub params: Option<PathBuf>,
-    /// Instance name.
-    #[arg(long, default_value = "main")]
-    pub instance: String,
+    pub service: ServiceArgs,
     /// Control period, seconds.
     #[arg(long)]
     pub dt: Option<f64>,
@@ -557,38 +613,34 @@ pub struct Args {
     /// Also wait for this service (e.g. `bridge`) before stepping (repeatable).
     #[arg(long, value_name = "SERVICE")]
     pub wait_for: Vec<String>,
+    /// Override `planner_timeout`, s.
+    #[arg(long, value_name = "SECONDS")]
+    pub planner_timeout: Option<f64>,
 }
 
 impl Args {
     /// Build the configuration (reads the files).
     pub fn into_config(self) -> anyhow::Result<Config> {
-        let model = Model::from_optional_file(self.model.as_deref()).context("--model")?;
-        let mut params = match &self.params {
-            Some(p) => Params::from_file(p).with_context(|| format!("--params {}", p.display()))?,
-            None => Params::default(),
-        };
-        if let Some(dt) = self.dt {
-            params.dt = dt;
-        }
-        if let Some(n) = self.substeps {
-            params.substeps = n;
-        }
-        if let Some(c) = self.clock {
-            params.mode = c;
-        }
-        if let Some(s) = self.start {
-            params.start = s;
-        }
-        if self.stop_at_rest {
-            params.stop_at_rest = true;
-        }
-        params.wait_for.extend(self.wait_for);
-        params.validate(&model)?;
-        Ok(Config {
-            topics: self.zenoh.topics()?,
-            instance: self.instance,
-            model,
-            params,
+        self.service.load("main", |p: &mut Params| {
+            if let Some(dt) = self.dt {
+                p.dt = dt;
+            }
+            if let Some(n) = self.substeps {
+                p.substeps = n;
+            }
+            if let Some(c) = self.clock {
+                p.mode = c;
+            }
+            if let Some(s) = self.start {
+                p.start = s;
+            }
+            if self.stop_at_rest {
+                p.stop_at_rest = true;
+            }
+            if let Some(t) = self.planner_timeout {
+                p.planner_timeout = t;
+            }
+            p.wait_for.extend(self.wait_for);
         })
     }
 }
@@ -596,11 +648,12 @@ impl Args {
 /// The plant as a program: open the session from the flags and run until Ctrl-C / SIGTERM or
 /// the end of the run.
 pub async fn main(args: Args) -> anyhow::Result<Outcome> {
-    let session = args.zenoh.open().await?;
+    let zenoh = args.service.zenoh.clone();
     let cfg = args.into_config()?;
-    let out = run(&session, cfg, wmra_bus::shutdown_signal()).await;
-    let _ = session.close().await;
-    out
+    wmra_bus::serve(&zenoh, |s| async move {
+        run(&s, cfg, wmra_bus::shutdown_signal()).await
+    })
+    .await
 }
 
 /// The state message for `s` at `step`.
@@ -610,7 +663,7 @@ pub fn state_message(
     step: u64,
     t: f64,
     s: &State,
-    admitted: Vec<u64>,
+    admitted: Vec<v1::AdmittedGoal>,
 ) -> v1::JointState {
     let tool = kinematics::tool_position(model, &s.q);
     v1::JointState {

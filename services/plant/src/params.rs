@@ -1,8 +1,7 @@
 //! The plant's parameters (a TOML file; every key optional) and their validation.
 
-use std::path::Path;
-
 use serde::{Deserialize, Serialize};
+use wmra_bus::{ParamsError, ServiceParams};
 use wmra_model::integrator::EndStops;
 use wmra_model::{Model, JOINT_NAMES, NDOF};
 
@@ -36,24 +35,6 @@ pub enum StartParam {
     OnGoal,
 }
 
-/// A parameter is out of bounds.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ParamsError {
-    /// Out of bounds.
-    #[error("plant params: {field} = {value} is invalid: must be {bound}")]
-    Invalid {
-        /// Key.
-        field: String,
-        /// Value as given.
-        value: String,
-        /// The bound.
-        bound: String,
-    },
-    /// Not parseable.
-    #[error("plant params: {0}")]
-    Parse(String),
-}
-
 /// Plant parameters. SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -80,6 +61,10 @@ pub struct Params {
     pub peer_timeout: f64,
     /// Wall seconds to wait for a dynamics service at start. (0, 86400].
     pub startup_timeout: f64,
+    /// Wall seconds a goal waits for the liveliness token of the planner it names before it
+    /// is refused (`goal_refused`, listing the planners alive); the clock keeps going
+    /// meanwhile. (0, 3600].
+    pub planner_timeout: f64,
     /// A torque is absurd (refused, safe hold) beyond this multiple of the effort limits. >= 1.
     pub torque_bound_factor: f64,
     /// Safe hold: gravity compensation plus a deceleration of every coordinate at this rate, 1/s.
@@ -91,6 +76,11 @@ pub struct Params {
     pub end_stop_stiffness: Option<[f64; NDOF]>,
     /// End-stop damping override.
     pub end_stop_damping: Option<[f64; NDOF]>,
+    /// Run generation announced in every message of the run (`Header.epoch`); `None` (the
+    /// default, and always from a file): from the wall clock at start, so each run on a run
+    /// id differs from the last. Set it in code for a reproducible epoch.
+    #[serde(skip)]
+    pub epoch: Option<u64>,
 }
 
 impl Default for Params {
@@ -107,46 +97,30 @@ impl Default for Params {
             max_steps: 10_000_000,
             peer_timeout: 1.0,
             startup_timeout: 30.0,
+            planner_timeout: 1.0,
             torque_bound_factor: 10.0,
             hold_deceleration: 20.0,
             wait_for: Vec::new(),
             end_stop_stiffness: None,
             end_stop_damping: None,
+            epoch: None,
         }
     }
 }
 
 fn bad(field: &str, value: impl std::fmt::Display, bound: &str) -> ParamsError {
-    ParamsError::Invalid {
-        field: field.to_string(),
-        value: value.to_string(),
-        bound: bound.to_string(),
-    }
+    Params::invalid(field, value, bound)
 }
 
 fn in_range(field: &str, v: f64, lo_open: f64, hi: f64) -> Result<(), ParamsError> {
-    if v.is_finite() && v > lo_open && v <= hi {
-        Ok(())
-    } else {
-        Err(bad(field, v, &format!("in ({lo_open}, {hi}]")))
-    }
+    Params::in_range(field, v, lo_open, hi)
 }
 
-impl Params {
-    /// Parse a TOML text.
-    pub fn from_toml_str(text: &str) -> Result<Self, ParamsError> {
-        toml::from_str(text).map_err(|e| ParamsError::Parse(e.to_string()))
-    }
-
-    /// Read a TOML file.
-    pub fn from_file(path: &Path) -> Result<Self, ParamsError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ParamsError::Parse(format!("{}: {e}", path.display())))?;
-        Self::from_toml_str(&text)
-    }
+impl ServiceParams for Params {
+    const SERVICE: &'static str = "plant";
 
     /// Check every bound (the initial pose against the model's limits).
-    pub fn validate(&self, model: &Model) -> Result<(), ParamsError> {
+    fn validate(&self, model: &Model) -> Result<(), ParamsError> {
         in_range("dt", self.dt, 0.0, 0.1)?;
         if !(1..=1000).contains(&self.substeps) {
             return Err(bad("substeps", self.substeps, "in 1..=1000"));
@@ -172,6 +146,10 @@ impl Params {
         }
         in_range("peer_timeout", self.peer_timeout, 0.0, 3600.0)?;
         in_range("startup_timeout", self.startup_timeout, 0.0, 86400.0)?;
+        in_range("planner_timeout", self.planner_timeout, 0.0, 3600.0)?;
+        if self.epoch == Some(0) {
+            return Err(bad("epoch", 0, "non-zero"));
+        }
         if !(self.torque_bound_factor.is_finite() && self.torque_bound_factor >= 1.0) {
             return Err(bad(
                 "torque_bound_factor",
@@ -209,7 +187,9 @@ impl Params {
         }
         Ok(())
     }
+}
 
+impl Params {
     /// The end stops to integrate with.
     pub fn end_stops(&self) -> EndStops {
         let d = EndStops::default();
@@ -234,7 +214,7 @@ mod tests {
     #[test]
     fn errors_name_field_and_bound() {
         let m = Model::default();
-        let e = Params::from_toml_str("dt = 0.5")
+        let e = Params::parse("dt = 0.5")
             .expect("parses")
             .validate(&m);
         let msg = e.expect_err("dt too large").to_string();
@@ -242,20 +222,20 @@ mod tests {
             msg.contains("dt = 0.5") && msg.contains("(0, 0.1]"),
             "{msg}"
         );
-        let e = Params::from_toml_str("initial_q = [0.0, 0.0, 0.0, 0.0]")
+        let e = Params::parse("initial_q = [0.0, 0.0, 0.0, 0.0]")
             .expect("parses")
             .validate(&m)
             .expect_err("theta3 = 0 is below its 10 deg limit");
         assert!(e.to_string().contains("initial_q[2] (theta3)"), "{e}");
-        let e = Params::from_toml_str("substeps = 0")
+        let e = Params::parse("substeps = 0")
             .expect("parses")
             .validate(&m)
             .expect_err("zero substeps");
         assert!(e.to_string().contains("1..=1000"), "{e}");
         assert!(
-            Params::from_toml_str("dtt = 1").is_err(),
+            Params::parse("dtt = 1").is_err(),
             "unknown keys are refused"
         );
-        assert!(Params::from_toml_str("mode = \"fast\"").is_err());
+        assert!(Params::parse("mode = \"fast\"").is_err());
     }
 }

@@ -61,7 +61,8 @@ pub struct Rig {
     pub torque: Pub,
     pub clock: Pub,
     pub plan: Pub,
-    pub goal: Pub,
+    /// Admissions for planner `default` (the bridge draws goals from them).
+    pub admission: Pub,
     pub event: Pub,
     shutdown: Option<tokio::sync::oneshot::Sender<()>>,
 }
@@ -96,7 +97,10 @@ impl Rig {
         let clock = plant.publisher(topics.clock()).await.expect("pub");
         let torque = dynamics.publisher(topics.torque()).await.expect("pub");
         let plan = dynamics.publisher(topics.plan()).await.expect("pub");
-        let goal = dynamics.publisher(topics.goal()).await.expect("pub");
+        let admission = plant
+            .publisher(topics.admission("default"))
+            .await
+            .expect("pub");
         let event = plant.publisher(topics.event()).await.expect("pub");
         Self {
             bridge_session,
@@ -108,7 +112,7 @@ impl Rig {
             torque,
             clock,
             plan,
-            goal,
+            admission,
             event,
             shutdown: None,
         }
@@ -204,6 +208,7 @@ pub fn torque(rig: &Rig, step: u64) -> v1::TorqueCommand {
         q_ref: vec![0.5 + step as f64 / 8.0 + 0.01, 0.25, 1.0, 0.125],
         qd_ref: vec![0.0; 4],
         goal_id: 1,
+        ..Default::default()
     }
 }
 

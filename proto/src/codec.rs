@@ -1,6 +1,6 @@
 //! The one conversion between [`wmra_model::trajectory::Trajectory`] and its wire form
-//! [`v1::Trajectory`]. The dynamics service decodes plan results with it too, so that planner
-//! and controller agree on every coefficient.
+//! [`v1::Trajectory`], beside the schema: every planner encodes with it and the dynamics service
+//! (and the bridge) decode with it, so that planner and controller agree on every coefficient.
 //!
 //! Encoding writes all six coefficients of every polynomial, so a roundtrip is bit-exact.
 //! Decoding accepts at most six (missing high-order ones are zero) and refuses anything that
@@ -8,8 +8,8 @@
 
 use wmra_model::trajectory::{Poly, Segment, Trajectory};
 use wmra_model::{Vector4, NDOF};
-use wmra_proto::check::{self, FieldError};
-use wmra_proto::v1;
+use crate::check::{self, FieldError};
+use crate::v1;
 
 /// Most segments a decoded trajectory may have (64 via points + the target, with room to spare).
 pub const MAX_SEGMENTS: usize = 1024;

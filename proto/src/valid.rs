@@ -1,0 +1,508 @@
+//! The one definition of a valid message. Every service (plant, planner, dynamics, bridge, the
+//! CLI) checks what it receives with these functions and nothing else, so that two sides can
+//! never disagree about a message: what one refuses, every other refuses too. Each function
+//! returns the message's content as model types, or a [`FieldError`] naming the field and the
+//! bound. Every limit here is also written in `proto/wmra/v1/wmra.proto` beside its field (a
+//! test holds the two together).
+
+use wmra_model::trajectory::Trajectory;
+use wmra_model::Vector4;
+
+use crate::check::{self, FieldError};
+use crate::codec::trajectory_from_proto;
+use crate::topics::validate_name;
+use crate::v1;
+
+/// The planner that answers a goal whose `planner` field is empty.
+pub const DEFAULT_PLANNER: &str = "default";
+
+/// Longest `Rejection.code`, characters.
+pub const MAX_REJECTION_CODE: usize = 64;
+/// Longest `Rejection.reason`, characters.
+pub const MAX_REJECTION_REASON: usize = 4096;
+
+/// The planner a goal's `planner` field designates (empty: [`DEFAULT_PLANNER`]).
+pub fn effective_planner(name: &str) -> &str {
+    if name.is_empty() {
+        DEFAULT_PLANNER
+    } else {
+        name
+    }
+}
+
+/// A valid Goal's content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalView {
+    /// Goal id (non-zero).
+    pub id: u64,
+    /// Tool target, frame 0, m.
+    pub target: [f64; 3],
+    /// The planner that answers it ([`effective_planner`]).
+    pub planner: String,
+}
+
+/// Check a goal's own fields (not its reachability, which is the planner's job): see
+/// [`check::goal`] for the bounds, and `Goal.planner` empty or a valid name.
+pub fn goal(g: &v1::Goal) -> Result<GoalView, FieldError> {
+    let target = check::goal(g)?;
+    let planner = effective_planner(&g.planner);
+    if validate_name(planner).is_err() {
+        return Err(FieldError::new(
+            "Goal.planner",
+            format!("is {planner:?}, must be empty or 1..=64 characters of [A-Za-z0-9_-]"),
+        ));
+    }
+    Ok(GoalView {
+        id: g.id,
+        target,
+        planner: planner.to_string(),
+    })
+}
+
+/// A valid JointState's content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateView {
+    /// Run generation (`header.epoch`).
+    pub epoch: u64,
+    /// Step.
+    pub step: u64,
+    /// Sim time, s.
+    pub t: f64,
+    /// Joint position.
+    pub q: Vector4<f64>,
+    /// Joint velocity.
+    pub qd: Vector4<f64>,
+    /// Tool position, when sent.
+    pub tool: Option<[f64; 3]>,
+    /// Goals admitted at this step: (goal id, planner).
+    pub admitted: Vec<(u64, String)>,
+    /// Torque held over the previous step, when sent.
+    pub applied_tau: Option<Vector4<f64>>,
+}
+
+fn epoch_of(h: Option<&v1::Header>) -> u64 {
+    h.map_or(0, |h| h.epoch)
+}
+
+fn time(field: &str, t: f64) -> Result<f64, FieldError> {
+    let t = check::finite(field, t)?;
+    if t < 0.0 {
+        return Err(FieldError::new(field, format!("is {t} s, must be >= 0")));
+    }
+    Ok(t)
+}
+
+fn opt_joints(field: &str, v: &[f64]) -> Result<Option<Vector4<f64>>, FieldError> {
+    if v.is_empty() {
+        Ok(None)
+    } else {
+        check::joints(field, v).map(|a| Some(Vector4::from(a)))
+    }
+}
+
+/// Check a JointState: `t` finite and >= 0, `q` and `qd` 4 finite entries, `tool` absent or
+/// finite, `applied_tau` empty or 4 finite entries, admitted goals with non-zero ids and valid
+/// planner names.
+pub fn joint_state(s: &v1::JointState) -> Result<StateView, FieldError> {
+    let t = time("JointState.t", s.t)?;
+    let q = check::joints("JointState.q", &s.q)?;
+    let qd = check::joints("JointState.qd", &s.qd)?;
+    let tool = match &s.tool {
+        Some(v) => Some(check::vec3("JointState.tool", Some(v))?),
+        None => None,
+    };
+    let applied_tau = opt_joints("JointState.applied_tau", &s.applied_tau)?;
+    let mut admitted = Vec::with_capacity(s.admitted_goals.len());
+    for (i, a) in s.admitted_goals.iter().enumerate() {
+        if a.goal_id == 0 {
+            return Err(FieldError::new(
+                format!("JointState.admitted_goals[{i}].goal_id"),
+                "is 0, must be non-zero",
+            ));
+        }
+        if validate_name(&a.planner).is_err() {
+            return Err(FieldError::new(
+                format!("JointState.admitted_goals[{i}].planner"),
+                format!(
+                    "is {:?}, must be 1..=64 characters of [A-Za-z0-9_-]",
+                    a.planner
+                ),
+            ));
+        }
+        admitted.push((a.goal_id, a.planner.clone()));
+    }
+    Ok(StateView {
+        epoch: epoch_of(s.header.as_ref()),
+        step: s.step,
+        t,
+        q: Vector4::from(q),
+        qd: Vector4::from(qd),
+        tool,
+        admitted,
+        applied_tau,
+    })
+}
+
+/// A valid Admission's content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdmissionView {
+    /// Run generation (`header.epoch`).
+    pub epoch: u64,
+    /// Admitting step.
+    pub step: u64,
+    /// Its sim time, s.
+    pub t: f64,
+    /// Joint position at `step`.
+    pub q: Vector4<f64>,
+    /// Joint velocity at `step`.
+    pub qd: Vector4<f64>,
+    /// The goal (valid).
+    pub goal: v1::Goal,
+    /// Its checked content.
+    pub view: GoalView,
+}
+
+/// Check an Admission: `t` finite and >= 0, `q`, `qd` 4 finite entries, `goal` present and
+/// valid ([`goal`]).
+pub fn admission(a: &v1::Admission) -> Result<AdmissionView, FieldError> {
+    let t = time("Admission.t", a.t)?;
+    let q = check::joints("Admission.q", &a.q)?;
+    let qd = check::joints("Admission.qd", &a.qd)?;
+    let g = a
+        .goal
+        .as_ref()
+        .ok_or_else(|| FieldError::new("Admission.goal", "is missing"))?;
+    let view = goal(g).map_err(|e| {
+        let rest = e.field.strip_prefix("Goal").unwrap_or(&e.field);
+        FieldError::new(format!("Admission.goal{rest}"), e.problem)
+    })?;
+    Ok(AdmissionView {
+        epoch: epoch_of(a.header.as_ref()),
+        step: a.step,
+        t,
+        q: Vector4::from(q),
+        qd: Vector4::from(qd),
+        goal: g.clone(),
+        view,
+    })
+}
+
+/// What a valid PlanResult says.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlanOutcome {
+    /// A trajectory to follow.
+    Accepted {
+        /// The trajectory.
+        trajectory: Trajectory,
+        /// Its joint target.
+        target_q: Vector4<f64>,
+    },
+    /// A refusal.
+    Rejected {
+        /// Machine-readable reason.
+        code: String,
+        /// Human-readable reason.
+        reason: String,
+    },
+}
+
+/// A valid PlanResult's content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanView {
+    /// Run generation (`header.epoch`).
+    pub epoch: u64,
+    /// The planner's name, from `header.source` (`planner/<name>`), when it has that form.
+    pub planner: Option<String>,
+    /// Goal id.
+    pub goal_id: u64,
+    /// Admission step.
+    pub step: u64,
+    /// Trajectory or rejection.
+    pub outcome: PlanOutcome,
+}
+
+fn rejection(field: &str, r: &v1::Rejection) -> Result<(String, String), FieldError> {
+    if r.code.is_empty() || r.code.chars().count() > MAX_REJECTION_CODE {
+        return Err(FieldError::new(
+            format!("{field}.code"),
+            format!(
+                "has {} characters, must have 1..={MAX_REJECTION_CODE}",
+                r.code.chars().count()
+            ),
+        ));
+    }
+    if r.reason.chars().count() > MAX_REJECTION_REASON {
+        return Err(FieldError::new(
+            format!("{field}.reason"),
+            format!(
+                "has {} characters, at most {MAX_REJECTION_REASON}",
+                r.reason.chars().count()
+            ),
+        ));
+    }
+    Ok((r.code.clone(), r.reason.clone()))
+}
+
+/// The planner name of a `planner/<name>` source.
+pub fn planner_of_source(source: &str) -> Option<String> {
+    source
+        .strip_prefix("planner/")
+        .filter(|n| validate_name(n).is_ok())
+        .map(str::to_string)
+}
+
+/// Check a PlanResult: `goal_id` non-zero, `outcome` present, a trajectory valid as
+/// [`trajectory_from_proto`] says (1..=1024 contiguous segments of duration > 0, 4
+/// polynomials of at most 6 finite coefficients, `target_q` 4 finite entries), a rejection
+/// with a code of 1..=64 characters and a reason of at most 4096.
+pub fn plan_result(r: &v1::PlanResult) -> Result<PlanView, FieldError> {
+    if r.goal_id == 0 {
+        return Err(FieldError::new(
+            "PlanResult.goal_id",
+            "is 0, must be non-zero",
+        ));
+    }
+    let outcome = match &r.outcome {
+        None => {
+            return Err(FieldError::new(
+                "PlanResult.outcome",
+                "is missing: expected a trajectory or a rejection",
+            ))
+        }
+        Some(v1::plan_result::Outcome::Rejected(rej)) => {
+            let (code, reason) = rejection("PlanResult.rejected", rej)?;
+            PlanOutcome::Rejected { code, reason }
+        }
+        Some(v1::plan_result::Outcome::Trajectory(t)) => {
+            let trajectory = trajectory_from_proto(t).map_err(|e| {
+                let rest = e.field.strip_prefix("Trajectory").unwrap_or(&e.field);
+                FieldError::new(format!("PlanResult.trajectory{rest}"), e.problem)
+            })?;
+            let target_q = Vector4::from(check::joints(
+                "PlanResult.trajectory.target_q",
+                &t.target_q,
+            )?);
+            PlanOutcome::Accepted {
+                trajectory,
+                target_q,
+            }
+        }
+    };
+    Ok(PlanView {
+        epoch: epoch_of(r.header.as_ref()),
+        planner: r
+            .header
+            .as_ref()
+            .and_then(|h| planner_of_source(&h.source)),
+        goal_id: r.goal_id,
+        step: r.step,
+        outcome,
+    })
+}
+
+/// A valid TorqueCommand's content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TorqueView {
+    /// Run generation (`header.epoch`).
+    pub epoch: u64,
+    /// The step it answers.
+    pub step: u64,
+    /// The command.
+    pub tau: Vector4<f64>,
+    /// Feed-forward part, when sent.
+    pub feedforward: Option<Vector4<f64>>,
+    /// Feedback part, when sent.
+    pub feedback: Option<Vector4<f64>>,
+    /// Reference position, when sent.
+    pub q_ref: Option<Vector4<f64>>,
+    /// Reference velocity, when sent.
+    pub qd_ref: Option<Vector4<f64>>,
+    /// Goal tracked (0: holding).
+    pub goal_id: u64,
+    /// End of the tracked trajectory.
+    pub reference_end_t: Option<f64>,
+    /// Latest goal admitted at or before `step` (0: none).
+    pub latest_goal_id: u64,
+    /// Its rejection (code, reason), when it was rejected.
+    pub latest_goal_rejected: Option<(String, String)>,
+    /// The latest goal's trajectory has ended at `step`.
+    pub reference_done: bool,
+}
+
+/// Check a TorqueCommand: `tau` 4 finite entries; `feedforward`, `feedback`, `q_ref`,
+/// `qd_ref` empty or 4 finite entries; `reference_end_t` absent or finite; a rejection as in
+/// [`plan_result`], only with a non-zero `latest_goal_id`.
+pub fn torque_command(c: &v1::TorqueCommand) -> Result<TorqueView, FieldError> {
+    let tau = check::joints("TorqueCommand.tau", &c.tau)?;
+    let reference_end_t = match c.reference_end_t {
+        Some(t) => Some(check::finite("TorqueCommand.reference_end_t", t)?),
+        None => None,
+    };
+    let latest_goal_rejected = match &c.latest_goal_rejected {
+        Some(r) => {
+            if c.latest_goal_id == 0 {
+                return Err(FieldError::new(
+                    "TorqueCommand.latest_goal_rejected",
+                    "is set while latest_goal_id is 0",
+                ));
+            }
+            Some(rejection("TorqueCommand.latest_goal_rejected", r)?)
+        }
+        None => None,
+    };
+    Ok(TorqueView {
+        epoch: epoch_of(c.header.as_ref()),
+        step: c.step,
+        tau: Vector4::from(tau),
+        feedforward: opt_joints("TorqueCommand.feedforward", &c.feedforward)?,
+        feedback: opt_joints("TorqueCommand.feedback", &c.feedback)?,
+        q_ref: opt_joints("TorqueCommand.q_ref", &c.q_ref)?,
+        qd_ref: opt_joints("TorqueCommand.qd_ref", &c.qd_ref)?,
+        goal_id: c.goal_id,
+        reference_end_t,
+        latest_goal_id: c.latest_goal_id,
+        latest_goal_rejected,
+        reference_done: c.reference_done,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::check::to_vec3;
+
+    fn state() -> v1::JointState {
+        v1::JointState {
+            header: Some(crate::header_in("plant/main", 7)),
+            step: 3,
+            t: 0.003,
+            q: vec![0.1, 0.2, 0.3, 0.4],
+            qd: vec![0.0; 4],
+            tool: Some(to_vec3([0.1, 0.2, 0.3])),
+            admitted_goals: vec![v1::AdmittedGoal {
+                goal_id: 1,
+                planner: "default".into(),
+            }],
+            applied_tau: vec![],
+        }
+    }
+
+    #[test]
+    fn states_are_checked_field_by_field() {
+        let v = joint_state(&state()).expect("valid");
+        assert_eq!((v.epoch, v.step), (7, 3));
+        assert_eq!(v.admitted, vec![(1, "default".to_string())]);
+        assert_eq!(v.applied_tau, None);
+        type Mutation = fn(&mut v1::JointState);
+        let cases: [(Mutation, &str); 6] = [
+            (|s| s.t = -1.0, "JointState.t"),
+            (|s| s.q.pop().map(drop).unwrap_or(()), "JointState.q"),
+            (|s| s.qd[2] = f64::NAN, "JointState.qd[2]"),
+            (|s| s.applied_tau = vec![0.0; 3], "JointState.applied_tau"),
+            (
+                |s| s.admitted_goals[0].goal_id = 0,
+                "JointState.admitted_goals[0].goal_id",
+            ),
+            (
+                |s| s.admitted_goals[0].planner = "a/b".into(),
+                "JointState.admitted_goals[0].planner",
+            ),
+        ];
+        for (mutate, field) in cases {
+            let mut s = state();
+            mutate(&mut s);
+            assert_eq!(joint_state(&s).expect_err(field).field, field);
+        }
+    }
+
+    #[test]
+    fn goals_name_their_planner() {
+        let mut g = v1::Goal {
+            id: 4,
+            target: Some(to_vec3([0.2, 0.2, 0.2])),
+            ..Default::default()
+        };
+        assert_eq!(goal(&g).expect("valid").planner, "default");
+        g.planner = "line".into();
+        assert_eq!(goal(&g).expect("valid").planner, "line");
+        g.planner = "no such/planner".into();
+        assert_eq!(goal(&g).expect_err("bad name").field, "Goal.planner");
+        let a = v1::Admission {
+            header: None,
+            step: 1,
+            t: 0.001,
+            q: vec![0.0; 4],
+            qd: vec![0.0; 4],
+            goal: Some(g),
+        };
+        assert_eq!(
+            admission(&a).expect_err("bad").field,
+            "Admission.goal.planner"
+        );
+    }
+
+    #[test]
+    fn plan_results_and_torques() {
+        let r = v1::PlanResult {
+            header: Some(crate::header_in("planner/line", 9)),
+            goal_id: 2,
+            step: 0,
+            outcome: Some(v1::plan_result::Outcome::Rejected(v1::Rejection {
+                code: "out_of_reach".into(),
+                reason: "far".into(),
+            })),
+        };
+        let v = plan_result(&r).expect("valid");
+        assert_eq!(v.planner.as_deref(), Some("line"));
+        assert_eq!(v.epoch, 9);
+        let mut bad = r.clone();
+        bad.outcome = Some(v1::plan_result::Outcome::Rejected(v1::Rejection::default()));
+        assert_eq!(
+            plan_result(&bad).expect_err("empty code").field,
+            "PlanResult.rejected.code"
+        );
+        let c = v1::TorqueCommand {
+            tau: vec![0.0; 4],
+            feedforward: vec![0.0; 2],
+            ..Default::default()
+        };
+        assert_eq!(
+            torque_command(&c).expect_err("short part").field,
+            "TorqueCommand.feedforward"
+        );
+        let c = v1::TorqueCommand {
+            tau: vec![0.0; 4],
+            latest_goal_rejected: Some(v1::Rejection {
+                code: "x".into(),
+                reason: String::new(),
+            }),
+            ..Default::default()
+        };
+        assert_eq!(
+            torque_command(&c).expect_err("no goal").field,
+            "TorqueCommand.latest_goal_rejected"
+        );
+    }
+
+    /// Every limit the validators enforce is written in the .proto beside its field.
+    #[test]
+    fn the_proto_states_every_limit() {
+        let text = include_str!("../wmra/v1/wmra.proto");
+        let needles = [
+            format!("At most {} coefficients", crate::codec::MAX_COEFFS),
+            format!("1 to {} segments", crate::codec::MAX_SEGMENTS),
+            format!("{:e}", crate::codec::CONTIGUITY_TOLERANCE).replace("e-9", "e-9·max(1, |t|)"),
+            "> 0 (t0 + duration finite)".to_string(),
+            "in (0, 3600]".to_string(),
+            "at most 64".to_string(),
+            "1..=64 characters of [A-Za-z0-9_-]".to_string(),
+            format!("1..={MAX_REJECTION_CODE} characters"),
+            format!("at most {MAX_REJECTION_REASON} characters"),
+            "Joint target at the end: required, 4 finite entries".to_string(),
+            "empty or 4 finite entries".to_string(),
+        ];
+        for n in needles {
+            assert!(text.contains(&n), "wmra.proto does not state {n:?}");
+        }
+    }
+}
