@@ -19,7 +19,7 @@ use rerun::blueprint::{
     TimeSeriesView, Vertical,
 };
 
-use crate::telemetry::{paths, SIM_TIME};
+use crate::names::{paths, SIM_TIME};
 
 fn series(name: &str, entities: impl IntoIterator<Item = String>) -> ContainerLike {
     TimeSeriesView::new(name)

@@ -20,7 +20,7 @@
 use rerun::RecordingStream;
 use wmra_model::Model;
 
-use crate::telemetry::paths;
+use crate::names::paths;
 
 type LogResult = Result<(), rerun::RecordingStreamError>;
 
@@ -250,7 +250,7 @@ fn entity_name(name: &str) -> String {
 
 /// Names, colours and widths of the plotted series (static, on the scalar entities).
 pub fn log_series_styles(rec: &RecordingStream) -> LogResult {
-    use crate::telemetry::paths as p;
+    use crate::names::paths as p;
     let base = [[220, 60, 60], [50, 170, 60], [60, 100, 230], [150, 80, 200]];
     let lighten = |c: [u8; 3]| c.map(|x| x + (255 - x) / 2);
     let darken = |c: [u8; 3]| c.map(|x| x / 2);

@@ -15,63 +15,8 @@ use rerun::RecordingStream;
 use wmra_model::{kinematics, Model, Vector4, JOINT_NAMES};
 use wmra_proto::v1;
 
+pub use crate::names::{paths, SIM_TIME, STEP};
 use crate::recorder::StepRecord;
-
-/// Stable entity paths. Everything 3D lives under `world` (= frame 0, z up, metres).
-pub mod paths {
-    /// Frame 0 of the model: the wheelchair's frame, z up, the track along +y.
-    pub const WORLD: &str = "world";
-    /// Frame-0 axes (x red, y green, z blue), static.
-    pub const FRAME0: &str = "world/frame0";
-    /// The track: a line strip along y from y_b min to max, static.
-    pub const TRACK: &str = "world/track";
-    /// The wheelchair (children `seat`, `backrest`, `armrest`, `wheels`, `casters`), static.
-    pub const WHEELCHAIR: &str = "world/wheelchair";
-    /// Parent of the workspace point sets `world/workspace/<name>`, static.
-    pub const WORKSPACE: &str = "world/workspace";
-    /// Link frames, each a `Transform3D` (pose in frame 0) per logged step, with its static
-    /// geometry in the child `<frame>/geometry`: frame B, frame 1, frame 2, frame 3, tool.
-    pub const FRAMES: [&str; 5] = [
-        "world/arm/carriage",
-        "world/arm/turntable",
-        "world/arm/upper_arm",
-        "world/arm/forearm",
-        "world/arm/tool",
-    ];
-    /// The tool's trail: the logged tool positions as line strips, `world/tool_trail/tail`
-    /// (the latest, re-logged every logged step) and the completed segments
-    /// `world/tool_trail/s00000`, `s00001`, ... (each logged once, when complete).
-    pub const TRAIL: &str = "world/tool_trail";
-    /// Goal targets: Points3D with a label per goal, logged when the plan result arrives.
-    pub const GOAL: &str = "world/goal";
-    /// The accepted path in Cartesian space (the paper's Fig. 7), logged at its start step.
-    pub const PLAN_PATH: &str = "world/plan/path";
-    /// Joint positions `plots/q/<joint>`; references `plots/q_ref/<joint>`.
-    pub const Q: &str = "plots/q";
-    /// Reference positions (TorqueCommand.q_ref).
-    pub const Q_REF: &str = "plots/q_ref";
-    /// Joint velocities.
-    pub const QD: &str = "plots/qd";
-    /// Reference velocities (TorqueCommand.qd_ref).
-    pub const QD_REF: &str = "plots/qd_ref";
-    /// Commanded torques `plots/tau/<tau1|tau2|tau3|F4>`.
-    pub const TAU: &str = "plots/tau";
-    /// Feed-forward part.
-    pub const TAU_FF: &str = "plots/tau_ff";
-    /// Feedback part.
-    pub const TAU_FB: &str = "plots/tau_fb";
-    /// Tracking error `q_ref - q` per joint, and `plots/error/tool` (|FK(q_ref) - tool|, m).
-    pub const ERROR: &str = "plots/error";
-    /// Events as text logs, `events/<source service>`; clock changes on `events/clock`.
-    pub const EVENTS: &str = "events";
-    /// Names of the torque entries, in Theta order.
-    pub const TAU_NAMES: [&str; 4] = ["tau1", "tau2", "tau3", "F4"];
-}
-
-/// The timeline of sim time (a duration, seconds).
-pub const SIM_TIME: &str = "sim_time";
-/// The timeline of plant steps (a sequence).
-pub const STEP: &str = "step";
 
 /// Settings of the telemetry (from [`crate::Params`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
