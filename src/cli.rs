@@ -6,10 +6,12 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand, ValueEnum};
 use wmra_bus::ZenohArgs;
-use wmra_model::Model;
 use wmra_proto::v1;
 
+use crate::args::load_model;
+pub use crate::args::ModelArgs;
 use crate::embedded::{self, RunOptions};
+pub use crate::workspace_cmd::{MapFormat, WorkspaceArgs};
 
 /// Default Rerun viewer address for `--connect`.
 pub const DEFAULT_VIEWER: &str = "rerun+http://127.0.0.1:9876/proxy";
@@ -56,25 +58,6 @@ pub enum Command {
     Report(crate::report_cmd::ReportArgs),
 }
 
-/// `--config FILE.toml` selecting a model.
-#[derive(Debug, Clone, clap::Args)]
-pub struct ModelArgs {
-    /// Model file (TOML, see docs/model.md); default: the uArm-like model.
-    #[arg(long, visible_alias = "model", value_name = "FILE.toml")]
-    pub config: Option<PathBuf>,
-}
-
-impl ModelArgs {
-    /// Load the model.
-    pub fn load(&self) -> anyhow::Result<Model> {
-        load_model(self.config.as_deref())
-    }
-}
-
-fn load_model(path: Option<&Path>) -> anyhow::Result<Model> {
-    Model::from_optional_file(path).context("model")
-}
-
 /// `wmra bench ...`.
 #[derive(Debug, Subcommand)]
 pub enum BenchWhat {
@@ -104,32 +87,6 @@ pub enum BenchWhat {
         #[command(flatten)]
         zenoh: ZenohArgs,
     },
-}
-
-/// Workspace map output format.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum MapFormat {
-    /// `x,y,z` per line with a header.
-    Csv,
-    /// ASCII PLY point cloud.
-    Ply,
-}
-
-/// `wmra workspace`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct WorkspaceArgs {
-    /// Model selection.
-    #[command(flatten)]
-    pub model: ModelArgs,
-    /// Folder for the point sets (one file per map); none: only print the table.
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<PathBuf>,
-    /// Format of the point sets.
-    #[arg(long, value_enum, default_value_t = MapFormat::Csv)]
-    pub format: MapFormat,
-    /// Grid cell for the area / volume estimate, metres (smaller: finer, slower).
-    #[arg(long, value_name = "M")]
-    pub cell: Option<f64>,
 }
 
 /// Track policy names on the command line.

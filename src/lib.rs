@@ -1,6 +1,7 @@
 //! `wmra`: the command line of the wheelchair-mounted robotic arm co-simulation.
 //!
 //! - [`cli`]: the argument definitions and the dispatch of every subcommand.
+//! - [`args`]: argument pieces several subcommands share (the model selection).
 //! - [`embedded`]: `wmra run`, all four services in one process over loopback Zenoh.
 //! - [`goal`]: `wmra goal`, a client sending a goal to a running system.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
@@ -12,6 +13,7 @@
 //! The services themselves are the crates `wmra-planner`, `wmra-dynamics`, `wmra-plant`,
 //! `wmra-bridge`; the numeric core is `wmra-model`; see ARCHITECTURE.md.
 
+pub mod args;
 pub mod bench;
 pub mod cli;
 pub mod embedded;

@@ -45,7 +45,7 @@ pub struct ReportArgs {
     pub out: PathBuf,
     /// Model selection.
     #[command(flatten)]
-    pub model: crate::cli::ModelArgs,
+    pub model: crate::args::ModelArgs,
     /// Duration of the Pos1 → Pos2 motion, s (the paper gives none).
     #[arg(long, value_name = "SECONDS", default_value_t = 5.0)]
     pub duration: f64,
@@ -97,7 +97,7 @@ impl ReportArgs {
         }
         let d = ReportArgs {
             out: PathBuf::new(),
-            model: crate::cli::ModelArgs { config: None },
+            model: crate::args::ModelArgs { config: None },
             duration: 5.0,
             compare_duration: 2.0,
             dt: 0.001,

@@ -2,11 +2,39 @@
 //! area / volume table, with and without the track.
 
 use std::io::Write;
+use std::path::PathBuf;
 
 use anyhow::Context;
+use clap::ValueEnum;
 use wmra_model::workspace::{self, WorkspaceMap, WorkspaceSettings};
 
-use crate::cli::{MapFormat, WorkspaceArgs};
+use crate::args::ModelArgs;
+
+/// Workspace map output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MapFormat {
+    /// `x,y,z` per line with a header.
+    Csv,
+    /// ASCII PLY point cloud.
+    Ply,
+}
+
+/// `wmra workspace`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkspaceArgs {
+    /// Model selection.
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Folder for the point sets (one file per map); none: only print the table.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Format of the point sets.
+    #[arg(long, value_enum, default_value_t = MapFormat::Csv)]
+    pub format: MapFormat,
+    /// Grid cell for the area / volume estimate, metres (smaller: finer, slower).
+    #[arg(long, value_name = "M")]
+    pub cell: Option<f64>,
+}
 
 fn write_map(map: &WorkspaceMap, path: &std::path::Path, format: MapFormat) -> anyhow::Result<()> {
     let file =
