@@ -171,6 +171,9 @@ pub async fn pong(zenoh: &wmra_bus::ZenohArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// How long a killed benchmark process may take to exit.
+const STOP_WITHIN: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Run the lockstep benchmark with `exe` (the wmra binary) for a motion of `sim_seconds`.
 pub async fn lockstep(
     exe: &std::path::Path,
@@ -197,77 +200,85 @@ pub async fn lockstep(
             None,
         )?,
     ];
-    for who in ["planner", "dynamics", "plant"] {
-        let mut l = wmra_bus::Liveness::watch(&session, topics.alive_any(who)).await?;
-        if !l.wait_any(std::time::Duration::from_secs(30)).await? {
-            anyhow::bail!("{who} did not start");
+    let run = async {
+        for who in ["planner", "dynamics", "plant"] {
+            let mut l = wmra_bus::Liveness::watch(&session, topics.alive_any(who)).await?;
+            if !l.wait_any(std::time::Duration::from_secs(30)).await? {
+                anyhow::bail!("{who} did not start");
+            }
         }
-    }
-    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
-    goal_pub
-        .put(&v1::Goal {
-            header: Some(node.header()),
-            id: 1,
-            target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
-            duration: Some(sim_seconds),
-            start_time: Some(0.0),
-            ..Default::default()
+        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        goal_pub
+            .put(&v1::Goal {
+                header: Some(node.header()),
+                id: 1,
+                target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
+                duration: Some(sim_seconds),
+                start_time: Some(0.0),
+                ..Default::default()
+            })
+            .await?;
+        let mut t_start = None;
+        let finished = tokio::time::timeout(std::time::Duration::from_secs(600), async {
+            loop {
+                let c = node.recv(&clock).await?;
+                if c.phase == v1::ClockPhase::Running as i32 && t_start.is_none() {
+                    t_start = Some((std::time::Instant::now(), c.step));
+                }
+                if c.phase == v1::ClockPhase::Finished as i32 {
+                    return anyhow::Ok((std::time::Instant::now(), c));
+                }
+            }
         })
-        .await?;
-    let mut t_start = None;
-    let finished = tokio::time::timeout(std::time::Duration::from_secs(600), async {
-        loop {
-            let c = node.recv(&clock).await?;
-            if c.phase == v1::ClockPhase::Running as i32 && t_start.is_none() {
-                t_start = Some((std::time::Instant::now(), c.step));
-            }
-            if c.phase == v1::ClockPhase::Finished as i32 {
-                return anyhow::Ok((std::time::Instant::now(), c));
-            }
-        }
-    })
-    .await
-    .context("the lockstep run did not finish within 600 s")??;
-    let (t0, s0) = t_start.context("no RUNNING status seen")?;
-    let steps = finished.1.step - s0;
-    let lockstep_steps_per_s = steps as f64 / finished.0.duration_since(t0).as_secs_f64();
-    for p in &mut procs {
-        p.kill();
+        .await
+        .context("the lockstep run did not finish within 600 s")??;
+        let (t0, s0) = t_start.context("no RUNNING status seen")?;
+        let steps = finished.1.step - s0;
+        anyhow::Ok((
+            steps,
+            steps as f64 / finished.0.duration_since(t0).as_secs_f64(),
+        ))
     }
+    .await;
+    let (steps, lockstep_steps_per_s) = stop_all(&mut procs, run).await?;
 
     // Raw round trips of the same payload between this process and an echo process.
     let payload = wmra_proto::encode(&typical_state());
-    let _echo = mesh.spawn(4, &["bench", "pong"], &[], None)?;
-    let mut l = wmra_bus::Liveness::watch(&session, topics.alive("cli", "pong")).await?;
-    if !l.wait_any(std::time::Duration::from_secs(30)).await? {
-        anyhow::bail!("the echo process did not start");
-    }
-    let pongs = session
-        .declare_subscriber(topics.bench_pong())
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let ping = session
-        .declare_publisher(topics.bench_ping())
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .express(true)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
-    let warmup = 1000;
-    let mut started = std::time::Instant::now();
-    for i in 0..(warmup + roundtrips) {
-        if i == warmup {
-            started = std::time::Instant::now();
+    let mut echo = [mesh.spawn(4, &["bench", "pong"], &[], None)?];
+    let probe = async {
+        let mut l = wmra_bus::Liveness::watch(&session, topics.alive("cli", "pong")).await?;
+        if !l.wait_any(std::time::Duration::from_secs(30)).await? {
+            anyhow::bail!("the echo process did not start");
         }
-        ping.put(payload.clone())
+        let pongs = session
+            .declare_subscriber(topics.bench_pong())
             .await
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        tokio::time::timeout(std::time::Duration::from_secs(10), pongs.recv_async())
+        let ping = session
+            .declare_publisher(topics.bench_ping())
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .express(true)
             .await
-            .context("pong timed out")?
             .map_err(|e| anyhow::anyhow!("{e}"))?;
+        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        let warmup = 1000;
+        let mut started = std::time::Instant::now();
+        for i in 0..(warmup + roundtrips) {
+            if i == warmup {
+                started = std::time::Instant::now();
+            }
+            ping.put(payload.clone())
+                .await
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            tokio::time::timeout(std::time::Duration::from_secs(10), pongs.recv_async())
+                .await
+                .context("pong timed out")?
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        anyhow::Ok(roundtrips as f64 / started.elapsed().as_secs_f64())
     }
-    let zenoh_roundtrips_per_s = roundtrips as f64 / started.elapsed().as_secs_f64();
+    .await;
+    let zenoh_roundtrips_per_s = stop_all(&mut echo, probe).await?;
     let _ = session.close().await;
     Ok(LockstepBench {
         steps,
@@ -276,4 +287,21 @@ pub async fn lockstep(
         payload_bytes: payload.len(),
         ratio: lockstep_steps_per_s / zenoh_roundtrips_per_s,
     })
+}
+
+/// Stop every process (each within [`STOP_WITHIN`], without blocking the runtime), then return
+/// `result`: its error first, else the first process that would not stop.
+async fn stop_all<T>(
+    procs: &mut [crate::procs::Proc],
+    result: anyhow::Result<T>,
+) -> anyhow::Result<T> {
+    let mut stopped = Ok(());
+    for p in procs.iter_mut() {
+        if let Err(e) = p.stop(STOP_WITHIN).await {
+            stopped = stopped.and(Err(e));
+        }
+    }
+    let value = result?;
+    stopped?;
+    Ok(value)
 }

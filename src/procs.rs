@@ -15,12 +15,36 @@ pub struct Proc {
 }
 
 impl Proc {
-    /// Kill it and reap it.
+    /// Kill it and reap it (a blocking wait: async code uses [`Proc::stop`]).
     pub fn kill(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
-    /// Wait for it to exit, up to `t`; kill it then (returns None).
+    /// Kill it and reap it from async code without blocking the runtime: `try_wait` every
+    /// 10 ms, up to `within`. The error names the process.
+    pub async fn stop(&mut self, within: Duration) -> anyhow::Result<std::process::ExitStatus> {
+        let pid = self.child.id();
+        // Fails only when it has exited already; try_wait then returns its status.
+        let _ = self.child.kill();
+        let deadline = tokio::time::Instant::now() + within;
+        loop {
+            let status = self.child.try_wait().map_err(|e| {
+                anyhow::anyhow!("waiting for `wmra {}` (pid {pid}) to exit: {e}", self.name)
+            })?;
+            if let Some(s) = status {
+                return Ok(s);
+            }
+            if tokio::time::Instant::now() >= deadline {
+                anyhow::bail!(
+                    "`wmra {}` (pid {pid}) had not exited {within:?} after it was killed",
+                    self.name
+                );
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+    /// Wait for it to exit, up to `t`; kill it then (returns None). Blocks the thread: for
+    /// synchronous code (async code uses [`Proc::stop`]).
     pub fn wait_timeout(&mut self, t: Duration) -> Option<std::process::ExitStatus> {
         let deadline = std::time::Instant::now() + t;
         loop {
@@ -37,6 +61,8 @@ impl Proc {
 }
 
 impl Drop for Proc {
+    /// Kills and reaps (a blocking wait: async code stops its processes with [`Proc::stop`]
+    /// first, which leaves nothing to wait for here).
     fn drop(&mut self) {
         self.kill();
     }
