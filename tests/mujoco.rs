@@ -1,11 +1,13 @@
 //! The URDF export loads in MuJoCo and MuJoCo's dynamics of it agree with ours: mass matrix,
 //! bias forces (C qd + G) and forward dynamics, on seeded random states.
 //!
-//! Needs `python3` with `mujoco` (`pip install mujoco==4.0.1`, in tools/requirements.txt).
-//! Without it the test prints a loud skip message and passes, unless `CI` is set or
-//! `WMRA_REQUIRE_MUJOCO=1`, when it fails with the install hint.
+//! Needs `python3` with `mujoco` (`pip install -r tools/requirements.txt`). Without it the
+//! test fails with that install hint; `WMRA_SKIP_PYTHON_CHECKS=1` skips it instead, saying so
+//! loudly (the policy is shared with the Pinocchio check: `crates/model/tests/common/python.rs`).
 
 mod common;
+#[path = "../crates/model/tests/common/python.rs"]
+mod python;
 
 use std::process::Command;
 
@@ -13,24 +15,6 @@ use serde_json::{json, Value};
 use wmra_model::{dynamics, Matrix4, Model, Vector4};
 
 const TOL: f64 = 1e-8;
-
-fn mujoco_available() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import mujoco"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return true;
-    }
-    let required = std::env::var_os("CI").is_some()
-        || std::env::var("WMRA_REQUIRE_MUJOCO").is_ok_and(|v| v == "1");
-    assert!(
-        !required,
-        "python3 cannot import mujoco, and CI / WMRA_REQUIRE_MUJOCO=1 requires it: pip install mujoco==4.0.1"
-    );
-    eprintln!("\n======== SKIPPED: MuJoCo cross-check (pip install mujoco==4.0.1) ========\n");
-    false
-}
 
 fn v4(v: &Value) -> Vector4<f64> {
     Vector4::from_fn(|i, _| v[i].as_f64().expect("number"))
@@ -91,7 +75,7 @@ fn check(name: &str, model: &Model) {
 
 #[test]
 fn mujoco_loads_the_urdf_and_agrees_with_our_dynamics() {
-    if !mujoco_available() {
+    if !python::require_module("mujoco", "MuJoCo cross-check") {
         return;
     }
     check("default", &Model::default());

@@ -1,9 +1,9 @@
 //! Cross-check of the closed-form dynamics against Pinocchio (`tools/pinocchio_check.py`) on
 //! the URDF export of the same model.
 //!
-//! Needs `python3` with `pinocchio` (`pip install pin==4.1.0`). Without it the test prints a
-//! loud skip message and passes, unless `CI` is set or `WMRA_REQUIRE_PINOCCHIO=1`, when it
-//! fails with the install hint.
+//! Needs `python3` with `pinocchio` (`pip install -r tools/requirements.txt`). Without it the
+//! test fails with that install hint; `WMRA_SKIP_PYTHON_CHECKS=1` skips it instead, saying so
+//! loudly (see `common/python.rs`).
 
 mod common;
 
@@ -13,38 +13,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use wmra_model::{dynamics, Model};
 
-const INSTALL_HINT: &str = "pip install pin==4.1.0";
 const STATES: usize = 200;
 const TOL: f64 = 1e-8;
 
 fn tools_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools")
-}
-
-/// True when pinocchio imports; otherwise skips (returns false) or fails, as documented.
-fn pinocchio_available() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import pinocchio"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if ok {
-        return true;
-    }
-    let required = std::env::var_os("CI").is_some()
-        || std::env::var("WMRA_REQUIRE_PINOCCHIO").is_ok_and(|v| v == "1");
-    assert!(
-        !required,
-        "python3 cannot import pinocchio, and CI / WMRA_REQUIRE_PINOCCHIO=1 requires it: \
-         install it with `{INSTALL_HINT}`"
-    );
-    eprintln!(
-        "\n==================== SKIPPED: pinocchio cross-check ====================\n\
-         python3 cannot import pinocchio; install it with `{INSTALL_HINT}`.\n\
-         (Set WMRA_REQUIRE_PINOCCHIO=1 to make this a failure.)\n\
-         ========================================================================\n"
-    );
-    false
 }
 
 fn vec4(v: &Value) -> Vector4<f64> {
@@ -134,7 +107,7 @@ fn check(name: &str, model: &Model, seed: u64) -> [f64; 4] {
 
 #[test]
 fn closed_form_dynamics_agree_with_pinocchio() {
-    if !pinocchio_available() {
+    if !common::python::require_module("pinocchio", "Pinocchio cross-check") {
         return;
     }
     check("default", &Model::default(), 1);

@@ -1,6 +1,8 @@
 //! Shared helpers of the integration tests: seeded random models and states.
 #![allow(dead_code)]
 
+pub mod python;
+
 use nalgebra::{Matrix3, Rotation3, Vector3, Vector4};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
