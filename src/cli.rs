@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand, ValueEnum};
-use wmra_bus::ZenohArgs;
+use wmra_bus::{ServiceParams, ZenohArgs};
 use wmra_proto::v1;
 
 use crate::args::load_model;
@@ -262,17 +262,13 @@ pub fn parse_xyz(s: &str) -> Result<[f64; 3], String> {
     Ok(out)
 }
 
-/// A service's parameter file (read and validated by the service's own `Params::from_file`),
-/// or its defaults.
-fn params_file<T: Default, E: std::error::Error + Send + Sync + 'static>(
-    path: Option<&Path>,
-    flag: &str,
-    read: impl FnOnce(&Path) -> Result<T, E>,
-) -> anyhow::Result<T> {
-    match path {
-        None => Ok(T::default()),
-        Some(p) => read(p).with_context(|| format!("{flag} {}", p.display())),
-    }
+/// A service's parameter file (read by the one service-kit loader), or its defaults; the
+/// caller validates after applying its flags.
+fn params_file<P: ServiceParams>(path: Option<&Path>, flag: &str) -> anyhow::Result<P> {
+    P::load(path).with_context(|| match path {
+        Some(p) => format!("{flag} {}", p.display()),
+        None => flag.to_string(),
+    })
 }
 
 impl RunArgs {
@@ -283,11 +279,7 @@ impl RunArgs {
         o.duration = self.goal_options.duration;
         o.via = self.goal_options.via.clone();
         o.goal_options = self.goal_options.options()?;
-        o.plant = params_file(
-            self.plant_params.as_deref(),
-            "--plant-params",
-            wmra_plant::Params::from_file,
-        )?;
+        o.plant = params_file(self.plant_params.as_deref(), "--plant-params")?;
         if let Some(dt) = self.dt {
             o.plant.dt = dt;
         }
@@ -297,21 +289,21 @@ impl RunArgs {
         o.plant
             .validate(&o.model)
             .context("plant parameters (--plant-params, --dt, --substeps)")?;
-        o.planner = params_file(
+        o.planner = params_file::<wmra_planner::Params>(
             self.planner_params.as_deref(),
             "--planner-params",
-            wmra_planner::Params::from_file,
         )?;
-        o.dynamics = params_file(
+        o.planner
+            .validate(&o.model)
+            .context("planner parameters (--planner-params)")?;
+        o.dynamics = params_file::<wmra_dynamics::Params>(
             self.dynamics_params.as_deref(),
             "--dynamics-params",
-            wmra_dynamics::Params::from_file,
         )?;
-        o.bridge = params_file(
-            self.bridge_params.as_deref(),
-            "--bridge-params",
-            wmra_bridge::Params::from_file,
-        )?;
+        o.dynamics
+            .validate(&o.model)
+            .context("dynamics parameters (--dynamics-params)")?;
+        o.bridge = params_file(self.bridge_params.as_deref(), "--bridge-params")?;
         if let Some(n) = self.every {
             if n == 0 {
                 bail!("--every 0: must be >= 1 (log every Nth step)");
@@ -319,7 +311,7 @@ impl RunArgs {
             o.bridge.every = n;
         }
         o.bridge
-            .validate()
+            .validate(&o.model)
             .context("bridge parameters (--bridge-params, --every)")?;
         o.record = self.record.clone();
         o.rerun = if let Some(p) = &self.save {
@@ -400,11 +392,11 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 None => None,
             };
             match crate::goal::send(&args.zenoh, goal, wait).await? {
-                None => {
-                    println!("goal {id} sent");
+                crate::goal::GoalOutcome::Admitted { step } => {
+                    println!("goal {id} admitted at step {step}");
                     Ok(0)
                 }
-                Some(status) => {
+                crate::goal::GoalOutcome::Finished(status) => {
                     println!(
                         "run finished at step {} (t = {:.6} s): {}",
                         status.step, status.t, status.reason

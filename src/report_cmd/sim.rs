@@ -5,6 +5,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
+use wmra_bus::ServiceParams as _;
 use wmra_model::Vector4;
 use wmra_report::{SimRun, Trace};
 

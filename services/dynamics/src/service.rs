@@ -24,8 +24,8 @@ use anyhow::Context as _;
 use wmra_bus::{EventSpec, Node};
 use wmra_model::{Vector4, JOINT_NAMES, NDOF, Y_B};
 use wmra_proto::topics::{service, Topics};
-use wmra_proto::valid::{self, StateView};
 use wmra_proto::v1;
+use wmra_proto::valid::{self, StateView};
 
 use crate::active::{active_plan, latest_goal, KnownPlan};
 use crate::control::{computed_torque, Reference};
@@ -217,7 +217,9 @@ impl Controller {
         reason: String,
     ) -> Vec<Output> {
         let from = planner.map_or_else(|| "a planner".to_string(), |p| format!("planner {p:?}"));
-        let reason = format!("the PlanResult from {from} for goal {goal_id} (step {step}) was refused: {reason}");
+        let reason = format!(
+            "the PlanResult from {from} for goal {goal_id} (step {step}) was refused: {reason}"
+        );
         if let Some(a) = self.awaited.get(&goal_id).cloned() {
             return self.reject(goal_id, a.step, codes::PLAN_REFUSED, reason);
         }
@@ -436,9 +438,9 @@ impl Controller {
         if self.pending.as_ref().is_some_and(|p| p.step <= s.step) {
             self.pending = None;
         }
-        let mut answer = self.answer(&s);
-        answer.append(&mut out);
-        answer
+        // The Events first (a plan_refused goes out before the command that ends its goal).
+        out.extend(self.answer(&s));
+        out
     }
 
     /// True when a goal admitted at or before `step` has no known result.
@@ -605,9 +607,7 @@ pub async fn run(
         }
         since.retain(|g, _| ctl.awaited().contains_key(g));
         for g in ctl.awaited().keys() {
-            since
-                .entry(*g)
-                .or_insert_with(tokio::time::Instant::now);
+            since.entry(*g).or_insert_with(tokio::time::Instant::now);
         }
     }
     tracing::info!(dynamics = %instance, "dynamics stopped");
@@ -855,16 +855,19 @@ mod tests {
 
     #[test]
     fn the_command_is_a_pure_function_of_state_and_plans() {
+        // `a` lives through the run; `b` starts at step 400 with the history, in another order.
+        let q = q0() + Vector4::new(0.01, -0.02, 0.0, 0.001);
         let mut a = controller();
+        a.on_state(&state(0, q, vec![1]));
         a.on_plan(&plan_result(1, 0));
+        for k in [100, 200] {
+            a.on_state(&state(k, q, vec![]));
+        }
+        a.on_state(&state(300, q, vec![2]));
         a.on_plan(&plan_result(2, 300));
         let mut b = controller();
         b.on_plan(&plan_result(2, 300));
         b.on_plan(&plan_result(1, 0));
-        let q = q0() + Vector4::new(0.01, -0.02, 0.0, 0.001);
-        for k in [0, 100, 200] {
-            a.on_state(&state(k, q, vec![]));
-        }
         let x = commands(&a.on_state(&state(400, q, vec![])))[0].clone();
         let y = commands(&b.on_state(&state(400, q, vec![])))[0].clone();
         assert_eq!(x, y);
@@ -903,6 +906,7 @@ mod tests {
         s.t = f64::NAN;
         assert_eq!(events(&c.on_state(&s))[0].code, "invalid_state");
         assert!(c.last().is_none());
+        assert_eq!(commands(&c.on_state(&state(1, q0(), vec![])))[0].step, 1);
 
         // A plan that breaks the contract, before its state: the goal ends rejected as soon
         // as its state admits it, and the state is answered (holding).
@@ -921,7 +925,11 @@ mod tests {
         assert_eq!((cmd.step, cmd.goal_id, cmd.latest_goal_id), (2, 0, 4));
         let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
         assert_eq!(rej.code, "plan_refused");
-        assert!(rej.reason.contains("segments[0].duration"), "{}", rej.reason);
+        assert!(
+            rej.reason.contains("segments[0].duration"),
+            "{}",
+            rej.reason
+        );
         assert!(!cmd.reference_done);
     }
 
@@ -949,7 +957,8 @@ mod tests {
         let cmd = commands(&out)[0];
         let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
         assert!(
-            rej.reason.contains("PlanResult.goal_id = 99 is not a goal admitted"),
+            rej.reason
+                .contains("PlanResult.goal_id = 99 is not a goal admitted"),
             "{}",
             rej.reason
         );
@@ -993,6 +1002,7 @@ mod tests {
     #[test]
     fn conflicting_plan_is_an_event_and_the_first_is_kept() {
         let mut c = controller();
+        c.on_state(&state(0, q0(), vec![1]));
         c.on_plan(&plan_result(1, 0));
         let out = c.on_plan(&plan_result(1, 7));
         assert_eq!(events(&out)[0].code, "conflicting_plan");

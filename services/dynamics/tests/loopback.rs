@@ -244,7 +244,8 @@ async fn plan_result_and_state_give_a_torque_command() {
         let rej = cmd.latest_goal_rejected.expect("rejected");
         assert_eq!(rej.code, "plan_timeout");
         assert!(
-            rej.reason.contains("plan_timeout = 0.5 s") && rej.reason.contains("wmra/dyn-loopback-a/plan"),
+            rej.reason.contains("plan_timeout = 0.5 s")
+                && rej.reason.contains("wmra/dyn-loopback-a/plan"),
             "{}",
             rej.reason
         );
