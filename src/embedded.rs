@@ -192,7 +192,12 @@ pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
     let [plant_s, dyn_s, plan_s, bridge_s, cli_s]: [zenoh::Session; 5] = sessions
         .try_into()
         .map_err(|_| anyhow::anyhow!("expected 5 sessions"))?;
-    let result = run_on(&opts, &topics, [&plant_s, &dyn_s, &plan_s, &bridge_s, &cli_s]).await;
+    let result = run_on(
+        &opts,
+        &topics,
+        [&plant_s, &dyn_s, &plan_s, &bridge_s, &cli_s],
+    )
+    .await;
     for s in [plant_s, dyn_s, plan_s, bridge_s, cli_s] {
         let _ = s.close().await;
     }
@@ -257,7 +262,12 @@ async fn run_on(
             wmra_bridge::run(&s, cfg, rec, sig).await
         }))
     };
-    wait_alive(cli_s, topics.alive(service::PLANNER, "default"), "the planner").await?;
+    wait_alive(
+        cli_s,
+        topics.alive(service::PLANNER, "default"),
+        "the planner",
+    )
+    .await?;
     wait_alive(
         cli_s,
         topics.alive_any(service::DYNAMICS),
@@ -289,9 +299,9 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = plant_s.clone();
-        AbortOnDrop::new(tokio::spawn(async move {
-            wmra_plant::run(&s, cfg, sig).await
-        }))
+        AbortOnDrop::new(tokio::spawn(
+            async move { wmra_plant::run(&s, cfg, sig).await },
+        ))
     };
     wait_alive(cli_s, topics.alive_any(service::PLANT), "the plant").await?;
 

@@ -290,10 +290,7 @@ pub fn plan_result(r: &v1::PlanResult) -> Result<PlanView, FieldError> {
     };
     Ok(PlanView {
         epoch: epoch_of(r.header.as_ref()),
-        planner: r
-            .header
-            .as_ref()
-            .and_then(|h| planner_of_source(&h.source)),
+        planner: r.header.as_ref().and_then(|h| planner_of_source(&h.source)),
         goal_id: r.goal_id,
         step: r.step,
         outcome,

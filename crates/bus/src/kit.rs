@@ -264,13 +264,18 @@ mod tests {
             .load::<P>("main", |p| p.gain = 1.0)
             .expect("valid after the override");
         assert_eq!((cfg.instance.as_str(), cfg.params.gain), ("main", 1.0));
-        let e = a.load::<P>("main", |_| {}).expect_err("gain 0 is out of bounds");
+        let e = a
+            .load::<P>("main", |_| {})
+            .expect_err("gain 0 is out of bounds");
         assert!(format!("{e:#}").contains("gain = 0"), "{e:#}");
         let bad = ServiceArgs {
             instance: Some("a/b".into()),
             ..a
         };
-        assert!(format!("{:#}", bad.load::<P>("main", |p| p.gain = 1.0).expect_err("name"))
-            .contains("--instance"));
+        assert!(format!(
+            "{:#}",
+            bad.load::<P>("main", |p| p.gain = 1.0).expect_err("name")
+        )
+        .contains("--instance"));
     }
 }

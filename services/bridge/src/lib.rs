@@ -47,12 +47,12 @@ use wmra_proto::{v1, valid, DecodeError};
 
 pub use args::{main, Args};
 pub use jsonl::JsonlFile;
-pub use params::Params;
-pub use rerun_sink::{open_rerun, open_rerun_async, RerunSink, APP_ID, DEFAULT_VIEWER_URL};
-pub use wmra_bus::ParamsError;
-pub use recorder::{parse_lines, Line, Notice, Recorder, StateRec, StepRecord, TorqueRec};
 pub use names::{paths, SIM_TIME, STEP};
+pub use params::Params;
+pub use recorder::{parse_lines, Line, Notice, Recorder, StateRec, StepRecord, TorqueRec};
+pub use rerun_sink::{open_rerun, open_rerun_async, RerunSink, APP_ID, DEFAULT_VIEWER_URL};
 pub use telemetry::{Telemetry, TelemetryStats, Worker};
+pub use wmra_bus::ParamsError;
 
 /// Everything the bridge needs.
 #[derive(Debug, Clone)]
@@ -197,10 +197,7 @@ impl Bridge {
     /// the bus.
     async fn feed(
         &mut self,
-        f: impl FnOnce(
-            &mut Recorder<JsonlFile>,
-            &mut dyn FnMut(&StepRecord),
-        ) -> std::io::Result<()>,
+        f: impl FnOnce(&mut Recorder<JsonlFile>, &mut dyn FnMut(&StepRecord)) -> std::io::Result<()>,
     ) -> anyhow::Result<()> {
         let mut completed = std::mem::take(&mut self.completed);
         let mut push = |r: &StepRecord| completed.push(*r);
@@ -463,9 +460,9 @@ pub async fn run(
     let p = cfg.params.clone();
     let topics = cfg.topics.clone();
     let out = match &cfg.record {
-        Some(path) => Some(
-            JsonlFile::create(path).with_context(|| format!("--record {}", path.display()))?,
-        ),
+        Some(path) => {
+            Some(JsonlFile::create(path).with_context(|| format!("--record {}", path.display()))?)
+        }
         None => None,
     };
     // The blueprint and the static scene go out first (the workspace maps take a moment), before
@@ -678,13 +675,14 @@ pub fn completeness(
         ));
     }
     if missing > 0 {
-        return Some(format!("{missing} step(s) are missing (see the recording_gap Events)"));
+        return Some(format!(
+            "{missing} step(s) are missing (see the recording_gap Events)"
+        ));
     }
     match (through, last) {
-        (Some(t), Some(l)) if l < t => Some(format!(
-            "it ends at step {l}, the run finished at step {t}"
-        )),
+        (Some(t), Some(l)) if l < t => {
+            Some(format!("it ends at step {l}, the run finished at step {t}"))
+        }
         _ => None,
     }
 }
-

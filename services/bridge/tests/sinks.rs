@@ -41,7 +41,10 @@ fn flags_choose_the_sink() {
     assert_eq!(parse(&[]).expect("parses").rerun_sink(), RerunSink::None);
     // Zenoh's -e/--connect stays Zenoh's.
     let a = parse(&["-e", "tcp/127.0.0.1:7447"]).expect("parses");
-    assert_eq!(a.service.zenoh.connect, vec!["tcp/127.0.0.1:7447".to_string()]);
+    assert_eq!(
+        a.service.zenoh.connect,
+        vec!["tcp/127.0.0.1:7447".to_string()]
+    );
     assert_eq!(a.rerun_sink(), RerunSink::None);
     assert!(parse(&["--save", "x.rrd", "--spawn"]).is_err());
     assert!(parse(&["--save", "x.rrd", "--connect-viewer"]).is_err());

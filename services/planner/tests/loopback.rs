@@ -7,8 +7,8 @@ use std::time::Duration;
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Sub, ZenohArgs};
 use wmra_model::{Model, Vector4};
 use wmra_planner::{Config, Params};
-use wmra_proto::codec::trajectory_from_proto;
 use wmra_proto::check::to_vec3;
+use wmra_proto::codec::trajectory_from_proto;
 use wmra_proto::v1;
 
 const T: Duration = Duration::from_secs(20);
@@ -85,7 +85,8 @@ async fn an_admission_gives_a_plan_result() {
     let ev = event_from(&client, &events, "planner/default").await;
     assert_eq!(ev.code, "decode_error");
     assert!(
-        ev.message.contains("wmra/planner-loopback/admission/default"),
+        ev.message
+            .contains("wmra/planner-loopback/admission/default"),
         "{}",
         ev.message
     );
@@ -108,7 +109,9 @@ async fn an_admission_gives_a_plan_result() {
         qd: vec![0.0; 4],
         goal: Some(goal),
     };
-    within("put", admissions.put(&admission)).await.expect("put");
+    within("put", admissions.put(&admission))
+        .await
+        .expect("put");
     let result = within("plan", client.recv(&plans)).await.expect("open");
     assert_eq!((result.goal_id, result.step), (42, 100));
     assert_eq!(result.header.as_ref().map(|h| h.epoch), Some(77));

@@ -88,8 +88,18 @@ mod tests {
     async fn goals_are_admitted_when_their_planner_shows_up_or_refused_past_the_deadline() {
         let now = Instant::now();
         let mut w = WaitingGoals::default();
-        w.push(goal(1), "a".into(), "k/a".into(), now + Duration::from_secs(1));
-        w.push(goal(2), "b".into(), "k/b".into(), now + Duration::from_secs(2));
+        w.push(
+            goal(1),
+            "a".into(),
+            "k/a".into(),
+            now + Duration::from_secs(1),
+        );
+        w.push(
+            goal(2),
+            "b".into(),
+            "k/b".into(),
+            now + Duration::from_secs(2),
+        );
         assert_eq!(w.next_deadline(), Some(now + Duration::from_secs(1)));
         let alive: BTreeSet<String> = ["k/b".to_string()].into();
         let (ready, expired) = w.settle(&alive, now);

@@ -214,9 +214,7 @@ mod tests {
     #[test]
     fn errors_name_field_and_bound() {
         let m = Model::default();
-        let e = Params::parse("dt = 0.5")
-            .expect("parses")
-            .validate(&m);
+        let e = Params::parse("dt = 0.5").expect("parses").validate(&m);
         let msg = e.expect_err("dt too large").to_string();
         assert!(
             msg.contains("dt = 0.5") && msg.contains("(0, 0.1]"),
