@@ -381,18 +381,7 @@ async fn plant_runs_back_to_back_on_long_lived_services_each_match_the_embedded_
             &["--record", record.to_str().expect("utf8")],
             &dir,
         );
-        let mut plant = mesh.spawn(
-            3,
-            "plant",
-            &[
-                "--start",
-                "on-goal",
-                "--stop-at-rest",
-                "--wait-for",
-                "bridge",
-            ],
-            &dir,
-        );
+        let mut plant = mesh.spawn(3, "plant", &common::PLANT_ONE_GOAL, &dir);
         let mut g = mesh.spawn(
             4,
             "goal",

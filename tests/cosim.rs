@@ -159,18 +159,7 @@ fn start_services(
         mesh.spawn(0, "planner", &[], dir),
         mesh.spawn(1, "dynamics", &[], dir),
         mesh.spawn(2, "bridge", &["--record", rec], dir),
-        mesh.spawn(
-            3,
-            "plant",
-            &[
-                "--start",
-                "on-goal",
-                "--stop-at-rest",
-                "--wait-for",
-                "bridge",
-            ],
-            dir,
-        ),
+        mesh.spawn(3, "plant", &common::PLANT_ONE_GOAL, dir),
     ]
 }
 

@@ -58,3 +58,13 @@ pub fn assert_bit_identical(a: &[Line], b: &[Line]) {
         assert_eq!(bits(x), bits(y), "step {} differs: {x:?} vs {y:?}", x.step);
     }
 }
+
+/// The flags of a plant that runs one goal and ends: it starts on the first goal, finishes at
+/// rest, and waits for its recorder first.
+pub const PLANT_ONE_GOAL: [&str; 5] = [
+    "--start",
+    "on-goal",
+    "--stop-at-rest",
+    "--wait-for",
+    "bridge",
+];

@@ -24,6 +24,7 @@
 pub mod args;
 pub mod blueprint;
 pub mod jsonl;
+mod lookup;
 pub mod names;
 pub mod params;
 pub mod path;
@@ -32,7 +33,7 @@ pub mod rerun_sink;
 pub mod scene;
 pub mod telemetry;
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::future::Future;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -47,9 +48,12 @@ use wmra_proto::{v1, valid, DecodeError};
 
 pub use args::{main, Args};
 pub use jsonl::JsonlFile;
+use lookup::{plan_history, Times};
 pub use names::{paths, SIM_TIME, STEP};
 pub use params::Params;
-pub use recorder::{parse_lines, Line, Notice, Recorder, StateRec, StepRecord, TorqueRec};
+pub use recorder::{
+    completeness, parse_lines, Line, Notice, Recorder, StateRec, StepRecord, TorqueRec,
+};
 pub use rerun_sink::{open_rerun, open_rerun_async, RerunSink, APP_ID, DEFAULT_VIEWER_URL};
 pub use telemetry::{Telemetry, TelemetryStats, Worker};
 pub use wmra_bus::ParamsError;
@@ -131,35 +135,6 @@ struct Finishing {
     deadline: Instant,
     /// Every line is written: stop at this instant.
     linger_until: Option<Instant>,
-}
-
-/// Sim times of recent states, to time events and plan results that name only a step.
-#[derive(Debug, Default)]
-struct Times {
-    recent: VecDeque<(u64, f64)>,
-}
-
-impl Times {
-    fn push(&mut self, step: u64, t: f64) {
-        if self.recent.back().is_some_and(|(s, _)| *s >= step) {
-            return;
-        }
-        self.recent.push_back((step, t));
-        if self.recent.len() > 4096 {
-            self.recent.pop_front();
-        }
-    }
-    fn latest(&self) -> (u64, f64) {
-        self.recent.back().copied().unwrap_or((0, 0.0))
-    }
-    /// The time of `step`, or the latest known before it.
-    fn of(&self, step: u64) -> (u64, f64) {
-        match self.recent.binary_search_by_key(&step, |(s, _)| *s) {
-            Ok(i) => self.recent[i],
-            Err(0) => (step, self.recent.front().map(|(_, t)| *t).unwrap_or(0.0)),
-            Err(i) => (step, self.recent[i - 1].1),
-        }
-    }
 }
 
 /// The receive loop's state.
@@ -406,47 +381,6 @@ impl Bridge {
     }
 }
 
-/// Ask the planners' queryables for the plans of this run (a bridge joining late draws them).
-async fn plan_history(
-    session: &zenoh::Session,
-    topics: &Topics,
-    timeout: Duration,
-) -> Vec<v1::PlanResult> {
-    let mut out = Vec::new();
-    if timeout.is_zero() {
-        return out;
-    }
-    // Every reply of every planner: a planner keeps all its results under one key, which the
-    // default consolidation (latest per key) would cut down to one.
-    let replies = match session
-        .get(topics.plan_history_all())
-        .target(zenoh::query::QueryTarget::All)
-        .consolidation(zenoh::query::ConsolidationMode::None)
-        .timeout(timeout)
-        .await
-    {
-        Ok(r) => r,
-        Err(e) => {
-            tracing::warn!("plan history query failed: {e}");
-            return out;
-        }
-    };
-    let deadline = Instant::now() + timeout + Duration::from_millis(100);
-    while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-        if let Ok(sample) = reply.result() {
-            match wmra_proto::decode::<v1::PlanResult>(&sample.payload().to_bytes()) {
-                Ok(p) => out.push(p),
-                Err(e) => tracing::warn!(
-                    "plan history reply on {} not understood: {e}",
-                    sample.key_expr()
-                ),
-            }
-        }
-    }
-    out.sort_by_key(|p| p.step);
-    out
-}
-
 /// Record (and stream to Rerun, when `rec` is given) until `ClockStatus FINISHED` or
 /// `shutdown`. Subscribers are declared before the liveliness token
 /// `alive/bridge/<instance>`: a launcher that waits for the token loses no step.
@@ -654,35 +588,4 @@ pub async fn run(
     };
     tracing::info!(?summary, "bridge done");
     Ok(summary)
-}
-
-/// Why a record is not complete — every step from 0 (or from its first, with `late_ok`)
-/// through the FINISHED step `through` (the last step written when the run did not finish),
-/// with no gap — or `None` when it is.
-pub fn completeness(
-    first: Option<u64>,
-    last: Option<u64>,
-    through: Option<u64>,
-    missing: u64,
-    late_ok: bool,
-) -> Option<String> {
-    let Some(first) = first else {
-        return Some("no step was recorded".to_string());
-    };
-    if first != 0 && !late_ok {
-        return Some(format!(
-            "it starts at step {first}, not 0 (the recorder missed the first steps; allow_late_start = true accepts that)"
-        ));
-    }
-    if missing > 0 {
-        return Some(format!(
-            "{missing} step(s) are missing (see the recording_gap Events)"
-        ));
-    }
-    match (through, last) {
-        (Some(t), Some(l)) if l < t => {
-            Some(format!("it ends at step {l}, the run finished at step {t}"))
-        }
-        _ => None,
-    }
 }

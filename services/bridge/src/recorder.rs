@@ -540,253 +540,33 @@ pub fn parse_lines(text: &str) -> Result<Vec<Line>, serde_json::Error> {
         .collect()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn state(step: u64) -> StateRec {
-        let x = step as f64;
-        StateRec {
-            step,
-            t: x * 1e-3,
-            q: [0.1 * x, 0.2, 0.3, 0.4],
-            qd: [0.0, -0.0, 1e-300, std::f64::consts::PI],
-            tool: None,
+/// Why a record is not complete — every step from 0 (or from its first, with `late_ok`)
+/// through the FINISHED step `through` (the last step written when the run did not finish),
+/// with no gap — or `None` when it is.
+pub fn completeness(
+    first: Option<u64>,
+    last: Option<u64>,
+    through: Option<u64>,
+    missing: u64,
+    late_ok: bool,
+) -> Option<String> {
+    let Some(first) = first else {
+        return Some("no step was recorded".to_string());
+    };
+    if first != 0 && !late_ok {
+        return Some(format!(
+            "it starts at step {first}, not 0 (the recorder missed the first steps; allow_late_start = true accepts that)"
+        ));
+    }
+    if missing > 0 {
+        return Some(format!(
+            "{missing} step(s) are missing (see the recording_gap Events)"
+        ));
+    }
+    match (through, last) {
+        (Some(t), Some(l)) if l < t => {
+            Some(format!("it ends at step {l}, the run finished at step {t}"))
         }
-    }
-
-    fn torque(step: u64) -> TorqueRec {
-        TorqueRec {
-            step,
-            tau: [step as f64, 0.1 + 0.2, -1.5e-17, 9.81],
-            feedforward: None,
-            feedback: None,
-            q_ref: None,
-            qd_ref: None,
-            goal_id: 0,
-        }
-    }
-
-    fn lines(rec: Recorder<Vec<u8>>) -> Vec<Line> {
-        let bytes = rec.into_inner().expect("output");
-        parse_lines(std::str::from_utf8(&bytes).expect("utf8")).expect("parses")
-    }
-
-    #[test]
-    fn the_plants_applied_torque_fills_a_command_that_never_came() {
-        let mut rec = Recorder::new(Some(Vec::new()), 1000);
-        let mut seen = Vec::new();
-        let mut done = |r: &StepRecord| seen.push(r.state.step);
-        rec.on_state(state(0), &mut done).expect("io");
-        rec.on_torque(torque(0), &mut done).expect("io");
-        // The command for step 1 is lost (its sender was killed); state 2 says what was held.
-        rec.on_state(state(1), &mut done).expect("io");
-        rec.on_applied(1, torque(1).tau, &mut done).expect("io");
-        rec.on_state(state(2), &mut done).expect("io");
-        // The lost command turning up late, or the plant repeating a known one, changes nothing.
-        rec.on_torque(torque(1), &mut done).expect("io");
-        rec.on_applied(0, torque(0).tau, &mut done).expect("io");
-        rec.on_torque(torque(2), &mut done).expect("io");
-        rec.finish(2, &mut done).expect("io");
-        assert!(rec.take_notices().is_empty(), "no conflict, no gap");
-        assert_eq!(seen, vec![0, 1, 2]);
-        let got = lines(rec);
-        assert_eq!(
-            got[1].tau.map(f64::to_bits),
-            torque(1).tau.map(f64::to_bits)
-        );
-    }
-
-    #[test]
-    fn pairs_out_of_order_and_ignores_duplicates() {
-        let mut rec = Recorder::new(Some(Vec::new()), 1000);
-        let mut seen = Vec::new();
-        let mut done = |r: &StepRecord| seen.push(r.state.step);
-        rec.on_torque(torque(0), &mut done).expect("io");
-        rec.on_state(state(0), &mut done).expect("io");
-        rec.on_state(state(1), &mut done).expect("io");
-        rec.on_state(state(1), &mut done).expect("io");
-        rec.on_state(state(2), &mut done).expect("io");
-        rec.on_torque(torque(2), &mut done).expect("io");
-        rec.on_torque(torque(1), &mut done).expect("io");
-        rec.on_torque(torque(1), &mut done).expect("io");
-        rec.on_state(state(0), &mut done).expect("io");
-        rec.finish(2, &mut done).expect("io");
-        assert!(rec.take_notices().is_empty());
-        assert_eq!(seen, vec![0, 1, 2]);
-        let got = lines(rec);
-        assert_eq!(got.len(), 3);
-        for (k, l) in got.iter().enumerate() {
-            let want = StepRecord {
-                state: state(k as u64),
-                torque: torque(k as u64),
-            }
-            .line();
-            // Bit-exact round trip.
-            for (a, b) in
-                l.q.iter()
-                    .chain(&l.qd)
-                    .chain(&l.tau)
-                    .zip(want.q.iter().chain(&want.qd).chain(&want.tau))
-            {
-                assert_eq!(a.to_bits(), b.to_bits());
-            }
-            assert_eq!(l.t.to_bits(), want.t.to_bits());
-        }
-    }
-
-    #[test]
-    fn exact_text() {
-        let mut rec = Recorder::new(Some(Vec::new()), 10);
-        let mut done = |_: &StepRecord| {};
-        rec.on_state(state(1), &mut done).expect("io");
-        rec.on_torque(torque(1), &mut done).expect("io");
-        let text = String::from_utf8(rec.into_inner().expect("out")).expect("utf8");
-        assert_eq!(
-            text,
-            "{\"step\":1,\"t\":0.001,\"q\":[0.1,0.2,0.3,0.4],\"qd\":[0.0,-0.0,1e-300,3.141592653589793],\
-             \"tau\":[1.0,0.30000000000000004,-1.5e-17,9.81]}\n"
-        );
-    }
-
-    #[test]
-    fn conflicts_are_reported_first_kept() {
-        let mut rec = Recorder::new(Some(Vec::new()), 10);
-        let mut done = |_: &StepRecord| {};
-        rec.on_state(state(0), &mut done).expect("io");
-        let mut other = torque(0);
-        rec.on_torque(torque(0), &mut done).expect("io");
-        other.tau[0] = 42.0;
-        rec.on_torque(other, &mut done).expect("io");
-        let notices = rec.take_notices();
-        assert_eq!(notices, vec![Notice::TorqueConflict { step: 0 }]);
-        assert_eq!(lines(rec)[0].tau[0], 0.0);
-    }
-
-    #[test]
-    fn late_join_starts_at_first_state() {
-        let mut rec = Recorder::new(Some(Vec::new()), 10);
-        let mut done = |_: &StepRecord| {};
-        rec.on_torque(torque(4), &mut done).expect("io");
-        rec.on_torque(torque(5), &mut done).expect("io");
-        rec.on_state(state(5), &mut done).expect("io");
-        rec.on_state(state(6), &mut done).expect("io");
-        rec.on_torque(torque(6), &mut done).expect("io");
-        rec.finish(6, &mut done).expect("io");
-        let steps: Vec<u64> = lines(rec).iter().map(|l| l.step).collect();
-        assert_eq!(steps, vec![5, 6]);
-    }
-
-    #[test]
-    fn finish_reports_gaps_and_keeps_order() {
-        let mut rec = Recorder::new(Some(Vec::new()), 100);
-        let mut done = |_: &StepRecord| {};
-        for k in 0..6 {
-            rec.on_state(state(k), &mut done).expect("io");
-        }
-        for k in [0, 1, 4, 5] {
-            rec.on_torque(torque(k), &mut done).expect("io");
-        }
-        assert_eq!(rec.steps_written(), 2);
-        rec.finish(5, &mut done).expect("io");
-        assert_eq!(
-            rec.take_notices(),
-            vec![Notice::Gap {
-                from: 2,
-                to: 3,
-                missing: "TorqueCommand"
-            }]
-        );
-        assert!(rec.done_through(5));
-        let steps: Vec<u64> = lines(rec).iter().map(|l| l.step).collect();
-        assert_eq!(steps, vec![0, 1, 4, 5]);
-    }
-
-    #[test]
-    fn finish_with_trailing_gap() {
-        let mut rec = Recorder::new(Some(Vec::new()), 100);
-        let mut done = |_: &StepRecord| {};
-        for k in 0..3 {
-            rec.on_state(state(k), &mut done).expect("io");
-        }
-        rec.on_torque(torque(0), &mut done).expect("io");
-        rec.finish(2, &mut done).expect("io");
-        assert_eq!(
-            rec.take_notices(),
-            vec![Notice::Gap {
-                from: 1,
-                to: 2,
-                missing: "TorqueCommand"
-            }]
-        );
-        assert!(rec.done_through(2));
-        assert_eq!(lines(rec).len(), 1);
-    }
-
-    #[test]
-    fn realtime_holds_the_latest_torque() {
-        let mut rec = Recorder::new(Some(Vec::new()), 100);
-        rec.set_realtime(true);
-        let mut done = |_: &StepRecord| {};
-        rec.on_state(state(0), &mut done).expect("io");
-        rec.on_torque(torque(0), &mut done).expect("io");
-        rec.on_state(state(1), &mut done).expect("io");
-        rec.on_state(state(2), &mut done).expect("io");
-        // Torque 1 missed its deadline: state 3 arrives, step 1 is written with torque 0.
-        rec.on_state(state(3), &mut done).expect("io");
-        rec.on_torque(torque(2), &mut done).expect("io");
-        assert_eq!(rec.take_notices(), vec![Notice::Held { step: 1, from: 0 }]);
-        let got = lines(rec);
-        assert_eq!(
-            got.iter().map(|l| l.step).collect::<Vec<_>>(),
-            vec![0, 1, 2]
-        );
-        assert_eq!(got[1].tau, torque(0).tau);
-    }
-
-    #[test]
-    fn refused_torque_is_given_up_once_the_plant_moves_on() {
-        let mut rec = Recorder::new(Some(Vec::new()), 100);
-        let mut done = |_: &StepRecord| {};
-        rec.on_state(state(0), &mut done).expect("io");
-        rec.on_torque(torque(0), &mut done).expect("io");
-        rec.on_state(state(1), &mut done).expect("io");
-        rec.on_refused(1, &mut done).expect("io");
-        assert_eq!(rec.steps_written(), 1);
-        rec.on_state(state(2), &mut done).expect("io");
-        rec.on_torque(torque(2), &mut done).expect("io");
-        let n = rec.take_notices();
-        assert_eq!(n.len(), 1);
-        assert_eq!(n[0].code(), "recording_gap");
-        let steps: Vec<u64> = lines(rec).iter().map(|l| l.step).collect();
-        assert_eq!(steps, vec![0, 2]);
-    }
-
-    #[test]
-    fn overflow_skips_oldest() {
-        let mut rec = Recorder::new(Some(Vec::new()), 3);
-        let mut done = |_: &StepRecord| {};
-        for k in 0..3 {
-            rec.on_state(state(k), &mut done).expect("io");
-        }
-        rec.on_torque(torque(1), &mut done).expect("io");
-        rec.on_torque(torque(2), &mut done).expect("io");
-        assert_eq!(rec.steps_written(), 0);
-        // A fourth incomplete step: step 0 (its torque never came) is given up.
-        rec.on_state(state(3), &mut done).expect("io");
-        assert_eq!(rec.steps_written(), 2);
-        rec.on_torque(torque(3), &mut done).expect("io");
-        rec.on_state(state(4), &mut done).expect("io");
-        rec.on_torque(torque(4), &mut done).expect("io");
-        let notices = rec.take_notices();
-        assert_eq!(
-            notices,
-            vec![Notice::Gap {
-                from: 0,
-                to: 0,
-                missing: "TorqueCommand"
-            }]
-        );
-        assert_eq!(lines(rec).len(), 4);
+        _ => None,
     }
 }

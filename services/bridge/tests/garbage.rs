@@ -25,7 +25,8 @@ async fn garbage_on_every_topic_becomes_events() {
         (&rig.state, rig.topics.state()),
         (&rig.torque, rig.topics.torque()),
         (&rig.plan, rig.topics.plan()),
-        (&rig.admission, rig.topics.admission("default")),
+        // The bridge reads every planner's admissions through one wildcard subscription.
+        (&rig.admission, rig.topics.admission_all()),
         (&rig.event, rig.topics.event()),
         (&rig.clock, rig.topics.clock()),
     ];

@@ -10,8 +10,8 @@
 //! Modules:
 //! - [`control`]: the control law, a pure function of the model, gains, state and reference.
 //! - [`active`]: the active-trajectory and latest-goal rules over the known plan results.
-//! - [`service`]: the message-driven controller state ([`Controller`]) and [`run`], its bus
-//!   wiring.
+//! - [`controller`]: the message-driven controller state ([`Controller`]), no I/O.
+//! - [`service`]: [`run`], its bus wiring.
 //!
 //! This file holds the service's parameters ([`Params`], a TOML file), its configuration
 //! ([`Config`]) and command-line arguments ([`Args`]).
@@ -22,11 +22,13 @@ use wmra_model::{Model, Vector4, NDOF};
 
 pub mod active;
 pub mod control;
+pub mod controller;
 pub mod service;
 
 pub use active::{active_plan, latest_goal, KnownPlan};
 pub use control::{computed_torque, Gains, Reference, Torque};
-pub use service::{run, Controller};
+pub use controller::Controller;
+pub use service::run;
 
 /// The instance name used when none is given.
 pub const DEFAULT_INSTANCE: &str = "main";

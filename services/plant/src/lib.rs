@@ -13,8 +13,10 @@
 //! waiting for their planner's token, bounded by `planner_timeout`), and this file's [`run`],
 //! which wires them to Zenoh.
 
+pub mod args;
 pub mod clock;
 pub mod goals;
+mod io;
 pub mod params;
 
 use std::collections::HashMap;
@@ -22,14 +24,16 @@ use std::future::Future;
 use std::time::Duration;
 
 use tokio::time::Instant;
-use wmra_bus::{EventSpec, Liveness, Node, Pub, ServiceArgs, ServiceConfig, ServiceParams, Sub};
+use wmra_bus::{EventSpec, Liveness, Node, ServiceConfig, ServiceParams};
 use wmra_model::integrator::{plant_step, State};
 use wmra_model::{kinematics, Model, Vector4};
 use wmra_proto::topics::service;
 use wmra_proto::v1;
 
+pub use args::{main, Args};
 pub use clock::{Clock, TorqueVerdict};
 pub use goals::WaitingGoals;
+use io::Io;
 pub use params::{ClockModeParam, Params, StartParam};
 pub use wmra_bus::ParamsError;
 
@@ -54,179 +58,12 @@ pub struct Outcome {
     pub final_state: State,
 }
 
-/// The plant's subscriptions and publishers.
-struct Io {
-    node: Node,
-    torque: Sub<v1::TorqueCommand>,
-    goal: Sub<v1::Goal>,
-    control: Sub<v1::ClockControl>,
-    state_pub: Pub,
-    /// One publisher per planner addressed so far (`admission/<planner>`).
-    admission_pubs: HashMap<String, Pub>,
-    clock_pub: Pub,
-    dynamics: Liveness,
-    planners: Liveness,
-    /// Goals waiting for their planner's token.
-    waiting: WaitingGoals,
-    epoch: u64,
-}
-
-impl Io {
-    fn header(&self) -> v1::Header {
-        wmra_proto::header_in(self.node.source(), self.epoch)
-    }
-
-    async fn publish_state(&mut self, clock: &mut Clock) -> anyhow::Result<()> {
-        let header = self.header();
-        // The admissions first: a planner plans from them while the dynamics service waits.
-        for (planner, a) in clock.admission_messages(&header) {
-            if !self.admission_pubs.contains_key(&planner) {
-                let key = self.node.topics().admission(&planner);
-                let p = self.node.publisher(key).await?;
-                self.admission_pubs.insert(planner.clone(), p);
-            }
-            if let Some(p) = self.admission_pubs.get(&planner) {
-                p.put(&a).await?;
-            }
-        }
-        let msg = clock.state_message(header);
-        self.state_pub.put(&msg).await?;
-        Ok(())
-    }
-
-    async fn publish_clock(
-        &self,
-        clock: &Clock,
-        phase: v1::ClockPhase,
-        reason: &str,
-        success: bool,
-    ) -> anyhow::Result<()> {
-        let msg = v1::ClockStatus {
-            header: Some(self.header()),
-            mode: clock.mode() as i32,
-            phase: phase as i32,
-            step: clock.step(),
-            t: clock.t(),
-            reason: reason.to_string(),
-            missed_deadlines: clock.missed_deadlines(),
-            success,
-        };
-        self.clock_pub.put(&msg).await?;
-        Ok(())
-    }
-
-    /// A goal from a client: refused at once when its fields are invalid, admitted when its
-    /// planner is alive, else it waits (at most `planner_timeout`) for that planner's token.
-    async fn on_goal(&mut self, clock: &mut Clock, goal: v1::Goal) {
-        match clock.check_goal(&goal) {
-            Err(reason) => self.refuse_goal(goal.id, reason).await,
-            Ok(planner) => {
-                if self.waiting.contains(goal.id) {
-                    self.refuse_goal(
-                        goal.id,
-                        format!(
-                            "goal refused: Goal.id = {} is already waiting for planner {planner:?}",
-                            goal.id
-                        ),
-                    )
-                    .await;
-                    return;
-                }
-                let key = self.node.topics().alive(service::PLANNER, &planner);
-                self.planners.poll();
-                if self.planners.alive().contains(&key) {
-                    self.admit(clock, &goal).await;
-                } else {
-                    let wait = Duration::from_secs_f64(clock.params().planner_timeout);
-                    self.waiting.push(goal, planner, key, Instant::now() + wait);
-                }
-            }
-        }
-    }
-
-    async fn admit(&mut self, clock: &mut Clock, goal: &v1::Goal) {
-        match clock.admit(goal) {
-            Ok(adm) => {
-                let mut ev = EventSpec::info(
-                    "goal_admitted",
-                    format!(
-                        "goal {} admitted at step {} (t = {:.6} s)",
-                        goal.id, adm.step, adm.t
-                    ),
-                )
-                .goal(goal.id)
-                .at(adm.step, adm.t);
-                if let Some(late) = adm.late_by {
-                    ev = EventSpec::warn(
-                        "goal_late",
-                        format!(
-                            "goal {} asked for start_time {:.6} s but arrived late: admitted at step {} (t = {:.6} s), {:.6} s later",
-                            goal.id,
-                            adm.t - late,
-                            adm.step,
-                            adm.t,
-                            late
-                        ),
-                    )
-                    .goal(goal.id)
-                    .at(adm.step, adm.t);
-                }
-                self.node.event(ev).await;
-            }
-            Err(reason) => self.refuse_goal(goal.id, reason).await,
-        }
-    }
-
-    async fn refuse_goal(&self, id: u64, reason: String) {
-        self.node
-            .event(EventSpec::error("goal_refused", reason).goal(id))
-            .await;
-    }
-
-    /// Admit the waiting goals whose planner is alive now; refuse those past their deadline.
-    async fn settle_waiting(&mut self, clock: &mut Clock) {
-        self.planners.poll();
-        let alive = self.planners.alive().clone();
-        let (ready, expired) = self.waiting.settle(&alive, Instant::now());
-        for goal in ready {
-            self.admit(clock, &goal).await;
-        }
-        for (goal, planner) in expired {
-            let names: Vec<String> = alive
-                .iter()
-                .filter_map(|k| k.rsplit('/').next().map(str::to_string))
-                .collect();
-            self.refuse_goal(
-                goal.id,
-                format!(
-                    "goal {} refused: Goal.planner = {planner:?} names no live planner: no liveliness token {} within planner_timeout = {} s (planners alive: {names:?})",
-                    goal.id,
-                    self.node.topics().alive(service::PLANNER, &planner),
-                    clock.params().planner_timeout
-                ),
-            )
-            .await;
-        }
-    }
-
-    /// Report a rejection the torque stream carries (once per goal).
-    async fn report_rejection(&self, clock: &mut Clock) {
-        if let Some((id, reason)) = clock.new_rejection() {
-            self.node
-                .event(
-                    EventSpec::error("goal_rejected", format!("goal {id} was rejected: {reason}"))
-                        .goal(id)
-                        .at(clock.step(), clock.t()),
-                )
-                .await;
-        }
-    }
-}
-
 /// What happened while waiting for the torque of the current step.
 enum Wait {
     Torque(Vector4<f64>),
     Shutdown,
+    /// No torque within `step_timeout`: the reason.
+    GaveUp(String),
 }
 
 /// Run the plant until the run finishes (with `stop_at_rest`), a STOP command, or `shutdown`.
@@ -343,6 +180,7 @@ pub async fn run(
                     t
                 }
                 Some(Wait::Shutdown) => return Ok(ended(&clock, false, "shutdown")),
+                Some(Wait::GaveUp(reason)) => return Ok(ended(&clock, false, &reason)),
                 None => {
                     clock.count_missed_deadline();
                     if clock.missed_deadlines().is_power_of_two() {
@@ -368,6 +206,14 @@ pub async fn run(
             match wait_lockstep(&mut io, &mut clock, &mut shutdown).await? {
                 Wait::Torque(t) => t,
                 Wait::Shutdown => return Ok(ended(&clock, false, "shutdown")),
+                Wait::GaveUp(reason) => {
+                    io.node
+                        .event(EventSpec::error("run_abandoned", reason.clone()).at(k, clock.t()))
+                        .await;
+                    io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, false)
+                        .await?;
+                    return Ok(ended(&clock, false, &reason));
+                }
             }
         };
         io.report_rejection(&mut clock).await;
@@ -509,6 +355,8 @@ async fn wait_lockstep(
 ) -> anyhow::Result<Wait> {
     let k = clock.step();
     let timeout = Duration::from_secs_f64(clock.params().peer_timeout);
+    let step_timeout = clock.params().step_timeout;
+    let give_up = Instant::now() + Duration::from_secs_f64(step_timeout);
     let mut deadline = Instant::now() + timeout;
     let mut resent = 0u32;
     let mut peer_paused = false;
@@ -522,6 +370,13 @@ async fn wait_lockstep(
         let next_goal = io.waiting.next_deadline();
         tokio::select! {
             _ = shutdown.as_mut() => return Ok(Wait::Shutdown),
+            _ = tokio::time::sleep_until(give_up), if tau.is_none() => {
+                let alive: Vec<&String> = io.dynamics.alive().iter().collect();
+                return Ok(Wait::GaveUp(format!(
+                    "no torque for step {k} on {} within step_timeout = {step_timeout} s (dynamics alive: {alive:?}): the run is abandoned",
+                    io.node.topics().torque()
+                )));
+            }
             c = io.node.recv(&io.torque), if tau.is_none() => {
                 let c = c?;
                 tau = accept(io, clock, &c).await;
@@ -587,73 +442,6 @@ async fn wait_realtime(
             }
         }
     }
-}
-
-/// CLI arguments of the plant (also `wmra plant`).
-#[derive(Debug, Clone, clap::Args)]
-pub struct Args {
-    /// Zenoh flags, model, parameter file (see `Params`), instance name (default `main`).
-    #[command(flatten)]
-    pub service: ServiceArgs,
-    /// Control period, seconds.
-    #[arg(long)]
-    pub dt: Option<f64>,
-    /// RK4 sub-steps per control period.
-    #[arg(long)]
-    pub substeps: Option<u32>,
-    /// Clock mode.
-    #[arg(long, value_enum)]
-    pub clock: Option<ClockModeParam>,
-    /// When to start stepping.
-    #[arg(long, value_enum)]
-    pub start: Option<StartParam>,
-    /// Finish the run once the goals are reached and the arm is at rest.
-    #[arg(long)]
-    pub stop_at_rest: bool,
-    /// Also wait for this service (e.g. `bridge`) before stepping (repeatable).
-    #[arg(long, value_name = "SERVICE")]
-    pub wait_for: Vec<String>,
-    /// Override `planner_timeout`, s.
-    #[arg(long, value_name = "SECONDS")]
-    pub planner_timeout: Option<f64>,
-}
-
-impl Args {
-    /// Build the configuration (reads the files).
-    pub fn into_config(self) -> anyhow::Result<Config> {
-        self.service.load("main", |p: &mut Params| {
-            if let Some(dt) = self.dt {
-                p.dt = dt;
-            }
-            if let Some(n) = self.substeps {
-                p.substeps = n;
-            }
-            if let Some(c) = self.clock {
-                p.mode = c;
-            }
-            if let Some(s) = self.start {
-                p.start = s;
-            }
-            if self.stop_at_rest {
-                p.stop_at_rest = true;
-            }
-            if let Some(t) = self.planner_timeout {
-                p.planner_timeout = t;
-            }
-            p.wait_for.extend(self.wait_for);
-        })
-    }
-}
-
-/// The plant as a program: open the session from the flags and run until Ctrl-C / SIGTERM or
-/// the end of the run.
-pub async fn main(args: Args) -> anyhow::Result<Outcome> {
-    let zenoh = args.service.zenoh.clone();
-    let cfg = args.into_config()?;
-    wmra_bus::serve(&zenoh, |s| async move {
-        run(&s, cfg, wmra_bus::shutdown_signal()).await
-    })
-    .await
 }
 
 /// The state message for `s` at `step`.

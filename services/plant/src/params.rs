@@ -61,6 +61,10 @@ pub struct Params {
     pub peer_timeout: f64,
     /// Wall seconds to wait for a dynamics service at start. (0, 86400].
     pub startup_timeout: f64,
+    /// Wall seconds one step may wait for its torque in all (re-sending the state every
+    /// `peer_timeout`, or paused while no dynamics service is alive) before the run is
+    /// abandoned: `run_abandoned` Event, `ClockStatus FINISHED success=false`. (0, 86400].
+    pub step_timeout: f64,
     /// Wall seconds a goal waits for the liveliness token of the planner it names before it
     /// is refused (`goal_refused`, listing the planners alive); the clock keeps going
     /// meanwhile. (0, 3600].
@@ -97,6 +101,7 @@ impl Default for Params {
             max_steps: 10_000_000,
             peer_timeout: 1.0,
             startup_timeout: 30.0,
+            step_timeout: 600.0,
             planner_timeout: 1.0,
             torque_bound_factor: 10.0,
             hold_deceleration: 20.0,
@@ -147,6 +152,7 @@ impl ServiceParams for Params {
         in_range("peer_timeout", self.peer_timeout, 0.0, 3600.0)?;
         in_range("startup_timeout", self.startup_timeout, 0.0, 86400.0)?;
         in_range("planner_timeout", self.planner_timeout, 0.0, 3600.0)?;
+        in_range("step_timeout", self.step_timeout, 0.0, 86400.0)?;
         if self.epoch == Some(0) {
             return Err(bad("epoch", 0, "non-zero"));
         }

@@ -1,0 +1,76 @@
+//! The bus layer over loopback Zenoh: flags into config, typed pub/sub, refusal Events.
+
+use std::time::Duration;
+use wmra_bus::*;
+use wmra_proto::v1;
+
+#[test]
+fn flags_become_config() {
+    let a = ZenohArgs::loopback("r", vec![tcp_local(7001)], vec![tcp_local(7002)]);
+    let cfg = a.to_config().expect("valid");
+    let s = format!("{cfg}");
+    assert!(s.contains("7001") && s.contains("7002"), "{s}");
+}
+
+#[test]
+fn bad_endpoint_names_the_flag() {
+    let a = ZenohArgs::loopback("r", vec!["nonsense".into()], vec![]);
+    let e = a.to_config().expect_err("refused");
+    assert!(e.to_string().starts_with("--listen"), "{e}");
+    let b = ZenohArgs::loopback("a/b", vec![], vec![]);
+    assert!(b
+        .topics()
+        .expect_err("bad run")
+        .to_string()
+        .contains("--run"));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn typed_pub_sub_and_events_over_loopback() {
+    let ports = free_local_ports(2).expect("ports");
+    let a = ZenohArgs::loopback("bus-test", vec![tcp_local(ports[0])], vec![]);
+    let b = ZenohArgs::loopback(
+        "bus-test",
+        vec![tcp_local(ports[1])],
+        vec![tcp_local(ports[0])],
+    );
+    let sa = a.open().await.expect("open a");
+    let sb = b.open().await.expect("open b");
+    let topics = a.topics().expect("topics");
+    let rx_builder = Node::join(&sb, topics.clone(), "plant", "t")
+        .await
+        .expect("node");
+    let states: Sub<v1::JointState> = rx_builder.subscriber(topics.state()).await.expect("sub");
+    let events: Sub<v1::Event> = rx_builder.subscriber(topics.event()).await.expect("sub");
+    let rx = rx_builder.announce().await.expect("announce");
+    let mut live = Liveness::watch(&sa, topics.alive_any("plant"))
+        .await
+        .expect("watch");
+    assert!(live.wait_any(Duration::from_secs(10)).await.expect("live"));
+    let tx = Node::join(&sa, topics.clone(), "cli", "t")
+        .await
+        .expect("node")
+        .announce()
+        .await
+        .expect("announce");
+    let publ = tx.publisher(topics.state()).await.expect("pub");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    publ.put_bytes(b"garbage".to_vec()).await.expect("put");
+    let msg = v1::JointState {
+        header: Some(tx.header()),
+        step: 3,
+        ..Default::default()
+    };
+    publ.put(&msg).await.expect("put");
+    let got = tokio::time::timeout(Duration::from_secs(10), rx.recv(&states))
+        .await
+        .expect("in time")
+        .expect("open");
+    assert_eq!(got.step, 3);
+    let ev = tokio::time::timeout(Duration::from_secs(10), rx.recv(&events))
+        .await
+        .expect("in time")
+        .expect("open");
+    assert_eq!(ev.code, "decode_error");
+    assert!(ev.message.contains("wmra/bus-test/state"), "{}", ev.message);
+}

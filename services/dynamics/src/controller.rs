@@ -1,0 +1,532 @@
+//! The dynamics service's message-driven state, free of Zenoh so that it is tested alone:
+//! [`Controller`] keeps the plan results by goal, the goals still awaited, the state waiting
+//! for them and the last command; [`crate::service::run`] feeds it from the bus.
+//!
+//! Lockstep rules (ARCHITECTURE.md, steps 3 to 5):
+//! - A JointState that admits goals is answered only once each has a result: its PlanResult,
+//!   or a rejection made here — `plan_refused` (its PlanResult broke the contract of
+//!   `wmra_proto::valid`, or named a goal not admitted at its step) or `plan_timeout` (none
+//!   within `plan_timeout`). So is any later state. Meanwhile the plant is held.
+//! - The command for state `k` is a pure function of (state `k`, the plan results, the
+//!   parameters, the model): bit-identical across runs and across a restart of this service.
+//!   It also says where the goals stand (latest goal, its rejection, `reference_done`), which
+//!   is all the plant needs to end a run.
+//! - A repeated state (same step as the last answered) gets the same command again; an older
+//!   state is a stale duplicate and is ignored without an Event. A state of a later epoch (a
+//!   new run on the run id: epochs grow) resets everything; one of an earlier epoch is stale.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use wmra_bus::EventSpec;
+use wmra_model::{Vector4, JOINT_NAMES, NDOF, Y_B};
+use wmra_proto::topics::service;
+use wmra_proto::v1;
+use wmra_proto::valid::{self, StateView};
+
+use crate::active::{active_plan, latest_goal, KnownPlan};
+use crate::control::{computed_torque, Reference};
+use crate::Config;
+
+/// Rejection codes this service gives a goal.
+pub mod codes {
+    /// Its PlanResult broke the contract, or named a goal not admitted at its step.
+    pub const PLAN_REFUSED: &str = "plan_refused";
+    /// No PlanResult within `plan_timeout`.
+    pub const PLAN_TIMEOUT: &str = "plan_timeout";
+}
+
+/// Plans kept for epochs or steps not seen yet (oldest dropped beyond).
+const MAX_EARLY: usize = 1024;
+
+/// What the controller wants done after a message.
+#[derive(Debug, Clone)]
+pub enum Output {
+    /// Publish on `torque`.
+    Publish(v1::TorqueCommand),
+    /// Publish an Event.
+    Event(EventSpec<'static>),
+}
+
+/// A goal admitted by a state, whose result is not known yet.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Awaited {
+    /// Admission step.
+    pub step: u64,
+    /// The planner that must answer it.
+    pub planner: String,
+}
+
+/// The controller's state.
+#[derive(Debug)]
+pub struct Controller {
+    cfg: Config,
+    source: String,
+    plan_key: String,
+    /// The run generation being served.
+    epoch: Option<u64>,
+    /// Known results by goal id, with the message they came from (None: made here).
+    plans: BTreeMap<u64, (KnownPlan, Option<v1::PlanResult>)>,
+    /// Decoded view of `plans` for [`active_plan`].
+    known: BTreeMap<u64, KnownPlan>,
+    /// Goals admitted whose result is not known yet.
+    awaited: BTreeMap<u64, Awaited>,
+    /// First and last step seen in this epoch, and the goals admitted at each seen step.
+    first_seen: Option<u64>,
+    seen_through: Option<u64>,
+    admitted_at: BTreeMap<u64, Vec<u64>>,
+    /// Valid results for goals at steps not seen yet (a plan may overtake its state).
+    early: BTreeMap<u64, v1::PlanResult>,
+    /// Refused results for goals at steps not seen yet: (step, reason).
+    early_refused: BTreeMap<u64, (u64, String)>,
+    /// Results of other epochs (a new run's plan may overtake its first state).
+    other_epochs: VecDeque<v1::PlanResult>,
+    /// The newest state that cannot be answered yet.
+    pending: Option<StateView>,
+    /// The last command published.
+    last: Option<v1::TorqueCommand>,
+    /// Coordinates whose last command exceeded the effort limit (warned once per excursion).
+    over_effort: [bool; NDOF],
+}
+
+fn ev_at(mut e: EventSpec<'static>, step: u64, t: Option<f64>) -> EventSpec<'static> {
+    e.step = Some(step);
+    e.t = t;
+    e
+}
+
+impl Controller {
+    /// A controller with nothing received yet.
+    pub fn new(cfg: Config) -> Self {
+        let source = format!("{}/{}", service::DYNAMICS, cfg.instance);
+        let plan_key = cfg.topics.plan();
+        Self {
+            cfg,
+            source,
+            plan_key,
+            epoch: None,
+            plans: BTreeMap::new(),
+            known: BTreeMap::new(),
+            awaited: BTreeMap::new(),
+            first_seen: None,
+            seen_through: None,
+            admitted_at: BTreeMap::new(),
+            early: BTreeMap::new(),
+            early_refused: BTreeMap::new(),
+            other_epochs: VecDeque::new(),
+            pending: None,
+            last: None,
+            over_effort: [false; NDOF],
+        }
+    }
+
+    /// The epoch being served.
+    pub fn epoch(&self) -> Option<u64> {
+        self.epoch
+    }
+
+    /// Start serving run generation `epoch`: forget everything of the previous one (results
+    /// already received for `epoch` are kept).
+    pub fn begin_epoch(&mut self, epoch: u64) -> Vec<Output> {
+        let kept = std::mem::take(&mut self.other_epochs);
+        let fresh = Controller::new(self.cfg.clone());
+        *self = Self {
+            epoch: Some(epoch),
+            ..fresh
+        };
+        let mut out = Vec::new();
+        for r in kept {
+            if wmra_proto::epoch_of(&r) == epoch {
+                out.extend(self.on_plan(&r));
+            }
+        }
+        out
+    }
+
+    /// The step of the state waiting for plans, if any.
+    pub fn pending_step(&self) -> Option<u64> {
+        self.pending.as_ref().map(|s| s.step)
+    }
+
+    /// The goals awaited, with their admission step and planner.
+    pub fn awaited(&self) -> &BTreeMap<u64, Awaited> {
+        &self.awaited
+    }
+
+    /// The goals (id, admission step) the pending state waits for.
+    pub fn waiting_for(&self) -> Vec<(u64, u64)> {
+        match &self.pending {
+            Some(p) => self
+                .awaited
+                .iter()
+                .filter(|(_, a)| a.step <= p.step)
+                .map(|(g, a)| (*g, a.step))
+                .collect(),
+            None => Vec::new(),
+        }
+    }
+
+    /// The last command published.
+    pub fn last(&self) -> Option<&v1::TorqueCommand> {
+        self.last.as_ref()
+    }
+
+    fn seen(&self, step: u64) -> bool {
+        matches!((self.first_seen, self.seen_through), (Some(a), Some(b)) if a <= step && step <= b)
+    }
+
+    /// Record a result (received or made here) and answer the pending state if it is free.
+    fn record(&mut self, id: u64, plan: KnownPlan, msg: Option<v1::PlanResult>) -> Vec<Output> {
+        self.known.insert(id, plan.clone());
+        self.plans.insert(id, (plan, msg));
+        self.awaited.remove(&id);
+        self.release()
+    }
+
+    fn release(&mut self) -> Vec<Output> {
+        match self.pending.clone() {
+            Some(p) if !self.blocked(p.step) => {
+                self.pending = None;
+                self.answer(&p)
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// End goal `id` (admitted at `step`) as rejected by this service.
+    fn reject(&mut self, id: u64, step: u64, code: &'static str, reason: String) -> Vec<Output> {
+        let mut out = vec![Output::Event(ev_at(
+            EventSpec::error(code, format!("goal {id} ends rejected: {reason}")).goal(id),
+            step,
+            None,
+        ))];
+        out.extend(self.record(id, KnownPlan::rejected(step, code, &reason), None));
+        out
+    }
+
+    /// A PlanResult refused by the contract (`reason` names the field), for goal `goal_id`
+    /// admitted at `step` according to it, from `planner` when known.
+    pub fn on_plan_refused(
+        &mut self,
+        goal_id: u64,
+        step: u64,
+        planner: Option<&str>,
+        reason: String,
+    ) -> Vec<Output> {
+        let from = planner.map_or_else(|| "a planner".to_string(), |p| format!("planner {p:?}"));
+        let reason = format!(
+            "the PlanResult from {from} for goal {goal_id} (step {step}) was refused: {reason}"
+        );
+        if let Some(a) = self.awaited.get(&goal_id).cloned() {
+            return self.reject(goal_id, a.step, codes::PLAN_REFUSED, reason);
+        }
+        if goal_id != 0 && !self.known.contains_key(&goal_id) && !self.seen(step) {
+            // Its state has not come yet: the goal ends rejected when it does.
+            if self.early_refused.len() < MAX_EARLY {
+                self.early_refused.insert(goal_id, (step, reason.clone()));
+            }
+            return vec![Output::Event(ev_at(
+                EventSpec::warn(codes::PLAN_REFUSED, reason).goal(goal_id),
+                step,
+                None,
+            ))];
+        }
+        // Not a goal this service waits for: end the goals its planner owes at that step.
+        let owed: Vec<(u64, u64)> = self
+            .awaited
+            .iter()
+            .filter(|(_, a)| a.step == step && Some(a.planner.as_str()) == planner)
+            .map(|(g, a)| (*g, a.step))
+            .collect();
+        if owed.is_empty() {
+            return vec![Output::Event(ev_at(
+                EventSpec::warn(
+                    codes::PLAN_REFUSED,
+                    format!("{reason} (no goal awaited from it: nothing ended)"),
+                )
+                .goal(goal_id),
+                step,
+                None,
+            ))];
+        }
+        let mut out = Vec::new();
+        for (g, s) in owed {
+            out.extend(self.reject(
+                g,
+                s,
+                codes::PLAN_REFUSED,
+                format!("{reason}; goal {g} admitted at step {s} got no valid PlanResult from that planner"),
+            ));
+        }
+        out
+    }
+
+    /// A received (or reloaded) PlanResult.
+    pub fn on_plan(&mut self, r: &v1::PlanResult) -> Vec<Output> {
+        let epoch = wmra_proto::epoch_of(r);
+        if self.epoch != Some(epoch) {
+            // Another run's: keep it in case that run is the next one (its plan may overtake
+            // its first state).
+            if self.other_epochs.len() >= MAX_EARLY {
+                self.other_epochs.pop_front();
+            }
+            self.other_epochs.push_back(r.clone());
+            return Vec::new();
+        }
+        let view = match valid::plan_result(r) {
+            Ok(v) => v,
+            Err(e) => {
+                let planner = r
+                    .header
+                    .as_ref()
+                    .and_then(|h| valid::planner_of_source(&h.source));
+                return self.on_plan_refused(r.goal_id, r.step, planner.as_deref(), e.to_string());
+            }
+        };
+        let id = view.goal_id;
+        if let Some((_, first)) = self.plans.get(&id) {
+            let same = first
+                .as_ref()
+                .is_some_and(|f| f.step == r.step && f.outcome == r.outcome);
+            if same {
+                return Vec::new();
+            }
+            let why = match first {
+                Some(f) => format!("the first (step {}) is kept", f.step),
+                None => "the goal had already ended rejected here".to_string(),
+            };
+            return vec![Output::Event(
+                EventSpec::warn(
+                    "conflicting_plan",
+                    format!(
+                        "a second, different PlanResult for goal {id} (step {}): {why}",
+                        r.step
+                    ),
+                )
+                .goal(id),
+            )];
+        }
+        if let Some(a) = self.awaited.get(&id).cloned() {
+            if a.step != view.step {
+                return self.on_plan_refused(
+                    id,
+                    view.step,
+                    view.planner.as_deref(),
+                    format!(
+                        "PlanResult.step = {}, but goal {id} was admitted at step {}",
+                        view.step, a.step
+                    ),
+                );
+            }
+            return self.record(id, KnownPlan::from_view(&view), Some(r.clone()));
+        }
+        if self.seen(view.step) {
+            let there = self
+                .admitted_at
+                .get(&view.step)
+                .cloned()
+                .unwrap_or_default();
+            return self.on_plan_refused(
+                id,
+                view.step,
+                view.planner.as_deref(),
+                format!(
+                    "PlanResult.goal_id = {id} is not a goal admitted at PlanResult.step = {} (admitted there: {there:?})",
+                    view.step
+                ),
+            );
+        }
+        if self.first_seen.is_some_and(|f| view.step < f) {
+            // Admitted before this service joined (a restart): trust it.
+            return self.record(id, KnownPlan::from_view(&view), Some(r.clone()));
+        }
+        if self.early.len() < MAX_EARLY {
+            self.early.insert(id, r.clone());
+        }
+        Vec::new()
+    }
+
+    /// Goal `id` has waited `waited` seconds (at least `plan_timeout`) for its PlanResult:
+    /// it ends rejected.
+    pub fn expire(&mut self, id: u64, waited: f64) -> Vec<Output> {
+        let Some(a) = self.awaited.get(&id).cloned() else {
+            return Vec::new();
+        };
+        let reason = format!(
+            "no valid PlanResult for goal {id} (admitted at step {}) from planner {:?} on {} within plan_timeout = {} s (waited {waited:.3} s)",
+            a.step, a.planner, self.plan_key, self.cfg.params.plan_timeout
+        );
+        self.reject(id, a.step, codes::PLAN_TIMEOUT, reason)
+    }
+
+    /// A received JointState.
+    pub fn on_state(&mut self, msg: &v1::JointState) -> Vec<Output> {
+        let s = match valid::joint_state(msg) {
+            Ok(s) => s,
+            Err(e) => {
+                return vec![Output::Event(
+                    EventSpec::warn(
+                        "invalid_state",
+                        format!("refused JointState {}: {e}", msg.step),
+                    )
+                    .at(msg.step, msg.t),
+                )]
+            }
+        };
+        let mut out = Vec::new();
+        match self.epoch {
+            Some(e) if s.epoch < e => return out, // a state of an earlier run: stale
+            Some(e) if s.epoch == e => {}
+            _ => out.extend(self.begin_epoch(s.epoch)),
+        }
+        if let Some(last) = &self.last {
+            if s.step < last.step {
+                return out;
+            }
+            if s.step == last.step {
+                out.push(Output::Publish(last.clone()));
+                return out;
+            }
+        }
+        self.first_seen.get_or_insert(s.step);
+        self.seen_through = Some(self.seen_through.map_or(s.step, |k| k.max(s.step)));
+        if !s.admitted.is_empty() {
+            self.admitted_at
+                .insert(s.step, s.admitted.iter().map(|(g, _)| *g).collect());
+        }
+        for (g, planner) in &s.admitted {
+            if self.known.contains_key(g) {
+                continue;
+            }
+            self.awaited.insert(
+                *g,
+                Awaited {
+                    step: s.step,
+                    planner: planner.clone(),
+                },
+            );
+            if let Some((step, reason)) = self.early_refused.remove(g) {
+                out.extend(self.on_plan_refused(*g, step, Some(planner), reason));
+            } else if let Some(r) = self.early.remove(g) {
+                out.extend(self.on_plan(&r));
+            }
+        }
+        // Early results whose step has now been seen without admitting them name no goal.
+        let stale: Vec<u64> = self
+            .early
+            .iter()
+            .filter(|(_, r)| r.step <= s.step)
+            .map(|(g, _)| *g)
+            .collect();
+        for g in stale {
+            // Seen now: `on_plan` refuses it (an unknown goal), or trusts it when its step came
+            // before this service's first state.
+            if let Some(r) = self.early.remove(&g) {
+                out.extend(self.on_plan(&r));
+            }
+        }
+        self.early_refused.retain(|_, (step, _)| *step > s.step);
+        if self.blocked(s.step) {
+            if self.pending.as_ref().is_none_or(|p| p.step <= s.step) {
+                self.pending = Some(s);
+            }
+            return out;
+        }
+        if self.pending.as_ref().is_some_and(|p| p.step <= s.step) {
+            self.pending = None;
+        }
+        // The Events first (a plan_refused goes out before the command that ends its goal).
+        out.extend(self.answer(&s));
+        out
+    }
+
+    /// True when a goal admitted at or before `step` has no known result.
+    fn blocked(&self, step: u64) -> bool {
+        self.awaited.values().any(|a| a.step <= step)
+    }
+
+    /// Compute and record the command for `s`.
+    fn answer(&mut self, s: &StateView) -> Vec<Output> {
+        let (goal_id, reference, end) = match active_plan(&self.known, s.step) {
+            Some((id, tr)) => (id, Reference::from(tr.sample(s.t)), Some(tr.end_time())),
+            None => (0, Reference::hold(s.q), None),
+        };
+        let torque = computed_torque(
+            &self.cfg.model,
+            &self.cfg.params.gains(),
+            &s.q,
+            &s.qd,
+            &reference,
+        );
+        let bad_ref = [("q_ref", &reference.q), ("qd_ref", &reference.qd)]
+            .into_iter()
+            .find_map(|(n, v)| v.iter().position(|x| !x.is_finite()).map(|i| (n, i, v[i])));
+        if let Some((field, i, value)) = torque.first_non_finite().or(bad_ref) {
+            return vec![Output::Event(
+                EventSpec::error(
+                    "nonfinite_torque",
+                    format!(
+                        "TorqueCommand {}: {field}[{i}] ({}) = {value}, not finite: no command \
+                         published (goal {goal_id})",
+                        s.step, JOINT_NAMES[i]
+                    ),
+                )
+                .goal(goal_id)
+                .at(s.step, s.t),
+            )];
+        }
+        let mut out = Vec::new();
+        let effort = self.cfg.model.limits().effort;
+        for j in 0..NDOF {
+            let over = torque.tau[j].abs() > effort[j];
+            if over && !self.over_effort[j] {
+                let unit = if j == Y_B { "N" } else { "N·m" };
+                out.push(Output::Event(
+                    EventSpec::warn(
+                        "effort_limit",
+                        format!(
+                            "TorqueCommand {}: tau[{j}] ({}) = {:.6} {unit} exceeds the effort \
+                             limit {} {unit}; published unclamped (further excesses of this \
+                             coordinate are not reported until it is back within the limit)",
+                            s.step, JOINT_NAMES[j], torque.tau[j], effort[j]
+                        ),
+                    )
+                    .goal(goal_id)
+                    .at(s.step, s.t),
+                ));
+            }
+            self.over_effort[j] = over;
+        }
+        let (latest_goal_id, latest_goal_rejected, reference_done) =
+            match latest_goal(&self.known, s.step) {
+                None => (0, None, false),
+                Some((id, p)) => {
+                    let rejected = p.rejection.as_ref().map(|(code, reason)| v1::Rejection {
+                        code: code.clone(),
+                        reason: reason.clone(),
+                    });
+                    let done = rejected.is_none()
+                        && id == goal_id
+                        && end.is_some_and(|e| s.t + 1e-12 >= e);
+                    (id, rejected, done)
+                }
+            };
+        let list = |v: &Vector4<f64>| v.iter().copied().collect::<Vec<f64>>();
+        let cmd = v1::TorqueCommand {
+            header: Some(wmra_proto::header_in(&self.source, s.epoch)),
+            step: s.step,
+            tau: list(&torque.tau),
+            feedforward: list(&torque.feedforward),
+            feedback: list(&torque.feedback),
+            q_ref: list(&reference.q),
+            qd_ref: list(&reference.qd),
+            goal_id,
+            reference_end_t: end,
+            latest_goal_id,
+            latest_goal_rejected,
+            reference_done,
+        };
+        self.last = Some(cmd.clone());
+        out.insert(0, Output::Publish(cmd));
+        out
+    }
+}

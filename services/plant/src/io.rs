@@ -1,0 +1,183 @@
+//! The plant's side of the bus: its subscriptions and publishers ([`Io`]) and what it does with
+//! a goal (refuse, admit, or let it wait for its planner), a rejection from the torque stream,
+//! and the clock status.
+
+use std::collections::HashMap;
+use std::time::Duration;
+
+use tokio::time::Instant;
+use wmra_bus::{EventSpec, Liveness, Node, Pub, Sub};
+use wmra_proto::topics::service;
+use wmra_proto::v1;
+
+use crate::clock::Clock;
+use crate::goals::WaitingGoals;
+
+/// The plant's subscriptions and publishers.
+pub(crate) struct Io {
+    pub(crate) node: Node,
+    pub(crate) torque: Sub<v1::TorqueCommand>,
+    pub(crate) goal: Sub<v1::Goal>,
+    pub(crate) control: Sub<v1::ClockControl>,
+    pub(crate) state_pub: Pub,
+    /// One publisher per planner addressed so far (`admission/<planner>`).
+    pub(crate) admission_pubs: HashMap<String, Pub>,
+    pub(crate) clock_pub: Pub,
+    pub(crate) dynamics: Liveness,
+    pub(crate) planners: Liveness,
+    /// Goals waiting for their planner's token.
+    pub(crate) waiting: WaitingGoals,
+    pub(crate) epoch: u64,
+}
+
+impl Io {
+    pub(crate) fn header(&self) -> v1::Header {
+        wmra_proto::header_in(self.node.source(), self.epoch)
+    }
+
+    pub(crate) async fn publish_state(&mut self, clock: &mut Clock) -> anyhow::Result<()> {
+        let header = self.header();
+        // The admissions first: a planner plans from them while the dynamics service waits.
+        for (planner, a) in clock.admission_messages(&header) {
+            if !self.admission_pubs.contains_key(&planner) {
+                let key = self.node.topics().admission(&planner);
+                let p = self.node.publisher(key).await?;
+                self.admission_pubs.insert(planner.clone(), p);
+            }
+            if let Some(p) = self.admission_pubs.get(&planner) {
+                p.put(&a).await?;
+            }
+        }
+        let msg = clock.state_message(header);
+        self.state_pub.put(&msg).await?;
+        Ok(())
+    }
+
+    pub(crate) async fn publish_clock(
+        &self,
+        clock: &Clock,
+        phase: v1::ClockPhase,
+        reason: &str,
+        success: bool,
+    ) -> anyhow::Result<()> {
+        let msg = v1::ClockStatus {
+            header: Some(self.header()),
+            mode: clock.mode() as i32,
+            phase: phase as i32,
+            step: clock.step(),
+            t: clock.t(),
+            reason: reason.to_string(),
+            missed_deadlines: clock.missed_deadlines(),
+            success,
+        };
+        self.clock_pub.put(&msg).await?;
+        Ok(())
+    }
+
+    /// A goal from a client: refused at once when its fields are invalid, admitted when its
+    /// planner is alive, else it waits (at most `planner_timeout`) for that planner's token.
+    pub(crate) async fn on_goal(&mut self, clock: &mut Clock, goal: v1::Goal) {
+        match clock.check_goal(&goal) {
+            Err(reason) => self.refuse_goal(goal.id, reason).await,
+            Ok(planner) => {
+                if self.waiting.contains(goal.id) {
+                    self.refuse_goal(
+                        goal.id,
+                        format!(
+                            "goal refused: Goal.id = {} is already waiting for planner {planner:?}",
+                            goal.id
+                        ),
+                    )
+                    .await;
+                    return;
+                }
+                let key = self.node.topics().alive(service::PLANNER, &planner);
+                self.planners.poll();
+                if self.planners.alive().contains(&key) {
+                    self.admit(clock, &goal).await;
+                } else {
+                    let wait = Duration::from_secs_f64(clock.params().planner_timeout);
+                    self.waiting.push(goal, planner, key, Instant::now() + wait);
+                }
+            }
+        }
+    }
+
+    pub(crate) async fn admit(&mut self, clock: &mut Clock, goal: &v1::Goal) {
+        match clock.admit(goal) {
+            Ok(adm) => {
+                let mut ev = EventSpec::info(
+                    "goal_admitted",
+                    format!(
+                        "goal {} admitted at step {} (t = {:.6} s)",
+                        goal.id, adm.step, adm.t
+                    ),
+                )
+                .goal(goal.id)
+                .at(adm.step, adm.t);
+                if let Some(late) = adm.late_by {
+                    ev = EventSpec::warn(
+                        "goal_late",
+                        format!(
+                            "goal {} asked for start_time {:.6} s but arrived late: admitted at step {} (t = {:.6} s), {:.6} s later",
+                            goal.id,
+                            adm.t - late,
+                            adm.step,
+                            adm.t,
+                            late
+                        ),
+                    )
+                    .goal(goal.id)
+                    .at(adm.step, adm.t);
+                }
+                self.node.event(ev).await;
+            }
+            Err(reason) => self.refuse_goal(goal.id, reason).await,
+        }
+    }
+
+    pub(crate) async fn refuse_goal(&self, id: u64, reason: String) {
+        self.node
+            .event(EventSpec::error("goal_refused", reason).goal(id))
+            .await;
+    }
+
+    /// Admit the waiting goals whose planner is alive now; refuse those past their deadline.
+    pub(crate) async fn settle_waiting(&mut self, clock: &mut Clock) {
+        self.planners.poll();
+        let alive = self.planners.alive().clone();
+        let (ready, expired) = self.waiting.settle(&alive, Instant::now());
+        for goal in ready {
+            self.admit(clock, &goal).await;
+        }
+        for (goal, planner) in expired {
+            let names: Vec<String> = alive
+                .iter()
+                .filter_map(|k| k.rsplit('/').next().map(str::to_string))
+                .collect();
+            self.refuse_goal(
+                goal.id,
+                format!(
+                    "goal {} refused: Goal.planner = {planner:?} names no live planner: no liveliness token {} within planner_timeout = {} s (planners alive: {names:?})",
+                    goal.id,
+                    self.node.topics().alive(service::PLANNER, &planner),
+                    clock.params().planner_timeout
+                ),
+            )
+            .await;
+        }
+    }
+
+    /// Report a rejection the torque stream carries (once per goal).
+    pub(crate) async fn report_rejection(&self, clock: &mut Clock) {
+        if let Some((id, reason)) = clock.new_rejection() {
+            self.node
+                .event(
+                    EventSpec::error("goal_rejected", format!("goal {id} was rejected: {reason}"))
+                        .goal(id)
+                        .at(clock.step(), clock.t()),
+                )
+                .await;
+        }
+    }
+}
