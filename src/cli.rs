@@ -38,6 +38,8 @@ pub enum Command {
     Plant(wmra_plant::Args),
     /// The planner service (IK + joint paths).
     Planner(wmra_planner::Args),
+    /// List the planners alive on a run and what each accepts.
+    Planners(crate::planners_cmd::PlannersArgs),
     /// The dynamics service (computed-torque control).
     Dynamics(wmra_dynamics::Args),
     /// The bridge service (JSON-lines recorder, Rerun).
@@ -415,6 +417,21 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             }
         }
         Command::Planner(args) => wmra_planner::main(args).await.map(|_| 0),
+        Command::Planners(args) => {
+            if !(args.wait.is_finite() && args.wait > 0.0 && args.wait <= 60.0) {
+                bail!("--wait {}: must be in (0, 60] seconds", args.wait);
+            }
+            let list =
+                crate::planners_cmd::list(&args.zenoh, Duration::from_secs_f64(args.wait)).await?;
+            if args.json {
+                for e in &list {
+                    println!("{}", serde_json::to_string(e)?);
+                }
+            } else {
+                print!("{}", crate::planners_cmd::table(&list));
+            }
+            Ok(0)
+        }
         Command::Dynamics(args) => wmra_dynamics::main(args).await.map(|_| 0),
         Command::Bridge(args) => wmra_bridge::main(args).await.map(|_| 0),
         Command::Model(args) => {

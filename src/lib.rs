@@ -19,6 +19,7 @@ pub mod cli;
 pub mod embedded;
 pub mod goal;
 pub mod model_cmd;
+pub mod planners_cmd;
 pub mod procs;
 pub mod report_cmd;
 pub mod workspace_cmd;

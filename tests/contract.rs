@@ -109,6 +109,7 @@ fn valid_plan(a: &v1::Admission) -> v1::PlanResult {
         outcome: Some(v1::plan_result::Outcome::Trajectory(trajectory_to_proto(
             &tr, &qf,
         ))),
+        info: None,
     }
 }
 

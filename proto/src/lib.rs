@@ -78,7 +78,8 @@ headed!(
     TorqueCommand,
     Event,
     ClockStatus,
-    ClockControl
+    ClockControl,
+    PlannerInfo
 );
 
 /// Why a received payload was refused.

@@ -11,6 +11,7 @@
 //! | `wmra/<run>/admission/<planner>` | Admission      | plant (each admitted goal, with its state) | that planner, bridge |
 //! | `wmra/<run>/plan`                | PlanResult     | planner(s)       | dynamics, bridge            |
 //! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (new epoch, restart), bridge (late join) |
+//! | `wmra/<run>/planners/<name>`     | PlannerInfo    | planner queryable| `wmra planners` (discovery) |
 //! | `wmra/<run>/state`               | JointState     | plant            | dynamics, bridge            |
 //! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant, bridge               |
 //! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra goal`, `wmra run` |
@@ -101,6 +102,14 @@ impl Topics {
     /// Queryable holding a planner's plan results of this run.
     pub fn plan_history(&self, planner: &str) -> String {
         self.key(&format!("plan/history/{planner}"))
+    }
+    /// Queryable describing a planner (what it accepts).
+    pub fn planner_info(&self, planner: &str) -> String {
+        self.key(&format!("planners/{planner}"))
+    }
+    /// Selector for every planner's description.
+    pub fn planner_info_all(&self) -> String {
+        self.key("planners/*")
     }
     /// Selector for every planner's plan history.
     pub fn plan_history_all(&self) -> String {

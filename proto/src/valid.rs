@@ -288,6 +288,23 @@ pub fn plan_result(r: &v1::PlanResult) -> Result<PlanView, FieldError> {
             }
         }
     };
+    if let Some(info) = &r.info {
+        if info.timing.chars().count() > 64 {
+            return Err(FieldError::new(
+                "PlanResult.info.timing",
+                format!("has {} characters, at most 64", info.timing.chars().count()),
+            ));
+        }
+        if !info.peak_effort_ratio.is_empty() {
+            let v = check::joints("PlanResult.info.peak_effort_ratio", &info.peak_effort_ratio)?;
+            if let Some(i) = v.iter().position(|x| *x < 0.0) {
+                return Err(FieldError::new(
+                    format!("PlanResult.info.peak_effort_ratio[{i}]"),
+                    format!("is {}, must be >= 0", v[i]),
+                ));
+            }
+        }
+    }
     Ok(PlanView {
         epoch: epoch_of(r.header.as_ref()),
         planner: r.header.as_ref().and_then(|h| planner_of_source(&h.source)),
@@ -448,6 +465,7 @@ mod tests {
                 code: "out_of_reach".into(),
                 reason: "far".into(),
             })),
+            info: None,
         };
         let v = plan_result(&r).expect("valid");
         assert_eq!(v.planner.as_deref(), Some("line"));

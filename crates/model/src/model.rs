@@ -498,6 +498,20 @@ impl Model {
         m
     }
 
+    /// The same model with every position range shrunk by `margin[i]` at both ends (rad, rad,
+    /// rad, m), or `None` when a range is narrower than twice its margin (or a margin is
+    /// negative or not finite). Planners solve with it first to keep off the end stops.
+    pub fn with_position_margin(&self, margin: &[f64; NDOF]) -> Option<Self> {
+        let mut m = self.clone();
+        for (r, d) in m.params.limits.position.iter_mut().zip(margin) {
+            if !(d.is_finite() && *d >= 0.0) || r.span() < 2.0 * d {
+                return None;
+            }
+            *r = Range::new(r.min + d, r.max - d);
+        }
+        Some(m)
+    }
+
     /// A model file text (TOML) that reproduces this model, limits in degrees.
     pub fn to_toml(&self) -> String {
         let p = &self.params;

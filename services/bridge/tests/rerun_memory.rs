@@ -149,6 +149,7 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
             }],
             target_q: target_q.to_vec(),
         })),
+        info: None,
     };
     for k in first..=last {
         let mut s = state(&rig, k);

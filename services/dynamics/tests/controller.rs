@@ -53,6 +53,7 @@ fn plan_result(goal: u64, step: u64) -> v1::PlanResult {
         outcome: Some(v1::plan_result::Outcome::Trajectory(trajectory_to_proto(
             &tr, &qf,
         ))),
+        info: None,
     }
 }
 
@@ -166,6 +167,7 @@ fn rejected_plans_release_the_wait_but_never_become_active() {
             code: "out_of_reach".into(),
             reason: "far".into(),
         })),
+        info: None,
     };
     let out = c.on_plan(&rej);
     assert_eq!(commands(&out)[0].goal_id, 1);

@@ -216,6 +216,7 @@ async fn plan_result_and_state_give_a_torque_command() {
             outcome: Some(v1::plan_result::Outcome::Trajectory(
                 wmra_proto::codec::trajectory_to_proto(&tr, &qf),
             )),
+            info: None,
         };
         within("put", c.plan.put(&result)).await.expect("put");
         let cmd = c.torque().await;

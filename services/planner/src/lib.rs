@@ -15,10 +15,12 @@
 
 use serde::{Deserialize, Serialize};
 use wmra_bus::{ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
-use wmra_model::Model;
+use wmra_model::{Model, NDOF};
 
+pub mod history;
 pub mod plan;
 pub mod service;
+pub mod timing;
 
 pub use plan::{plan, Plan, Rejection, Start};
 pub use service::{run, Planner};
@@ -29,6 +31,10 @@ pub use wmra_proto::valid::{effective_planner, DEFAULT_PLANNER};
 /// ```toml
 /// duration_safety = 1.25   # automatic duration = 1.25 x the shortest within velocity limits
 /// min_duration = 0.25      # s, shortest automatically timed segment
+/// timing = "velocity"      # or "torque": the shortest duration within the effort bounds
+/// effort_fraction = 0.9    # torque timing: the bounds are this fraction of the effort limits
+/// joint_margin = 0.0087    # rad (0.5 deg): keep the joint targets this far from the limits
+/// track_margin = 0.002     # m: the same for the track
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -40,6 +46,34 @@ pub struct Params {
     /// Shortest automatically timed segment, s (> 0): a goal at the current position, or a
     /// tiny move, still takes this long. Default 0.25 s.
     pub min_duration: f64,
+    /// How a goal without a duration is timed. Default `velocity`.
+    pub timing: Timing,
+    /// Torque timing: the effort bounds are this fraction of `effort_limits` (room for the
+    /// feedback part of the controller). (0, 1], default 0.9.
+    pub effort_fraction: f64,
+    /// Torque timing: effort limits [N·m, N·m, N·m, N] (finite, > 0); default: the model's.
+    pub effort_limits: Option<[f64; NDOF]>,
+    /// Keep every joint target at least this far inside its position limits when the goal
+    /// allows it (else the limits themselves, with a `limit_margin` warning), rad. [0, 0.5],
+    /// default 0.5° = 0.008727 rad.
+    pub joint_margin: f64,
+    /// The same for the track position, m. [0, 0.1], default 0.002 m.
+    pub track_margin: f64,
+    /// Keep the plan history in this folder (`<run>.<name>.plans`), so that a restarted
+    /// planner serves it again and answers a repeated Admission identically. Default: in
+    /// memory only.
+    pub history_dir: Option<std::path::PathBuf>,
+}
+
+/// How a goal without a duration is timed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Timing {
+    /// `duration_safety` × the shortest duration within the velocity limits.
+    Velocity,
+    /// The shortest duration within the velocity limits and the effort bounds
+    /// (`effort_fraction` × `effort_limits`) of the inverse dynamics along the path.
+    Torque,
 }
 
 impl Default for Params {
@@ -47,7 +81,28 @@ impl Default for Params {
         Self {
             duration_safety: 1.25,
             min_duration: 0.25,
+            timing: Timing::Velocity,
+            effort_fraction: 0.9,
+            effort_limits: None,
+            joint_margin: 0.5_f64.to_radians(),
+            track_margin: 0.002,
+            history_dir: None,
         }
+    }
+}
+
+impl Params {
+    /// The effort bounds of torque timing.
+    pub fn effort_bounds(&self, model: &Model) -> [f64; NDOF] {
+        let lim = self.effort_limits.unwrap_or(model.limits().effort);
+        timing::scaled(&lim, self.effort_fraction)
+    }
+
+    /// The position margin of each coordinate.
+    pub fn margins(&self) -> [f64; NDOF] {
+        let mut m = [self.joint_margin; NDOF];
+        m[wmra_model::Y_B] = self.track_margin;
+        m
     }
 }
 
@@ -62,7 +117,34 @@ impl ServiceParams for Params {
                 "finite and >= 1",
             ));
         }
-        Self::in_range("min_duration", self.min_duration, 0.0, 3600.0)
+        Self::in_range("min_duration", self.min_duration, 0.0, 3600.0)?;
+        Self::in_range("effort_fraction", self.effort_fraction, 0.0, 1.0)?;
+        if let Some(e) = self.effort_limits {
+            for (i, v) in e.iter().enumerate() {
+                if !(v.is_finite() && *v > 0.0) {
+                    return Err(Self::invalid(
+                        format!("effort_limits[{i}]"),
+                        v,
+                        "finite and > 0",
+                    ));
+                }
+            }
+        }
+        if !(self.joint_margin.is_finite() && (0.0..=0.5).contains(&self.joint_margin)) {
+            return Err(Self::invalid(
+                "joint_margin",
+                self.joint_margin,
+                "in [0, 0.5] rad",
+            ));
+        }
+        if !(self.track_margin.is_finite() && (0.0..=0.1).contains(&self.track_margin)) {
+            return Err(Self::invalid(
+                "track_margin",
+                self.track_margin,
+                "in [0, 0.1] m",
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -83,6 +165,12 @@ pub struct Args {
     /// Override `min_duration`, s.
     #[arg(long, value_name = "SECONDS")]
     pub min_duration: Option<f64>,
+    /// Override `timing`.
+    #[arg(long, value_enum)]
+    pub timing: Option<Timing>,
+    /// Override `history_dir` (keep the plan history on disk).
+    #[arg(long, value_name = "DIR")]
+    pub history_dir: Option<std::path::PathBuf>,
 }
 
 impl Args {
@@ -94,6 +182,12 @@ impl Args {
             }
             if let Some(v) = self.min_duration {
                 p.min_duration = v;
+            }
+            if let Some(t) = self.timing {
+                p.timing = t;
+            }
+            if let Some(d) = &self.history_dir {
+                p.history_dir = Some(d.clone());
             }
         })
     }
@@ -139,6 +233,8 @@ mod tests {
             },
             duration_safety: Some(1.5),
             min_duration: None,
+            timing: None,
+            history_dir: None,
         };
         let cfg = args.clone().into_config().expect("valid");
         assert_eq!(cfg.instance, "left");

@@ -37,7 +37,8 @@ use wmra_model::{Model, Vector3, Vector4, JOINT_NAMES, NDOF, Y_B};
 use wmra_proto::check;
 use wmra_proto::v1;
 
-use crate::Params;
+use crate::timing::{peak_effort_ratio, scale_to_effort};
+use crate::{Params, Timing};
 
 /// Rejection codes, as carried in `PlanResult.rejected.code` and the Error Event.
 pub mod codes {
@@ -45,6 +46,8 @@ pub mod codes {
     pub const OUT_OF_REACH: &str = "out_of_reach";
     /// Reachable, but not with every joint within its limits.
     pub const JOINT_LIMIT: &str = "joint_limit";
+    /// Torque timing: no duration keeps the inverse dynamics within the effort bounds.
+    pub const EFFORT_LIMIT: &str = "effort_limit";
     /// Reachable from some track position, but from none within the joint limits.
     pub const NO_TRACK_POSITION: &str = "no_track_position";
     /// A fixed track position is outside the track.
@@ -61,6 +64,8 @@ pub mod warnings {
     pub const PATH_OUTSIDE_LIMITS: &str = "path_outside_limits";
     /// The arm already moves faster than a velocity limit at the admission step.
     pub const INITIAL_SPEED: &str = "initial_speed";
+    /// No solution keeps the planner's margin from the limits: planned within the limits.
+    pub const LIMIT_MARGIN: &str = "limit_margin";
 }
 
 /// Samples per segment of the peak-speed and position checks (plus both ends).
@@ -165,6 +170,10 @@ pub struct Plan {
     pub target_q: Vector4<f64>,
     /// Accepted with these remarks.
     pub warnings: Vec<Warning>,
+    /// How the duration was chosen: `goal`, `velocity_limits` or `torque_limits`.
+    pub timing: &'static str,
+    /// Peak |inverse-dynamics effort| / effort limit along the path, per coordinate.
+    pub peak_effort_ratio: [f64; NDOF],
 }
 
 /// Plan `goal` from `start` (see the module docs).
@@ -212,7 +221,14 @@ pub fn plan(
         }
     };
 
-    // 1. IK at every point, in order.
+    // 1. IK at every point, in order: first with the limits shrunk by the margins (the arm
+    // then never rides an end stop at a target), else within the limits themselves.
+    let mut warns = Vec::new();
+    let margin_model = if limits {
+        model.with_position_margin(&params.margins())
+    } else {
+        None
+    };
     let mut points = Vec::with_capacity(goal.via.len() + 2);
     points.push(start.q);
     let targets = goal
@@ -231,8 +247,26 @@ pub fn plan(
             Policy::Fixed(y) => TrackPolicy::Fixed(y),
             Policy::Manipulability => TrackPolicy::Manipulability,
         };
-        let mut q = ik::solve(model, &p, &IkOptions { limits, track })
-            .map_err(|e| Rejection::from_ik(&name, &e))?;
+        let opts = IkOptions { limits, track };
+        let kept = margin_model
+            .as_ref()
+            .and_then(|m| ik::solve(m, &p, &opts).ok());
+        let mut q = match kept {
+            Some(q) => q,
+            None => {
+                let q = ik::solve(model, &p, &opts).map_err(|e| Rejection::from_ik(&name, &e))?;
+                if margin_model.is_some() {
+                    warns.push(Warning {
+                        code: warnings::LIMIT_MARGIN,
+                        message: format!(
+                            "{name}: no solution keeps joint_margin = {} rad / track_margin = {} m from the limits; planned within the limits themselves",
+                            params.joint_margin, params.track_margin
+                        ),
+                    });
+                }
+                q
+            }
+        };
         if !limits {
             for i in 0..Y_B {
                 q[i] = nearest_turn(q[i], prev[i]);
@@ -244,7 +278,6 @@ pub fn plan(
 
     // 2. Timing.
     let vmax = model.limits().velocity;
-    let mut warns = Vec::new();
     let v0_timing = timing_velocity(&start.qd, &vmax, &mut warns);
     let tmin: Vec<f64> = points
         .windows(2)
@@ -256,17 +289,62 @@ pub fn plan(
         .collect::<Result<_, _>>()
         .map_err(Rejection::invalid)?;
     let fixed = goal.duration;
-    let mut durations = match fixed {
-        Some(total) => split(total, &tmin),
-        None => tmin
-            .iter()
-            .map(|t| (params.duration_safety * t).max(params.min_duration))
-            .collect(),
+    let torque = fixed.is_none() && params.timing == Timing::Torque;
+    let bounds = params.effort_bounds(model);
+    let (mut durations, timing) = match fixed {
+        Some(total) => (split(total, &tmin), "goal"),
+        None if torque => {
+            // The shortest durations within the velocity limits, then stretched (one common
+            // factor) until the effort bounds hold; at least min_duration in all.
+            let total: f64 = tmin.iter().sum();
+            let floor = if total > 0.0 {
+                (params.min_duration / total).max(1.0)
+            } else {
+                1.0
+            };
+            let base: Vec<f64> = tmin
+                .iter()
+                .map(|t| {
+                    if total > 0.0 {
+                        t * floor
+                    } else {
+                        params.min_duration / tmin.len() as f64
+                    }
+                })
+                .collect();
+            let (_, tr) = scale_to_effort(model, &base, &bounds, &vmax, |d| {
+                build(start, &points, d, kind).ok()
+            })
+            .map_err(|e| {
+                Rejection::new(
+                    codes::EFFORT_LIMIT,
+                    format!(
+                        "{} needs {:.3} x its effort bound {:.6} {} even over {:.3} s: no duration keeps the inverse dynamics within effort_fraction = {} of the effort limits",
+                        JOINT_NAMES[e.joint],
+                        e.ratio,
+                        bounds[e.joint],
+                        effort_unit(e.joint),
+                        e.duration,
+                        params.effort_fraction
+                    ),
+                )
+            })?;
+            (
+                tr.segments.iter().map(|s| s.duration).collect(),
+                "torque_limits",
+            )
+        }
+        None => (
+            tmin.iter()
+                .map(|t| (params.duration_safety * t).max(params.min_duration))
+                .collect(),
+            "velocity_limits",
+        ),
     };
 
     // 3. Path.
     let mut trajectory = build(start, &points, &durations, kind).map_err(Rejection::invalid)?;
-    if fixed.is_none() && points.len() > 2 {
+    if fixed.is_none() && !torque && points.len() > 2 {
         // Via velocities make the spline faster than its single-segment estimates: stretch.
         for _ in 0..8 {
             let peak = peak_speed(&trajectory);
@@ -325,10 +403,13 @@ pub fn plan(
             }
         }
     }
+    let peak_effort_ratio = peak_effort_ratio(model, &trajectory, &model.limits().effort);
     Ok(Plan {
         trajectory,
         target_q,
         warnings: warns,
+        timing,
+        peak_effort_ratio,
     })
 }
 
@@ -449,6 +530,14 @@ fn excursion(tr: &Trajectory) -> ([f64; NDOF], [f64; NDOF]) {
         }
     }
     (lo, hi)
+}
+
+fn effort_unit(j: usize) -> &'static str {
+    if j == Y_B {
+        "N"
+    } else {
+        "N·m"
+    }
 }
 
 fn speed_unit(j: usize) -> &'static str {

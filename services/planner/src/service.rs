@@ -23,8 +23,10 @@ pub const KEPT_EPOCHS: usize = 8;
 /// What the planner wants done after a message.
 #[derive(Debug, Clone)]
 pub enum Output {
-    /// Publish on `plan` (new, or re-published for a repeated admission).
+    /// Publish a new result on `plan` (and keep it in the history).
     Publish(v1::PlanResult),
+    /// Publish a result again on `plan` (a repeated admission).
+    Repeat(v1::PlanResult),
     /// Publish an Event.
     Event(EventSpec<'static>),
 }
@@ -55,6 +57,46 @@ impl Planner {
             cfg,
             source,
             epochs: Vec::new(),
+        }
+    }
+
+    /// Take back results published before (a restart with `history_dir`), in order.
+    pub fn restore(&mut self, results: Vec<v1::PlanResult>) {
+        for r in results {
+            let e = self.epoch(wmra_proto::epoch_of(&r));
+            if e.published.insert(r.goal_id, r.clone()).is_none() {
+                e.history.push(r);
+            }
+        }
+    }
+
+    /// What this planner accepts (served on `planners/<name>`).
+    pub fn info(&self) -> v1::PlannerInfo {
+        let timing = match self.cfg.params.timing {
+            crate::Timing::Velocity => format!(
+                "timed at {} x the shortest duration within the velocity limits",
+                self.cfg.params.duration_safety
+            ),
+            crate::Timing::Torque => format!(
+                "timed to the shortest duration within the velocity limits and {} of the effort limits (inverse dynamics along the path)",
+                self.cfg.params.effort_fraction
+            ),
+        };
+        v1::PlannerInfo {
+            header: Some(wmra_proto::header(&self.source)),
+            name: self.cfg.instance.clone(),
+            description: format!(
+                "closed-form IK with the goal's track policy at every via point and the target (targets kept {} rad / {} m inside the limits when possible), cubic or quintic joint paths; {timing}",
+                self.cfg.params.joint_margin, self.cfg.params.track_margin
+            ),
+            path_kinds: vec![v1::PathKind::Cubic as i32, v1::PathKind::Quintic as i32],
+            track_policies: vec![
+                v1::TrackPolicy::Nearest as i32,
+                v1::TrackPolicy::Fixed as i32,
+                v1::TrackPolicy::Manipulability as i32,
+            ],
+            via_points: true,
+            fixed_duration: true,
         }
     }
 
@@ -103,7 +145,7 @@ impl Planner {
         if let Some(done) = done {
             if done.step == adm.step {
                 // The plant re-sent the state: answer again with the same result.
-                return vec![Output::Publish(done)];
+                return vec![Output::Repeat(done)];
             }
             return vec![Output::Event(
                 EventSpec::warn(
@@ -120,8 +162,13 @@ impl Planner {
         }
         let start = Start::from_admission(&adm);
         let mut out = Vec::new();
+        let mut info = None;
         let outcome = match plan(&self.cfg.model, &self.cfg.params, &adm.goal, &start) {
             Ok(p) => {
+                info = Some(v1::PlanInfo {
+                    timing: p.timing.to_string(),
+                    peak_effort_ratio: crate::timing::as_list(&p.peak_effort_ratio),
+                });
                 for w in p.warnings {
                     out.push(Output::Event(
                         EventSpec::warn(w.code, format!("goal {id}: {}", w.message))
@@ -148,6 +195,7 @@ impl Planner {
             goal_id: id,
             step: adm.step,
             outcome: Some(outcome),
+            info,
         };
         let e = self.epoch(adm.epoch);
         e.published.insert(id, result.clone());
@@ -179,11 +227,28 @@ pub async fn run(
         .declare_queryable(history_key.clone())
         .await
         .map_err(|e| anyhow::anyhow!("declare queryable {history_key}: {e}"))?;
+    let info_key = topics.planner_info(&name);
+    let info_queryable = session
+        .declare_queryable(info_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("declare queryable {info_key}: {e}"))?;
+    let mut planner = Planner::new(cfg.clone());
+    let file = match &cfg.params.history_dir {
+        Some(dir) => {
+            let (file, old) = crate::history::HistoryFile::open(dir, topics.run(), &name)
+                .with_context(|| format!("history_dir {}", dir.display()))?;
+            tracing::info!(planner = %name, restored = old.len(), file = %file.path().display(), "plan history");
+            planner.restore(old);
+            Some(file)
+        }
+        None => None,
+    };
+    let info = wmra_proto::encode(&planner.info());
+    // The token last: a peer that sees it sees the subscriber and the queryables too.
     let node = builder.announce().await?;
     let plans = node.publisher(topics.plan()).await?;
     tracing::info!(planner = %name, run = topics.run(), "planner ready");
 
-    let mut planner = Planner::new(cfg);
     tokio::pin!(shutdown);
     loop {
         let outputs = tokio::select! {
@@ -202,10 +267,24 @@ pub async fn run(
                 }
                 Vec::new()
             }
+            q = info_queryable.recv_async() => {
+                let query = q.map_err(|e| anyhow::anyhow!("info queryable closed: {e}"))?;
+                if let Err(e) = query.reply(info_key.clone(), info.clone()).await {
+                    tracing::warn!("info reply failed: {e}");
+                }
+                Vec::new()
+            }
         };
         for o in outputs {
             match o {
-                Output::Publish(r) => plans.put(&r).await?,
+                Output::Publish(r) => {
+                    if let Some(f) = &file {
+                        f.append(&r)
+                            .with_context(|| format!("plan history {}", f.path().display()))?;
+                    }
+                    plans.put(&r).await?
+                }
+                Output::Repeat(r) => plans.put(&r).await?,
                 Output::Event(ev) => node.event(ev).await,
             }
         }
@@ -260,7 +339,7 @@ mod tests {
     fn published(out: &[Output]) -> Vec<&v1::PlanResult> {
         out.iter()
             .filter_map(|o| match o {
-                Output::Publish(r) => Some(r),
+                Output::Publish(r) | Output::Repeat(r) => Some(r),
                 Output::Event(_) => None,
             })
             .collect()
@@ -270,7 +349,7 @@ mod tests {
         out.iter()
             .filter_map(|o| match o {
                 Output::Event(e) => Some(e),
-                Output::Publish(_) => None,
+                Output::Publish(_) | Output::Repeat(_) => None,
             })
             .collect()
     }

@@ -4,6 +4,7 @@
 use approx::assert_relative_eq;
 use wmra_model::ik::{self, IkOptions, TrackPolicy};
 use wmra_model::kinematics::tool_position;
+use wmra_model::trajectory::Trajectory;
 use wmra_model::{Model, Vector3, Vector4, NDOF, Y_B};
 use wmra_planner::plan::*;
 use wmra_planner::Params;
@@ -349,4 +350,145 @@ fn planning_is_deterministic() {
     let a = plan(&m, &Params::default(), &g, &start).expect("plans");
     let b = plan(&m, &Params::default(), &g, &start).expect("plans");
     assert_eq!(a, b);
+}
+
+/// The paper's Pos2 from the home pose under Table 2's limits: the default planner keeps the
+/// joint targets `joint_margin` inside the limits (the arm then never touches an end stop at
+/// the target), where the planner without a margin lands exactly on theta3 = 10 deg.
+#[test]
+fn targets_keep_the_margin_from_the_limits_when_the_goal_allows() {
+    let m = Model::default();
+    let pos2 = [0.251, 0.645, 0.175];
+    let start = Start::at_rest(
+        0.0,
+        Vector4::new(
+            std::f64::consts::FRAC_PI_2,
+            std::f64::consts::FRAC_PI_4,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+        ),
+    );
+    let none = Params {
+        joint_margin: 0.0,
+        track_margin: 0.0,
+        ..Params::default()
+    };
+    let tight = plan(&m, &none, &goal(pos2), &start).expect("plans");
+    let lim = m.limits().position;
+    let gap = |q: &Vector4<f64>| {
+        (0..NDOF)
+            .map(|j| (q[j] - lim[j].min).min(lim[j].max - q[j]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    assert!(
+        gap(&tight.target_q) < 1e-9,
+        "without a margin Pos2 sits on a limit"
+    );
+    let p = plan(&m, &Params::default(), &goal(pos2), &start).expect("plans");
+    let tool = tool_position(&m, &p.target_q);
+    assert!((tool - Vector3::from(pos2)).norm() < 1e-9);
+    let margins = Params::default().margins();
+    for j in 0..NDOF {
+        let d = (p.target_q[j] - lim[j].min).min(lim[j].max - p.target_q[j]);
+        assert!(
+            d >= margins[j] - 1e-12,
+            "coordinate {j}: {d} from its limit"
+        );
+    }
+    assert!(
+        !p.warnings.iter().any(|w| w.code == warnings::LIMIT_MARGIN),
+        "{:?}",
+        p.warnings
+    );
+    // A target that only the limit itself reaches: planned there, with a warning.
+    let edge = Vector4::new(1.0, 0.5, lim[2].min, 0.2);
+    let mut g = goal(reachable_from(&m, edge));
+    g.options = Some(v1::GoalOptions {
+        track_policy: v1::TrackPolicy::Fixed as i32,
+        track_position: Some(0.2),
+        ..Default::default()
+    });
+    let p = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect("plans");
+    assert!(
+        p.warnings.iter().any(|w| w.code == warnings::LIMIT_MARGIN),
+        "{:?}",
+        p.warnings
+    );
+}
+
+/// Torque timing: the shortest duration within the velocity limits and the effort bounds.
+#[test]
+fn torque_timing_is_the_shortest_within_the_effort_bounds() {
+    let m = Model::default();
+    let g = goal(reachable_from(&m, Vector4::new(2.2, 0.9, 0.5, 0.35)));
+    let start = Start::at_rest(0.0, home());
+    let velocity = plan(&m, &Params::default(), &g, &start).expect("plans");
+    assert_eq!(velocity.timing, "velocity_limits");
+    for fraction in [0.9, 0.3, 0.05] {
+        let params = Params {
+            timing: wmra_planner::Timing::Torque,
+            effort_fraction: fraction,
+            ..Params::default()
+        };
+        let p = plan(&m, &params, &g, &start).expect("plans");
+        assert_eq!(p.timing, "torque_limits");
+        let bounds = params.effort_bounds(&m);
+        let ratio = wmra_planner::timing::peak_effort_ratio(&m, &p.trajectory, &bounds);
+        assert!(ratio.iter().all(|r| *r <= 1.0), "{fraction}: {ratio:?}");
+        // Shortest: 1 % faster breaks a bound or a velocity limit.
+        let d = p.trajectory.duration();
+        let faster = Trajectory::cubic(0.0, home(), p.target_q, d * 0.99).expect("cubic");
+        let r = wmra_planner::timing::peak_effort_ratio(&m, &faster, &bounds);
+        let v = peak_speed(&faster);
+        let broken = r.iter().any(|x| *x > 1.0)
+            || (0..NDOF).any(|j| v[j] > m.limits().velocity[j] * (1.0 + 1e-9));
+        assert!(
+            broken,
+            "{fraction}: {d} s is not the shortest ({r:?}, {v:?})"
+        );
+        eprintln!(
+            "effort_fraction {fraction}: {d:.4} s (velocity timing {:.4} s)",
+            velocity.trajectory.duration()
+        );
+    }
+    // Bounds below gravity: no duration works, the reason names the joint.
+    let params = Params {
+        timing: wmra_planner::Timing::Torque,
+        effort_limits: Some([1e-4; NDOF]),
+        ..Params::default()
+    };
+    let e = plan(&m, &params, &g, &start).expect_err("infeasible");
+    assert_eq!(e.code, codes::EFFORT_LIMIT);
+    assert!(e.reason.contains("effort bound"), "{}", e.reason);
+}
+
+/// Each via point resolves the track with the goal's policy, from the previous point's track
+/// position: a via point out of reach at the current track position moves the track.
+#[test]
+fn via_points_resolve_the_track_per_point() {
+    let m = Model::default();
+    let start = Start::at_rest(0.0, home());
+    let via_q = Vector4::new(1.4, 0.5, 1.0, 0.45);
+    let via = reachable_from(&m, via_q);
+    let at_home = ik::solve(
+        &m,
+        &Vector3::from(via),
+        &IkOptions {
+            limits: true,
+            track: TrackPolicy::Fixed(home()[Y_B]),
+        },
+    );
+    assert!(at_home.is_err(), "the via point needs the track to move");
+    let mut g = goal(reachable_from(&m, Vector4::new(1.2, 0.6, 1.1, 0.45)));
+    g.via = vec![to_vec3(via)];
+    let p = plan(&m, &Params::default(), &g, &start).expect("plans");
+    let t1 = p.trajectory.segments[1].t0;
+    let at_via = p.trajectory.sample(t1).q;
+    let tool = tool_position(&m, &at_via);
+    assert!((tool - Vector3::from(via)).norm() < 1e-9);
+    assert!(
+        at_via[Y_B] > home()[Y_B] + 0.1,
+        "track moved to {}",
+        at_via[Y_B]
+    );
 }
