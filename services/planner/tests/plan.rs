@@ -492,3 +492,47 @@ fn via_points_resolve_the_track_per_point() {
         at_via[Y_B]
     );
 }
+
+/// The paper's motion Pos1 → Pos2 (limits left aside, base to y_b = 0.54 m) without a fixed
+/// duration: the default planner's duration (1.25 × the velocity-limited minimum) against the
+/// torque-limited planner's (the shortest within the velocity limits and 90 % of the effort
+/// limits). Printed for the record; the torque plan stays within its bounds.
+#[test]
+fn papers_motion_timed_by_velocity_and_by_torque() {
+    let m = Model::default();
+    let q1 = ik::solve(
+        &m,
+        &Vector3::new(0.31, 0.0, 0.10),
+        &IkOptions {
+            limits: false,
+            track: TrackPolicy::Fixed(0.0),
+        },
+    )
+    .expect("Pos1 reachable");
+    let mut g = goal([0.251, 0.645, 0.175]);
+    g.options = Some(v1::GoalOptions {
+        ignore_limits: true,
+        track_policy: v1::TrackPolicy::Fixed as i32,
+        track_position: Some(0.54),
+        ..Default::default()
+    });
+    let start = Start::at_rest(0.0, q1);
+    let velocity = plan(&m, &Params::default(), &g, &start).expect("plans");
+    let torque_params = Params {
+        timing: wmra_planner::Timing::Torque,
+        ..Params::default()
+    };
+    let torque = plan(&m, &torque_params, &g, &start).expect("plans");
+    let (dv, dt) = (velocity.trajectory.duration(), torque.trajectory.duration());
+    eprintln!(
+        "Pos1 -> Pos2: velocity timing {dv:.4} s (peak effort ratios {:?}), torque timing {dt:.4} s (peak effort ratios {:?})",
+        velocity.peak_effort_ratio, torque.peak_effort_ratio
+    );
+    assert!(
+        dt <= dv,
+        "the torque planner is never slower here: {dt} vs {dv}"
+    );
+    let bounds = torque_params.effort_bounds(&m);
+    let r = wmra_planner::timing::peak_effort_ratio(&m, &torque.trajectory, &bounds);
+    assert!(r.iter().all(|x| *x <= 1.0), "{r:?}");
+}
