@@ -1,0 +1,56 @@
+"""The key expressions a planner uses, namespaced by a run id: ``wmra/<run>/<topic>``.
+
+The Python twin of the part of ``proto/src/topics.rs`` that concerns planners (that file is the
+one table of every key).
+"""
+
+from __future__ import annotations
+
+import re
+
+DEFAULT_RUN = "default"
+PLANNER = "planner"
+"""The service name in liveliness tokens and Event sources."""
+
+_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+
+
+def validate_name(value: str, what: str = "name") -> str:
+    """A run id or planner name: 1..=64 characters of ``[A-Za-z0-9_-]``."""
+    if not _NAME.fullmatch(value):
+        raise ValueError(f"{what} {value!r} is invalid: must be 1..=64 characters of [A-Za-z0-9_-]")
+    return value
+
+
+class Topics:
+    """Every key one planner of run ``run`` uses."""
+
+    def __init__(self, run: str):
+        self.run = validate_name(run, "run id")
+
+    def _key(self, topic: str) -> str:
+        return f"wmra/{self.run}/{topic}"
+
+    def admission(self, planner: str) -> str:
+        """Admissions of goals addressed to ``planner`` (plant -> that planner)."""
+        return self._key(f"admission/{planner}")
+
+    def plan(self) -> str:
+        """Plan results (planners -> dynamics, bridge)."""
+        return self._key("plan")
+
+    def plan_history(self, planner: str) -> str:
+        """The queryable holding ``planner``'s results."""
+        return self._key(f"plan/history/{planner}")
+
+    def planner_info(self, planner: str) -> str:
+        """The queryable describing ``planner`` (``PlannerInfo``, read by ``wmra planners``)."""
+        return self._key(f"planners/{planner}")
+
+    def event(self) -> str:
+        """Events (everyone -> bridge, ``wmra goal``, planners reading ``plan_refused``)."""
+        return self._key("event")
+
+    def alive(self, service: str, instance: str) -> str:
+        """Liveliness token of one service instance."""
+        return self._key(f"alive/{service}/{instance}")
