@@ -139,6 +139,7 @@ fn typical_state() -> wmra_proto::v1::JointState {
             0.345_678_901_23,
             0.456_789_012_34,
         ],
+        latest_goal: None,
     }
 }
 
@@ -304,4 +305,51 @@ async fn stop_all<T>(
     let value = result?;
     stopped?;
     Ok(value)
+}
+
+/// `wmra bench fused`: fused lockstep steps per second.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FusedBench {
+    /// Steps of each run.
+    pub steps: u64,
+    /// Median steps per wall second without a record.
+    pub steps_per_s: f64,
+    /// Median steps per wall second writing the JSONL record to a file.
+    pub steps_per_s_recording: f64,
+    /// Bytes of one record.
+    pub record_bytes: u64,
+}
+
+/// Run the default goal fused `runs` times without and with a record.
+pub fn fused(sim_seconds: f64, runs: u32) -> anyhow::Result<FusedBench> {
+    use anyhow::Context;
+    let dir = std::env::temp_dir().join(format!("wmra-bench-fused-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    let record = dir.join("run.jsonl");
+    let mut o = crate::embedded::RunOptions::new([0.20, 0.30, 0.25]);
+    o.duration = Some(sim_seconds);
+    let mut plain = Vec::new();
+    let mut recording = Vec::new();
+    let mut steps = 0;
+    for _ in 0..runs {
+        o.record = None;
+        let r = crate::fused::run(&o)?;
+        steps = r.recorded_steps;
+        plain.push(r.recorded_steps as f64 / r.wall_seconds);
+        o.record = Some(record.clone());
+        let r = crate::fused::run(&o)?;
+        recording.push(r.recorded_steps as f64 / r.wall_seconds);
+    }
+    let bytes = std::fs::metadata(&record).map(|m| m.len()).unwrap_or(0);
+    let _ = std::fs::remove_dir_all(&dir);
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok(FusedBench {
+        steps,
+        steps_per_s: median(&mut plain),
+        steps_per_s_recording: median(&mut recording),
+        record_bytes: bytes,
+    })
 }

@@ -82,6 +82,16 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 20_000)]
         roundtrips: u64,
     },
+    /// Fused lockstep steps/s (`wmra run --fused`), without and with the JSONL record, as one
+    /// JSON object.
+    Fused {
+        /// Sim seconds of each measured motion (1 kHz control).
+        #[arg(long, default_value_t = 10.0)]
+        sim_seconds: f64,
+        /// Runs of each kind (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        runs: u32,
+    },
     /// (internal) The echo side of the round-trip probe.
     #[command(hide = true)]
     Pong {
@@ -212,6 +222,10 @@ pub struct RunArgs {
     /// Give up after this many wall-clock seconds.
     #[arg(long, default_value_t = 600.0, value_name = "SECONDS")]
     pub timeout: f64,
+    /// Run the same cores in one loop, without the bus (no Rerun output; the record is
+    /// byte-identical to the bus run's).
+    #[arg(long, conflicts_with_all = ["save", "connect", "spawn"])]
+    pub fused: bool,
 }
 
 /// `wmra goal`.
@@ -343,7 +357,13 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         Command::Run(args) => {
             let opts = args.options()?;
             let goal = opts.goal;
-            let report = embedded::run(opts).await?;
+            let report = if args.fused {
+                tokio::task::spawn_blocking(move || crate::fused::run(&opts))
+                    .await
+                    .context("the fused run")??
+            } else {
+                embedded::run(opts).await?
+            };
             let o = &report.outcome;
             println!(
                 "{} after {} steps ({:.3} s sim, {:.3} s wall, {:.0} steps/s)",
@@ -471,6 +491,19 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             }
             let exe = std::env::current_exe().context("locating the wmra executable")?;
             let r = crate::bench::lockstep(&exe, sim_seconds, roundtrips).await?;
+            println!("{}", serde_json::to_string(&r)?);
+            Ok(0)
+        }
+        Command::Bench {
+            what: BenchWhat::Fused { sim_seconds, runs },
+        } => {
+            if !(sim_seconds.is_finite() && sim_seconds > 0.0 && sim_seconds <= 3600.0) {
+                bail!("--sim-seconds {sim_seconds}: must be in (0, 3600]");
+            }
+            if !(1..=1000).contains(&runs) {
+                bail!("--runs {runs}: must be in 1..=1000");
+            }
+            let r = crate::bench::fused(sim_seconds, runs)?;
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }

@@ -17,6 +17,7 @@ pub mod args;
 pub mod bench;
 pub mod cli;
 pub mod embedded;
+pub mod fused;
 pub mod goal;
 pub mod model_cmd;
 pub mod planners_cmd;

@@ -218,6 +218,17 @@ async fn a_plan_that_breaks_the_contract_ends_its_goal_naming_the_field() {
     };
     assert!(!finished.success);
     assert!(finished.reason.contains("at most 6"), "{}", finished.reason);
+    assert_eq!(
+        finished.reason.matches("was refused").count(),
+        1,
+        "said once: {}",
+        finished.reason
+    );
+    assert_eq!(
+        refused.header.as_ref().map(|h| h.epoch),
+        Some(1),
+        "the Event belongs to run 1"
+    );
     let out = within("plant", plant).await.expect("joined").expect("ok");
     assert!(!out.success, "{}", out.reason);
     eprintln!("7 coefficients: goal_rejected {took:?} after the plan");
@@ -475,11 +486,13 @@ async fn a_restarted_dynamics_service_reloads_the_history_and_answers_identicall
             vec![v1::AdmittedGoal {
                 goal_id: 7,
                 planner: "default".into(),
+                step: 0,
             }]
         } else {
             vec![]
         },
         applied_tau: vec![],
+        latest_goal: None,
     };
     let p = wmra_model::kinematics::tool_position(
         &Model::default(),

@@ -196,6 +196,8 @@ async fn a_restarted_planner_keeps_its_history_and_a_later_dynamics_restart_resu
         }
     };
     wait_step(200).await;
+    // Stop listening to the states (an undrained subscriber would hold up the plant).
+    drop(states);
     // The planner dies after planning; a new one starts from its file.
     planner.kill();
     planner = mesh.spawn(0, "planner", &["--history-dir", hist], &dir);

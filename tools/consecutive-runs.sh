@@ -17,7 +17,7 @@ for i in $(seq 1 "$n"); do
   fi
   steps=$(sed -n 's/^reached after \([0-9]*\) steps.*/\1/p' <<<"$out")
   lines=$(wc -l <"$rec")
-  first=$(head -c 12 "$rec")
+  first=$(head -c 11 "$rec")
   if [[ "$first" != '{"step":0,"' || "$lines" -ne $((steps + 1)) ]]; then
     echo "run $i: $lines lines for $steps steps, first line starts ${first}"; exit 1
   fi

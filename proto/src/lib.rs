@@ -163,6 +163,7 @@ mod tests {
             tool: None,
             admitted_goals: vec![],
             applied_tau: Vec::new(),
+            latest_goal: None,
         };
         let back: v1::JointState = decode(&encode(&s)).expect("decodes");
         assert_eq!(back, s);

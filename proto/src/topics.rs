@@ -1,8 +1,6 @@
 //! The one table of Zenoh key expressions. Every key is namespaced by a run id so that
 //! several runs can share a Zenoh network: `wmra/<run>/<topic>`.
 //!
-//! | key                              | message        | publisher        | subscribers                 |
-//! |----------------------------------|----------------|------------------|-----------------------------|
 //! Data flows one way: client → plant → planner → dynamics → plant.
 //!
 //! | key                              | message        | publisher        | subscribers                 |

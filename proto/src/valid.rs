@@ -78,6 +78,8 @@ pub struct StateView {
     pub admitted: Vec<(u64, String)>,
     /// Torque held over the previous step, when sent.
     pub applied_tau: Option<Vector4<f64>>,
+    /// The latest goal admitted so far: (goal id, planner, admission step).
+    pub latest: Option<(u64, String, u64)>,
 }
 
 fn epoch_of(h: Option<&v1::Header>) -> u64 {
@@ -131,6 +133,33 @@ pub fn joint_state(s: &v1::JointState) -> Result<StateView, FieldError> {
         }
         admitted.push((a.goal_id, a.planner.clone()));
     }
+    let latest = match &s.latest_goal {
+        None => None,
+        Some(a) => {
+            if a.goal_id == 0 {
+                return Err(FieldError::new(
+                    "JointState.latest_goal.goal_id",
+                    "is 0, must be non-zero",
+                ));
+            }
+            if validate_name(&a.planner).is_err() {
+                return Err(FieldError::new(
+                    "JointState.latest_goal.planner",
+                    format!(
+                        "is {:?}, must be 1..=64 characters of [A-Za-z0-9_-]",
+                        a.planner
+                    ),
+                ));
+            }
+            if a.step > s.step {
+                return Err(FieldError::new(
+                    "JointState.latest_goal.step",
+                    format!("is {}, must be <= JointState.step = {}", a.step, s.step),
+                ));
+            }
+            Some((a.goal_id, a.planner.clone(), a.step))
+        }
+    };
     Ok(StateView {
         epoch: epoch_of(s.header.as_ref()),
         step: s.step,
@@ -140,6 +169,7 @@ pub fn joint_state(s: &v1::JointState) -> Result<StateView, FieldError> {
         tool,
         admitted,
         applied_tau,
+        latest,
     })
 }
 
@@ -396,8 +426,10 @@ mod tests {
             admitted_goals: vec![v1::AdmittedGoal {
                 goal_id: 1,
                 planner: "default".into(),
+                step: 3,
             }],
             applied_tau: vec![],
+            latest_goal: None,
         }
     }
 

@@ -222,6 +222,8 @@ pub struct Node {
     topics: Topics,
     service: &'static str,
     source: String,
+    /// The run generation this node's messages belong to (0: none yet).
+    epoch: std::sync::atomic::AtomicU64,
     events: Publisher<'static>,
     _token: zenoh::liveliness::LivelinessToken,
 }
@@ -265,7 +267,16 @@ impl Node {
     }
     /// A header for a message this node publishes.
     pub fn header(&self) -> v1::Header {
-        wmra_proto::header(&self.source)
+        wmra_proto::header_in(&self.source, self.epoch())
+    }
+    /// The run generation stamped on this node's headers (its Events included).
+    pub fn epoch(&self) -> u64 {
+        self.epoch.load(std::sync::atomic::Ordering::Relaxed)
+    }
+    /// Stamp `epoch` on this node's headers from now on (a service that serves a new run).
+    pub fn set_epoch(&self, epoch: u64) {
+        self.epoch
+            .store(epoch, std::sync::atomic::Ordering::Relaxed);
     }
 
     /// Declare a publisher (reliable, blocking on congestion so nothing is dropped, express).
@@ -359,6 +370,7 @@ impl NodeBuilder {
             topics: self.topics,
             service: self.service,
             source: self.source,
+            epoch: std::sync::atomic::AtomicU64::new(0),
             events: self.events,
             _token: token,
         })

@@ -76,6 +76,7 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
                 tool: None,
                 admitted_goals: vec![],
                 applied_tau: Vec::new(),
+                latest_goal: None,
             })
             .await?;
         torque_pub.put(&torque_msg(plant.header(), k)).await?;
@@ -122,6 +123,7 @@ fn state_msg(h: v1::Header, k: u64) -> v1::JointState {
         tool: None,
         admitted_goals: vec![],
         applied_tau: Vec::new(),
+        latest_goal: None,
     }
 }
 

@@ -215,6 +215,7 @@ impl Bridge {
         match self.epoch {
             None => {
                 self.epoch = Some(epoch);
+                self.node.set_epoch(epoch);
                 true
             }
             Some(e) if e == epoch => true,

@@ -76,8 +76,8 @@ pub struct Controller {
     admitted_at: BTreeMap<u64, Vec<u64>>,
     /// Valid results for goals at steps not seen yet (a plan may overtake its state).
     early: BTreeMap<u64, v1::PlanResult>,
-    /// Refused results for goals at steps not seen yet: (step, reason).
-    early_refused: BTreeMap<u64, (u64, String)>,
+    /// Refused results for goals at steps not seen yet: (step, planner, reason).
+    early_refused: BTreeMap<u64, (u64, Option<String>, String)>,
     /// Results of other epochs (a new run's plan may overtake its first state).
     other_epochs: VecDeque<v1::PlanResult>,
     /// The newest state that cannot be answered yet.
@@ -213,8 +213,9 @@ impl Controller {
         reason: String,
     ) -> Vec<Output> {
         let from = planner.map_or_else(|| "a planner".to_string(), |p| format!("planner {p:?}"));
+        let raw = reason;
         let reason = format!(
-            "the PlanResult from {from} for goal {goal_id} (step {step}) was refused: {reason}"
+            "the PlanResult from {from} for goal {goal_id} (step {step}) was refused: {raw}"
         );
         if let Some(a) = self.awaited.get(&goal_id).cloned() {
             return self.reject(goal_id, a.step, codes::PLAN_REFUSED, reason);
@@ -222,7 +223,8 @@ impl Controller {
         if goal_id != 0 && !self.known.contains_key(&goal_id) && !self.seen(step) {
             // Its state has not come yet: the goal ends rejected when it does.
             if self.early_refused.len() < MAX_EARLY {
-                self.early_refused.insert(goal_id, (step, reason.clone()));
+                self.early_refused
+                    .insert(goal_id, (step, planner.map(str::to_string), raw));
             }
             return vec![Output::Event(ev_at(
                 EventSpec::warn(codes::PLAN_REFUSED, reason).goal(goal_id),
@@ -404,10 +406,26 @@ impl Controller {
                     planner: planner.clone(),
                 },
             );
-            if let Some((step, reason)) = self.early_refused.remove(g) {
-                out.extend(self.on_plan_refused(*g, step, Some(planner), reason));
+            if let Some((step, from, reason)) = self.early_refused.remove(g) {
+                out.extend(self.on_plan_refused(*g, step, from.as_deref(), reason));
             } else if let Some(r) = self.early.remove(g) {
                 out.extend(self.on_plan(&r));
+            }
+        }
+        // The latest goal, admitted before this service's first state (a restart) or in a
+        // state it missed: its plan is needed too (the run loop re-reads the history).
+        if let Some((g, planner, step)) = &s.latest {
+            if !self.known.contains_key(g) && !self.awaited.contains_key(g) {
+                self.awaited.insert(
+                    *g,
+                    Awaited {
+                        step: *step,
+                        planner: planner.clone(),
+                    },
+                );
+                if let Some(r) = self.early.remove(g) {
+                    out.extend(self.on_plan(&r));
+                }
             }
         }
         // Early results whose step has now been seen without admitting them name no goal.
@@ -424,7 +442,7 @@ impl Controller {
                 out.extend(self.on_plan(&r));
             }
         }
-        self.early_refused.retain(|_, (step, _)| *step > s.step);
+        self.early_refused.retain(|_, (step, _, _)| *step > s.step);
         if self.blocked(s.step) {
             if self.pending.as_ref().is_none_or(|p| p.step <= s.step) {
                 self.pending = Some(s);

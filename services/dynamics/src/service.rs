@@ -38,6 +38,10 @@ pub async fn run(
     tokio::pin!(shutdown);
     // When each awaited goal started waiting (wall clock: plan_timeout bounds a peer).
     let mut since: HashMap<u64, tokio::time::Instant> = HashMap::new();
+    // While a plan is awaited, the planners' history is read again at this interval (a plan
+    // admitted before a restart, a planner that restarted too).
+    let retry = Duration::from_millis(500);
+    let mut retry_at: Option<tokio::time::Instant> = None;
     loop {
         let overdue_at = since.values().min().map(|t| *t + plan_timeout);
         let outputs = tokio::select! {
@@ -58,6 +62,7 @@ pub async fn run(
                         // A new run (or this service's first state): start afresh from the
                         // planners' history of that run.
                         out.extend(ctl.begin_epoch(epoch));
+                        node.set_epoch(epoch);
                         since.clear();
                         out.extend(load_history(session, &topics, epoch, history_timeout, &mut ctl).await?);
                     }
@@ -66,6 +71,13 @@ pub async fn run(
                 }
                 Err(e) => vec![Output::Event(wmra_bus::refused(states.key(), &e, e.code()))],
             },
+            () = sleep_until(retry_at), if retry_at.is_some() => {
+                retry_at = None;
+                match ctl.epoch() {
+                    Some(epoch) => load_history(session, &topics, epoch, history_timeout, &mut ctl).await?,
+                    None => Vec::new(),
+                }
+            }
             () = sleep_until(overdue_at), if overdue_at.is_some() => {
                 let now = tokio::time::Instant::now();
                 let due: Vec<(u64, f64)> = since
@@ -85,6 +97,11 @@ pub async fn run(
             emit(&node, &torque, o).await?;
         }
         since.retain(|g, _| ctl.awaited().contains_key(g));
+        if ctl.awaited().is_empty() {
+            retry_at = None;
+        } else if retry_at.is_none() {
+            retry_at = Some(tokio::time::Instant::now() + retry);
+        }
         for g in ctl.awaited().keys() {
             since.entry(*g).or_insert_with(tokio::time::Instant::now);
         }

@@ -37,9 +37,11 @@ fn state(step: u64, q: Vector4<f64>, admitted: Vec<u64>) -> v1::JointState {
             .map(|goal_id| v1::AdmittedGoal {
                 goal_id,
                 planner: "default".into(),
+                step: 0,
             })
             .collect(),
         applied_tau: Vec::new(),
+        latest_goal: None,
     }
 }
 
@@ -321,4 +323,21 @@ fn extreme_but_finite_input_gives_an_error_event_not_a_panic() {
     assert_eq!(ev[0].code, "nonfinite_torque");
     assert_eq!(ev[0].severity, v1::Severity::Error);
     assert!(c.last().is_none());
+}
+
+#[test]
+fn a_service_that_joins_after_an_admission_waits_for_the_latest_goal_s_plan() {
+    let mut c = controller();
+    let mut s = state(500, q0(), vec![]);
+    s.latest_goal = Some(v1::AdmittedGoal {
+        goal_id: 3,
+        planner: "default".into(),
+        step: 100,
+    });
+    // It has not heard of goal 3: it waits (the run loop re-reads the history meanwhile).
+    assert!(commands(&c.on_state(&s)).is_empty());
+    assert_eq!(c.awaited().get(&3).map(|a| a.step), Some(100));
+    let out = c.on_plan(&plan_result(3, 100));
+    let cmd = commands(&out)[0];
+    assert_eq!((cmd.step, cmd.goal_id, cmd.latest_goal_id), (500, 3, 3));
 }

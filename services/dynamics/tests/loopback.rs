@@ -38,9 +38,11 @@ fn state(step: u64, q: Vector4<f64>, qd: Vector4<f64>, admitted: Vec<u64>) -> v1
             .map(|goal_id| v1::AdmittedGoal {
                 goal_id,
                 planner: "default".into(),
+                step: 0,
             })
             .collect(),
         applied_tau: Vec::new(),
+        latest_goal: None,
     }
 }
 

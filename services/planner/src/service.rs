@@ -255,7 +255,11 @@ pub async fn run(
             biased;
             () = &mut shutdown => break,
             r = admissions.recv_raw() => match r.context("admission subscription")? {
-                Ok(a) => planner.on_admission(&a),
+                Ok(a) => {
+                    // Its Events belong to the run of the admission.
+                    node.set_epoch(wmra_proto::epoch_of(&a));
+                    planner.on_admission(&a)
+                }
                 Err(e) => vec![Output::Event(wmra_bus::refused(admissions.key(), &e, e.code()))],
             },
             q = queryable.recv_async() => {

@@ -169,6 +169,7 @@ impl Clock {
                             .get(id)
                             .map(|(_, p)| p.clone())
                             .unwrap_or_default(),
+                        step: self.step,
                     })
                     .collect()
             })
@@ -185,6 +186,15 @@ impl Clock {
             .applied
             .map(|t| t.iter().copied().collect())
             .unwrap_or_default();
+        msg.latest_goal = self.latest_goal().map(|id| v1::AdmittedGoal {
+            goal_id: id,
+            planner: self
+                .goal_msgs
+                .get(&id)
+                .map(|(_, p)| p.clone())
+                .unwrap_or_default(),
+            step: self.goal_step.get(&id).copied().unwrap_or(self.step),
+        });
         msg
     }
 
@@ -310,9 +320,7 @@ impl Clock {
     /// The safe hold at the current state: gravity compensation plus a brake that decelerates
     /// every coordinate at `hold_deceleration` (tau = G + V − M · rate · qd).
     pub fn hold_torque(&self) -> Vector4<f64> {
-        let s = &self.state;
-        let t = dynamics::terms(&self.model, &s.q, &s.qd);
-        t.gravity + t.velocity - t.mass_matrix * (s.qd * self.params.hold_deceleration)
+        hold_torque(&self.model, self.params.hold_deceleration, &self.state)
     }
 
     /// Judge a torque command received while waiting for the current step (commands of other
@@ -369,6 +377,13 @@ impl Clock {
     }
 }
 
+/// The safe hold at state `s`: gravity compensation plus a brake that decelerates every
+/// coordinate at `rate` (1/s): tau = G + V − M · rate · qd.
+pub fn hold_torque(model: &Model, rate: f64, s: &State) -> Vector4<f64> {
+    let t = dynamics::terms(model, &s.q, &s.qd);
+    t.gravity + t.velocity - t.mass_matrix * (s.qd * rate)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -411,7 +426,8 @@ mod tests {
             msg.admitted_goals,
             vec![v1::AdmittedGoal {
                 goal_id: 1,
-                planner: "default".into()
+                planner: "default".into(),
+                step: 0,
             }]
         );
         let adm = c.admission_messages(&wmra_proto::header_in("p", 5));

@@ -27,12 +27,11 @@ pub(crate) struct Io {
     pub(crate) planners: Liveness,
     /// Goals waiting for their planner's token.
     pub(crate) waiting: WaitingGoals,
-    pub(crate) epoch: u64,
 }
 
 impl Io {
     pub(crate) fn header(&self) -> v1::Header {
-        wmra_proto::header_in(self.node.source(), self.epoch)
+        self.node.header()
     }
 
     pub(crate) async fn publish_state(&mut self, clock: &mut Clock) -> anyhow::Result<()> {

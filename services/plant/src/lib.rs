@@ -80,6 +80,7 @@ pub async fn run(
     let goal = builder.subscriber(topics.goal()).await?;
     let control = builder.subscriber(topics.control()).await?;
     let node = builder.announce().await?;
+    node.set_epoch(epoch);
     let state_pub = node.publisher(topics.state()).await?;
     let clock_pub = node.publisher(topics.clock()).await?;
     let dynamics = Liveness::watch(session, topics.alive_any(service::DYNAMICS)).await?;
@@ -95,7 +96,6 @@ pub async fn run(
         dynamics,
         planners,
         waiting: WaitingGoals::default(),
-        epoch,
     };
     tracing::info!(run = topics.run(), epoch, "plant starting");
     let mut clock = Clock::new(cfg.model.clone(), cfg.params.clone(), epoch);
@@ -463,6 +463,7 @@ pub fn state_message(
         tool: Some(wmra_proto::check::to_vec3([tool.x, tool.y, tool.z])),
         admitted_goals: admitted,
         applied_tau: Vec::new(),
+        latest_goal: None,
     }
 }
 

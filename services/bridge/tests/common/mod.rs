@@ -195,6 +195,7 @@ pub fn state(rig: &Rig, step: u64) -> v1::JointState {
         tool: None,
         admitted_goals: vec![],
         applied_tau: Vec::new(),
+        latest_goal: None,
     }
 }
 
