@@ -58,6 +58,9 @@ pub enum Command {
     Workspace(WorkspaceArgs),
     /// Reproduce the paper: figures 4-12 as PNG/SVG and a page with the numbers.
     Report(crate::report_cmd::ReportArgs),
+    /// Many fused runs from one TOML file (a base, a grid and/or a list of runs) in parallel:
+    /// results.csv and summary.png in --out.
+    Sweep(crate::sweep::SweepArgs),
 }
 
 /// `wmra bench ...`.
@@ -519,6 +522,12 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         }
         Command::Report(args) => {
             crate::report_cmd::run(&args).await?;
+            Ok(0)
+        }
+        Command::Sweep(args) => {
+            tokio::task::spawn_blocking(move || crate::sweep::run(&args))
+                .await
+                .context("the sweep")??;
             Ok(0)
         }
     }

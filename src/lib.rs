@@ -9,6 +9,7 @@
 //! - [`procs`]: service processes on a loopback mesh (bench and tests).
 //! - [`workspace_cmd`]: `wmra workspace`.
 //! - [`report_cmd`]: `wmra report`, the paper's figures and numbers (crate `wmra-report`).
+//! - [`sweep`]: `wmra sweep`, many fused runs from one file in parallel, a results table.
 //!
 //! The services themselves are the crates `wmra-planner`, `wmra-dynamics`, `wmra-plant`,
 //! `wmra-bridge`; the numeric core is `wmra-model`; see ARCHITECTURE.md.
@@ -23,4 +24,5 @@ pub mod model_cmd;
 pub mod planners_cmd;
 pub mod procs;
 pub mod report_cmd;
+pub mod sweep;
 pub mod workspace_cmd;
