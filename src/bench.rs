@@ -180,11 +180,15 @@ pub async fn lockstep(
     exe: &std::path::Path,
     sim_seconds: f64,
     roundtrips: u64,
+    link: crate::procs::Link,
+    config: Option<std::path::PathBuf>,
 ) -> anyhow::Result<LockstepBench> {
     use anyhow::Context;
     use wmra_proto::v1;
     let mut mesh = crate::procs::Mesh::new(exe, "bench", 5)?;
     mesh.rust_log = "warn".into();
+    mesh.link = link;
+    mesh.config = config;
     let topics = mesh.args(3).topics()?;
     let session = mesh.args(3).open().await?;
     let clock = wmra_bus::subscribe::<v1::ClockStatus>(&session, topics.clock()).await?;

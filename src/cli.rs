@@ -84,6 +84,12 @@ pub enum BenchWhat {
         /// Raw round trips to time.
         #[arg(long, default_value_t = 20_000)]
         roundtrips: u64,
+        /// How the processes reach each other.
+        #[arg(long, value_enum, default_value_t = crate::procs::Link::Tcp)]
+        link: crate::procs::Link,
+        /// A Zenoh config every process loads (e.g. deploy/same-host.json5: low latency).
+        #[arg(long, value_name = "FILE.json5")]
+        config: Option<PathBuf>,
     },
     /// Fused lockstep steps/s (`wmra run --fused`), without and with the JSONL record, as one
     /// JSON object.
@@ -484,6 +490,8 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 BenchWhat::Lockstep {
                     sim_seconds,
                     roundtrips,
+                    link,
+                    config,
                 },
         } => {
             if !(sim_seconds.is_finite() && sim_seconds > 0.0 && sim_seconds <= 3600.0) {
@@ -493,7 +501,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 bail!("--roundtrips 0: must be >= 1");
             }
             let exe = std::env::current_exe().context("locating the wmra executable")?;
-            let r = crate::bench::lockstep(&exe, sim_seconds, roundtrips).await?;
+            let r = crate::bench::lockstep(&exe, sim_seconds, roundtrips, link, config).await?;
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }

@@ -305,20 +305,8 @@ async fn run_on(
     };
     wait_alive(cli_s, topics.alive_any(service::PLANT), "the plant").await?;
 
-    let goal = v1::Goal {
-        header: Some(cli.header()),
-        id: 1,
-        target: Some(wmra_proto::check::to_vec3(opts.goal)),
-        duration: opts.duration,
-        planner: String::new(),
-        options: Some(opts.goal_options),
-        start_time: Some(0.0),
-        via: opts
-            .via
-            .iter()
-            .map(|v| wmra_proto::check::to_vec3(*v))
-            .collect(),
-    };
+    let mut goal = crate::fused::run_goal(opts);
+    goal.header = Some(cli.header());
     goal_pub.put(&goal).await?;
     let started = Instant::now();
 

@@ -68,18 +68,32 @@ impl Drop for Proc {
     }
 }
 
-/// Loopback endpoints for `n` members of one run: member i listens on its own port and
-/// connects to every other (peers retry, so start order does not matter).
+/// How the members of a [`Mesh`] reach each other on this host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Link {
+    /// TCP on 127.0.0.1.
+    #[default]
+    Tcp,
+    /// Unix-domain stream sockets (`unixsock-stream/<path>`).
+    Unix,
+}
+
+/// Loopback endpoints for `n` members of one run: member i listens on its own port (or
+/// socket) and connects to every other (peers retry, so start order does not matter).
 #[derive(Debug, Clone)]
 pub struct Mesh {
     /// Run id.
     pub run: String,
-    /// One port per member.
+    /// One port per member (also names the member's unix socket).
     pub ports: Vec<u16>,
     /// The `wmra` executable.
     pub exe: PathBuf,
     /// `RUST_LOG` of the children.
     pub rust_log: String,
+    /// The link kind.
+    pub link: Link,
+    /// A Zenoh config file every member loads (e.g. deploy/same-host.json5).
+    pub config: Option<PathBuf>,
 }
 
 impl Mesh {
@@ -90,7 +104,21 @@ impl Mesh {
             ports: wmra_bus::free_local_ports(n)?,
             exe: exe.to_path_buf(),
             rust_log: "info,zenoh=warn".into(),
+            link: Link::Tcp,
+            config: None,
         })
+    }
+    /// The endpoint member i listens on.
+    pub fn endpoint(&self, i: usize) -> String {
+        match self.link {
+            Link::Tcp => wmra_bus::tcp_local(self.ports[i]),
+            Link::Unix => format!(
+                "unixsock-stream/{}",
+                std::env::temp_dir()
+                    .join(format!("wmra-{}-{}.sock", self.run, self.ports[i]))
+                    .display()
+            ),
+        }
     }
     /// Zenoh flags of member i, connecting to every other member.
     pub fn flags(&self, i: usize) -> Vec<String> {
@@ -106,26 +134,30 @@ impl Mesh {
             "peer".into(),
             "--no-multicast-scouting".into(),
             "-l".into(),
-            wmra_bus::tcp_local(self.ports[i]),
+            self.endpoint(i),
         ];
+        if let Some(c) = &self.config {
+            v.push("--config".into());
+            v.push(c.display().to_string());
+        }
         for j in connect {
             v.push("-e".into());
-            v.push(wmra_bus::tcp_local(self.ports[*j]));
+            v.push(self.endpoint(*j));
         }
         v
     }
     /// `ZenohArgs` of member i (a session opened in this process).
     pub fn args(&self, i: usize) -> wmra_bus::ZenohArgs {
-        wmra_bus::ZenohArgs::loopback(
+        let mut a = wmra_bus::ZenohArgs::loopback(
             &self.run,
-            vec![wmra_bus::tcp_local(self.ports[i])],
-            self.ports
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, p)| wmra_bus::tcp_local(*p))
+            vec![self.endpoint(i)],
+            (0..self.ports.len())
+                .filter(|j| *j != i)
+                .map(|j| self.endpoint(j))
                 .collect(),
-        )
+        );
+        a.config = self.config.clone();
+        a
     }
     /// Start `wmra <subcommand...> <flags of member i> <extra>`, output to `log/<name>-i.log`
     /// (or discarded when `log` is None).

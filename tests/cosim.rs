@@ -186,9 +186,14 @@ fn send_goal(mesh: &Mesh, dir: &std::path::Path) -> common::Proc {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn separate_processes_give_a_bit_identical_record() {
-    let (dir, reference) = reference("procs").await;
-    let record = dir.join("procs.jsonl");
-    let mesh = Mesh::new("t-procs", 5);
+    processes_match_the_reference("procs", Mesh::new("t-procs", 5)).await;
+}
+
+/// Planner, dynamics, bridge, plant and a goal client as processes of `mesh`: the record is
+/// bit-identical to the in-process run's.
+async fn processes_match_the_reference(name: &str, mesh: Mesh) {
+    let (dir, reference) = reference(name).await;
+    let record = dir.join(format!("{name}.jsonl"));
     let mut services = start_services(&mesh, &dir, &record);
     let mut goal = send_goal(&mesh, &dir);
     let status = goal
@@ -199,6 +204,15 @@ async fn separate_processes_give_a_bit_identical_record() {
     assert_exits_ok(&mut services[2], &dir);
     assert_exits_ok(&mut services[3], &dir);
     assert_bit_identical(&reference, &read_record(&record));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_same_host_setting_over_unix_sockets_gives_a_bit_identical_record() {
+    let mut mesh = Mesh::new("t-same-host", 5);
+    mesh.0.link = wmra::procs::Link::Unix;
+    mesh.0.config =
+        Some(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/same-host.json5"));
+    processes_match_the_reference("same-host", mesh).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

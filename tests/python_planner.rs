@@ -10,6 +10,8 @@
 //! policy of `crates/model/tests/common/python.rs`).
 
 mod common;
+#[path = "../crates/model/tests/common/python.rs"]
+mod python;
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -26,7 +28,6 @@ use wmra_proto::v1;
 /// 0 and every joint within its limits (the arm starts on its flipped-shoulder branch, so the
 /// line stays at Y < 0; `python/tests/test_straight_line.py` holds the same goal).
 const GOAL: [f64; 3] = [0.10, -0.05, 0.25];
-const SKIP_VAR: &str = "WMRA_SKIP_PYTHON_CHECKS";
 const INSTALL_HINT: &str = "pip install ./python";
 /// How long the Python planner may take to show its liveliness token.
 const PLANNER_START: Duration = Duration::from_secs(30);
@@ -43,38 +44,15 @@ fn python() -> Command {
     c
 }
 
-/// Whether `check` runs: true when python3 imports the package and its dependencies. When it
-/// does not, panics with the install hint, or with `WMRA_SKIP_PYTHON_CHECKS=1` says loudly
-/// what was skipped and returns false.
+/// Whether `check` runs: true when python3 imports the package and its dependencies (the
+/// shared policy of the Python checks).
 fn require_python(check: &str) -> bool {
-    let why = match python()
-        .args(["-c", "import zenoh, google.protobuf, numpy, wmra.planner"])
-        .output()
-    {
-        Ok(o) if o.status.success() => return true,
-        Ok(o) => {
-            let stderr = String::from_utf8_lossy(&o.stderr);
-            let last = stderr.lines().rev().find(|l| !l.trim().is_empty());
-            format!(
-                "python3 cannot import the wmra package or its dependencies: {}",
-                last.unwrap_or("no error output").trim()
-            )
-        }
-        Err(e) => format!("python3 did not start: {e}"),
-    };
-    if std::env::var(SKIP_VAR).is_ok_and(|v| v == "1") {
-        let _ = writeln!(
-            std::io::stderr().lock(),
-            "\n==================== SKIPPED: {check} ====================\n{why}.\n\
-             Skipped because {SKIP_VAR}=1; install with `{INSTALL_HINT}` and unset {SKIP_VAR} \
-             to run it.\n"
-        );
-        return false;
-    }
-    panic!(
-        "{check}: {why}. Install the package with `{INSTALL_HINT}` (from the repository root), \
-         or set {SKIP_VAR}=1 to skip this check."
-    );
+    python::require_imports(
+        python(),
+        "zenoh, google.protobuf, numpy, wmra.planner",
+        check,
+        INSTALL_HINT,
+    )
 }
 
 #[test]

@@ -14,17 +14,21 @@ pub const INSTALL_HINT: &str = "pip install -r tools/requirements.txt";
 /// Whether `check` (a test's description) runs: true when `python3` imports `module`. When it
 /// does not, panics with the install hint, or with `WMRA_SKIP_PYTHON_CHECKS=1` prints what was
 /// skipped and why and returns false.
+#[allow(dead_code)]
 pub fn require_module(module: &str, check: &str) -> bool {
-    let why = match Command::new("python3")
-        .args(["-c", &format!("import {module}")])
-        .output()
-    {
+    require_imports(Command::new("python3"), module, check, INSTALL_HINT)
+}
+
+/// The same for the `imports` (comma-separated modules) of `python` (a `python3` command with
+/// its environment), with `hint` as the install hint.
+pub fn require_imports(mut python: Command, imports: &str, check: &str, hint: &str) -> bool {
+    let why = match python.args(["-c", &format!("import {imports}")]).output() {
         Ok(o) if o.status.success() => return true,
         Ok(o) => {
             let stderr = String::from_utf8_lossy(&o.stderr);
             let last = stderr.lines().rev().find(|l| !l.trim().is_empty());
             format!(
-                "python3 cannot import {module}: {}",
+                "python3 cannot import {imports}: {}",
                 last.unwrap_or("no error output").trim()
             )
         }
@@ -37,13 +41,12 @@ pub fn require_module(module: &str, check: &str) -> bool {
             std::io::stderr().lock(),
             "\n==================== SKIPPED: {check} ====================\n\
              {why}.\n\
-             Skipped because {SKIP_VAR}=1; install the package with `{INSTALL_HINT}` and unset \
-             {SKIP_VAR} to run it.\n"
+             Skipped because {SKIP_VAR}=1; install with `{hint}` and unset {SKIP_VAR} to run it.\n"
         );
         return false;
     }
     panic!(
-        "{check}: {why}. Install the test tooling with `{INSTALL_HINT}` (from the repository \
-         root), or set {SKIP_VAR}=1 to skip this check."
+        "{check}: {why}. Install with `{hint}` (from the repository root), or set {SKIP_VAR}=1 \
+         to skip this check."
     );
 }
