@@ -160,19 +160,38 @@ impl Shutdown {
 /// Open `n` peer sessions on loopback forming a full mesh: session i listens on its own port
 /// and connects to every earlier one.
 pub async fn loopback_mesh(run: &str, n: usize) -> anyhow::Result<Vec<zenoh::Session>> {
+    // A port found free may be taken by another program before the session binds it: then
+    // try again with other ports (a bounded number of times).
+    const ATTEMPTS: usize = 5;
+    let mut last = None;
+    for _ in 0..ATTEMPTS {
+        match open_mesh(run, n).await {
+            Ok(s) => return Ok(s),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| anyhow::anyhow!("no attempt made")))
+        .with_context(|| format!("opening {n} loopback sessions ({ATTEMPTS} attempts)"))
+}
+
+async fn open_mesh(run: &str, n: usize) -> anyhow::Result<Vec<zenoh::Session>> {
     let ports = free_local_ports(n).context("allocating loopback ports")?;
-    let mut sessions = Vec::with_capacity(n);
+    let mut sessions: Vec<zenoh::Session> = Vec::with_capacity(n);
     for i in 0..n {
         let args = ZenohArgs::loopback(
             run,
             vec![tcp_local(ports[i])],
             ports[..i].iter().map(|p| tcp_local(*p)).collect(),
         );
-        sessions.push(
-            args.open()
-                .await
-                .with_context(|| format!("opening session {i}"))?,
-        );
+        match args.open().await {
+            Ok(s) => sessions.push(s),
+            Err(e) => {
+                for s in sessions {
+                    let _ = s.close().await;
+                }
+                return Err(anyhow::Error::new(e).context(format!("opening session {i}")));
+            }
+        }
     }
     Ok(sessions)
 }

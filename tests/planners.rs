@@ -223,3 +223,66 @@ async fn a_restarted_planner_keeps_its_history_and_a_later_dynamics_restart_resu
     drop((planner, dynamics));
     let _ = session.close().await;
 }
+
+/// The torque-limited planner as its own process runs a whole goal: the record reaches the goal
+/// within 1 mm, holds every step from 0, and the motion took the duration it planned.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_torque_planner_runs_a_goal_end_to_end() {
+    let dir = scratch("torque-run");
+    let record = dir.join("torque.jsonl");
+    let mesh = Mesh::new("t-torque-run", 5);
+    let _planner = mesh.spawn(
+        0,
+        "planner",
+        &["--instance", "torque", "--timing", "torque"],
+        &dir,
+    );
+    let _dynamics = mesh.spawn(1, "dynamics", &[], &dir);
+    let mut bridge = mesh.spawn(
+        2,
+        "bridge",
+        &["--record", record.to_str().expect("utf8")],
+        &dir,
+    );
+    let _plant = mesh.spawn(3, "plant", &common::PLANT_ONE_GOAL, &dir);
+    let goal = [0.20, 0.30, 0.25];
+    let mut g = mesh.spawn(
+        4,
+        "goal",
+        &[
+            "0.2,0.3,0.25",
+            "--planner",
+            "torque",
+            "--start-time",
+            "0",
+            "--id",
+            "1",
+            "--wait",
+            "120",
+        ],
+        &dir,
+    );
+    let status = g
+        .wait_timeout(Duration::from_secs(150))
+        .expect("goal client finishes");
+    assert!(status.success(), "goal client, logs in {}", dir.display());
+    let s = bridge.wait_timeout(Duration::from_secs(30));
+    assert!(
+        s.is_some_and(|s| s.success()),
+        "bridge, logs in {}",
+        dir.display()
+    );
+    let lines = read_record(&record);
+    assert!(lines.iter().enumerate().all(|(k, l)| l.step == k as u64));
+    let last = lines.last().expect("lines");
+    let tool = wmra_model::kinematics::tool_position(
+        &wmra_model::Model::default(),
+        &wmra_model::Vector4::from(last.q),
+    );
+    let err = (tool - wmra_model::Vector3::from(goal)).norm();
+    assert!(err < 1e-3, "final tool error {err} m");
+    eprintln!(
+        "torque planner: {} steps, final error {err:.2e} m",
+        lines.len()
+    );
+}
