@@ -48,6 +48,9 @@ pub enum Command {
     Model(ModelArgs),
     /// Print the URDF of the model.
     Urdf(ModelArgs),
+    /// Compare two records bit for bit: exit 0 when identical, else the first step and field
+    /// that differ, both values, and how many steps differ (exit 1).
+    Diff(crate::diff_cmd::DiffArgs),
     /// Measure the model kernels.
     Bench {
         /// What to measure.
@@ -468,6 +471,11 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             let stdin = std::io::stdin();
             crate::model_cmd::serve(&model, stdin.lock(), std::io::stdout().lock())?;
             Ok(0)
+        }
+        Command::Diff(args) => {
+            let (code, text) = crate::diff_cmd::run(&args)?;
+            print!("{text}");
+            Ok(code)
         }
         Command::Urdf(args) => {
             let model = args.load()?;

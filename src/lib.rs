@@ -3,9 +3,12 @@
 //! - [`cli`]: the argument definitions and the dispatch of every subcommand.
 //! - [`args`]: argument pieces several subcommands share (the model selection).
 //! - [`embedded`]: `wmra run`, all four services in one process over loopback Zenoh.
+//! - [`fused`]: `wmra run --fused`, the same cores in one loop, no bus (the same record).
 //! - [`goal`]: `wmra goal`, a client sending a goal to a running system.
+//! - [`planners_cmd`]: `wmra planners`, the planners alive on a run and what they accept.
+//! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
-//! - [`bench`]: `wmra bench model`, `wmra bench lockstep`.
+//! - [`bench`]: `wmra bench model`, `wmra bench lockstep`, `wmra bench fused`.
 //! - [`procs`]: service processes on a loopback mesh (bench and tests).
 //! - [`workspace_cmd`]: `wmra workspace`.
 //! - [`report_cmd`]: `wmra report`, the paper's figures and numbers (crate `wmra-report`).
@@ -17,6 +20,7 @@
 pub mod args;
 pub mod bench;
 pub mod cli;
+pub mod diff_cmd;
 pub mod embedded;
 pub mod fused;
 pub mod goal;
