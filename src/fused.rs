@@ -83,7 +83,7 @@ pub fn run_to(opts: &RunOptions, out: Option<&mut dyn Write>) -> Result<RunRepor
 /// [`run_to`], also handing every recorded line to `observe` (in step order).
 pub fn run_with(
     opts: &RunOptions,
-    out: Option<&mut dyn Write>,
+    mut out: Option<&mut dyn Write>,
     mut observe: Option<&mut dyn FnMut(&Line)>,
 ) -> Result<FusedOutput, FusedError> {
     use wmra_bus::ServiceParams as _;
@@ -107,7 +107,8 @@ pub fn run_with(
         .validate(model)
         .map_err(|e| FusedError::Invalid(e.to_string()))?;
     let goal = run_goal(opts);
-    let view = wmra_proto::valid::goal(&goal).map_err(|e| FusedError::Invalid(e.to_string()))?;
+    // The plant's check of the goal's fields (it would refuse it, and the run never start).
+    wmra_proto::valid::goal(&goal).map_err(|e| FusedError::Invalid(e.to_string()))?;
     let dt = plant.dt;
     let gains = opts.dynamics.gains();
     let mut state = State {
@@ -139,9 +140,7 @@ pub fn run_with(
         Err(r) => (None, Some(format!("{} ({})", r.reason, r.code))),
     };
     let end = trajectory.as_ref().map(Trajectory::end_time);
-    let _ = view;
 
-    let mut out = out;
     let mut line = Vec::with_capacity(256);
     let effort = plant_model.limits().effort;
     let bound: [f64; NDOF] = std::array::from_fn(|i| plant.torque_bound_factor * effort[i]);
@@ -160,7 +159,7 @@ pub fn run_with(
         let applied = if (0..NDOF).all(|i| torque[i].abs() <= bound[i]) {
             torque
         } else {
-            hold(&plant_model, plant.hold_deceleration, &state)
+            wmra_plant::clock::hold_torque(&plant_model, plant.hold_deceleration, &state)
         };
         if out.is_some() || observe.is_some() {
             let l = Line {
@@ -272,9 +271,4 @@ fn command(
         return Err("the reference");
     }
     Ok(t.tau)
-}
-
-/// The plant's safe hold ([`wmra_plant::Clock::hold_torque`]).
-fn hold(model: &Model, rate: f64, s: &State) -> Vector4<f64> {
-    wmra_plant::clock::hold_torque(model, rate, s)
 }

@@ -10,7 +10,6 @@ use std::time::Duration;
 
 use common::{scratch, Mesh};
 use wmra::embedded::{self, RunOptions};
-use wmra_proto::v1;
 
 struct Case {
     name: &'static str,
@@ -23,53 +22,26 @@ struct Case {
     processes: bool,
 }
 
+/// The options `wmra run` builds from the case's flags (the CLI's own parser: the same goal
+/// flags go to `wmra goal` for the processes), with the dynamics gains of `--natural-frequency`.
 fn options(c: &Case, record: &Path) -> RunOptions {
-    let mut o = RunOptions::new(c.goal);
+    use clap::Parser as _;
+    let goal = format!("{},{},{}", c.goal[0], c.goal[1], c.goal[2]);
+    let mut argv = vec!["wmra", "run", "--goal", goal.as_str()];
+    argv.extend_from_slice(c.flags);
+    argv.extend_from_slice(c.plant);
+    let cli = wmra::cli::Cli::try_parse_from(argv).expect("the case's flags parse");
+    let wmra::cli::Command::Run(args) = cli.command else {
+        panic!("not a run");
+    };
+    let mut o = args.options().expect("valid options");
     o.record = Some(record.to_path_buf());
     o.run_id = format!("t-fused-{}", c.name);
     o.timeout = Duration::from_secs(240);
-    let mut it = c.flags.iter();
-    let mut opts = v1::GoalOptions::default();
-    while let Some(f) = it.next() {
-        let mut val = || it.next().copied().unwrap_or_default();
-        match *f {
-            "--duration" => o.duration = val().parse().ok(),
-            "--via" => {
-                let v: Vec<f64> = val().split(',').filter_map(|x| x.parse().ok()).collect();
-                o.via.push([v[0], v[1], v[2]]);
-            }
-            "--path" => {
-                if val() == "quintic" {
-                    opts.path = v1::PathKind::Quintic as i32;
-                }
-            }
-            "--track-policy" => {
-                opts.track_policy = match val() {
-                    "fixed" => v1::TrackPolicy::Fixed as i32,
-                    "manipulability" => v1::TrackPolicy::Manipulability as i32,
-                    _ => v1::TrackPolicy::Nearest as i32,
-                }
-            }
-            "--track" => opts.track_position = val().parse().ok(),
-            "--ignore-limits" => opts.ignore_limits = true,
-            other => panic!("flag {other}"),
-        }
-    }
-    o.goal_options = opts;
-    let mut it = c.plant.iter();
-    while let Some(f) = it.next() {
-        if *f == "--substeps" {
-            o.plant.substeps = it.next().and_then(|v| v.parse().ok()).unwrap_or(1);
-        }
-    }
-    let mut it = c.dynamics.iter();
-    while let Some(f) = it.next() {
-        if *f == "--natural-frequency" {
-            let w: f64 = it.next().and_then(|v| v.parse().ok()).unwrap_or(30.0);
-            let g = wmra_dynamics::Gains::critically_damped(w);
-            o.dynamics.kp = g.kp.into();
-            o.dynamics.kd = g.kd.into();
-        }
+    if let ["--natural-frequency", w] = c.dynamics {
+        let g = wmra_dynamics::Gains::critically_damped(w.parse().expect("a number"));
+        o.dynamics.kp = g.kp.into();
+        o.dynamics.kd = g.kd.into();
     }
     o
 }

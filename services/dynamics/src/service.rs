@@ -64,7 +64,7 @@ pub async fn run(
                         out.extend(ctl.begin_epoch(epoch));
                         node.set_epoch(epoch);
                         since.clear();
-                        out.extend(load_history(session, &topics, epoch, history_timeout, &mut ctl).await?);
+                        out.extend(load_history(session, &topics, epoch, history_timeout, &mut ctl, true).await?);
                     }
                     out.extend(ctl.on_state(&s));
                     out
@@ -74,7 +74,7 @@ pub async fn run(
             () = sleep_until(retry_at), if retry_at.is_some() => {
                 retry_at = None;
                 match ctl.epoch() {
-                    Some(epoch) => load_history(session, &topics, epoch, history_timeout, &mut ctl).await?,
+                    Some(epoch) => load_history(session, &topics, epoch, history_timeout, &mut ctl, false).await?,
                     None => Vec::new(),
                 }
             }
@@ -152,13 +152,16 @@ async fn emit(node: &Node, torque: &wmra_bus::Pub, o: Output) -> anyhow::Result<
     Ok(())
 }
 
-/// Feed the controller every PlanResult of `epoch` that the planners' history queryables hold.
+/// Feed the controller every PlanResult of `epoch` that the planners' history queryables hold
+/// (`first`: the epoch's first load, logged at info; a re-read while a plan is awaited, every
+/// 0.5 s, at debug).
 async fn load_history(
     session: &zenoh::Session,
     topics: &Topics,
     epoch: u64,
     timeout: Duration,
     ctl: &mut Controller,
+    first: bool,
 ) -> anyhow::Result<Vec<Output>> {
     let mut out = Vec::new();
     let mut count = 0usize;
@@ -172,7 +175,15 @@ async fn load_history(
             Err(o) => out.push(o),
         }
     }
-    tracing::info!(epoch, reloaded = count, "plan history of the run loaded");
+    if first {
+        tracing::info!(epoch, reloaded = count, "plan history of the run loaded");
+    } else {
+        tracing::debug!(
+            epoch,
+            reloaded = count,
+            "plan history read again for an awaited plan"
+        );
+    }
     Ok(out)
 }
 

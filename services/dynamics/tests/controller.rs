@@ -1,6 +1,9 @@
 //! The dynamics controller alone (no bus): waiting for plans, repeated and stale states, the
 //! active-trajectory rule, refusals of plans that break the contract, plan timeouts, epochs.
 
+mod common;
+
+use common::q0;
 use wmra_bus::EventSpec;
 use wmra_dynamics::controller::{Controller, Output};
 use wmra_dynamics::{Config, Params};
@@ -20,29 +23,8 @@ fn controller() -> Controller {
     })
 }
 
-fn q0() -> Vector4<f64> {
-    Vector4::new(1.0, 0.6, 1.2, 0.2)
-}
-
 fn state(step: u64, q: Vector4<f64>, admitted: Vec<u64>) -> v1::JointState {
-    v1::JointState {
-        header: Some(wmra_proto::header("plant/main")),
-        step,
-        t: step as f64 * 1e-3,
-        q: q.iter().copied().collect(),
-        qd: vec![0.0; 4],
-        tool: None,
-        admitted_goals: admitted
-            .into_iter()
-            .map(|goal_id| v1::AdmittedGoal {
-                goal_id,
-                planner: "default".into(),
-                step: 0,
-            })
-            .collect(),
-        applied_tau: Vec::new(),
-        latest_goal: None,
-    }
+    common::state(step, q, Vector4::zeros(), admitted)
 }
 
 fn plan_result(goal: u64, step: u64) -> v1::PlanResult {

@@ -3,6 +3,10 @@
 //! ends that goal as rejected after `plan_timeout`; garbage on `state` is an Event. (The restart
 //! with the real planner's history is in the root `tests/contract.rs`.)
 
+mod common;
+
+use common::q0;
+use common::state;
 use std::time::Duration;
 
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Pub, Sub, ZenohArgs};
@@ -19,31 +23,6 @@ async fn within<F: std::future::Future>(what: &str, f: F) -> F::Output {
     tokio::time::timeout(T, f)
         .await
         .unwrap_or_else(|_| panic!("timed out: {what}"))
-}
-
-fn q0() -> Vector4<f64> {
-    Vector4::new(1.0, 0.6, 1.2, 0.2)
-}
-
-fn state(step: u64, q: Vector4<f64>, qd: Vector4<f64>, admitted: Vec<u64>) -> v1::JointState {
-    v1::JointState {
-        header: Some(wmra_proto::header("plant/main")),
-        step,
-        t: step as f64 * 1e-3,
-        q: q.iter().copied().collect(),
-        qd: qd.iter().copied().collect(),
-        tool: None,
-        admitted_goals: admitted
-            .into_iter()
-            .map(|goal_id| v1::AdmittedGoal {
-                goal_id,
-                planner: "default".into(),
-                step: 0,
-            })
-            .collect(),
-        applied_tau: Vec::new(),
-        latest_goal: None,
-    }
 }
 
 /// The test's own node: subscribers on torque and event, publishers on state and plan.
