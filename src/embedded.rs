@@ -359,8 +359,10 @@ async fn run_on(
     }
     let tool = kinematics::tool_position(&opts.model, &outcome.final_state.q);
     let tool_error = (tool - Vector3::from(opts.goal)).norm();
-    let rejection = (!outcome.success && outcome.reason.contains("was rejected"))
-        .then(|| outcome.reason.clone());
+    let rejection = outcome
+        .rejection
+        .as_ref()
+        .map(|(code, reason)| format!("{reason} ({code})"));
     Ok(RunReport {
         outcome,
         tool,

@@ -124,20 +124,24 @@ pub fn run_with(
         qd: state.qd,
     };
     let planned = wmra_planner::plan(model, &opts.planner, &goal, &start);
-    let (trajectory, rejection): (Option<Trajectory>, Option<String>) = match planned {
+    // The rejection as the torque stream carries it: (code, reason).
+    let (trajectory, rejection): (Option<Trajectory>, Option<(String, String)>) = match planned {
         Ok(p) => {
             let wire = trajectory_to_proto(&p.trajectory, &p.target_q);
             match trajectory_from_proto(&wire) {
                 Ok(tr) => (Some(tr), None),
                 Err(e) => (
                     None,
-                    Some(format!(
-                        "the PlanResult from planner \"default\" for goal 1 (step 0) was refused: {e} (plan_refused)"
+                    Some((
+                        "plan_refused".to_string(),
+                        format!(
+                            "the PlanResult from planner \"default\" for goal 1 (step 0) was refused: {e}"
+                        ),
                     )),
                 ),
             }
         }
-        Err(r) => (None, Some(format!("{} ({})", r.reason, r.code))),
+        Err(r) => (None, Some((r.code.to_string(), r.reason))),
     };
     let end = trajectory.as_ref().map(Trajectory::end_time);
 
@@ -181,8 +185,8 @@ pub fn run_with(
         }
         written += 1;
         // The end-of-run test on the torque stream's goal status.
-        if let Some(r) = &rejection {
-            break (false, format!("goal 1 was rejected: {r}"));
+        if let Some((code, reason)) = &rejection {
+            break (false, format!("goal 1 was rejected: {reason} ({code})"));
         }
         let done = end.is_some_and(|e| t + 1e-12 >= e);
         let vmax = state.qd.amax();
@@ -219,12 +223,13 @@ pub fn run_with(
             reason: reason.clone(),
             missed_deadlines: 0,
             final_state: state,
+            rejection: rejection.clone(),
         },
         tool,
         tool_error,
         wall_seconds: started.elapsed().as_secs_f64(),
         recorded_steps: written,
-        rejection: (!success && reason.contains("was rejected")).then_some(reason),
+        rejection: rejection.map(|(code, reason)| format!("{reason} ({code})")),
     };
     Ok(FusedOutput {
         report,

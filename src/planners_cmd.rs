@@ -56,27 +56,18 @@ pub async fn list(zenoh: &ZenohArgs, wait: Duration) -> anyhow::Result<Vec<Plann
                 out.insert(name.to_string(), entry(name, true));
             }
         }
-        let selector = topics.planner_info_all();
-        let replies = session
-            .get(&selector)
-            .target(zenoh::query::QueryTarget::All)
-            .consolidation(zenoh::query::ConsolidationMode::None)
-            .timeout(wait)
-            .await
-            .map_err(|e| anyhow::anyhow!("query {selector}: {e}"))?;
-        let deadline = tokio::time::Instant::now() + wait;
-        while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-            let Ok(sample) = reply.result() else { continue };
-            match wmra_proto::decode::<v1::PlannerInfo>(&sample.payload().to_bytes()) {
-                Ok(info) => {
-                    let alive = out.get(&info.name).is_some_and(|e| e.alive);
-                    let e = out
-                        .entry(info.name.clone())
-                        .or_insert_with(|| entry(&info.name, alive));
-                    fill(e, &info);
-                }
-                Err(e) => tracing::warn!("{}: {e}", sample.key_expr()),
-            }
+        let answers =
+            wmra_bus::query_all::<v1::PlannerInfo>(&session, &topics.planner_info_all(), wait)
+                .await?;
+        for ev in answers.refused {
+            tracing::warn!("{}", ev.message);
+        }
+        for info in answers.ok {
+            let alive = out.get(&info.name).is_some_and(|e| e.alive);
+            let e = out
+                .entry(info.name.clone())
+                .or_insert_with(|| entry(&info.name, alive));
+            fill(e, &info);
         }
         anyhow::Ok(out.into_values().collect())
     }

@@ -82,10 +82,6 @@ pub struct StateView {
     pub latest: Option<(u64, String, u64)>,
 }
 
-fn epoch_of(h: Option<&v1::Header>) -> u64 {
-    h.map_or(0, |h| h.epoch)
-}
-
 fn time(field: &str, t: f64) -> Result<f64, FieldError> {
     let t = check::finite(field, t)?;
     if t < 0.0 {
@@ -161,7 +157,7 @@ pub fn joint_state(s: &v1::JointState) -> Result<StateView, FieldError> {
         }
     };
     Ok(StateView {
-        epoch: epoch_of(s.header.as_ref()),
+        epoch: crate::epoch_of(s),
         step: s.step,
         t,
         q: Vector4::from(q),
@@ -207,7 +203,7 @@ pub fn admission(a: &v1::Admission) -> Result<AdmissionView, FieldError> {
         FieldError::new(format!("Admission.goal{rest}"), e.problem)
     })?;
     Ok(AdmissionView {
-        epoch: epoch_of(a.header.as_ref()),
+        epoch: crate::epoch_of(a),
         step: a.step,
         t,
         q: Vector4::from(q),
@@ -336,7 +332,7 @@ pub fn plan_result(r: &v1::PlanResult) -> Result<PlanView, FieldError> {
         }
     }
     Ok(PlanView {
-        epoch: epoch_of(r.header.as_ref()),
+        epoch: crate::epoch_of(r),
         planner: r.header.as_ref().and_then(|h| planner_of_source(&h.source)),
         goal_id: r.goal_id,
         step: r.step,
@@ -395,7 +391,7 @@ pub fn torque_command(c: &v1::TorqueCommand) -> Result<TorqueView, FieldError> {
         None => None,
     };
     Ok(TorqueView {
-        epoch: epoch_of(c.header.as_ref()),
+        epoch: crate::epoch_of(c),
         step: c.step,
         tau: Vector4::from(tau),
         feedforward: opt_joints("TorqueCommand.feedforward", &c.feedforward)?,

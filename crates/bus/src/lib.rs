@@ -520,6 +520,65 @@ impl<T: Headed> Sub<T> {
     }
 }
 
+/// What a [`query_all`] collected.
+#[derive(Debug)]
+pub struct Answers<T> {
+    /// The replies that decoded and passed the schema check, in arrival order.
+    pub ok: Vec<T>,
+    /// An Event for each reply refused (decode error, schema, an error reply).
+    pub refused: Vec<EventSpec<'static>>,
+    /// False when `timeout` passed before every queryable had answered.
+    pub complete: bool,
+}
+
+/// Ask every queryable matching `selector` (all of them, every reply: a queryable may answer
+/// several results under one key, which the default consolidation would cut down to one) and
+/// collect the replies as `T` until they have all answered or `timeout` passes.
+pub async fn query_all<T: Headed>(
+    session: &Session,
+    selector: &str,
+    timeout: Duration,
+) -> Result<Answers<T>, BusError> {
+    use zenoh::query::{ConsolidationMode, QueryTarget};
+    let replies = session
+        .get(selector)
+        .target(QueryTarget::All)
+        .consolidation(ConsolidationMode::None)
+        .timeout(timeout)
+        .await
+        .map_err(zerr(format!("query {selector}")))?;
+    let deadline = tokio::time::Instant::now() + timeout;
+    let mut out = Answers {
+        ok: Vec::new(),
+        refused: Vec::new(),
+        complete: true,
+    };
+    loop {
+        let reply = match tokio::time::timeout_at(deadline, replies.recv_async()).await {
+            Ok(Ok(reply)) => reply,
+            Ok(Err(_)) => break,
+            Err(_) => {
+                out.complete = false;
+                tracing::warn!("{selector}: no final answer within {timeout:?}");
+                break;
+            }
+        };
+        match reply.into_result() {
+            Ok(sample) => match decode::<T>(&sample.payload().to_bytes()) {
+                Ok(m) => out.ok.push(m),
+                Err(e) => out
+                    .refused
+                    .push(refused(sample.key_expr().as_str(), &e, e.code())),
+            },
+            Err(e) => out.refused.push(EventSpec::warn(
+                "query_error",
+                format!("{selector} answered with an error: {e:?}"),
+            )),
+        }
+    }
+    Ok(out)
+}
+
 /// Tracks which instances matching a liveliness selector are alive.
 #[derive(Debug)]
 pub struct Liveness {

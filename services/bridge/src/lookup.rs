@@ -5,7 +5,6 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use tokio::time::Instant;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
 
@@ -48,32 +47,17 @@ pub(crate) async fn plan_history(
     if timeout.is_zero() {
         return out;
     }
-    // Every reply of every planner: a planner keeps all its results under one key, which the
-    // default consolidation (latest per key) would cut down to one.
-    let replies = match session
-        .get(topics.plan_history_all())
-        .target(zenoh::query::QueryTarget::All)
-        .consolidation(zenoh::query::ConsolidationMode::None)
-        .timeout(timeout)
-        .await
+    // A bridge that never drew the plans before still records every step: a failed query
+    // only costs the drawing.
+    match wmra_bus::query_all::<v1::PlanResult>(session, &topics.plan_history_all(), timeout).await
     {
-        Ok(r) => r,
-        Err(e) => {
-            tracing::warn!("plan history query failed: {e}");
-            return out;
-        }
-    };
-    let deadline = Instant::now() + timeout + Duration::from_millis(100);
-    while let Ok(Ok(reply)) = tokio::time::timeout_at(deadline, replies.recv_async()).await {
-        if let Ok(sample) = reply.result() {
-            match wmra_proto::decode::<v1::PlanResult>(&sample.payload().to_bytes()) {
-                Ok(p) => out.push(p),
-                Err(e) => tracing::warn!(
-                    "plan history reply on {} not understood: {e}",
-                    sample.key_expr()
-                ),
+        Ok(a) => {
+            for ev in a.refused {
+                tracing::warn!("plan history: {}", ev.message);
             }
+            out = a.ok;
         }
+        Err(e) => tracing::warn!("plan history query failed: {e}"),
     }
     out.sort_by_key(|p| p.step);
     out

@@ -7,7 +7,7 @@ use std::future::Future;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use wmra_bus::{EventSpec, Node};
+use wmra_bus::Node;
 use wmra_proto::topics::{service, Topics};
 use wmra_proto::{v1, valid};
 
@@ -163,16 +163,14 @@ async fn load_history(
     ctl: &mut Controller,
     first: bool,
 ) -> anyhow::Result<Vec<Output>> {
-    let mut out = Vec::new();
+    let answers =
+        wmra_bus::query_all::<v1::PlanResult>(session, &topics.plan_history_all(), timeout).await?;
+    let mut out: Vec<Output> = answers.refused.into_iter().map(Output::Event).collect();
     let mut count = 0usize;
-    for item in reload_history(session, &topics.plan_history_all(), timeout).await? {
-        match item {
-            Ok(r) if wmra_proto::epoch_of(&r) == epoch => {
-                count += 1;
-                out.extend(ctl.on_plan(&r));
-            }
-            Ok(_) => {}
-            Err(o) => out.push(o),
+    for r in answers.ok {
+        if wmra_proto::epoch_of(&r) == epoch {
+            count += 1;
+            out.extend(ctl.on_plan(&r));
         }
     }
     if first {
@@ -183,49 +181,6 @@ async fn load_history(
             reloaded = count,
             "plan history read again for an awaited plan"
         );
-    }
-    Ok(out)
-}
-
-/// Every PlanResult the planners' history queryables hold (`Ok`), and an Event for each reply
-/// refused (`Err`). Collects until every queryable has answered or `timeout` passes.
-async fn reload_history(
-    session: &zenoh::Session,
-    selector: &str,
-    timeout: Duration,
-) -> anyhow::Result<Vec<Result<v1::PlanResult, Output>>> {
-    use zenoh::query::{ConsolidationMode, QueryTarget};
-    let replies = session
-        .get(selector)
-        .target(QueryTarget::All)
-        .consolidation(ConsolidationMode::None)
-        .timeout(timeout)
-        .await
-        .map_err(|e| anyhow::anyhow!("query {selector}: {e}"))?;
-    let deadline = tokio::time::Instant::now() + timeout;
-    let mut out = Vec::new();
-    loop {
-        let reply = match tokio::time::timeout_at(deadline, replies.recv_async()).await {
-            Ok(Ok(reply)) => reply,
-            Ok(Err(_)) => break,
-            Err(_) => {
-                tracing::warn!("plan history: no final answer from {selector} within {timeout:?}");
-                break;
-            }
-        };
-        match reply.into_result() {
-            Ok(sample) => {
-                let key = sample.key_expr().as_str().to_string();
-                match wmra_proto::decode::<v1::PlanResult>(&sample.payload().to_bytes()) {
-                    Ok(r) => out.push(Ok(r)),
-                    Err(e) => out.push(Err(Output::Event(wmra_bus::refused(&key, &e, e.code())))),
-                }
-            }
-            Err(e) => out.push(Err(Output::Event(EventSpec::warn(
-                "history_error",
-                format!("{selector} answered with an error: {e:?}"),
-            )))),
-        }
     }
     Ok(out)
 }

@@ -290,6 +290,14 @@ impl Clock {
         Some((id, format!("{reason} ({code})")))
     }
 
+    /// The rejection `(code, reason)` of the latest admitted goal, as the torque stream says.
+    pub fn rejection_of_latest(&self) -> Option<(String, String)> {
+        let id = self.latest_goal()?;
+        (self.status.latest_goal_id == id)
+            .then(|| self.status.rejected.clone())
+            .flatten()
+    }
+
     /// The end-of-run test (for `stop_at_rest`), from the last torque's goal status:
     /// `Some((success, reason))` when the latest admitted goal was rejected, or when its path
     /// has ended and the arm is at rest.

@@ -56,6 +56,8 @@ pub struct Outcome {
     pub missed_deadlines: u64,
     /// The last state published.
     pub final_state: State,
+    /// When the run ended because the latest goal was rejected: its `(code, reason)`.
+    pub rejection: Option<(String, String)>,
 }
 
 /// What happened while waiting for the torque of the current step.
@@ -285,6 +287,11 @@ fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
         reason: reason.to_string(),
         missed_deadlines: clock.missed_deadlines(),
         final_state: *clock.state(),
+        rejection: if success {
+            None
+        } else {
+            clock.rejection_of_latest()
+        },
     }
 }
 
