@@ -64,6 +64,40 @@ pub enum Command {
     /// Many fused runs from one TOML file (a base, a grid and/or a list of runs) in parallel:
     /// results.csv and summary.png in --out.
     Sweep(crate::sweep::SweepArgs),
+    /// A Zenoh router for runs across machines: serves any number of runs and outlives them
+    /// (listens on tcp/0.0.0.0:7447 unless -l or --config say otherwise).
+    Router(crate::router_cmd::RouterArgs),
+    /// Certificates and configurations for a secured bus (mutual TLS, access control).
+    Pki {
+        /// What to do.
+        #[command(subcommand)]
+        what: PkiWhat,
+    },
+}
+
+/// `wmra pki ...`.
+#[derive(Debug, Subcommand)]
+pub enum PkiWhat {
+    /// Make a CA, one certificate per identity (wmra-router, wmra-plant, wmra-dynamics,
+    /// wmra-planner-<name>, wmra-bridge, wmra-operator) and the router's and each client's
+    /// Zenoh configuration in DIR. Copy ca.pem and an identity's three files to its machine.
+    Init {
+        /// The directory to write (created; existing files are refused without --force).
+        dir: PathBuf,
+        /// A name or IP address the router is reached at (repeatable): every certificate
+        /// carries them as subject alternative names, so clients verify the router's name.
+        #[arg(long = "host", value_name = "NAME_OR_IP", required = true)]
+        hosts: Vec<String>,
+        /// A planner name that gets its own identity (repeatable).
+        #[arg(long = "planner", value_name = "NAME", default_values_t = vec![wmra_proto::valid::DEFAULT_PLANNER.to_string()])]
+        planners: Vec<String>,
+        /// Days the certificates are valid (1..=3650).
+        #[arg(long, default_value_t = 365)]
+        days: u32,
+        /// Replace an existing PKI in DIR.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
 /// `wmra bench ...`.
@@ -544,6 +578,35 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             tokio::task::spawn_blocking(move || crate::sweep::run(&args))
                 .await
                 .context("the sweep")??;
+            Ok(0)
+        }
+        Command::Router(args) => {
+            crate::router_cmd::run(args, wmra_bus::shutdown_signal()).await?;
+            Ok(0)
+        }
+        Command::Pki {
+            what:
+                PkiWhat::Init {
+                    dir,
+                    hosts,
+                    planners,
+                    days,
+                    force,
+                },
+        } => {
+            let plan = crate::pki::PkiPlan {
+                hosts,
+                planners,
+                days,
+                dir: dir.clone(),
+            };
+            let files = crate::pki::generate(&plan)?;
+            crate::pki::write(&dir, &files, force)?;
+            println!(
+                "wrote a CA and {} identities to {} (keep ca-key.pem off the hosts)",
+                files.iter().filter(|f| f.name.ends_with(".json5")).count(),
+                dir.display()
+            );
             Ok(0)
         }
     }

@@ -9,6 +9,8 @@
 //! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
 //! - [`bench`]: `wmra bench model`, `wmra bench lockstep`, `wmra bench fused`.
+//! - [`router_cmd`]: `wmra router`, a Zenoh router that outlives runs (across machines).
+//! - [`pki`]: `wmra pki init`, mutual-TLS certificates and the secured router's access control.
 //! - [`procs`]: service processes on a loopback mesh (bench and tests).
 //! - [`workspace_cmd`]: `wmra workspace`.
 //! - [`report_cmd`]: `wmra report`, the paper's figures and numbers (crate `wmra-report`).
@@ -25,8 +27,10 @@ pub mod embedded;
 pub mod fused;
 pub mod goal;
 pub mod model_cmd;
+pub mod pki;
 pub mod planners_cmd;
 pub mod procs;
 pub mod report_cmd;
+pub mod router_cmd;
 pub mod sweep;
 pub mod workspace_cmd;

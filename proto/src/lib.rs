@@ -111,6 +111,15 @@ pub enum DecodeError {
         /// The schema this build speaks.
         expected: u32,
     },
+    /// The message was put on a wildcard key expression (e.g. `wmra/**`), which Zenoh delivers
+    /// to every subscriber it matches; wmra producers put on concrete keys only.
+    #[error("{message} put on the wildcard key {key:?}: only concrete keys are accepted")]
+    WildcardKey {
+        /// Message type.
+        message: &'static str,
+        /// The key it was put on.
+        key: String,
+    },
 }
 
 impl DecodeError {
@@ -119,6 +128,7 @@ impl DecodeError {
         match self {
             DecodeError::Malformed { .. } => "decode_error",
             DecodeError::MissingHeader { .. } | DecodeError::Schema { .. } => "schema_mismatch",
+            DecodeError::WildcardKey { .. } => "wildcard_key",
         }
     }
 }

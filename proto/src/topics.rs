@@ -60,6 +60,12 @@ pub fn validate_name(value: &str) -> Result<(), InvalidName> {
     }
 }
 
+/// True when `key` is a key expression with wildcards (`*`, `**`, `$*`) rather than one
+/// concrete key.
+pub fn is_wildcard(key: &str) -> bool {
+    key.contains('*')
+}
+
 /// All key expressions of one run.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Topics {

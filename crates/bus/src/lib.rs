@@ -107,7 +107,16 @@ pub struct ZenohArgs {
     /// Run id: every key is namespaced `wmra/<run>/...`.
     #[arg(long, default_value = wmra_proto::topics::DEFAULT_RUN, value_name = "ID")]
     pub run: String,
+    /// In client mode (by `--mode` or the config file), how long to keep trying to reach the
+    /// router before exiting with an error that names it, in seconds (0.1..=3600).
+    #[arg(long, value_name = "SECONDS", default_value_t = DEFAULT_CONNECT_TIMEOUT_S)]
+    pub connect_timeout: f64,
 }
+
+/// How long a client keeps trying to reach its router by default, in seconds.
+pub const DEFAULT_CONNECT_TIMEOUT_S: f64 = 30.0;
+/// The bounds of `--connect-timeout`, in seconds.
+pub const CONNECT_TIMEOUT_RANGE_S: (f64, f64) = (0.1, 3600.0);
 
 impl ZenohArgs {
     /// Arguments for a peer on loopback with explicit endpoints and multicast scouting off.
@@ -119,6 +128,7 @@ impl ZenohArgs {
             mode: Some(Mode::Peer),
             no_multicast_scouting: true,
             run: run.to_string(),
+            connect_timeout: DEFAULT_CONNECT_TIMEOUT_S,
         }
     }
 
@@ -174,14 +184,66 @@ impl ZenohArgs {
                 "--no-multicast-scouting",
             )?;
         }
+        if config_mode(&cfg) == "client" {
+            // Zenoh's client default is one try (a client started before its router exits at
+            // once); a wmra client keeps trying for --connect-timeout, then exits.
+            let (lo, hi) = CONNECT_TIMEOUT_RANGE_S;
+            if !(self.connect_timeout.is_finite() && (lo..=hi).contains(&self.connect_timeout)) {
+                return Err(BusError::Config {
+                    field: "--connect-timeout".into(),
+                    problem: format!(
+                        "{} s is out of range: must be {lo}..={hi} s",
+                        self.connect_timeout
+                    ),
+                });
+            }
+            let ms = (self.connect_timeout * 1000.0).round() as u64;
+            let field = "--connect-timeout";
+            set(&mut cfg, "connect/timeout_ms", ms.to_string(), field)?;
+            set(&mut cfg, "connect/exit_on_failure", "true".into(), field)?;
+            set(
+                &mut cfg,
+                "connect/retry",
+                "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}".into(),
+                field,
+            )?;
+        }
         Ok(cfg)
     }
 
-    /// Open a session with these flags.
+    /// Open a session with these flags. A client that cannot reach its router within
+    /// `--connect-timeout` gets an error naming the endpoints it tried.
     pub async fn open(&self) -> Result<Session, BusError> {
         let cfg = self.to_config()?;
-        zenoh::open(cfg).await.map_err(zerr("open session"))
+        let mode = config_mode(&cfg);
+        let endpoints = cfg
+            .get_json("connect/endpoints")
+            .unwrap_or_else(|_| "[]".into());
+        zenoh::open(cfg).await.map_err(|e| {
+            let context = if mode == "client" {
+                format!(
+                    "could not reach the router at {endpoints} within {} s (--connect-timeout; \
+                     is `wmra router` running there, and is the address reachable?)",
+                    self.connect_timeout
+                )
+            } else {
+                format!("open a {mode} session (connect {endpoints})")
+            };
+            BusError::Zenoh {
+                context,
+                message: e.to_string(),
+            }
+        })
     }
+}
+
+/// The session mode a configuration names (`peer` when it names none).
+fn config_mode(cfg: &zenoh::Config) -> String {
+    cfg.get_json("mode")
+        .ok()
+        .map(|m| m.trim_matches('"').to_string())
+        .filter(|m| !m.is_empty() && m != "null")
+        .unwrap_or_else(|| "peer".into())
 }
 
 fn validate_endpoint(field: &str, ep: &str) -> Result<(), BusError> {
@@ -497,20 +559,20 @@ impl<T: Headed> Sub<T> {
     /// The next payload, decoded and schema-checked; the outer error means the channel closed.
     pub async fn recv_raw(&self) -> Result<Result<T, wmra_proto::DecodeError>, BusError> {
         let sample = self.next_sample().await?;
-        Ok(decode::<T>(&sample.payload().to_bytes()))
+        Ok(decode_sample::<T>(&sample))
     }
     /// The next payload with its bytes (for a receiver that reads a refused payload further).
     pub async fn recv_raw_bytes(
         &self,
     ) -> Result<(Vec<u8>, Result<T, wmra_proto::DecodeError>), BusError> {
-        let bytes = self.next_sample().await?.payload().to_bytes().to_vec();
-        let msg = decode::<T>(&bytes);
-        Ok((bytes, msg))
+        let sample = self.next_sample().await?;
+        let msg = decode_sample::<T>(&sample);
+        Ok((sample.payload().to_bytes().to_vec(), msg))
     }
     /// A payload already queued, without waiting.
     pub fn try_recv_raw(&self) -> Option<Result<T, wmra_proto::DecodeError>> {
         match self.inner.try_recv() {
-            Ok(Some(sample)) => Some(decode::<T>(&sample.payload().to_bytes())),
+            Ok(Some(sample)) => Some(decode_sample::<T>(&sample)),
             _ => None,
         }
     }
@@ -518,6 +580,20 @@ impl<T: Headed> Sub<T> {
     pub fn key(&self) -> &str {
         &self.key
     }
+}
+
+/// Decode a sample, refusing one put on a wildcard key: Zenoh delivers a put on `wmra/**` to
+/// every subscriber it matches (a `wmra/r/torque` subscriber included), so a stranger could
+/// reach every topic with one message; every wmra producer puts on concrete keys.
+pub fn decode_sample<T: Headed>(sample: &Sample) -> Result<T, wmra_proto::DecodeError> {
+    let key = sample.key_expr().as_str();
+    if wmra_proto::topics::is_wildcard(key) {
+        return Err(wmra_proto::DecodeError::WildcardKey {
+            message: T::NAME,
+            key: key.to_string(),
+        });
+    }
+    decode::<T>(&sample.payload().to_bytes())
 }
 
 /// What a [`query_all`] collected.
@@ -564,7 +640,7 @@ pub async fn query_all<T: Headed>(
             }
         };
         match reply.into_result() {
-            Ok(sample) => match decode::<T>(&sample.payload().to_bytes()) {
+            Ok(sample) => match decode_sample::<T>(&sample) {
                 Ok(m) => out.ok.push(m),
                 Err(e) => out
                     .refused

@@ -1,0 +1,330 @@
+//! The secured bus: `wmra pki init` certificates, `wmra router` with mutual TLS and default-deny
+//! access control, and services refusing wildcard puts. Everything in one process (one Zenoh
+//! session per identity) over loopback TLS; the three-host deployment is tests/three_hosts.rs.
+
+mod common;
+
+use std::path::Path;
+use std::time::Duration;
+
+use wmra_bus::{Mode, ZenohArgs};
+use wmra_proto::v1;
+use zenoh::Session;
+
+const WAIT: Duration = Duration::from_secs(10);
+/// How long a denied message is given to (wrongly) arrive.
+const GRACE: Duration = Duration::from_millis(1500);
+
+fn args(config: Option<&Path>, endpoint: &str) -> ZenohArgs {
+    ZenohArgs {
+        config: config.map(Path::to_path_buf),
+        connect: vec![endpoint.to_string()],
+        listen: vec![],
+        mode: Some(Mode::Client),
+        no_multicast_scouting: true,
+        run: "sec".into(),
+        connect_timeout: 5.0,
+    }
+}
+
+struct Router {
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<anyhow::Result<()>>,
+}
+
+impl Router {
+    async fn start(pki: &Path, endpoint: &str) -> Self {
+        let mut zenoh = ZenohArgs {
+            config: Some(pki.join("router.json5")),
+            listen: vec![endpoint.to_string()],
+            ..args(None, endpoint)
+        };
+        zenoh.connect.clear();
+        zenoh.mode = None;
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(wmra::router_cmd::run(
+            wmra::router_cmd::RouterArgs {
+                zenoh,
+                for_seconds: Some(120.0),
+            },
+            async move {
+                let _ = rx.await;
+            },
+        ));
+        Self {
+            stop: Some(tx),
+            task,
+        }
+    }
+    async fn stop(mut self) {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        let r = tokio::time::timeout(WAIT, self.task)
+            .await
+            .expect("router stops")
+            .expect("router task");
+        r.expect("router ran");
+    }
+}
+
+async fn open(pki: &Path, identity: &str, endpoint: &str) -> Session {
+    tokio::time::timeout(
+        WAIT,
+        args(Some(&pki.join(format!("{identity}.json5"))), endpoint).open(),
+    )
+    .await
+    .unwrap_or_else(|_| panic!("{identity}: open timed out"))
+    .unwrap_or_else(|e| panic!("{identity}: {e}"))
+}
+
+fn pki(name: &str) -> std::path::PathBuf {
+    let dir = common::scratch(name);
+    let plan = wmra::pki::PkiPlan {
+        hosts: vec!["127.0.0.1".into(), "localhost".into()],
+        planners: vec!["default".into()],
+        days: 2,
+        dir: dir.clone(),
+    };
+    let files = wmra::pki::generate(&plan).expect("pki");
+    wmra::pki::write(&dir, &files, false).expect("write pki");
+    dir
+}
+
+fn tls_endpoint() -> String {
+    let port = wmra_bus::free_local_ports(1).expect("port")[0];
+    format!("tls/127.0.0.1:{port}")
+}
+
+/// Whether a put by `from` on `key` reaches a subscriber held by `to`.
+async fn delivered(from: &Session, to: &Session, key: &str) -> bool {
+    let sub = to.declare_subscriber(key).await.expect("subscriber");
+    // Let the declaration reach the router before the put.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    from.put(key, b"x".to_vec()).await.expect("put");
+    let got = tokio::time::timeout(GRACE, sub.recv_async()).await.is_ok();
+    let _ = sub.undeclare().await;
+    got
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_router_lets_each_identity_put_only_its_own_topics() {
+    let dir = pki("secure-acl");
+    let ep = tls_endpoint();
+    let router = Router::start(&dir, &ep).await;
+    let plant = open(&dir, "plant", &ep).await;
+    let dynamics = open(&dir, "dynamics", &ep).await;
+    let operator = open(&dir, "operator", &ep).await;
+    let bridge = open(&dir, "bridge", &ep).await;
+    let planner = open(&dir, "planner-default", &ep).await;
+
+    // Allowed: each producer on its own topic.
+    assert!(
+        delivered(&dynamics, &plant, "wmra/sec/torque").await,
+        "dynamics → torque"
+    );
+    assert!(
+        delivered(&operator, &plant, "wmra/sec/goal").await,
+        "operator → goal"
+    );
+    assert!(
+        delivered(&plant, &dynamics, "wmra/sec/state").await,
+        "plant → state"
+    );
+    assert!(
+        delivered(&planner, &dynamics, "wmra/sec/plan").await,
+        "planner → plan"
+    );
+    assert!(
+        delivered(&bridge, &operator, "wmra/sec/event").await,
+        "events from anyone"
+    );
+
+    // Denied: torques, states, goals and plans from anyone else.
+    for (who, s) in [
+        ("operator", &operator),
+        ("bridge", &bridge),
+        ("planner", &planner),
+    ] {
+        assert!(
+            !delivered(s, &plant, "wmra/sec/torque").await,
+            "{who} must not put torque"
+        );
+    }
+    assert!(
+        !delivered(&dynamics, &bridge, "wmra/sec/state").await,
+        "dynamics must not put state"
+    );
+    assert!(
+        !delivered(&bridge, &plant, "wmra/sec/goal").await,
+        "bridge must not put goals"
+    );
+    assert!(
+        !delivered(&bridge, &plant, "wmra/sec/control").await,
+        "bridge must not put control"
+    );
+    assert!(
+        !delivered(&operator, &dynamics, "wmra/sec/plan").await,
+        "operator must not plan"
+    );
+    // A wildcard put is not included in any allow rule: refused at the router.
+    assert!(
+        !delivered(&dynamics, &plant, "wmra/**").await,
+        "wildcard put"
+    );
+
+    // Liveliness: only under one's own service name.
+    let watch = plant
+        .liveliness()
+        .declare_subscriber("wmra/sec/alive/**")
+        .history(true)
+        .await
+        .expect("liveliness subscriber");
+    let _fake = bridge
+        .liveliness()
+        .declare_token("wmra/sec/alive/plant/fake")
+        .await
+        .expect("token (refused at the router, not locally)");
+    let _real = bridge
+        .liveliness()
+        .declare_token("wmra/sec/alive/bridge/main")
+        .await
+        .expect("token");
+    let mut seen = Vec::new();
+    let deadline = tokio::time::Instant::now() + GRACE * 2;
+    while let Ok(Ok(s)) = tokio::time::timeout_at(deadline, watch.recv_async()).await {
+        seen.push(s.key_expr().as_str().to_string());
+    }
+    assert!(
+        seen.contains(&"wmra/sec/alive/bridge/main".to_string()),
+        "{seen:?}"
+    );
+    assert!(!seen.iter().any(|k| k.contains("alive/plant")), "{seen:?}");
+
+    for s in [plant, dynamics, operator, bridge, planner] {
+        let _ = s.close().await;
+    }
+    router.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_without_a_certificate_or_over_plain_tcp_cannot_join() {
+    let dir = pki("secure-refuse");
+    let ep = tls_endpoint();
+    let router = Router::start(&dir, &ep).await;
+    // A client that trusts the CA but shows no certificate of its own.
+    let anon = dir.join("anon.json5");
+    std::fs::write(
+        &anon,
+        format!(
+            "{{ mode: \"client\", transport: {{ link: {{ tls: {{ root_ca_certificate: {:?} }} }} }} }}",
+            dir.join("ca.pem").display().to_string()
+        ),
+    )
+    .expect("write");
+    let mut a = args(Some(&anon), &ep);
+    a.connect_timeout = 2.0;
+    let e = a.open().await.expect_err("no certificate: refused");
+    assert!(
+        e.to_string().contains(&ep),
+        "the error names the endpoint: {e}"
+    );
+    // Plain tcp to the TLS port.
+    let mut a = args(None, &ep.replace("tls/", "tcp/"));
+    a.connect_timeout = 2.0;
+    let e = a.open().await.expect_err("plain tcp: refused");
+    assert!(e.to_string().contains("within 2 s"), "{e}");
+    router.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_keeps_trying_until_its_router_is_up() {
+    let dir = pki("secure-late");
+    let ep = tls_endpoint();
+    let client = {
+        let cfg = dir.join("plant.json5");
+        let ep = ep.clone();
+        tokio::spawn(async move { args(Some(&cfg), &ep).open().await })
+    };
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    assert!(
+        !client.is_finished(),
+        "the client gave up before its router was up"
+    );
+    let router = Router::start(&dir, &ep).await;
+    let session = tokio::time::timeout(WAIT, client)
+        .await
+        .expect("client connects once the router is up")
+        .expect("task")
+        .expect("session");
+    let _ = session.close().await;
+    router.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn services_refuse_a_put_on_a_wildcard_key() {
+    let ports = wmra_bus::free_local_ports(2).expect("ports");
+    let a = ZenohArgs::loopback("wild", vec![wmra_bus::tcp_local(ports[0])], vec![]);
+    let b = ZenohArgs::loopback(
+        "wild",
+        vec![wmra_bus::tcp_local(ports[1])],
+        vec![wmra_bus::tcp_local(ports[0])],
+    );
+    let sa = a.open().await.expect("a");
+    let sb = b.open().await.expect("b");
+    let topics = a.topics().expect("topics");
+    let sub = wmra_bus::subscribe::<v1::TorqueCommand>(&sa, topics.torque())
+        .await
+        .expect("sub");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let cmd = v1::TorqueCommand {
+        header: Some(wmra_proto::header_in("dynamics/x", 1)),
+        ..Default::default()
+    };
+    sb.put("wmra/wild/**", wmra_proto::encode(&cmd))
+        .await
+        .expect("put");
+    let got = tokio::time::timeout(WAIT, sub.recv_raw())
+        .await
+        .expect("delivered by Zenoh")
+        .expect("open");
+    match got {
+        Err(e) => {
+            assert_eq!(e.code(), "wildcard_key");
+            assert!(e.to_string().contains("wmra/wild/**"), "{e}");
+        }
+        Ok(m) => panic!("a wildcard put was accepted: {m:?}"),
+    }
+    let _ = sa.close().await;
+    let _ = sb.close().await;
+}
+
+#[test]
+fn deploy_secure_is_what_wmra_pki_init_writes() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/secure");
+    let planners = vec!["default".to_string(), "torque".to_string()];
+    let pki = Path::new("pki");
+    let mut expected = vec![(
+        "router.json5".to_string(),
+        wmra::pki::router_config(pki, "tls/0.0.0.0:7447", &planners),
+    )];
+    for id in wmra::pki::Identity::all(&planners) {
+        if id != wmra::pki::Identity::Router {
+            expected.push((
+                format!("{}.json5", id.stem()),
+                wmra::pki::client_config(pki, &id, "tls/127.0.0.1:7447"),
+            ));
+        }
+    }
+    for (name, text) in expected {
+        let path = root.join(&name);
+        let got =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert_eq!(
+            got, text,
+            "{name} differs from `wmra pki init`: regenerate with `cd deploy/secure && wmra pki \
+             init pki --host 127.0.0.1 --planner default --planner torque && mv pki/*.json5 . && \
+             rm -r pki`"
+        );
+    }
+}

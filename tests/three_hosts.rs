@@ -1,0 +1,400 @@
+//! Three hosts as network namespaces joined by veth pairs, as in the README's "Across machines":
+//! host A runs `wmra router` and the plant (and sends the goal), host B the planner and the
+//! dynamics service, host C the bridge. Plain tcp and mutual TLS with access control; the clients
+//! on C start before the router is up; two runs share one router, which outlives them. Each
+//! record is bit-identical to `wmra run --fused` with the same options.
+//!
+//! Needs root and iproute2 (`ip netns`), as CI has. Elsewhere it fails with that hint, unless
+//! `WMRA_SKIP_NETNS=1`, which prints what it skipped.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::{read_record, scratch, Proc};
+
+const GOAL: &str = "0.20,0.30,0.25";
+const DURATION: &str = "1";
+
+fn sh(args: &[&str]) -> Result<(), String> {
+    let out = Command::new(args[0])
+        .args(&args[1..])
+        .output()
+        .map_err(|e| format!("{}: {e}", args.join(" ")))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr)
+        ))
+    }
+}
+
+/// Three namespaces `a`, `b`, `c`; a–b on 10.N.1.0/24, a–c on 10.N.2.0/24. Deleted on drop.
+struct Hosts {
+    names: [String; 3],
+    net: u32,
+}
+
+impl Hosts {
+    /// `tag` tells apart the tests of one process (they run in parallel).
+    fn new(tag: u32) -> Result<Self, String> {
+        let pid = std::process::id() * 2 + tag;
+        let net = 100 + pid % 100;
+        let names = ["a", "b", "c"].map(|h| format!("wmra-{h}-{pid}"));
+        let hosts = Self { names, net };
+        for n in &hosts.names {
+            sh(&["ip", "netns", "add", n])?;
+            sh(&["ip", "-n", n, "link", "set", "lo", "up"])?;
+        }
+        for (i, other) in [(1, 1usize), (2, 2usize)] {
+            let (va, vo) = (format!("wa{i}-{pid}"), format!("wo{i}-{pid}"));
+            // veth names are at most 15 characters.
+            let (va, vo) = (trim(&va), trim(&vo));
+            sh(&[
+                "ip",
+                "link",
+                "add",
+                &va,
+                "netns",
+                &hosts.names[0],
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &vo,
+                "netns",
+                &hosts.names[other],
+            ])?;
+            sh(&[
+                "ip",
+                "-n",
+                &hosts.names[0],
+                "addr",
+                "add",
+                &format!("10.{net}.{i}.1/24"),
+                "dev",
+                &va,
+            ])?;
+            sh(&[
+                "ip",
+                "-n",
+                &hosts.names[other],
+                "addr",
+                "add",
+                &format!("10.{net}.{i}.2/24"),
+                "dev",
+                &vo,
+            ])?;
+            sh(&["ip", "-n", &hosts.names[0], "link", "set", &va, "up"])?;
+            sh(&["ip", "-n", &hosts.names[other], "link", "set", &vo, "up"])?;
+        }
+        Ok(hosts)
+    }
+    /// Host A's address as seen from B (1) or C (2).
+    fn a_from(&self, link: u32) -> String {
+        format!("10.{}.{link}.1", self.net)
+    }
+    /// `wmra ARGS` on host `h` (0 = A, 1 = B, 2 = C), logging into `dir/name.log`.
+    fn spawn(&self, h: usize, name: &str, args: &[String], dir: &Path) -> Proc {
+        let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("log");
+        let child = Command::new("ip")
+            .args(["netns", "exec", &self.names[h]])
+            .arg(env!("CARGO_BIN_EXE_wmra"))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().expect("log"))
+            .stderr(log)
+            .spawn()
+            .expect("spawn ip netns exec");
+        Proc {
+            name: name.to_string(),
+            child,
+        }
+    }
+}
+
+fn trim(s: &str) -> String {
+    s.chars().take(15).collect()
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for n in &self.names {
+            let _ = sh(&["ip", "netns", "del", n]);
+        }
+    }
+}
+
+fn root_or_skip() -> bool {
+    let uid = Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    let root = uid.ok().as_deref() == Some("0")
+        && Command::new("ip")
+            .arg("-V")
+            .output()
+            .is_ok_and(|o| o.status.success());
+    if root {
+        return true;
+    }
+    if std::env::var("WMRA_SKIP_NETNS").as_deref() == Ok("1") {
+        eprintln!("SKIPPED tests/three_hosts.rs: needs root and iproute2 (WMRA_SKIP_NETNS=1)");
+        return false;
+    }
+    panic!(
+        "tests/three_hosts.rs needs root and iproute2 (`ip netns`) to build three hosts; run \
+         as root (CI does) or opt out with WMRA_SKIP_NETNS=1"
+    );
+}
+
+fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+/// The reference: the same goal fused, in this process's namespace.
+fn reference(dir: &Path) -> PathBuf {
+    let path = dir.join("fused.jsonl");
+    let st = common::wmra()
+        .args([
+            "run",
+            "--fused",
+            "--goal",
+            GOAL,
+            "--duration",
+            DURATION,
+            "--record",
+        ])
+        .arg(&path)
+        .output()
+        .expect("wmra run --fused");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    path
+}
+
+fn assert_same(reference: &Path, record: &Path) {
+    let out = common::wmra()
+        .arg("diff")
+        .arg(reference)
+        .arg(record)
+        .output()
+        .expect("wmra diff");
+    assert!(
+        out.status.success(),
+        "wmra diff {} {}: {}",
+        reference.display(),
+        record.display(),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(!read_record(record).is_empty());
+}
+
+/// How each host reaches the router: (flags on A, flags on B, flags on C, flags of the
+/// operator), given the identity's config name.
+struct Wiring<'a> {
+    tls: Option<&'a Path>,
+    port: u16,
+}
+
+impl Wiring<'_> {
+    fn scheme(&self) -> &'static str {
+        if self.tls.is_some() {
+            "tls"
+        } else {
+            "tcp"
+        }
+    }
+    fn client(&self, identity: &str, router_host: &str) -> Vec<String> {
+        let ep = format!("{}/{router_host}:{}", self.scheme(), self.port);
+        match self.tls {
+            Some(pki) => s(&[
+                "--config",
+                pki.join(format!("{identity}.json5"))
+                    .to_str()
+                    .expect("utf8"),
+                "-e",
+                &ep,
+            ]),
+            None => s(&["--mode", "client", "--no-multicast-scouting", "-e", &ep]),
+        }
+    }
+    fn router(&self) -> Vec<String> {
+        let ep = format!("{}/0.0.0.0:{}", self.scheme(), self.port);
+        match self.tls {
+            Some(pki) => s(&[
+                "--config",
+                pki.join("router.json5").to_str().expect("utf8"),
+                "-l",
+                &ep,
+            ]),
+            None => s(&["--no-multicast-scouting", "-l", &ep]),
+        }
+    }
+}
+
+/// One run over the three hosts on the router already up (or about to be): record in `record`.
+fn one_run(hosts: &Hosts, w: &Wiring, run: &str, dir: &Path, record: &Path) {
+    let r = ["--run", run];
+    let with = |mut v: Vec<String>, extra: &[&str]| {
+        v.extend(s(&r));
+        v.extend(s(extra));
+        v
+    };
+    let mut bridge = hosts.spawn(
+        2,
+        &format!("{run}-bridge"),
+        &with(
+            [s(&["bridge"]), w.client("bridge", &hosts.a_from(2))].concat(),
+            &["--record", record.to_str().expect("utf8")],
+        ),
+        dir,
+    );
+    let _planner = hosts.spawn(
+        1,
+        &format!("{run}-planner"),
+        &with(
+            [
+                s(&["planner"]),
+                w.client("planner-default", &hosts.a_from(1)),
+            ]
+            .concat(),
+            &[],
+        ),
+        dir,
+    );
+    let _dynamics = hosts.spawn(
+        1,
+        &format!("{run}-dynamics"),
+        &with(
+            [s(&["dynamics"]), w.client("dynamics", &hosts.a_from(1))].concat(),
+            &[],
+        ),
+        dir,
+    );
+    let mut plant = hosts.spawn(
+        0,
+        &format!("{run}-plant"),
+        &with(
+            [s(&["plant"]), w.client("plant", "127.0.0.1")].concat(),
+            &common::PLANT_ONE_GOAL,
+        ),
+        dir,
+    );
+    let mut goal = hosts.spawn(
+        0,
+        &format!("{run}-goal"),
+        &with(
+            [s(&["goal", GOAL]), w.client("operator", "127.0.0.1")].concat(),
+            &[
+                "--duration",
+                DURATION,
+                "--start-time",
+                "0",
+                "--id",
+                "1",
+                "--wait",
+                "120",
+            ],
+        ),
+        dir,
+    );
+    let st = goal
+        .wait_timeout(Duration::from_secs(150))
+        .expect("the goal client finishes");
+    assert!(
+        st.success(),
+        "goal client failed: logs in {}",
+        dir.display()
+    );
+    for p in [&mut bridge, &mut plant] {
+        let st = p.wait_timeout(Duration::from_secs(30));
+        assert!(
+            st.is_some_and(|s| s.success()),
+            "{} did not exit 0: logs in {}",
+            p.name,
+            dir.display()
+        );
+    }
+}
+
+fn deployment(name: &str, tls: bool) {
+    if !root_or_skip() {
+        return;
+    }
+    let dir = scratch(name);
+    let hosts = Hosts::new(u32::from(tls)).unwrap_or_else(|e| panic!("building three hosts: {e}"));
+    let pki = dir.join("pki");
+    if tls {
+        let plan = wmra::pki::PkiPlan {
+            hosts: vec![hosts.a_from(1), hosts.a_from(2), "127.0.0.1".into()],
+            planners: vec!["default".into()],
+            days: 2,
+            dir: pki.clone(),
+        };
+        let files = wmra::pki::generate(&plan).expect("pki");
+        wmra::pki::write(&pki, &files, false).expect("write pki");
+    }
+    let w = Wiring {
+        tls: tls.then_some(pki.as_path()),
+        port: 7447,
+    };
+    let reference = reference(&dir);
+
+    // Run 1: the services start before the router; they keep trying until it is up.
+    let record1 = dir.join("run1.jsonl");
+    let router_later = {
+        let router_args = w.router();
+        let hosts_names = hosts.names.clone();
+        let dir = dir.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(1500));
+            let log = std::fs::File::create(dir.join("router.log")).expect("log");
+            Command::new("ip")
+                .args(["netns", "exec", &hosts_names[0]])
+                .arg(env!("CARGO_BIN_EXE_wmra"))
+                .arg("router")
+                .args(router_args)
+                .stdout(log.try_clone().expect("log"))
+                .stderr(log)
+                .spawn()
+                .expect("spawn router")
+        })
+    };
+    one_run(&hosts, &w, "r1", &dir, &record1);
+    let mut router = Proc {
+        name: "router".into(),
+        child: router_later.join().expect("router thread"),
+    };
+    assert_same(&reference, &record1);
+
+    // Run 2 on the same router: it outlived run 1.
+    let record2 = dir.join("run2.jsonl");
+    one_run(&hosts, &w, "r2", &dir, &record2);
+    assert_same(&reference, &record2);
+    assert!(
+        router.child.try_wait().expect("router status").is_none(),
+        "the router exited: {}",
+        dir.display()
+    );
+    let _ = router.child.kill();
+    let _ = router.child.wait();
+}
+
+#[test]
+fn three_hosts_over_plain_tcp_give_the_fused_record() {
+    deployment("three-hosts-tcp", false);
+}
+
+#[test]
+fn three_hosts_over_mutual_tls_with_access_control_give_the_fused_record() {
+    deployment("three-hosts-tls", true);
+}
