@@ -493,6 +493,14 @@ pub fn write(dir: &Path, files: &[PkiFile], force: bool) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
         std::io::Write::write_all(&mut file, f.contents.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
+        // --force over an older file keeps that file's mode: set it.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = if f.secret { 0o600 } else { 0o644 };
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode))
+                .with_context(|| format!("setting the mode of {}", path.display()))?;
+        }
     }
     Ok(())
 }

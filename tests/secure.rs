@@ -328,3 +328,68 @@ fn deploy_secure_is_what_wmra_pki_init_writes() {
         );
     }
 }
+
+#[test]
+fn pki_init_refuses_to_overwrite_and_bad_flags_name_the_bound() {
+    let dir = common::scratch("pki-cli");
+    let pki = dir.join("pki");
+    let run = |args: &[&str]| {
+        common::wmra()
+            .args(["pki", "init"])
+            .arg(&pki)
+            .args(args)
+            .output()
+            .expect("wmra pki init")
+    };
+    let ok = run(&["--host", "10.0.0.1", "--planner", "default", "--planner", "torque"]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    for f in ["ca.pem", "planner-torque.pem", "operator.json5", "router.json5"] {
+        assert!(pki.join(f).exists(), "{f}");
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(pki.join("plant-key.pem"))
+            .expect("key")
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o777, 0o600, "private keys are 0600");
+    }
+    let again = run(&["--host", "10.0.0.1"]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    let bad = run(&["--host", "10.0.0.1", "--days", "0", "--force"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--days 0: must be 1..=3650"));
+    let bad = run(&["--host", "bad host", "--force"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--host \"bad host\""));
+    let router = common::wmra()
+        .args(["router", "--mode", "peer"])
+        .output()
+        .expect("wmra router");
+    assert!(!router.status.success());
+    assert!(String::from_utf8_lossy(&router.stderr).contains("--mode"));
+}
+
+#[test]
+fn a_client_started_without_a_router_exits_naming_the_endpoint() {
+    let port = wmra_bus::free_local_ports(1).expect("port")[0];
+    let ep = wmra_bus::tcp_local(port);
+    let t0 = std::time::Instant::now();
+    let out = common::wmra()
+        .args(["goal", "0.2,0.3,0.25", "--mode", "client", "--no-multicast-scouting"])
+        .args(["-e", &ep, "--connect-timeout", "1.5"])
+        .output()
+        .expect("wmra goal");
+    let waited = t0.elapsed();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&ep) && err.contains("within 1.5 s"), "{err}");
+    // It kept trying rather than giving up at once (Zenoh's client default).
+    assert!(waited >= Duration::from_millis(1400), "gave up after {waited:?}");
+    let bad = common::wmra()
+        .args(["goal", "0.2,0.3,0.25", "--mode", "client", "-e", &ep])
+        .args(["--connect-timeout", "0"])
+        .output()
+        .expect("wmra goal");
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--connect-timeout"));
+}
