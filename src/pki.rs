@@ -543,16 +543,28 @@ mod tests {
     fn bad_inputs_name_the_flag_and_the_bound() {
         let mut p = plan("pki");
         p.hosts = vec!["not a host".into()];
-        assert!(generate(&p).expect_err("refused").to_string().contains("--host"));
+        assert!(generate(&p)
+            .expect_err("refused")
+            .to_string()
+            .contains("--host"));
         let mut p = plan("pki");
         p.planners = vec!["a/b".into()];
-        assert!(generate(&p).expect_err("refused").to_string().contains("--planner"));
+        assert!(generate(&p)
+            .expect_err("refused")
+            .to_string()
+            .contains("--planner"));
         let mut p = plan("pki");
         p.days = 0;
-        assert!(generate(&p).expect_err("refused").to_string().contains("1..=3650"));
+        assert!(generate(&p)
+            .expect_err("refused")
+            .to_string()
+            .contains("1..=3650"));
         let mut p = plan("pki");
         p.hosts.clear();
-        assert!(generate(&p).expect_err("refused").to_string().contains("--host"));
+        assert!(generate(&p)
+            .expect_err("refused")
+            .to_string()
+            .contains("--host"));
     }
 
     #[test]

@@ -341,9 +341,25 @@ fn pki_init_refuses_to_overwrite_and_bad_flags_name_the_bound() {
             .output()
             .expect("wmra pki init")
     };
-    let ok = run(&["--host", "10.0.0.1", "--planner", "default", "--planner", "torque"]);
-    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
-    for f in ["ca.pem", "planner-torque.pem", "operator.json5", "router.json5"] {
+    let ok = run(&[
+        "--host",
+        "10.0.0.1",
+        "--planner",
+        "default",
+        "--planner",
+        "torque",
+    ]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    for f in [
+        "ca.pem",
+        "planner-torque.pem",
+        "operator.json5",
+        "router.json5",
+    ] {
         assert!(pki.join(f).exists(), "{f}");
     }
     #[cfg(unix)]
@@ -376,7 +392,13 @@ fn a_client_started_without_a_router_exits_naming_the_endpoint() {
     let ep = wmra_bus::tcp_local(port);
     let t0 = std::time::Instant::now();
     let out = common::wmra()
-        .args(["goal", "0.2,0.3,0.25", "--mode", "client", "--no-multicast-scouting"])
+        .args([
+            "goal",
+            "0.2,0.3,0.25",
+            "--mode",
+            "client",
+            "--no-multicast-scouting",
+        ])
         .args(["-e", &ep, "--connect-timeout", "1.5"])
         .output()
         .expect("wmra goal");
@@ -385,7 +407,10 @@ fn a_client_started_without_a_router_exits_naming_the_endpoint() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains(&ep) && err.contains("within 1.5 s"), "{err}");
     // It kept trying rather than giving up at once (Zenoh's client default).
-    assert!(waited >= Duration::from_millis(1400), "gave up after {waited:?}");
+    assert!(
+        waited >= Duration::from_millis(1400),
+        "gave up after {waited:?}"
+    );
     let bad = common::wmra()
         .args(["goal", "0.2,0.3,0.25", "--mode", "client", "-e", &ep])
         .args(["--connect-timeout", "0"])

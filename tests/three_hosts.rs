@@ -241,60 +241,70 @@ impl Wiring<'_> {
     }
 }
 
-/// One run over the three hosts on the router already up (or about to be): record in `record`.
-fn one_run(hosts: &Hosts, w: &Wiring, run: &str, dir: &Path, record: &Path) {
-    let r = ["--run", run];
-    let with = |mut v: Vec<String>, extra: &[&str]| {
-        v.extend(s(&r));
-        v.extend(s(extra));
-        v
-    };
-    let mut bridge = hosts.spawn(
-        2,
-        &format!("{run}-bridge"),
-        &with(
-            [s(&["bridge"]), w.client("bridge", &hosts.a_from(2))].concat(),
-            &["--record", record.to_str().expect("utf8")],
-        ),
-        dir,
-    );
-    let _planner = hosts.spawn(
-        1,
-        &format!("{run}-planner"),
-        &with(
-            [
+/// Planner and dynamics on host B: long-lived, they serve run after run.
+fn start_b(hosts: &Hosts, w: &Wiring, run: &str, dir: &Path) -> Vec<Proc> {
+    let r = s(&["--run", run]);
+    vec![
+        hosts.spawn(
+            1,
+            "planner",
+            &[
                 s(&["planner"]),
                 w.client("planner-default", &hosts.a_from(1)),
+                r.clone(),
             ]
             .concat(),
-            &[],
+            dir,
         ),
-        dir,
-    );
-    let _dynamics = hosts.spawn(
-        1,
-        &format!("{run}-dynamics"),
-        &with(
-            [s(&["dynamics"]), w.client("dynamics", &hosts.a_from(1))].concat(),
-            &[],
+        hosts.spawn(
+            1,
+            "dynamics",
+            &[s(&["dynamics"]), w.client("dynamics", &hosts.a_from(1)), r].concat(),
+            dir,
         ),
+    ]
+}
+
+fn start_router(hosts: &Hosts, w: &Wiring, dir: &Path, name: &str) -> Proc {
+    hosts.spawn(0, name, &[s(&["router"]), w.router()].concat(), dir)
+}
+
+/// One run: a bridge on C, a plant on A and the operator's goal from A, against the planner
+/// and dynamics already on B; the record in `record`.
+fn one_run(hosts: &Hosts, w: &Wiring, run: &str, tag: &str, dir: &Path, record: &Path) {
+    let r = s(&["--run", run]);
+    let mut bridge = hosts.spawn(
+        2,
+        &format!("{tag}-bridge"),
+        &[
+            s(&["bridge"]),
+            w.client("bridge", &hosts.a_from(2)),
+            r.clone(),
+            s(&["--record", record.to_str().expect("utf8")]),
+        ]
+        .concat(),
         dir,
     );
     let mut plant = hosts.spawn(
         0,
-        &format!("{run}-plant"),
-        &with(
-            [s(&["plant"]), w.client("plant", "127.0.0.1")].concat(),
-            &common::PLANT_ONE_GOAL,
-        ),
+        &format!("{tag}-plant"),
+        &[
+            s(&["plant"]),
+            w.client("plant", "127.0.0.1"),
+            r.clone(),
+            s(&common::PLANT_ONE_GOAL),
+        ]
+        .concat(),
         dir,
     );
     let mut goal = hosts.spawn(
         0,
-        &format!("{run}-goal"),
-        &with(
-            [s(&["goal", GOAL]), w.client("operator", "127.0.0.1")].concat(),
-            &[
+        &format!("{tag}-goal"),
+        &[
+            s(&["goal", GOAL]),
+            w.client("operator", "127.0.0.1"),
+            r,
+            s(&[
                 "--duration",
                 DURATION,
                 "--start-time",
@@ -303,8 +313,9 @@ fn one_run(hosts: &Hosts, w: &Wiring, run: &str, dir: &Path, record: &Path) {
                 "1",
                 "--wait",
                 "120",
-            ],
-        ),
+            ]),
+        ]
+        .concat(),
         dir,
     );
     let st = goal
@@ -312,7 +323,7 @@ fn one_run(hosts: &Hosts, w: &Wiring, run: &str, dir: &Path, record: &Path) {
         .expect("the goal client finishes");
     assert!(
         st.success(),
-        "goal client failed: logs in {}",
+        "{tag}: goal client failed: logs in {}",
         dir.display()
     );
     for p in [&mut bridge, &mut plant] {
@@ -349,44 +360,35 @@ fn deployment(name: &str, tls: bool) {
     };
     let reference = reference(&dir);
 
-    // Run 1: the services start before the router; they keep trying until it is up.
-    let record1 = dir.join("run1.jsonl");
-    let router_later = {
-        let router_args = w.router();
-        let hosts_names = hosts.names.clone();
-        let dir = dir.clone();
-        std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(1500));
-            let log = std::fs::File::create(dir.join("router.log")).expect("log");
-            Command::new("ip")
-                .args(["netns", "exec", &hosts_names[0]])
-                .arg(env!("CARGO_BIN_EXE_wmra"))
-                .arg("router")
-                .args(router_args)
-                .stdout(log.try_clone().expect("log"))
-                .stderr(log)
-                .spawn()
-                .expect("spawn router")
-        })
-    };
-    one_run(&hosts, &w, "r1", &dir, &record1);
-    let mut router = Proc {
-        name: "router".into(),
-        child: router_later.join().expect("router thread"),
-    };
-    assert_same(&reference, &record1);
-
-    // Run 2 on the same router: it outlived run 1.
-    let record2 = dir.join("run2.jsonl");
-    one_run(&hosts, &w, "r2", &dir, &record2);
-    assert_same(&reference, &record2);
+    // The services on B start before the router: they keep trying until it is up.
+    let mut b = start_b(&hosts, &w, "r", &dir);
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut router = start_router(&hosts, &w, &dir, "router");
+    let record = |i: u32| dir.join(format!("run{i}.jsonl"));
+    one_run(&hosts, &w, "r", "run1", &dir, &record(1));
+    assert_same(&reference, &record(1));
+    // A second run on the same router and the same long-lived planner and dynamics.
+    one_run(&hosts, &w, "r", "run2", &dir, &record(2));
+    assert_same(&reference, &record(2));
     assert!(
         router.child.try_wait().expect("router status").is_none(),
         "the router exited: {}",
         dir.display()
     );
-    let _ = router.child.kill();
-    let _ = router.child.wait();
+    // The router restarts between runs: the services on B reconnect by themselves.
+    router.kill();
+    std::thread::sleep(Duration::from_millis(500));
+    let _router = start_router(&hosts, &w, &dir, "router2");
+    one_run(&hosts, &w, "r", "run3", &dir, &record(3));
+    assert_same(&reference, &record(3));
+    for p in &mut b {
+        assert!(
+            p.child.try_wait().expect("status").is_none(),
+            "{} exited: logs in {}",
+            p.name,
+            dir.display()
+        );
+    }
 }
 
 #[test]
