@@ -79,7 +79,8 @@ headed!(
     Event,
     ClockStatus,
     ClockControl,
-    PlannerInfo
+    PlannerInfo,
+    StateHistory
 );
 
 /// Why a received payload was refused.

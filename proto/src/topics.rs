@@ -11,6 +11,7 @@
 //! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (new epoch, restart), bridge (late join) |
 //! | `wmra/<run>/planners/<name>`     | PlannerInfo    | planner queryable| `wmra planners` (discovery) |
 //! | `wmra/<run>/state`               | JointState     | plant            | dynamics, bridge            |
+//! | `wmra/<run>/state/history`       | StateHistory*  | plant queryable  | bridge (restart, reconnect: what it missed) |
 //! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant, bridge               |
 //! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra goal`, `wmra run` |
 //! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra goal`, `wmra run` |
@@ -116,6 +117,10 @@ impl Topics {
     /// Joint states.
     pub fn state(&self) -> String {
         self.key("state")
+    }
+    /// Queryable holding the plant's recent steps (selector parameter `from=<step>`).
+    pub fn state_history(&self) -> String {
+        self.key("state/history")
     }
     /// Torque commands.
     pub fn torque(&self) -> String {

@@ -406,6 +406,80 @@ pub fn torque_command(c: &v1::TorqueCommand) -> Result<TorqueView, FieldError> {
     })
 }
 
+/// Most steps in one [`v1::StateHistory`] reply.
+pub const MAX_HISTORY_STEPS: usize = 4096;
+
+/// A valid StateHistory's content: each step's state and the torque held over it (when known).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HistoryView {
+    /// Run generation (`header.epoch`).
+    pub epoch: u64,
+    /// The oldest step the plant still holds.
+    pub oldest: u64,
+    /// The steps, in order, each checked as a JointState, with its torque.
+    pub steps: Vec<(v1::JointState, StateView, Option<Vector4<f64>>)>,
+    /// The run's FINISHED status, when it is over.
+    pub finished: Option<v1::ClockStatus>,
+}
+
+/// Check a StateHistory: at most [`MAX_HISTORY_STEPS`] steps, each state valid (as
+/// [`joint_state`]) and of the history's epoch, steps strictly increasing and not before
+/// `oldest`, each `tau` empty or 4 finite entries; `finished` of phase FINISHED.
+pub fn state_history(h: &v1::StateHistory) -> Result<HistoryView, FieldError> {
+    if h.steps.len() > MAX_HISTORY_STEPS {
+        return Err(FieldError::new(
+            "StateHistory.steps",
+            format!("has {} entries, at most {MAX_HISTORY_STEPS}", h.steps.len()),
+        ));
+    }
+    let epoch = crate::epoch_of(h);
+    let mut steps = Vec::with_capacity(h.steps.len());
+    let mut prev: Option<u64> = None;
+    for (i, p) in h.steps.iter().enumerate() {
+        let Some(s) = &p.state else {
+            return Err(FieldError::new(
+                format!("StateHistory.steps[{i}].state"),
+                "is missing",
+            ));
+        };
+        let v = joint_state(s).map_err(|e| {
+            FieldError::new(format!("StateHistory.steps[{i}].state"), e.to_string())
+        })?;
+        if v.epoch != epoch {
+            return Err(FieldError::new(
+                format!("StateHistory.steps[{i}].state.header.epoch"),
+                format!("is {}, must be the history's {epoch}", v.epoch),
+            ));
+        }
+        if v.step < h.oldest || prev.is_some_and(|k| v.step <= k) {
+            return Err(FieldError::new(
+                format!("StateHistory.steps[{i}].state.step"),
+                format!(
+                    "is {}, must be >= oldest = {} and above the previous step",
+                    v.step, h.oldest
+                ),
+            ));
+        }
+        prev = Some(v.step);
+        let tau = opt_joints(&format!("StateHistory.steps[{i}].tau"), &p.tau)?;
+        steps.push((s.clone(), v, tau));
+    }
+    if let Some(f) = &h.finished {
+        if f.phase != v1::ClockPhase::Finished as i32 {
+            return Err(FieldError::new(
+                "StateHistory.finished.phase",
+                format!("is {}, must be FINISHED (3)", f.phase),
+            ));
+        }
+    }
+    Ok(HistoryView {
+        epoch,
+        oldest: h.oldest,
+        steps,
+        finished: h.finished.clone(),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -527,6 +601,47 @@ mod tests {
         );
     }
 
+    #[test]
+    fn state_histories_are_checked_step_by_step() {
+        let step = |k: u64| v1::PlantStep {
+            state: Some(v1::JointState { step: k, ..state() }),
+            tau: vec![0.5; 4],
+        };
+        let h = v1::StateHistory {
+            header: Some(crate::header_in("plant/main", 7)),
+            oldest: 3,
+            steps: vec![step(3), step(4)],
+            finished: None,
+        };
+        let v = state_history(&h).expect("valid");
+        assert_eq!((v.epoch, v.steps.len()), (7, 2));
+        assert_eq!(v.steps[1].2, Some(Vector4::from([0.5; 4])));
+        for (mutate, field) in [
+            (
+                (|h: &mut v1::StateHistory| h.steps.swap(0, 1)) as fn(&mut v1::StateHistory),
+                "StateHistory.steps[1].state.step",
+            ),
+            (|h| h.oldest = 4, "StateHistory.steps[0].state.step"),
+            (
+                |h| h.steps[1].tau = vec![f64::NAN; 4],
+                "StateHistory.steps[1].tau[0]",
+            ),
+            (|h| h.steps[0].state = None, "StateHistory.steps[0].state"),
+            (
+                |h| h.header = Some(crate::header_in("plant/main", 8)),
+                "StateHistory.steps[0].state.header.epoch",
+            ),
+            (
+                |h| h.finished = Some(v1::ClockStatus::default()),
+                "StateHistory.finished.phase",
+            ),
+        ] {
+            let mut bad = h.clone();
+            mutate(&mut bad);
+            assert_eq!(state_history(&bad).expect_err(field).field, field);
+        }
+    }
+
     /// Every limit the validators enforce is written in the .proto beside its field.
     #[test]
     fn the_proto_states_every_limit() {
@@ -543,6 +658,7 @@ mod tests {
             format!("at most {MAX_REJECTION_REASON} characters"),
             "Joint target at the end: required, 4 finite entries".to_string(),
             "empty or 4 finite entries".to_string(),
+            format!("At most {MAX_HISTORY_STEPS} steps per reply"),
         ];
         for n in needles {
             assert!(text.contains(&n), "wmra.proto does not state {n:?}");

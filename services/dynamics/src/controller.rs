@@ -11,9 +11,11 @@
 //!   parameters, the model): bit-identical across runs and across a restart of this service.
 //!   It also says where the goals stand (latest goal, its rejection, `reference_done`), which
 //!   is all the plant needs to end a run.
-//! - A repeated state (same step as the last answered) gets the same command again; an older
-//!   state is a stale duplicate and is ignored without an Event. A state of a later epoch (a
-//!   new run on the run id: epochs grow) resets everything; one of an earlier epoch is stale.
+//! - A repeated state (same step as the last answered) gets the same command again, and so
+//!   does an earlier state of the same epoch (a plant resumed from its checkpoint re-sends the
+//!   steps after it): the command is a pure function, so it is the one sent the first time. A
+//!   state of a later epoch (a new run on the run id: epochs grow) resets everything; one of an
+//!   earlier epoch is stale.
 
 use std::collections::{BTreeMap, VecDeque};
 
@@ -381,9 +383,6 @@ impl Controller {
             _ => out.extend(self.begin_epoch(s.epoch)),
         }
         if let Some(last) = &self.last {
-            if s.step < last.step {
-                return out;
-            }
             if s.step == last.step {
                 out.push(Output::Publish(last.clone()));
                 return out;

@@ -99,7 +99,7 @@ fn a_state_admitting_a_goal_waits_for_its_plan() {
 }
 
 #[test]
-fn repeated_state_gets_the_same_command_and_stale_ones_are_ignored() {
+fn repeated_and_earlier_states_get_the_same_command_again() {
     let mut c = controller();
     c.on_plan(&plan_result(1, 0));
     let a = commands(&c.on_state(&state(5, q0(), vec![])))
@@ -112,9 +112,17 @@ fn repeated_state_gets_the_same_command_and_stale_ones_are_ignored() {
         .collect::<Vec<_>>();
     assert_eq!(a, b);
     assert_eq!(a.len(), 1);
-    assert!(c.on_state(&state(4, q0(), vec![])).is_empty());
-    let next = c.on_state(&state(6, q0(), vec![]));
-    assert_eq!(commands(&next)[0].step, 6);
+    // An earlier state of the same run (a plant resumed from its checkpoint re-sends the steps
+    // after it): answered as the first time, a pure function of the state and the plans.
+    let c6 = commands(&c.on_state(&state(6, q0(), vec![])))[0].clone();
+    let again4 = commands(&c.on_state(&state(4, q0(), vec![])))[0].clone();
+    let mut fresh = controller();
+    fresh.on_plan(&plan_result(1, 0));
+    let first4 = commands(&fresh.on_state(&state(4, q0(), vec![])))[0].clone();
+    assert_eq!(again4, first4);
+    let next = c.on_state(&state(5, q0(), vec![]));
+    assert_eq!(commands(&next)[0], &a[0]);
+    assert_eq!(commands(&c.on_state(&state(6, q0(), vec![])))[0], &c6);
 }
 
 #[test]

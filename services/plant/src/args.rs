@@ -31,11 +31,29 @@ pub struct Args {
     /// Override `planner_timeout`, s.
     #[arg(long, value_name = "SECONDS")]
     pub planner_timeout: Option<f64>,
+    /// Write checkpoints into DIR (every `checkpoint_every` steps, default 1000, and at every
+    /// admission).
+    #[arg(long, value_name = "DIR", conflicts_with = "resume")]
+    pub checkpoint: Option<std::path::PathBuf>,
+    /// Continue the run from DIR's checkpoint (a new run when there is none), and keep
+    /// writing checkpoints there.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<std::path::PathBuf>,
+    /// Override `checkpoint_every`, steps.
+    #[arg(long, value_name = "STEPS")]
+    pub checkpoint_every: Option<u64>,
+    /// A fault script (`wmra_plant::faults`): the plant injects its drops and delays.
+    #[arg(long, value_name = "FILE.toml")]
+    pub faults: Option<std::path::PathBuf>,
 }
 
 impl Args {
     /// Build the configuration (reads the files).
     pub fn into_config(self) -> anyhow::Result<Config> {
+        let faults = match &self.faults {
+            Some(path) => crate::faults::FaultScript::load(path)?.plant_side(),
+            None => Vec::new(),
+        };
         self.service.load("main", |p: &mut Params| {
             if let Some(dt) = self.dt {
                 p.dt = dt;
@@ -56,6 +74,17 @@ impl Args {
                 p.planner_timeout = t;
             }
             p.wait_for.extend(self.wait_for);
+            if let Some(d) = self.checkpoint {
+                p.checkpoint_dir = Some(d);
+            }
+            if let Some(d) = self.resume {
+                p.checkpoint_dir = Some(d);
+                p.resume = true;
+            }
+            if let Some(n) = self.checkpoint_every {
+                p.checkpoint_every = n;
+            }
+            p.faults = faults;
         })
     }
 }

@@ -9,6 +9,7 @@ use wmra_model::integrator::{plant_step, EndStops, State};
 use wmra_model::{Model, Vector4, JOINT_NAMES, NDOF};
 use wmra_proto::{v1, valid};
 
+use crate::checkpoint::{self, Checkpoint, SavedGoal, SavedStatus};
 use crate::params::{ClockModeParam, Params};
 
 /// Where an admitted goal takes effect.
@@ -369,6 +370,74 @@ impl Clock {
         TorqueVerdict::Accept(tau)
     }
 
+    /// The checkpoint of this clock (run `run`): everything [`Clock::resume`] needs.
+    pub fn checkpoint(&self, run: &str) -> Checkpoint {
+        let goals = self
+            .by_step
+            .iter()
+            .flat_map(|(step, ids)| ids.iter().map(move |id| (*step, *id)))
+            .filter_map(|(step, id)| {
+                self.goal_msgs.get(&id).map(|(g, planner)| SavedGoal {
+                    id,
+                    step,
+                    planner: planner.clone(),
+                    goal: prost::Message::encode_to_vec(g),
+                })
+            })
+            .collect();
+        Checkpoint {
+            format: checkpoint::FORMAT,
+            run: run.to_string(),
+            epoch: self.epoch,
+            step: self.step,
+            published: self.published,
+            q: self.state.q.into(),
+            qd: self.state.qd.into(),
+            applied: self.applied.map(Into::into),
+            goals,
+            status: SavedStatus {
+                latest_goal_id: self.status.latest_goal_id,
+                rejected: self.status.rejected.clone(),
+                reference_done: self.status.reference_done,
+            },
+            reported: self.reported.iter().copied().collect(),
+            missed_deadlines: self.missed,
+            user_paused: self.user_paused,
+            stop: self.stop,
+            physics: checkpoint::physics(&self.model, &self.params),
+        }
+    }
+
+    /// The clock a checkpoint describes (checked against the run and physics by the caller,
+    /// [`Checkpoint::check`]). The error names the goal whose bytes do not decode.
+    pub fn resume(model: Model, params: Params, cp: &Checkpoint) -> Result<Self, String> {
+        let mut c = Clock::new(model, params, cp.epoch);
+        c.step = cp.step;
+        c.published = cp.published;
+        c.state = State {
+            q: Vector4::from(cp.q),
+            qd: Vector4::from(cp.qd),
+        };
+        c.applied = cp.applied.map(Vector4::from);
+        for g in &cp.goals {
+            let goal: v1::Goal = prost::Message::decode(g.goal.as_slice())
+                .map_err(|e| format!("checkpoint goals[id = {}].goal: {e}", g.id))?;
+            c.goal_step.insert(g.id, g.step);
+            c.by_step.entry(g.step).or_default().push(g.id);
+            c.goal_msgs.insert(g.id, (goal, g.planner.clone()));
+        }
+        c.status = GoalStatus {
+            latest_goal_id: cp.status.latest_goal_id,
+            rejected: cp.status.rejected.clone(),
+            reference_done: cp.status.reference_done,
+        };
+        c.reported = cp.reported.iter().copied().collect();
+        c.missed = cp.missed_deadlines;
+        c.user_paused = cp.user_paused;
+        c.stop = cp.stop;
+        Ok(c)
+    }
+
     /// Integrate the current step under `tau` (held over the step) and move to the next.
     pub fn advance(&mut self, tau: &Vector4<f64>) -> Result<(), dynamics::DynamicsError> {
         self.state = plant_step(
@@ -518,6 +587,55 @@ mod tests {
         let msg = c.state_message(wmra_proto::header("p"));
         assert_eq!(msg.step, 1);
         assert_eq!(msg.applied_tau, tau.iter().copied().collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_clock_resumed_from_its_checkpoint_continues_bit_identically() {
+        let mut a = clock();
+        a.admit(&goal(1, Some(0.0))).expect("admitted");
+        a.state_message(wmra_proto::header_in("p", 5));
+        a.admit(&goal(2, Some(0.3))).expect("admitted");
+        let mut cp = None;
+        for k in 0..400u64 {
+            if k == 150 {
+                // Through JSON and back, as on disk.
+                let text = serde_json::to_string(&a.checkpoint("r")).expect("json");
+                cp = Some(
+                    crate::checkpoint::Checkpoint::parse(&text, std::path::Path::new("x"))
+                        .expect("parses"),
+                );
+            }
+            a.state_message(wmra_proto::header_in("p", 5));
+            let tau = a.hold_torque() + Vector4::new(0.01, -0.02, 0.03, 0.5);
+            a.advance(&tau).expect("step");
+        }
+        let cp = cp.expect("taken");
+        let mut b = Clock::resume(Model::default(), Params::default(), &cp).expect("resumes");
+        assert_eq!((b.step(), b.epoch()), (150, 5));
+        assert_eq!(
+            b.checkpoint("r"),
+            cp,
+            "the checkpoint of the resumed clock is the same"
+        );
+        for _ in 150..400u64 {
+            b.state_message(wmra_proto::header_in("p", 5));
+            let tau = b.hold_torque() + Vector4::new(0.01, -0.02, 0.03, 0.5);
+            b.advance(&tau).expect("step");
+        }
+        let bits = |c: &Clock| {
+            c.state()
+                .q
+                .iter()
+                .chain(c.state().qd.iter())
+                .map(|x| x.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&a), bits(&b));
+        let h = wmra_proto::header_in("p", 5);
+        assert_eq!(a.state_message(h.clone()), b.state_message(h.clone()));
+        // Goal 2 (admitted at step 300) survived the checkpoint with its step and message.
+        assert_eq!(a.checkpoint("r"), b.checkpoint("r"));
+        assert!(b.check_goal(&goal(2, None)).is_err(), "goal 2 is known");
     }
 
     #[test]

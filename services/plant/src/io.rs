@@ -3,7 +3,11 @@
 //! and the clock status.
 
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::time::Duration;
+
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::query::{Query, Queryable};
 
 use tokio::time::Instant;
 use wmra_bus::{EventSpec, Liveness, Node, Pub, Sub};
@@ -11,7 +15,9 @@ use wmra_proto::topics::service;
 use wmra_proto::v1;
 
 use crate::clock::Clock;
+use crate::faults::{Fault, Kind, PlantFaults};
 use crate::goals::WaitingGoals;
+use crate::history::History;
 
 /// The plant's subscriptions and publishers.
 pub(crate) struct Io {
@@ -27,6 +33,15 @@ pub(crate) struct Io {
     pub(crate) planners: Liveness,
     /// Goals waiting for their planner's token.
     pub(crate) waiting: WaitingGoals,
+    /// The recent steps, served on `state/history`.
+    pub(crate) history: History,
+    pub(crate) queryable: Queryable<FifoChannelHandler<Query>>,
+    /// The checkpoint file, when checkpointing.
+    pub(crate) checkpoint: Option<PathBuf>,
+    /// The `wait_for` services, watched (the end of the run waits for a missing one).
+    pub(crate) waited_for: Vec<(String, Liveness)>,
+    /// Faults this plant injects.
+    pub(crate) faults: PlantFaults,
 }
 
 impl Io {
@@ -48,12 +63,72 @@ impl Io {
             }
         }
         let msg = clock.state_message(header);
+        self.history.on_state(&msg);
+        let k = msg.step;
+        if let Some(f) = self.faults.take(k, |f| matches!(f, Kind::DelayState(_))) {
+            if let Kind::DelayState(ms) = f.kind {
+                self.fault_event(&f, clock).await;
+                tokio::time::sleep(Duration::from_millis(ms)).await;
+            }
+        }
+        if let Some(f) = self.faults.take(k, |f| matches!(f, Kind::DropState)) {
+            self.fault_event(&f, clock).await;
+            return Ok(());
+        }
         self.state_pub.put(&msg).await?;
         Ok(())
     }
 
+    /// Say that a fault was injected (an Event in the record).
+    pub(crate) async fn fault_event(&self, f: &Fault, clock: &Clock) {
+        self.node
+            .event(EventSpec::warn("fault_injected", f.describe()).at(f.step, clock.t()))
+            .await;
+    }
+
+    /// Write the checkpoint of `clock` (when checkpointing). A failure is an error Event: the
+    /// run goes on, but could not be resumed from here.
+    pub(crate) async fn save_checkpoint(&self, clock: &Clock) {
+        let Some(path) = &self.checkpoint else {
+            return;
+        };
+        if let Err(e) = clock.checkpoint(self.node.topics().run()).write(path) {
+            self.node
+                .event(
+                    EventSpec::error(
+                        "checkpoint_failed",
+                        format!(
+                            "{e}: the run goes on, but cannot be resumed from step {}",
+                            clock.step()
+                        ),
+                    )
+                    .at(clock.step(), clock.t()),
+                )
+                .await;
+        }
+    }
+
+    /// Answer a `state/history` query: the steps from `from=<step>` on, in chunks.
+    pub(crate) async fn answer_history(&self, q: Query) {
+        let key = self.node.topics().state_history();
+        match crate::history::from_parameter(q.parameters().as_str()) {
+            Ok(from) => {
+                for r in self.history.replies(&self.header(), from) {
+                    if let Err(e) = q.reply(key.clone(), wmra_proto::encode(&r)).await {
+                        tracing::warn!("{key}: reply failed: {e}");
+                    }
+                }
+            }
+            Err(why) => {
+                if let Err(e) = q.reply_err(why).await {
+                    tracing::warn!("{key}: error reply failed: {e}");
+                }
+            }
+        }
+    }
+
     pub(crate) async fn publish_clock(
-        &self,
+        &mut self,
         clock: &Clock,
         phase: v1::ClockPhase,
         reason: &str,
@@ -69,6 +144,9 @@ impl Io {
             missed_deadlines: clock.missed_deadlines(),
             success,
         };
+        if phase == v1::ClockPhase::Finished {
+            self.history.on_finished(msg.clone());
+        }
         self.clock_pub.put(&msg).await?;
         Ok(())
     }
@@ -105,6 +183,8 @@ impl Io {
     pub(crate) async fn admit(&mut self, clock: &mut Clock, goal: &v1::Goal) {
         match clock.admit(goal) {
             Ok(adm) => {
+                // On disk before anyone hears of it: a plant resumed later still has the goal.
+                self.save_checkpoint(clock).await;
                 let mut ev = EventSpec::info(
                     "goal_admitted",
                     format!(

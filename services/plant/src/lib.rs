@@ -10,12 +10,18 @@
 //!
 //! Modules: [`params`] (the TOML parameters and their validation), [`clock`] (the pure
 //! bookkeeping: admission, torque acceptance, the end-of-run test — no I/O), [`goals`] (goals
-//! waiting for their planner's token, bounded by `planner_timeout`), and this file's [`run`],
-//! which wires them to Zenoh.
+//! waiting for their planner's token, bounded by `planner_timeout`), [`checkpoint`] (the
+//! versioned, atomically written checkpoint a plant resumes from), [`history`] (the bounded
+//! history of steps behind the `state/history` queryable), [`faults`] (the fault script of
+//! `--faults`: parsing and scheduling by sim step, pure), and this file's [`run`], which wires
+//! them to Zenoh.
 
 pub mod args;
+pub mod checkpoint;
 pub mod clock;
+pub mod faults;
 pub mod goals;
+pub mod history;
 mod io;
 pub mod params;
 
@@ -31,6 +37,7 @@ use wmra_proto::topics::service;
 use wmra_proto::v1;
 
 pub use args::{main, Args};
+pub use checkpoint::{Checkpoint, CheckpointError};
 pub use clock::{Clock, TorqueVerdict};
 pub use goals::WaitingGoals;
 use io::Io;
@@ -76,11 +83,50 @@ pub async fn run(
 ) -> anyhow::Result<Outcome> {
     cfg.params.validate(&cfg.model)?;
     let topics = cfg.topics.clone();
-    let epoch = cfg.params.epoch.unwrap_or_else(wall_epoch);
+    let checkpoint_path = cfg
+        .params
+        .checkpoint_dir
+        .as_ref()
+        .map(|d| checkpoint::path_in(d, topics.run()));
+    let resumed = match (&checkpoint_path, cfg.params.resume) {
+        (Some(path), true) => match Checkpoint::read(path)? {
+            Some(cp) => {
+                cp.check(
+                    path,
+                    topics.run(),
+                    &checkpoint::physics(&cfg.model, &cfg.params),
+                    cfg.params.epoch,
+                )?;
+                let clock = Clock::resume(cfg.model.clone(), cfg.params.clone(), &cp)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                tracing::info!(
+                    checkpoint = %path.display(),
+                    step = cp.step,
+                    epoch = cp.epoch,
+                    "plant resuming from its checkpoint"
+                );
+                Some(clock)
+            }
+            None => {
+                tracing::info!(checkpoint = %path.display(), "no checkpoint to resume: a new run");
+                None
+            }
+        },
+        _ => None,
+    };
+    let epoch = match &resumed {
+        Some(c) => c.epoch(),
+        None => cfg.params.epoch.unwrap_or_else(wall_epoch),
+    };
     let builder = Node::join(session, topics.clone(), service::PLANT, &cfg.instance).await?;
     let torque = builder.subscriber(topics.torque()).await?;
     let goal = builder.subscriber(topics.goal()).await?;
     let control = builder.subscriber(topics.control()).await?;
+    let history_key = topics.state_history();
+    let queryable = session
+        .declare_queryable(history_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("declare queryable {history_key}: {e}"))?;
     let node = builder.announce().await?;
     node.set_epoch(epoch);
     let state_pub = node.publisher(topics.state()).await?;
@@ -98,14 +144,89 @@ pub async fn run(
         dynamics,
         planners,
         waiting: WaitingGoals::default(),
+        history: history::History::new(
+            usize::try_from(cfg.params.history_steps).unwrap_or(usize::MAX),
+        ),
+        queryable,
+        checkpoint: checkpoint_path,
+        waited_for: Vec::new(),
+        faults: faults::PlantFaults::new(&cfg.params.faults),
     };
     tracing::info!(run = topics.run(), epoch, "plant starting");
-    let mut clock = Clock::new(cfg.model.clone(), cfg.params.clone(), epoch);
+    let resuming = resumed.is_some();
+    let mut clock =
+        resumed.unwrap_or_else(|| Clock::new(cfg.model.clone(), cfg.params.clone(), epoch));
     tokio::pin!(shutdown);
+    let out = steps(session, &cfg, &mut io, &mut clock, resuming, &mut shutdown).await;
+    if out.is_ok() {
+        linger(&mut io, &cfg.params, &mut shutdown).await;
+    }
+    out
+}
+
+/// After the run: while a service of `wait_for` (a restarting recorder) is not alive, keep
+/// answering history queries, at most `history_linger` seconds.
+async fn linger(
+    io: &mut Io,
+    params: &Params,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) {
+    let until = Instant::now() + Duration::from_secs_f64(params.history_linger);
+    let mut said = false;
+    loop {
+        let missing: Vec<String> = io
+            .waited_for
+            .iter_mut()
+            .filter_map(|(name, live)| {
+                live.poll();
+                (!live.any()).then(|| name.clone())
+            })
+            .collect();
+        if missing.is_empty() || Instant::now() >= until {
+            if !missing.is_empty() {
+                tracing::warn!(
+                    ?missing,
+                    "the run is over and {missing:?} did not come back within history_linger = {} s: the plant stops serving its history",
+                    params.history_linger
+                );
+            }
+            return;
+        }
+        if !said {
+            said = true;
+            tracing::info!(
+                ?missing,
+                "the run is over; serving the step history until {missing:?} is back (at most history_linger = {} s)",
+                params.history_linger
+            );
+        }
+        tokio::select! {
+            _ = shutdown.as_mut() => return,
+            q = io.queryable.recv_async() => match q {
+                Ok(q) => io.answer_history(q).await,
+                Err(_) => return,
+            },
+            _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+        }
+    }
+}
+
+/// The run itself: the waits before step 0, then the step loop.
+async fn steps(
+    session: &zenoh::Session,
+    cfg: &Config,
+    io: &mut Io,
+    clock: &mut Clock,
+    resuming: bool,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) -> anyhow::Result<Outcome> {
+    let topics = cfg.topics.clone();
+    let io = &mut *io;
+    let clock = &mut *clock;
 
     // Waiting: for a dynamics instance, then (start = on_goal) for the first goal.
     io.publish_clock(
-        &clock,
+        clock,
         v1::ClockPhase::Waiting,
         "waiting for dynamics",
         false,
@@ -113,7 +234,7 @@ pub async fn run(
     .await?;
     let startup = Duration::from_secs_f64(cfg.params.startup_timeout);
     tokio::select! {
-        _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before start")),
+        _ = shutdown.as_mut() => return Ok(ended(clock, false, "shutdown before start")),
         up = io.dynamics.wait_any(startup) => {
             if !up? {
                 anyhow::bail!(
@@ -128,14 +249,14 @@ pub async fn run(
         let key = topics.alive_any(name);
         let mut live = Liveness::watch(session, key.clone()).await?;
         io.publish_clock(
-            &clock,
+            clock,
             v1::ClockPhase::Waiting,
             &format!("waiting for {name}"),
             false,
         )
         .await?;
         tokio::select! {
-            _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before start")),
+            _ = shutdown.as_mut() => return Ok(ended(clock, false, "shutdown before start")),
             up = live.wait_any(startup) => {
                 if !up? {
                     anyhow::bail!(
@@ -145,10 +266,11 @@ pub async fn run(
                 }
             }
         }
+        io.waited_for.push((name.clone(), live));
     }
     if cfg.params.start == StartParam::OnGoal {
         io.publish_clock(
-            &clock,
+            clock,
             v1::ClockPhase::Waiting,
             "waiting for the first goal",
             false,
@@ -157,32 +279,43 @@ pub async fn run(
         while !clock.has_goals() {
             let next = io.waiting.next_deadline();
             tokio::select! {
-                _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before the first goal")),
-                g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(&mut clock, g).await; }
-                ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(&mut clock).await; }
-                _ = sleep_until(next), if next.is_some() => io.settle_waiting(&mut clock).await,
+                _ = shutdown.as_mut() => return Ok(ended(clock, false, "shutdown before the first goal")),
+                q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
+                g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
+                ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
+                _ = sleep_until(next), if next.is_some() => io.settle_waiting(clock).await,
             }
         }
     }
-    io.publish_clock(&clock, v1::ClockPhase::Running, "started", false)
+    let started = if resuming {
+        format!("resumed from its checkpoint at step {}", clock.step())
+    } else {
+        "started".to_string()
+    };
+    io.publish_clock(clock, v1::ClockPhase::Running, &started, false)
         .await?;
+    io.faults.skip_before(clock.step());
+    let every = cfg.params.checkpoint_every;
 
     let realtime = cfg.params.mode == ClockModeParam::Realtime;
     let dt = cfg.params.dt;
     let wall_start = Instant::now();
     let mut held = clock.hold_torque();
     loop {
-        io.publish_state(&mut clock).await?;
         let k = clock.step();
+        if k % every == 0 {
+            io.save_checkpoint(clock).await;
+        }
+        io.publish_state(clock).await?;
         let tau = if realtime {
             let deadline = wall_start + Duration::from_secs_f64(dt * (k + 1) as f64);
-            match wait_realtime(&mut io, &mut clock, deadline, &mut shutdown).await? {
+            match wait_realtime(io, clock, deadline, shutdown).await? {
                 Some(Wait::Torque(t)) => {
                     held = t;
                     t
                 }
-                Some(Wait::Shutdown) => return Ok(ended(&clock, false, "shutdown")),
-                Some(Wait::GaveUp(reason)) => return Ok(ended(&clock, false, &reason)),
+                Some(Wait::Shutdown) => return Ok(ended(clock, false, "shutdown")),
+                Some(Wait::GaveUp(reason)) => return Ok(ended(clock, false, &reason)),
                 None => {
                     clock.count_missed_deadline();
                     if clock.missed_deadlines().is_power_of_two() {
@@ -198,27 +331,37 @@ pub async fn run(
                                 .at(k, clock.t()),
                             )
                             .await;
-                        io.publish_clock(&clock, v1::ClockPhase::Running, "deadline missed", false)
+                        io.publish_clock(clock, v1::ClockPhase::Running, "deadline missed", false)
                             .await?;
                     }
                     held
                 }
             }
         } else {
-            match wait_lockstep(&mut io, &mut clock, &mut shutdown).await? {
+            match wait_lockstep(io, clock, shutdown).await? {
                 Wait::Torque(t) => t,
-                Wait::Shutdown => return Ok(ended(&clock, false, "shutdown")),
+                Wait::Shutdown => return Ok(ended(clock, false, "shutdown")),
                 Wait::GaveUp(reason) => {
                     io.node
                         .event(EventSpec::error("run_abandoned", reason.clone()).at(k, clock.t()))
                         .await;
-                    io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, false)
+                    io.publish_clock(clock, v1::ClockPhase::Finished, &reason, false)
                         .await?;
-                    return Ok(ended(&clock, false, &reason));
+                    return Ok(ended(clock, false, &reason));
                 }
             }
         };
-        io.report_rejection(&mut clock).await;
+        io.history.on_torque(k, &tau);
+        if let Some(f) = io
+            .faults
+            .take(k, |f| matches!(f, faults::Kind::DelayTorque(_)))
+        {
+            if let faults::Kind::DelayTorque(ms) = f.kind {
+                io.fault_event(&f, clock).await;
+                tokio::time::sleep(Duration::from_millis(ms)).await;
+            }
+        }
+        io.report_rejection(clock).await;
 
         if clock.stop_requested() {
             io.publish_clock(
@@ -228,12 +371,12 @@ pub async fn run(
                 true,
             )
             .await?;
-            return Ok(ended(&clock, true, "stopped by a STOP command"));
+            return Ok(ended(clock, true, "stopped by a STOP command"));
         }
         if cfg.params.stop_at_rest {
             // The torque of this step says where the goals stand: nothing else to wait for.
             if let Some((success, reason)) = clock.finished() {
-                io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, success)
+                io.publish_clock(clock, v1::ClockPhase::Finished, &reason, success)
                     .await?;
                 io.node
                     .event(if success {
@@ -242,23 +385,23 @@ pub async fn run(
                         EventSpec::error("run_failed", reason.clone()).at(k, clock.t())
                     })
                     .await;
-                return Ok(ended(&clock, success, &reason));
+                return Ok(ended(clock, success, &reason));
             }
         }
         if k >= cfg.params.max_steps {
             let reason = format!("max_steps = {} reached", cfg.params.max_steps);
-            io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, false)
+            io.publish_clock(clock, v1::ClockPhase::Finished, &reason, false)
                 .await?;
-            return Ok(ended(&clock, false, &reason));
+            return Ok(ended(clock, false, &reason));
         }
         if let Err(e) = clock.advance(&tau) {
             let reason = format!("integration failed at step {k}: {e}");
             io.node
                 .event(EventSpec::error("integration_failed", reason.clone()).at(k, clock.t()))
                 .await;
-            io.publish_clock(&clock, v1::ClockPhase::Finished, &reason, false)
+            io.publish_clock(clock, v1::ClockPhase::Finished, &reason, false)
                 .await?;
-            return Ok(ended(&clock, false, &reason));
+            return Ok(ended(clock, false, &reason));
         }
     }
 }
@@ -315,7 +458,7 @@ async fn accept(io: &Io, clock: &mut Clock, cmd: &v1::TorqueCommand) -> Option<V
     }
 }
 
-async fn handle_control(io: &Io, clock: &mut Clock, c: v1::ClockControl) -> anyhow::Result<()> {
+async fn handle_control(io: &mut Io, clock: &mut Clock, c: v1::ClockControl) -> anyhow::Result<()> {
     match v1::ControlCommand::try_from(c.command) {
         Ok(v1::ControlCommand::Pause) => {
             clock.set_user_pause(true);
@@ -386,8 +529,14 @@ async fn wait_lockstep(
             }
             c = io.node.recv(&io.torque), if tau.is_none() => {
                 let c = c?;
-                tau = accept(io, clock, &c).await;
+                let ours = c.step == k && wmra_proto::epoch_of(&c) == clock.epoch();
+                let drop = if ours { io.faults.take(k, |f| matches!(f, faults::Kind::DropTorque)) } else { None };
+                match drop {
+                    Some(f) => io.fault_event(&f, clock).await,
+                    None => tau = accept(io, clock, &c).await,
+                }
             }
+            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
             g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
             c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
             ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
@@ -440,6 +589,7 @@ async fn wait_realtime(
                 let c = c?;
                 tau = accept(io, clock, &c).await;
             }
+            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
             g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
             c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
             ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }

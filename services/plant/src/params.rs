@@ -80,6 +80,28 @@ pub struct Params {
     pub end_stop_stiffness: Option<[f64; NDOF]>,
     /// End-stop damping override.
     pub end_stop_damping: Option<[f64; NDOF]>,
+    /// Write a checkpoint into this folder (`<run>.plant.json`) every `checkpoint_every` steps
+    /// and at every admission (`wmra plant --checkpoint DIR`).
+    pub checkpoint_dir: Option<std::path::PathBuf>,
+    /// Continue from the checkpoint in `checkpoint_dir` when there is one (`--resume DIR`):
+    /// the same epoch, step, state and goals; the steps after it come out bit-identical.
+    /// Without one the run starts afresh (so one command line serves the first start and every
+    /// restart).
+    pub resume: bool,
+    /// Steps between checkpoints. 1..=10^9; default 1000 (1 s of sim time at 1 kHz: a resumed
+    /// plant recomputes at most that many steps).
+    pub checkpoint_every: u64,
+    /// Steps the `state/history` queryable holds for a recorder that restarts or is cut off.
+    /// 1..=10^7; default 60 000 (a minute at 1 kHz, about 15 MB).
+    pub history_steps: u64,
+    /// Wall seconds the plant, once the run is over, keeps serving its history while a service
+    /// of `wait_for` (a restarting recorder) is not alive, so it can fetch the end of the run.
+    /// [0, 3600]; default 10.
+    pub history_linger: f64,
+    /// Faults the plant injects itself (drops and delays of its state or of the torque it
+    /// receives, by step), from `--faults FILE.toml` ([`crate::faults`]); set in code.
+    #[serde(skip)]
+    pub faults: Vec<crate::faults::Fault>,
     /// Run generation announced in every message of the run (`Header.epoch`); `None` (the
     /// default, and always from a file): from the wall clock at start, so each run on a run
     /// id differs from the last. Set it in code for a reproducible epoch.
@@ -108,6 +130,12 @@ impl Default for Params {
             wait_for: Vec::new(),
             end_stop_stiffness: None,
             end_stop_damping: None,
+            checkpoint_dir: None,
+            resume: false,
+            checkpoint_every: 1000,
+            history_steps: 60_000,
+            history_linger: 10.0,
+            faults: Vec::new(),
             epoch: None,
         }
     }
@@ -153,6 +181,30 @@ impl ServiceParams for Params {
         in_range("startup_timeout", self.startup_timeout, 0.0, 86400.0)?;
         in_range("planner_timeout", self.planner_timeout, 0.0, 3600.0)?;
         in_range("step_timeout", self.step_timeout, 0.0, 86400.0)?;
+        if !(1..=1_000_000_000).contains(&self.checkpoint_every) {
+            return Err(bad(
+                "checkpoint_every",
+                self.checkpoint_every,
+                "in 1..=1000000000 steps",
+            ));
+        }
+        if !(1..=10_000_000).contains(&self.history_steps) {
+            return Err(bad(
+                "history_steps",
+                self.history_steps,
+                "in 1..=10000000 steps",
+            ));
+        }
+        if !(self.history_linger.is_finite() && (0.0..=3600.0).contains(&self.history_linger)) {
+            return Err(bad("history_linger", self.history_linger, "in [0, 3600] s"));
+        }
+        if self.resume && self.checkpoint_dir.is_none() {
+            return Err(bad(
+                "resume",
+                true,
+                "set only with checkpoint_dir (the folder to resume from)",
+            ));
+        }
         if self.epoch == Some(0) {
             return Err(bad("epoch", 0, "non-zero"));
         }
