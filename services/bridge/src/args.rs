@@ -34,6 +34,10 @@ pub struct Args {
     /// Log every Nth plant step to Rerun (overrides `every` of --params).
     #[arg(long, value_name = "N")]
     pub every: Option<u64>,
+    /// Append to an existing --record file (a restarted bridge): after its last complete
+    /// line, the missed steps fetched from the plant's history.
+    #[arg(long, requires = "record")]
+    pub append: bool,
 }
 
 impl Args {
@@ -56,6 +60,9 @@ impl Args {
         let c = self.service.load("main", |p: &mut Params| {
             if let Some(n) = self.every {
                 p.every = n;
+            }
+            if self.append {
+                p.append = true;
             }
         })?;
         Ok(Config {

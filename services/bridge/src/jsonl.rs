@@ -2,8 +2,10 @@
 //! ([`JsonlFile`] is an `io::Write` that buffers and sends), so neither a slow disk nor an
 //! `fsync`-like flush ever runs on the async runtime. [`JsonlFile::finish`] (from a blocking
 //! context) writes the rest, flushes and reports the first I/O error of the whole file.
+//! [`JsonlFile::append`] reopens a record a killed bridge left: it keeps every complete line,
+//! cuts a torn last one, and says where the record stands ([`Existing`]).
 
-use std::fs::File;
+use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, SyncSender};
@@ -37,10 +39,104 @@ impl std::fmt::Debug for Cmd {
     }
 }
 
+/// The complete lines already in a record reopened with [`JsonlFile::append`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Existing {
+    /// Lines kept.
+    pub lines: u64,
+    /// The first step.
+    pub first: u64,
+    /// The last complete line.
+    pub last: crate::Line,
+    /// Bytes of a torn last line that were cut off.
+    pub cut: u64,
+}
+
+/// Where a record's complete lines end: the byte length of the prefix to keep and what it
+/// holds. A last line without its newline or that does not parse is torn (a writer killed
+/// mid-line) and cut; a bad line before the last, or steps that are not contiguous, make the
+/// file no record to append to (the error names the line).
+pub fn complete_prefix(bytes: &[u8]) -> Result<(usize, Option<Existing>), String> {
+    let mut keep = 0usize;
+    let mut existing: Option<Existing> = None;
+    let mut rest = bytes;
+    let mut lineno = 0u64;
+    while !rest.is_empty() {
+        lineno += 1;
+        let Some(nl) = rest.iter().position(|b| *b == b'\n') else {
+            break; // torn: no newline
+        };
+        let text = &rest[..nl];
+        let parsed = std::str::from_utf8(text)
+            .ok()
+            .and_then(|t| serde_json::from_str::<crate::Line>(t).ok());
+        let line = match parsed {
+            Some(l) => l,
+            None if nl + 1 == rest.len() => break, // a torn last line that ends in garbage
+            None => return Err(format!("line {lineno} is not a record line")),
+        };
+        if let Some(e) = &existing {
+            if line.step != e.last.step + 1 {
+                return Err(format!(
+                    "line {lineno} has step {}, expected {} (the steps are not contiguous)",
+                    line.step,
+                    e.last.step + 1
+                ));
+            }
+        }
+        existing = Some(match existing {
+            None => Existing {
+                lines: 1,
+                first: line.step,
+                last: line,
+                cut: 0,
+            },
+            Some(e) => Existing {
+                lines: e.lines + 1,
+                last: line,
+                ..e
+            },
+        });
+        keep += nl + 1;
+        rest = &rest[nl + 1..];
+    }
+    let cut = (bytes.len() - keep) as u64;
+    Ok((keep, existing.map(|e| Existing { cut, ..e })))
+}
+
 impl JsonlFile {
     /// Create (truncate) `path` and start its writer thread.
     pub fn create(path: &Path) -> io::Result<Self> {
-        let file = File::create(path)?;
+        Self::start(path, File::create(path)?)
+    }
+
+    /// Reopen `path` to append after its last complete line (cutting a torn one), or create it:
+    /// what it already holds, if anything.
+    pub fn append(path: &Path) -> io::Result<(Self, Option<Existing>)> {
+        let bytes = match std::fs::read(path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => Vec::new(),
+            Err(e) => return Err(e),
+        };
+        let (keep, existing) = complete_prefix(&bytes).map_err(|why| {
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("{}: cannot append: {why}", path.display()),
+            )
+        })?;
+        let file = OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)?;
+        file.set_len(keep as u64)?;
+        file.sync_data()?;
+        let mut file = file;
+        io::Seek::seek(&mut file, io::SeekFrom::End(0))?;
+        Ok((Self::start(path, file)?, existing))
+    }
+
+    fn start(path: &Path, file: File) -> io::Result<Self> {
         let (tx, rx) = sync_channel::<Cmd>(IN_FLIGHT);
         let thread = std::thread::Builder::new()
             .name("wmra-jsonl".into())
@@ -132,6 +228,40 @@ impl Drop for JsonlFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn appending_keeps_complete_lines_and_cuts_a_torn_one() {
+        let dir = std::env::temp_dir().join(format!("wmra-jsonl-append-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("r.jsonl");
+        let line = |k: u64| {
+            format!(
+                "{{\"step\":{k},\"t\":0.1,\"q\":[0,0,0,0],\"qd\":[0,0,0,0],\"tau\":[1,2,3,4]}}\n"
+            )
+        };
+        let (f, e) = JsonlFile::append(&path).expect("new file");
+        assert!(e.is_none());
+        f.finish().expect("finish");
+        let torn = format!("{}{}{}", line(0), line(1), &line(2)[..20]);
+        std::fs::write(&path, &torn).expect("write");
+        let (mut f, e) = JsonlFile::append(&path).expect("reopen");
+        let e = e.expect("lines");
+        assert_eq!((e.lines, e.first, e.last.step, e.cut), (2, 0, 1, 20));
+        f.write_all(line(2).as_bytes()).expect("write");
+        f.finish().expect("finish");
+        let text = std::fs::read_to_string(&path).expect("read");
+        assert_eq!(text, format!("{}{}{}", line(0), line(1), line(2)));
+        // A torn line that has its newline but not its content is cut too; a gap is refused.
+        assert_eq!(complete_prefix(b"{\"step\"\n").expect("torn").0, 0);
+        let gap = format!("{}{}", line(0), line(2));
+        let e = complete_prefix(gap.as_bytes()).expect_err("gap");
+        assert!(e.contains("line 2 has step 2, expected 1"), "{e}");
+        let bad = format!("nonsense\n{}", line(0));
+        assert!(complete_prefix(bad.as_bytes())
+            .expect_err("bad")
+            .contains("line 1"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn everything_written_is_in_the_file_after_finish() {

@@ -12,6 +12,13 @@
 //!   [`blueprint`], [`path`]). The logging runs on its own thread behind a bounded queue, and
 //!   only every `every`-th step is logged, so it does not hold up a lockstep run.
 //!
+//! A bridge that restarts (`--append`: it continues its file after the last complete line),
+//! or that notices it missed steps (a state two steps ahead of the next line, or a second
+//! without any), fetches them from the plant's `state/history`; when the plant no longer holds
+//! them the bridge says so (`record_unrecoverable`) and exits non-zero. A step received again
+//! with other contents than the line written is an error Event (`state_conflict`,
+//! `torque_conflict`) and is never written.
+//!
 //! The run ends at `ClockStatus FINISHED` (every line through its step written and flushed)
 //! or on shutdown. A record that does not hold every step from 0 through the FINISHED step is
 //! a failure: an Event `record_incomplete` and an error from [`main`] (and `wmra run`).
@@ -140,6 +147,13 @@ struct Finishing {
 /// The receive loop's state.
 struct Bridge {
     node: Node,
+    session: zenoh::Session,
+    topics: Topics,
+    /// Bound on a `state/history` query.
+    history_wait: Duration,
+    last_fetch: Option<Instant>,
+    /// The greatest state step received.
+    max_state: Option<u64>,
     recorder: Recorder<JsonlFile>,
     /// The run epoch this record belongs to (from the first state or clock status).
     epoch: Option<u64>,
@@ -191,7 +205,15 @@ impl Bridge {
             let count = self.notice_counts.entry(n.code()).or_insert(0);
             *count += 1;
             if count.is_power_of_two() {
-                let mut ev = EventSpec::warn(n.code(), n.to_string());
+                let conflict = matches!(
+                    n,
+                    Notice::StateConflict { .. } | Notice::TorqueConflict { .. }
+                );
+                let mut ev = if conflict {
+                    EventSpec::error(n.code(), n.to_string())
+                } else {
+                    EventSpec::warn(n.code(), n.to_string())
+                };
                 if *count > 1 {
                     ev.message.push_str(&format!(" ({count} such so far)"));
                 }
@@ -253,6 +275,7 @@ impl Bridge {
             tool: v.tool,
         };
         self.times.push(rec.step, rec.t);
+        self.max_state = Some(self.max_state.map_or(rec.step, |m| m.max(rec.step)));
         // What the plant held over the previous step fills a command that never came.
         if let (Some(k), Some(tau)) = (s.step.checked_sub(1), v.applied_tau) {
             let tau: [f64; 4] = tau.into();
@@ -318,6 +341,68 @@ impl Bridge {
             }
         }
         Ok(())
+    }
+
+    /// Steps are missing: a state two steps past the next line has arrived (a state always
+    /// completes the line before it through its `applied_tau`).
+    fn missing_steps(&self) -> bool {
+        matches!((self.recorder.next_step(), self.max_state), (Some(n), Some(m)) if m > n + 1)
+    }
+
+    /// Fetch the steps from `from` on from the plant's `state/history` and feed them in.
+    /// `Ok(Some(status))`: the run is over (its FINISHED status). An error when the plant no
+    /// longer holds `from`: the record cannot be completed.
+    async fn fetch_history(&mut self, from: u64) -> anyhow::Result<Option<v1::ClockStatus>> {
+        self.last_fetch = Some(Instant::now());
+        let key = self.topics.state_history();
+        let answers = wmra_bus::query_all::<v1::StateHistory>(
+            &self.session,
+            &format!("{key}?from={from}"),
+            self.history_wait,
+        )
+        .await?;
+        for ev in answers.refused {
+            self.refused += 1;
+            self.node.event(ev).await;
+        }
+        let mut finished = None;
+        let mut fed = 0u64;
+        for h in answers.ok {
+            let v = match valid::state_history(&h) {
+                Ok(v) => v,
+                Err(e) => {
+                    self.refuse(&key, e, "invalid_field").await;
+                    continue;
+                }
+            };
+            if !self.ours(v.epoch) {
+                continue;
+            }
+            let needed = self.recorder.next_step().unwrap_or(from);
+            if v.oldest > needed {
+                anyhow::bail!(
+                    "the record cannot be completed: it needs step {needed}, but the plant's history ({key}) starts at step {} (history_steps exceeded, or a plant resumed from a later checkpoint)",
+                    v.oldest
+                );
+            }
+            for (msg, _, tau) in v.steps {
+                let k = msg.step;
+                fed += 1;
+                self.on_state(&key, msg).await?;
+                if let Some(tau) = tau {
+                    let tau: [f64; 4] = tau.into();
+                    self.feed(|r, done| r.on_applied(k, tau, &mut |x| done(x)))
+                        .await?;
+                }
+            }
+            if v.finished.is_some() {
+                finished = v.finished;
+            }
+        }
+        if fed > 0 {
+            tracing::info!(from, fed, "steps fetched from the plant's history");
+        }
+        Ok(finished)
     }
 
     async fn on_plan(&mut self, p: v1::PlanResult) {
@@ -394,11 +479,26 @@ pub async fn run(
     cfg.params.validate(&cfg.model)?;
     let p = cfg.params.clone();
     let topics = cfg.topics.clone();
-    let out = match &cfg.record {
-        Some(path) => {
-            Some(JsonlFile::create(path).with_context(|| format!("--record {}", path.display()))?)
+    let (out, existing) = match &cfg.record {
+        Some(path) if p.append => {
+            let (f, e) =
+                JsonlFile::append(path).with_context(|| format!("--record {}", path.display()))?;
+            if let Some(e) = &e {
+                tracing::info!(
+                    record = %path.display(),
+                    lines = e.lines,
+                    last_step = e.last.step,
+                    cut_bytes = e.cut,
+                    "appending to the record after its last complete line"
+                );
+            }
+            (Some(f), e)
         }
-        None => None,
+        Some(path) => (
+            Some(JsonlFile::create(path).with_context(|| format!("--record {}", path.display()))?),
+            None,
+        ),
+        None => (None, None),
     };
     // The blueprint and the static scene go out first (the workspace maps take a moment), before
     // the bridge shows up on the bus.
@@ -425,9 +525,18 @@ pub async fn run(
         clock: builder.subscriber(topics.clock()).await?,
     };
     let node = builder.announce().await?;
+    let mut recorder = Recorder::new(out, p.max_pending_steps);
+    if let Some(e) = existing {
+        recorder.resume_after(e.first, e.last, e.lines);
+    }
     let mut b = Bridge {
         node,
-        recorder: Recorder::new(out, p.max_pending_steps),
+        session: session.clone(),
+        topics: topics.clone(),
+        history_wait: Duration::from_secs_f64(p.history_timeout.max(1.0)),
+        last_fetch: None,
+        max_state: None,
+        recorder,
         epoch: None,
         other_epoch: 0,
         history: Vec::new(),
@@ -450,6 +559,20 @@ pub async fn run(
             .collect();
     }
 
+    // A restarted bridge: what it missed while it was down (and whether the run is over).
+    let mut injected: Option<v1::ClockStatus> = None;
+    let mut fatal: Option<String> = None;
+    if p.append && cfg.record.is_some() {
+        let from = b.recorder.next_step().unwrap_or(0);
+        match b.fetch_history(from).await {
+            Ok(f) => injected = f,
+            Err(e) => fatal = Some(format!("{e:#}")),
+        }
+    }
+    // Nothing heard for this long while a run is on: ask the plant's history.
+    let idle = Duration::from_secs(1);
+    let mut idle_at = Instant::now() + idle;
+
     tokio::pin!(shutdown);
     let finish_timeout = Duration::from_secs_f64(p.finish_timeout);
     let linger = Duration::from_secs_f64(p.linger);
@@ -463,6 +586,9 @@ pub async fn run(
         }
     };
     let (through, finished, success, reason) = loop {
+        if let Some(why) = &fatal {
+            break (None, false, false, why.clone());
+        }
         if let Some(f) = &mut finishing {
             if b.recorder.done_through(f.step) || b.recorder.next_step().is_none() {
                 // Every line is there: listen a little longer for what follows FINISHED
@@ -479,8 +605,36 @@ pub async fn run(
             .as_ref()
             .map_or(far, |f| f.linger_until.unwrap_or(f.deadline));
         let closed = |key: &str| Incoming::Closed(key.to_string());
-        let inc = tokio::select! {
+        let fetch_due = b
+            .last_fetch
+            .is_none_or(|t| t.elapsed() >= Duration::from_millis(250));
+        if fetch_due && b.missing_steps() {
+            let from = b.recorder.next_step().unwrap_or(0);
+            match b.fetch_history(from).await {
+                Ok(f) => injected = injected.or(f),
+                Err(e) => {
+                    fatal = Some(format!("{e:#}"));
+                    continue;
+                }
+            }
+        }
+        let inc = if let Some(c) = injected.take() {
+            Incoming::Clock(Ok(c))
+        } else {
+            tokio::select! {
             _ = &mut shutdown => Incoming::Shutdown,
+            _ = tokio::time::sleep_until(idle_at), if finishing.is_none() && b.epoch.is_some() => {
+                idle_at = Instant::now() + idle;
+                let from = b.recorder.next_step().unwrap_or(0);
+                match b.fetch_history(from).await {
+                    Ok(Some(c)) => Incoming::Clock(Ok(c)),
+                    Ok(None) => continue,
+                    Err(e) => {
+                        fatal = Some(format!("{e:#}"));
+                        continue;
+                    }
+                }
+            }
             _ = tokio::time::sleep_until(deadline), if finishing.is_some() => Incoming::FinishTimeout,
             r = subs.torque.recv_raw() => r.map_or_else(|_| closed(subs.torque.key()), Incoming::Torque),
             r = subs.state.recv_raw() => r.map_or_else(|_| closed(subs.state.key()), Incoming::State),
@@ -488,6 +642,7 @@ pub async fn run(
             r = subs.plan.recv_raw() => r.map_or_else(|_| closed(subs.plan.key()), Incoming::Plan),
             r = subs.admission.recv_raw() => r.map_or_else(|_| closed(subs.admission.key()), Incoming::Admission),
             r = subs.event.recv_raw() => r.map_or_else(|_| closed(subs.event.key()), Incoming::Event),
+            }
         };
         match inc {
             Incoming::Shutdown => break (None, false, false, "shutdown".to_string()),
@@ -505,11 +660,13 @@ pub async fn run(
                 }
             }
             Incoming::State(Ok(s)) => {
+                idle_at = Instant::now() + idle;
                 b.on_state(subs.state.key(), s).await?;
                 b.drain_ready(&subs).await?;
                 extend(&mut finishing);
             }
             Incoming::Torque(Ok(c)) => {
+                idle_at = Instant::now() + idle;
                 b.on_torque(subs.torque.key(), c).await?;
                 b.drain_ready(&subs).await?;
                 extend(&mut finishing);
@@ -568,6 +725,12 @@ pub async fn run(
         )
         .map(|why| format!("the record {} is incomplete: {why}", path.display()))
     });
+    if let Some(why) = &fatal {
+        b.node
+            .event(EventSpec::error("record_unrecoverable", why.clone()))
+            .await;
+        anyhow::bail!("{why}");
+    }
     if let Some(why) = &incomplete {
         b.node
             .event(EventSpec::error("record_incomplete", why.clone()))

@@ -53,6 +53,11 @@ pub struct Params {
     /// run). Default false: such a record, like one with a gap, is a failure (an Event
     /// `record_incomplete` and a non-zero exit).
     pub allow_late_start: bool,
+    /// Append to an existing `--record` file after its last complete line (a torn last line is
+    /// cut), fetching the steps missed from the plant's `state/history` (`--append`): a
+    /// restarted bridge continues its record with no gap and no doubled step. Without a file,
+    /// one is created. Default false: the file is truncated.
+    pub append: bool,
 }
 
 impl Default for Params {
@@ -72,6 +77,7 @@ impl Default for Params {
             stall_timeout: 10.0,
             max_pending_steps: 100_000,
             allow_late_start: false,
+            append: false,
         }
     }
 }

@@ -219,6 +219,35 @@ impl<W: Write> Recorder<W> {
         }
     }
 
+    /// Continue a record whose lines `first..=last.step` (`lines` of them) are already
+    /// written (a restarted bridge appending to its file): the next line is `last.step + 1`,
+    /// and a state or torque of `last.step` that differs from the line is a conflict.
+    pub fn resume_after(&mut self, first: u64, last: Line, lines: u64) {
+        self.next = Some(last.step + 1);
+        self.first = Some(first);
+        self.written = lines;
+        let torque = TorqueRec {
+            step: last.step,
+            tau: last.tau,
+            feedforward: None,
+            feedback: None,
+            q_ref: None,
+            qd_ref: None,
+            goal_id: 0,
+        };
+        self.held = Some(torque);
+        self.last = Some(StepRecord {
+            state: StateRec {
+                step: last.step,
+                t: last.t,
+                q: last.q,
+                qd: last.qd,
+                tool: None,
+            },
+            torque,
+        });
+    }
+
     /// Real-time mode (from `ClockStatus.mode`): allow the zero-order-hold rule.
     pub fn set_realtime(&mut self, realtime: bool) {
         self.realtime = realtime;
@@ -263,10 +292,14 @@ impl<W: Write> Recorder<W> {
     pub fn on_state(&mut self, s: StateRec, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
         let next = *self.next.get_or_insert(s.step);
         if s.step < next {
-            if self
-                .last
-                .is_some_and(|l| l.state.step == s.step && l.state != s)
-            {
+            if self.last.is_some_and(|l| {
+                l.state.step == s.step
+                    && (
+                        l.state.t.to_bits(),
+                        l.state.q.map(f64::to_bits),
+                        l.state.qd.map(f64::to_bits),
+                    ) != (s.t.to_bits(), s.q.map(f64::to_bits), s.qd.map(f64::to_bits))
+            }) {
                 self.notices.push(Notice::StateConflict { step: s.step });
             }
             return Ok(());
