@@ -61,6 +61,10 @@ pub enum Command {
     Workspace(WorkspaceArgs),
     /// Reproduce the paper: figures 4-12 as PNG/SVG and a page with the numbers.
     Report(crate::report_cmd::ReportArgs),
+    /// The run of `wmra run` as four processes under a fault script (kills and restarts,
+    /// pauses, dropped, delayed and corrupt messages, by sim step, seeded): the record is
+    /// the undisturbed run's.
+    Chaos(crate::chaos::ChaosArgs),
     /// Many fused runs from one TOML file (a base, a grid and/or a list of runs) in parallel:
     /// results.csv and summary.png in --out.
     Sweep(crate::sweep::SweepArgs),
@@ -238,6 +242,17 @@ pub struct RunArgs {
     /// byte-identical to the bus run's).
     #[arg(long, conflicts_with_all = ["save", "connect", "spawn"])]
     pub fused: bool,
+    /// The plant writes checkpoints into DIR (every `checkpoint_every` steps and at each
+    /// admission).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["resume", "fused"])]
+    pub checkpoint: Option<PathBuf>,
+    /// The plant continues the run from DIR's checkpoint (a new run when there is none).
+    #[arg(long, value_name = "DIR", conflicts_with = "fused")]
+    pub resume: Option<PathBuf>,
+    /// A fault script (TOML, `wmra_plant::faults`): drops, delays and corrupt payloads by sim
+    /// step (kills and pauses need separate processes: `wmra chaos`).
+    #[arg(long, value_name = "FILE.toml", conflicts_with = "fused")]
+    pub faults: Option<PathBuf>,
 }
 
 /// `wmra goal`.
@@ -313,6 +328,31 @@ impl RunArgs {
         }
         if let Some(n) = self.substeps {
             o.plant.substeps = n;
+        }
+        if let Some(d) = &self.checkpoint {
+            o.plant.checkpoint_dir = Some(d.clone());
+        }
+        if let Some(d) = &self.resume {
+            o.plant.checkpoint_dir = Some(d.clone());
+            o.plant.resume = true;
+        }
+        if let Some(path) = &self.faults {
+            let script = wmra_plant::faults::FaultScript::load(path)?;
+            if let Some(f) = script.faults.iter().find(|f| {
+                matches!(
+                    f.kind,
+                    wmra_plant::faults::Kind::Kill { .. } | wmra_plant::faults::Kind::Pause { .. }
+                )
+            }) {
+                bail!(
+                    "--faults {}: {} needs separate processes: run the script with `wmra chaos {}`",
+                    path.display(),
+                    f.describe(),
+                    path.display()
+                );
+            }
+            o.plant.faults = script.plant_side();
+            o.faults = script.driver_side();
         }
         o.plant
             .validate(&o.model)
@@ -539,6 +579,26 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         Command::Report(args) => {
             crate::report_cmd::run(&args).await?;
             Ok(0)
+        }
+        Command::Chaos(args) => {
+            let exe = std::env::current_exe().context("locating the wmra executable")?;
+            let r = crate::chaos::run(&args, &exe).await?;
+            for (step, message) in &r.events {
+                println!("fault_injected step {step}: {message}");
+            }
+            println!(
+                "{} at step {}: {} driver faults injected ({} not reached), record {}",
+                if r.finished.success {
+                    "reached"
+                } else {
+                    "FAILED"
+                },
+                r.finished.step,
+                r.injected.len(),
+                r.not_reached.len(),
+                args.record.display()
+            );
+            Ok(if r.finished.success { 0 } else { 1 })
         }
         Command::Sweep(args) => {
             tokio::task::spawn_blocking(move || crate::sweep::run(&args))

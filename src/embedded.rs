@@ -49,6 +49,9 @@ pub struct RunOptions {
     pub run_id: String,
     /// Wall-clock bound on the whole run.
     pub timeout: Duration,
+    /// Driver-side faults of a `--faults` script (corrupt payloads, by step); the plant's own
+    /// are in `plant.faults`.
+    pub faults: Vec<wmra_plant::faults::Fault>,
 }
 
 impl RunOptions {
@@ -68,6 +71,7 @@ impl RunOptions {
             rerun: wmra_bridge::RerunSink::None,
             run_id: "embedded".to_string(),
             timeout: Duration::from_secs(600),
+            faults: Vec::new(),
         }
     }
 }
@@ -324,6 +328,50 @@ async fn run_on(
     };
     wait_alive(cli_s, topics.alive_any(service::PLANT), "the plant").await?;
 
+    let corrupter = if opts.faults.is_empty() {
+        None
+    } else {
+        let states = wmra_bus::subscribe::<v1::JointState>(cli_s, topics.state()).await?;
+        let mut pubs = Vec::new();
+        for f in &opts.faults {
+            if let wmra_plant::faults::Kind::Corrupt { topic, bytes } = &f.kind {
+                let key = match topic.as_str() {
+                    "state" => topics.state(),
+                    "torque" => topics.torque(),
+                    "plan" => topics.plan(),
+                    "goal" => topics.goal(),
+                    "event" => topics.event(),
+                    "clock" => topics.clock(),
+                    _ => topics.admission("default"),
+                };
+                pubs.push((f.clone(), cli.publisher(key).await?, bytes.clone()));
+            }
+        }
+        let node = Node::join(cli_s, topics.clone(), service::CLI, "faults")
+            .await?
+            .announce()
+            .await?;
+        Some(AbortOnDrop::new(tokio::spawn(async move {
+            // Each corrupt payload when the state of its step goes by, with its Event.
+            let mut seen = 0u64;
+            for (f, p, bytes) in pubs {
+                while seen < f.step {
+                    match states.recv_raw().await {
+                        Ok(Ok(s)) => {
+                            seen = seen.max(s.step);
+                            node.set_epoch(wmra_proto::epoch_of(&s));
+                        }
+                        Ok(Err(_)) => {}
+                        Err(_) => return,
+                    }
+                }
+                let mut ev = EventSpec::warn("fault_injected", f.describe());
+                ev.step = Some(f.step);
+                node.event(ev).await;
+                let _ = p.put_bytes(bytes).await;
+            }
+        })))
+    };
     let mut goal = crate::fused::run_goal(opts);
     goal.header = Some(cli.header());
     goal_pub.put(&goal).await?;
@@ -347,6 +395,7 @@ async fn run_on(
         }
     };
     let wall_seconds = started.elapsed().as_secs_f64();
+    drop(corrupter);
     // The bridge ends by itself once it has written through the FINISHED step.
     let summary = tokio::time::timeout(Duration::from_secs(60), bridge.join())
         .await

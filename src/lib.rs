@@ -4,6 +4,8 @@
 //! - [`args`]: argument pieces several subcommands share (the model selection).
 //! - [`embedded`]: `wmra run`, all four services in one process over loopback Zenoh.
 //! - [`fused`]: `wmra run --fused`, the same cores in one loop, no bus (the same record).
+//! - [`chaos`]: `wmra chaos FILE.toml`, the run as processes under a fault script (kills,
+//!   pauses, drops, delays, corrupt payloads) with the same record.
 //! - [`goal`]: `wmra goal`, a client sending a goal to a running system.
 //! - [`planners_cmd`]: `wmra planners`, the planners alive on a run and what they accept.
 //! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
@@ -19,6 +21,7 @@
 
 pub mod args;
 pub mod bench;
+pub mod chaos;
 pub mod cli;
 pub mod diff_cmd;
 pub mod embedded;

@@ -43,6 +43,30 @@ impl Proc {
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
     }
+    /// Wait (from async code) for it to exit by itself, up to `within`; past that it is killed
+    /// and the error names it and the bound.
+    pub async fn wait_exit(
+        &mut self,
+        within: Duration,
+    ) -> anyhow::Result<std::process::ExitStatus> {
+        let pid = self.child.id();
+        let deadline = tokio::time::Instant::now() + within;
+        loop {
+            if let Some(s) = self.child.try_wait().map_err(|e| {
+                anyhow::anyhow!("waiting for `wmra {}` (pid {pid}) to exit: {e}", self.name)
+            })? {
+                return Ok(s);
+            }
+            if tokio::time::Instant::now() >= deadline {
+                self.stop(Duration::from_secs(10)).await?;
+                anyhow::bail!(
+                    "`wmra {}` (pid {pid}) did not exit by itself within {within:?}: killed",
+                    self.name
+                );
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
     /// Wait for it to exit, up to `t`; kill it then (returns None). Blocks the thread: for
     /// synchronous code (async code uses [`Proc::stop`]).
     pub fn wait_timeout(&mut self, t: Duration) -> Option<std::process::ExitStatus> {

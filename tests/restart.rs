@@ -131,7 +131,7 @@ async fn trial(
     let states = wmra_bus::subscribe::<v1::JointState>(&session, topics.state())
         .await
         .map_err(|e| e.to_string())?;
-    let mut procs = vec![
+    let mut procs = [
         spawn(&mesh, 0, "planner", &l.planner, &dir),
         spawn(&mesh, 1, "dynamics", &l.dynamics, &dir),
         spawn(&mesh, 2, "bridge", &l.bridge, &dir),

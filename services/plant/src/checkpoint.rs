@@ -164,7 +164,7 @@ pub fn physics(model: &Model, params: &Params) -> String {
         max_steps: params.max_steps,
         torque_bound_factor: params.torque_bound_factor,
         hold_deceleration: params.hold_deceleration,
-        end_stops: (stops.stiffness.into(), stops.damping.into()),
+        end_stops: (stops.stiffness, stops.damping),
     };
     serde_json::to_string(&p).unwrap_or_default()
 }

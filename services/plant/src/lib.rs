@@ -303,7 +303,7 @@ async fn steps(
     let mut held = clock.hold_torque();
     loop {
         let k = clock.step();
-        if k % every == 0 {
+        if k.is_multiple_of(every) {
             io.save_checkpoint(clock).await;
         }
         io.publish_state(clock).await?;
@@ -365,7 +365,7 @@ async fn steps(
 
         if clock.stop_requested() {
             io.publish_clock(
-                &clock,
+                clock,
                 v1::ClockPhase::Finished,
                 "stopped by a STOP command",
                 true,
