@@ -525,9 +525,11 @@ async fn a_restarted_dynamics_service_reloads_the_history_and_answers_identicall
     let cmd11 = torque().await;
     assert_eq!((cmd11.step, cmd11.goal_id), (11, 7));
     assert_eq!(cmd11.header.as_ref().map(|h| h.epoch), Some(epoch));
-    // A repeated state gets the same command; a stale one none.
+    // An earlier state of the run (as a plant resumed from a checkpoint re-sends) and a
+    // repeated one get the same commands as the first time.
     state_pub.put(&s10).await.expect("put");
     state_pub.put(&s11).await.expect("put");
+    assert_eq!(torque().await, cmd10);
     assert_eq!(torque().await, cmd11);
 
     // Restart: stop the first instance, close its session, start a new one elsewhere.
