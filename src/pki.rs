@@ -146,10 +146,12 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
         one(
             "plant",
             "Only the plant owns sim time and the arm's state: it alone publishes states, \
-             admissions of goals and the clock, and its liveliness token.",
+             admissions of goals and the clock, serves its step history (what a recorder \
+             missed), and holds its liveliness token.",
             vec!["put", "liveliness_token", "declare_queryable", "reply"],
             &[
                 "wmra/*/state",
+                "wmra/*/state/history",
                 "wmra/*/admission/*",
                 "wmra/*/clock",
                 "wmra/*/alive/plant/*",
