@@ -38,6 +38,7 @@ fn sh(args: &[&str]) -> Result<(), String> {
 struct Hosts {
     names: [String; 3],
     net: u32,
+    pid: u32,
 }
 
 impl Hosts {
@@ -46,7 +47,7 @@ impl Hosts {
         let pid = std::process::id() * 2 + tag;
         let net = 100 + pid % 100;
         let names = ["a", "b", "c"].map(|h| format!("wmra-{h}-{pid}"));
-        let hosts = Self { names, net };
+        let hosts = Self { names, net, pid };
         for n in &hosts.names {
             sh(&["ip", "netns", "add", n])?;
             sh(&["ip", "-n", n, "link", "set", "lo", "up"])?;
@@ -159,7 +160,11 @@ fn s(v: &[&str]) -> Vec<String> {
 
 /// The reference: the same goal fused, in this process's namespace.
 fn reference(dir: &Path) -> PathBuf {
-    let path = dir.join("fused.jsonl");
+    reference_of(dir, DURATION)
+}
+
+fn reference_of(dir: &Path, duration: &str) -> PathBuf {
+    let path = dir.join(format!("fused-{duration}.jsonl"));
     let st = common::wmra()
         .args([
             "run",
@@ -167,7 +172,7 @@ fn reference(dir: &Path) -> PathBuf {
             "--goal",
             GOAL,
             "--duration",
-            DURATION,
+            duration,
             "--record",
         ])
         .arg(&path)
@@ -272,6 +277,23 @@ fn start_router(hosts: &Hosts, w: &Wiring, dir: &Path, name: &str) -> Proc {
 /// One run: a bridge on C, a plant on A and the operator's goal from A, against the planner
 /// and dynamics already on B; the record in `record`.
 fn one_run(hosts: &Hosts, w: &Wiring, run: &str, tag: &str, dir: &Path, record: &Path) {
+    one_run_with(hosts, w, run, tag, dir, record, DURATION, &[], |_| {});
+}
+
+/// [`one_run`] with a motion of `duration` s, extra plant flags, and `during` called (on this
+/// thread) once the goal is sent.
+#[allow(clippy::too_many_arguments)]
+fn one_run_with(
+    hosts: &Hosts,
+    w: &Wiring,
+    run: &str,
+    tag: &str,
+    dir: &Path,
+    record: &Path,
+    duration: &str,
+    plant_extra: &[&str],
+    during: impl FnOnce(&Hosts),
+) {
     let r = s(&["--run", run]);
     let mut bridge = hosts.spawn(
         2,
@@ -293,6 +315,7 @@ fn one_run(hosts: &Hosts, w: &Wiring, run: &str, tag: &str, dir: &Path, record: 
             w.client("plant", "127.0.0.1"),
             r.clone(),
             s(&common::PLANT_ONE_GOAL),
+            s(plant_extra),
         ]
         .concat(),
         dir,
@@ -306,7 +329,7 @@ fn one_run(hosts: &Hosts, w: &Wiring, run: &str, tag: &str, dir: &Path, record: 
             r,
             s(&[
                 "--duration",
-                DURATION,
+                duration,
                 "--start-time",
                 "0",
                 "--id",
@@ -318,6 +341,7 @@ fn one_run(hosts: &Hosts, w: &Wiring, run: &str, tag: &str, dir: &Path, record: 
         .concat(),
         dir,
     );
+    during(hosts);
     let st = goal
         .wait_timeout(Duration::from_secs(150))
         .expect("the goal client finishes");
@@ -399,4 +423,58 @@ fn three_hosts_over_plain_tcp_give_the_fused_record() {
 #[test]
 fn three_hosts_over_mutual_tls_with_access_control_give_the_fused_record() {
     deployment("three-hosts-tls", true);
+}
+
+/// The recorder's host is cut off from the router for longer than Zenoh's lease (10 s) and its
+/// congestion wait (5 s), in the middle of a run: the router drops it, the run goes on, and
+/// once the link is back the bridge reconnects, fetches what it missed from the plant's
+/// `state/history`, and its record is the undisturbed run's.
+#[test]
+fn a_recorder_cut_off_mid_run_catches_up_and_its_record_is_complete() {
+    if !root_or_skip() {
+        return;
+    }
+    let dir = scratch("three-hosts-cut");
+    let hosts = Hosts::new(7).unwrap_or_else(|e| panic!("building three hosts: {e}"));
+    let w = Wiring {
+        tls: None,
+        port: 7447,
+    };
+    let duration = "8";
+    let reference = reference_of(&dir, duration);
+    let params = dir.join("plant.toml");
+    // Long enough for the bridge to come back after the run is over.
+    std::fs::write(&params, "history_linger = 60.0\n").expect("params");
+    let mut router = start_router(&hosts, &w, &dir, "router");
+    let _b = start_b(&hosts, &w, "cut", &dir);
+    let record = dir.join("cut.jsonl");
+    let rec = record.clone();
+    let veth = trim(&format!("wo2-{}", hosts.pid));
+    one_run_with(
+        &hosts,
+        &w,
+        "cut",
+        "cut",
+        &dir,
+        &record,
+        duration,
+        &["--params", params.to_str().expect("utf8")],
+        |hosts| {
+            // Cut C off once the record has begun.
+            let deadline = std::time::Instant::now() + Duration::from_secs(60);
+            while std::fs::read_to_string(&rec).map_or(0, |t| t.lines().count()) < 200 {
+                assert!(
+                    std::time::Instant::now() < deadline,
+                    "the record never began"
+                );
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            sh(&["ip", "-n", &hosts.names[2], "link", "set", &veth, "down"]).expect("cut");
+            std::thread::sleep(Duration::from_secs(14));
+            sh(&["ip", "-n", &hosts.names[2], "link", "set", &veth, "up"]).expect("restore");
+        },
+    );
+    assert_same(&reference, &record);
+    let _ = router.child.kill();
+    let _ = router.child.wait();
 }
