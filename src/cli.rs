@@ -64,6 +64,9 @@ pub enum Command {
     /// Many fused runs from one TOML file (a base, a grid and/or a list of runs) in parallel:
     /// results.csv and summary.png in --out.
     Sweep(crate::sweep::SweepArgs),
+    /// Fuzz every message decoder and validator, the `wmra model` line parser and every TOML
+    /// loader with seeded, structure-aware inputs; exit 1 on any panic or hang.
+    Fuzz(crate::fuzz::FuzzArgs),
 }
 
 /// `wmra bench ...`.
@@ -546,5 +549,8 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 .context("the sweep")??;
             Ok(0)
         }
+        Command::Fuzz(args) => tokio::task::spawn_blocking(move || crate::fuzz::main(&args))
+            .await
+            .context("the fuzz run")?,
     }
 }

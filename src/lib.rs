@@ -8,6 +8,7 @@
 //! - [`planners_cmd`]: `wmra planners`, the planners alive on a run and what they accept.
 //! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
+//! - [`fuzz`]: `wmra fuzz`, the seeded structure-aware fuzz driver of every decoder and loader.
 //! - [`bench`]: `wmra bench model`, `wmra bench lockstep`, `wmra bench fused`.
 //! - [`procs`]: service processes on a loopback mesh (bench and tests).
 //! - [`workspace_cmd`]: `wmra workspace`.
@@ -23,6 +24,7 @@ pub mod cli;
 pub mod diff_cmd;
 pub mod embedded;
 pub mod fused;
+pub mod fuzz;
 pub mod goal;
 pub mod model_cmd;
 pub mod planners_cmd;
