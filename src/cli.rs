@@ -107,6 +107,10 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 5)]
         runs: u32,
     },
+    /// A long lockstep run (planner, dynamics, plant, recording bridge as processes): memory
+    /// of each process when warm and at the end, steps/s over the first and last tenth, one
+    /// record line per step; optionally a storm client beside it. One JSON object.
+    Soak(crate::soak::SoakArgs),
     /// (internal) The echo side of the round-trip probe.
     #[command(hide = true)]
     Pong {
@@ -526,6 +530,14 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 bail!("--runs {runs}: must be in 1..=1000");
             }
             let r = crate::bench::fused(sim_seconds, runs)?;
+            println!("{}", serde_json::to_string(&r)?);
+            Ok(0)
+        }
+        Command::Bench {
+            what: BenchWhat::Soak(args),
+        } => {
+            let exe = std::env::current_exe().context("locating the wmra executable")?;
+            let r = crate::soak::run(&exe, &args).await?;
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }

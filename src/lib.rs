@@ -11,6 +11,9 @@
 //! - [`fuzz`]: `wmra fuzz`, the seeded structure-aware fuzz driver of every decoder and loader.
 //! - [`bench`]: `wmra bench model`, `wmra bench lockstep`, `wmra bench fused`.
 //! - [`procs`]: service processes on a loopback mesh (bench and tests).
+//! - [`soak`]: `wmra bench soak`, a long lockstep run: memory, rate at start and end, lines.
+//! - [`routed`]: runs whose services are processes on one Zenoh router (load tests, soak).
+//! - [`storm`]: a client publishing random bytes and wrong-but-valid messages on a run's keys.
 //! - [`workspace_cmd`]: `wmra workspace`.
 //! - [`report_cmd`]: `wmra report`, the paper's figures and numbers (crate `wmra-report`).
 //! - [`sweep`]: `wmra sweep`, many fused runs from one file in parallel, a results table.
@@ -30,5 +33,8 @@ pub mod model_cmd;
 pub mod planners_cmd;
 pub mod procs;
 pub mod report_cmd;
+pub mod routed;
+pub mod soak;
+pub mod storm;
 pub mod sweep;
 pub mod workspace_cmd;

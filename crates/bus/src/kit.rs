@@ -216,9 +216,10 @@ where
     result
 }
 
-/// The Event for a payload refused on `key` (the reason names the field or the decode error).
+/// The Event for a payload refused on `key` (the reason names the field or the decode error):
+/// a refusal, rate-limited per code and key.
 pub fn refused(key: &str, e: &impl std::fmt::Display, code: &'static str) -> EventSpec<'static> {
-    EventSpec::warn(code, format!("refused a message on {key}: {e}"))
+    EventSpec::warn(code, format!("refused a message on {key}: {e}")).folded_on(key)
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@
 //! - [`kit`]: the service kit — one params trait and error, one set of service flags, one
 //!   `serve` main, one refusal Event.
 
+mod events;
 pub mod kit;
 
 pub use kit::{refused, serve, ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
@@ -19,6 +20,7 @@ pub use kit::{refused, serve, ParamsError, ServiceArgs, ServiceConfig, ServicePa
 use std::collections::BTreeSet;
 use std::marker::PhantomData;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use wmra_proto::topics::Topics;
@@ -26,7 +28,7 @@ use wmra_proto::v1;
 use wmra_proto::{decode, Headed};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::qos::CongestionControl;
+use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
@@ -220,12 +222,17 @@ pub fn tcp_local(port: u16) -> String {
 pub struct Node {
     session: Session,
     topics: Topics,
-    service: &'static str,
     source: String,
-    /// The run generation this node's messages belong to (0: none yet).
-    epoch: std::sync::atomic::AtomicU64,
-    events: Publisher<'static>,
+    /// Its Events: the publisher, the epoch and the refusals folded in.
+    events: Arc<events::Events>,
     _token: zenoh::liveliness::LivelinessToken,
+}
+
+impl Drop for Node {
+    /// Publish the refusals still folded in (a service that stops mid-storm says how many).
+    fn drop(&mut self) {
+        self.events.flush_all();
+    }
 }
 
 impl Node {
@@ -242,7 +249,7 @@ impl Node {
             field: "instance".into(),
             problem: e.to_string(),
         })?;
-        let events = declare_pub(session, topics.event()).await?;
+        let events = events::declare(session, topics.event()).await?;
         Ok(NodeBuilder {
             session: session.clone(),
             source: format!("{service}/{instance}"),
@@ -271,62 +278,41 @@ impl Node {
     }
     /// The run generation stamped on this node's headers (its Events included).
     pub fn epoch(&self) -> u64 {
-        self.epoch.load(std::sync::atomic::Ordering::Relaxed)
+        self.events.epoch()
     }
     /// Stamp `epoch` on this node's headers from now on (a service that serves a new run).
     pub fn set_epoch(&self, epoch: u64) {
-        self.epoch
-            .store(epoch, std::sync::atomic::Ordering::Relaxed);
+        self.events.set_epoch(epoch);
     }
 
-    /// Declare a publisher (reliable, blocking on congestion so nothing is dropped, express).
+    /// Declare a publisher of the control path (state, torque, admission, plan, clock, goal):
+    /// reliable, blocking on congestion so nothing is dropped, express, at
+    /// [`CONTROL_PRIORITY`] — ahead of Events and of clients at the default priority.
     pub async fn publisher(&self, key: String) -> Result<Pub, BusError> {
         Ok(Pub {
             inner: declare_pub(&self.session, key).await?,
         })
     }
 
-    /// Publish an Event, and log it with `tracing`.
+    /// Publish an Event and log it with `tracing`. Never waits on the network: Events are
+    /// dropped under congestion, at [`EVENT_PRIORITY`], below the control path. A refusal
+    /// ([`EventSpec::refusal`], [`refused`]) is rate-limited per code (and per key, for a
+    /// payload refused on a key): at most one a second is published and
+    /// logged, the next one carrying how many were folded in meanwhile (`[+N folded]`,
+    /// [`folded_count`]); a count left over is published a second later (or when the node is
+    /// dropped).
     pub async fn event(&self, ev: EventSpec<'_>) {
-        match ev.severity {
-            v1::Severity::Info => {
-                tracing::info!(source = %self.source, code = ev.code, "{}", ev.message)
-            }
-            v1::Severity::Warn => {
-                tracing::warn!(source = %self.source, code = ev.code, "{}", ev.message)
-            }
-            v1::Severity::Error => {
-                tracing::error!(source = %self.source, code = ev.code, "{}", ev.message)
-            }
-        }
-        let msg = v1::Event {
-            header: Some(self.header()),
-            severity: ev.severity as i32,
-            source: self.service.to_string(),
-            code: ev.code.to_string(),
-            message: ev.message,
-            step: ev.step,
-            t: ev.t,
-            goal_id: ev.goal_id,
-        };
-        if let Err(e) = self.events.put(wmra_proto::encode(&msg)).await {
-            tracing::warn!("event not published: {e}");
-        }
+        self.events.publish(ev).await;
     }
 
     /// The next message of `sub` that decodes and passes the schema check. Refused payloads
-    /// become `decode_error` / `schema_mismatch` Events and are skipped.
+    /// become `decode_error` / `schema_mismatch` Events (refusals: rate-limited) and are
+    /// skipped.
     pub async fn recv<T: Headed>(&self, sub: &Sub<T>) -> Result<T, BusError> {
         loop {
             match sub.recv_raw().await? {
                 Ok(msg) => return Ok(msg),
-                Err(e) => {
-                    self.event(EventSpec::warn(
-                        e.code(),
-                        format!("refused a message on {}: {e}", sub.key),
-                    ))
-                    .await;
-                }
+                Err(e) => self.event(refused(&sub.key, &e, e.code())).await,
             }
         }
     }
@@ -365,22 +351,34 @@ impl NodeBuilder {
             .declare_token(self.alive_key.clone())
             .await
             .map_err(zerr(format!("liveliness token {}", self.alive_key)))?;
+        let events = Arc::new(events::Events::new(
+            self.events,
+            self.service,
+            self.source.clone(),
+        ));
+        events::spawn_flusher(&events);
         Ok(Node {
             session: self.session,
             topics: self.topics,
-            service: self.service,
             source: self.source,
-            epoch: std::sync::atomic::AtomicU64::new(0),
-            events: self.events,
+            events,
             _token: token,
         })
     }
 }
 
+/// Priority of the control path ([`Node::publisher`]): ahead of Events ([`EVENT_PRIORITY`])
+/// and of anything published at Zenoh's default priority (`Data`).
+pub const CONTROL_PRIORITY: Priority = Priority::InteractiveHigh;
+
+/// Priority of Events: below the control path and below the default.
+pub const EVENT_PRIORITY: Priority = Priority::DataLow;
+
 async fn declare_pub(session: &Session, key: String) -> Result<Publisher<'static>, BusError> {
     session
         .declare_publisher(key.clone())
         .congestion_control(CongestionControl::Block)
+        .priority(CONTROL_PRIORITY)
         .express(true)
         .await
         .map_err(zerr(format!("declare publisher {key}")))
@@ -419,6 +417,9 @@ pub struct EventSpec<'a> {
     pub t: Option<f64>,
     /// Goal it refers to (0: none).
     pub goal_id: u64,
+    /// A refusal of a received message, rate-limited per group (its code, or its code and the
+    /// key it came on): [`Node::event`].
+    pub fold: Option<String>,
 }
 
 impl<'a> EventSpec<'a> {
@@ -430,7 +431,23 @@ impl<'a> EventSpec<'a> {
             step: None,
             t: None,
             goal_id: 0,
+            fold: None,
         }
+    }
+    /// A refusal of a received message (a warning, rate-limited per code).
+    pub fn refusal(code: &'a str, message: impl Into<String>) -> Self {
+        Self::warn(code, message).folded()
+    }
+    /// Rate-limit this Event per code, as a refusal ([`Node::event`]).
+    pub fn folded(mut self) -> Self {
+        self.fold = Some(self.code.to_string());
+        self
+    }
+    /// Rate-limit this Event per code and `key` (the key expression the refused message came
+    /// on), as a refusal.
+    pub fn folded_on(mut self, key: &str) -> Self {
+        self.fold = Some(format!("{} {key}", self.code));
+        self
     }
     /// An informational event.
     pub fn info(code: &'a str, message: impl Into<String>) -> Self {
@@ -697,4 +714,14 @@ pub async fn shutdown_signal() {
     {
         let _ = tokio::signal::ctrl_c().await;
     }
+}
+
+/// How many refusals of its code an Event's message says it folded in: the `N` of a trailing
+/// `[+N folded]` (0 when there is none). See [`Node::event`].
+pub fn folded_count(message: &str) -> u64 {
+    message
+        .rsplit_once("[+")
+        .and_then(|(_, rest)| rest.strip_suffix(" folded]"))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0)
 }

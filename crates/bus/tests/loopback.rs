@@ -74,3 +74,76 @@ async fn typed_pub_sub_and_events_over_loopback() {
     assert_eq!(ev.code, "decode_error");
     assert!(ev.message.contains("wmra/bus-test/state"), "{}", ev.message);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn refusals_are_folded_per_code_and_every_one_is_counted() {
+    let ports = free_local_ports(2).expect("ports");
+    let a = ZenohArgs::loopback("bus-fold", vec![tcp_local(ports[0])], vec![]);
+    let b = ZenohArgs::loopback(
+        "bus-fold",
+        vec![tcp_local(ports[1])],
+        vec![tcp_local(ports[0])],
+    );
+    let sa = a.open().await.expect("open a");
+    let sb = b.open().await.expect("open b");
+    let topics = a.topics().expect("topics");
+    let rx_b = Node::join(&sb, topics.clone(), "cli", "rx")
+        .await
+        .expect("node");
+    let events: Sub<v1::Event> = rx_b.subscriber(topics.event()).await.expect("sub");
+    let rx = rx_b.announce().await.expect("announce");
+    let mut live = Liveness::watch(&sa, topics.alive_any("cli"))
+        .await
+        .expect("watch");
+    assert!(live.wait_any(Duration::from_secs(10)).await.expect("live"));
+    let tx = Node::join(&sa, topics.clone(), "plant", "t")
+        .await
+        .expect("node")
+        .announce()
+        .await
+        .expect("announce");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    // 500 refusals of one code and 3 of another within a fraction of a second, and Events
+    // that are not refusals: those all go out.
+    for i in 0..500 {
+        tx.event(EventSpec::refusal(
+            "goal_refused",
+            format!("goal {i} refused"),
+        ))
+        .await;
+    }
+    for _ in 0..3 {
+        tx.event(EventSpec::refusal("decode_error", "garbage"))
+            .await;
+    }
+    for i in 0..5 {
+        tx.event(EventSpec::info("goal_admitted", format!("goal {i}")))
+            .await;
+    }
+    // The counts folded in go out a second later.
+    let mut per_code = std::collections::BTreeMap::<String, (u64, u64)>::new();
+    let until = tokio::time::Instant::now() + Duration::from_secs(3);
+    while let Ok(e) = tokio::time::timeout_at(until, rx.recv(&events)).await {
+        let e = e.expect("open");
+        let c = per_code.entry(e.code.clone()).or_default();
+        c.0 += 1;
+        c.1 += 1 + folded_count(&e.message);
+    }
+    assert_eq!(per_code["goal_refused"], (2, 500), "{per_code:?}");
+    assert_eq!(per_code["decode_error"], (2, 3), "{per_code:?}");
+    assert_eq!(per_code["goal_admitted"], (5, 5), "{per_code:?}");
+    // What is still folded in when a node goes away is published then.
+    for _ in 0..10 {
+        tx.event(EventSpec::refusal("torque_refused", "x")).await;
+    }
+    drop(tx);
+    let mut n = 0;
+    let until = tokio::time::Instant::now() + Duration::from_secs(2);
+    while let Ok(e) = tokio::time::timeout_at(until, rx.recv(&events)).await {
+        let e = e.expect("open");
+        if e.code == "torque_refused" {
+            n += 1 + folded_count(&e.message);
+        }
+    }
+    assert_eq!(n, 10);
+}

@@ -161,10 +161,7 @@ impl Bridge {
     async fn refuse(&mut self, key: &str, e: impl std::fmt::Display, code: &str) {
         self.refused += 1;
         self.node
-            .event(EventSpec::warn(
-                code,
-                format!("refused a message on {key}: {e}"),
-            ))
+            .event(EventSpec::warn(code, format!("refused a message on {key}: {e}")).folded_on(key))
             .await;
     }
 

@@ -7,12 +7,18 @@
 //! Rules:
 //! - The first state seen fixes the first step (a bridge that joins mid-run starts there);
 //!   torques for earlier steps are dropped.
-//! - Line `k` is written once state `k` and torque `k` are both known and every line before it
-//!   has been written; so a torque that overtakes its state, or a state `k+1` that overtakes
-//!   torque `k`, only waits in memory. Only the steps not yet written are buffered.
+//! - The torque of line `k` is the one the plant applied: `JointState k+1`'s `applied_tau`
+//!   ([`Recorder::on_applied`]), with the telemetry parts of the command that matches it bit
+//!   for bit, if one was heard. So a stranger's `TorqueCommand k` that arrives first is never
+//!   recorded. Only where the plant says nothing — state `k+1` came without `applied_tau`
+//!   (an older plant), or `k` is the run's last step ([`Recorder::finish`]) — is the first
+//!   command heard for `k` recorded.
+//! - Line `k` is written once it is complete and every line before it has been written; so a
+//!   torque that overtakes its state, or a state `k+1` that overtakes torque `k`, only waits in
+//!   memory. Only the steps not yet written are buffered.
 //! - A re-sent state or torque (the plant re-sends after a timeout, the dynamics answers it
-//!   again) is ignored when identical, and reported as a [`Notice`] when it differs (the first
-//!   one is kept).
+//!   again) is ignored when identical, and reported as a [`Notice`] when it differs (the one
+//!   the plant applied is kept).
 //! - In real-time mode the plant integrates without waiting and holds the latest torque (zero
 //!   order hold); a step whose own torque never comes — a later torque or the state two steps
 //!   on has arrived — is written with the torque held, i.e. the latest earlier one.
@@ -160,7 +166,8 @@ impl std::fmt::Display for Notice {
             ),
             Notice::TorqueConflict { step } => write!(
                 f,
-                "TorqueCommand {step} was received twice with different contents; the first is recorded"
+                "TorqueCommand {step} was received twice with different contents; the record keeps the torque the plant applied (JointState {}.applied_tau)",
+                step + 1
             ),
             Notice::Gap { from, to, missing } => write!(
                 f,
@@ -174,6 +181,9 @@ impl std::fmt::Display for Notice {
     }
 }
 
+/// Most different commands kept for one step besides the first (a stranger's duplicates).
+const MAX_OTHERS: usize = 4;
+
 /// The pairing state machine and its JSONL output.
 #[derive(Debug)]
 pub struct Recorder<W: Write> {
@@ -182,7 +192,14 @@ pub struct Recorder<W: Write> {
     /// first state.
     next: Option<u64>,
     states: BTreeMap<u64, StateRec>,
+    /// The first command heard for each step.
     torques: BTreeMap<u64, TorqueRec>,
+    /// Other, different commands heard for a step (at most [`MAX_OTHERS`] each).
+    others: BTreeMap<u64, Vec<TorqueRec>>,
+    /// The torque the plant applied over each step (`JointState k+1`'s `applied_tau`).
+    applied: BTreeMap<u64, [f64; 4]>,
+    /// Set by [`Recorder::finish`]: the steps through it complete with the command heard.
+    final_through: Option<u64>,
     /// Steps whose torque was invalid (the plant applied its safe hold instead).
     refused: std::collections::BTreeSet<u64>,
     /// The first step completed.
@@ -207,6 +224,9 @@ impl<W: Write> Recorder<W> {
             next: None,
             states: BTreeMap::new(),
             torques: BTreeMap::new(),
+            others: BTreeMap::new(),
+            applied: BTreeMap::new(),
+            final_through: None,
             refused: std::collections::BTreeSet::new(),
             first: None,
             last: None,
@@ -251,7 +271,10 @@ impl<W: Write> Recorder<W> {
 
     /// Incomplete steps held in memory.
     pub fn pending(&self) -> usize {
-        self.states.len().max(self.torques.len())
+        self.states
+            .len()
+            .max(self.torques.len())
+            .max(self.applied.len())
     }
 
     /// Notices gathered since the last call.
@@ -281,6 +304,8 @@ impl<W: Write> Recorder<W> {
         // Torques for steps before the first state belong to states this bridge never saw.
         if self.written == 0 {
             self.torques = self.torques.split_off(&next);
+            self.others = self.others.split_off(&next);
+            self.applied = self.applied.split_off(&next);
         }
         self.drain(done)
     }
@@ -305,7 +330,13 @@ impl<W: Write> Recorder<W> {
             }
         }
         match self.torques.get(&t.step) {
-            Some(old) if *old != t => self.notices.push(Notice::TorqueConflict { step: t.step }),
+            Some(old) if *old != t => {
+                self.notices.push(Notice::TorqueConflict { step: t.step });
+                let others = self.others.entry(t.step).or_default();
+                if others.len() < MAX_OTHERS && !others.contains(&t) {
+                    others.push(t);
+                }
+            }
             Some(_) => {}
             None => {
                 self.torques.insert(t.step, t);
@@ -315,39 +346,59 @@ impl<W: Write> Recorder<W> {
     }
 
     /// The plant's own account of the torque it held over step `k` (`JointState k+1`'s
-    /// `applied_tau`). It fills step `k` when the dynamics service's command never reached the
-    /// bridge (a killed dynamics process, a refused NaN command); a command already known is
-    /// kept as it is.
+    /// `applied_tau`; hand it in before that state): the torque line `k` records, with the
+    /// telemetry parts of the command that matches it, when one was heard. It also fills step
+    /// `k` when the dynamics service's command never reached the bridge (a killed dynamics
+    /// process, a refused NaN command).
     pub fn on_applied(
         &mut self,
         k: u64,
         tau: [f64; 4],
         done: &mut impl FnMut(&StepRecord),
     ) -> io::Result<()> {
-        if self.next.is_some_and(|n| k < n) || self.torques.contains_key(&k) {
+        if self.next.is_some_and(|n| k < n) {
             return Ok(());
         }
         self.refused.remove(&k);
-        self.torques.insert(
-            k,
-            TorqueRec {
+        self.applied.entry(k).or_insert(tau);
+        self.drain(done)
+    }
+
+    /// The torque of step `k` once it can be decided: the applied one (with the matching
+    /// command's parts), else the first command heard where the plant says nothing.
+    fn torque_of(&self, k: u64) -> Option<TorqueRec> {
+        let bits = |t: &[f64; 4]| t.map(f64::to_bits);
+        if let Some(applied) = self.applied.get(&k) {
+            let heard = self
+                .torques
+                .get(&k)
+                .into_iter()
+                .chain(self.others.get(&k).into_iter().flatten())
+                .find(|c| bits(&c.tau) == bits(applied));
+            return Some(heard.copied().unwrap_or(TorqueRec {
                 step: k,
-                tau,
+                tau: *applied,
                 feedforward: None,
                 feedback: None,
                 q_ref: None,
                 qd_ref: None,
                 goal_id: 0,
-            },
-        );
-        self.drain(done)
+            }));
+        }
+        let plant_silent =
+            self.states.contains_key(&(k + 1)) || self.final_through.is_some_and(|t| k <= t);
+        if plant_silent {
+            return self.torques.get(&k).copied();
+        }
+        None
     }
 
     /// The torque of step `k` arrived but is invalid (not 4 finite numbers): the plant refuses
     /// it too and applies its safe hold, which `JointState k+1`'s `applied_tau` then carries
     /// ([`Recorder::on_applied`]); without it (an older plant) step `k` is given up and
-    /// reported once the state of step `k + 1` shows the plant moved on. (A finite torque the plant finds absurd is recorded as sent: the bridge cannot
-    /// tell, and the plant's own `torque_refused` Event says so.)
+    /// reported once the state of step `k + 1` shows the plant moved on. (A finite torque the
+    /// plant finds absurd is not refused here: the plant's `applied_tau` says it held the safe
+    /// hold instead, and that is recorded.)
     pub fn on_refused(&mut self, k: u64, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
         // Already done, or a valid torque came first (the first one counts, as at the plant).
         if self.next.is_some_and(|n| k < n) || self.torques.contains_key(&k) {
@@ -361,8 +412,10 @@ impl<W: Write> Recorder<W> {
     }
 
     /// Write every step through `through` that can be written, reporting the rest as gaps, and
-    /// flush. Steps after `through` stay buffered.
+    /// flush. Steps after `through` stay buffered. (The last step has no next state to say what
+    /// the plant applied: its line keeps the command heard.)
     pub fn finish(&mut self, through: u64, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
+        self.final_through = Some(self.final_through.map_or(through, |t| t.max(through)));
         self.drain(done)?;
         while self.next.is_some_and(|n| n <= through) {
             if !self.skip_gap(Some(through), done)? {
@@ -408,8 +461,9 @@ impl<W: Write> Recorder<W> {
             return Ok(());
         };
         while let Some(state) = self.states.get(&next).copied() {
-            let torque = match self.torques.get(&next).copied() {
+            let torque = match self.torque_of(next) {
                 Some(t) => t,
+                None if self.torques.contains_key(&next) => break,
                 None if self.refused.contains(&next) => {
                     if !self.states.contains_key(&(next + 1)) {
                         break;
@@ -432,6 +486,8 @@ impl<W: Write> Recorder<W> {
             };
             self.states.remove(&next);
             self.torques.remove(&next);
+            self.others.remove(&next);
+            self.applied.remove(&next);
             self.complete(StepRecord { state, torque }, done)?;
             next += 1;
             self.next = Some(next);
@@ -487,7 +543,7 @@ impl<W: Write> Recorder<W> {
             .states
             .range(from..)
             .map(|(k, _)| *k)
-            .find(|k| self.torques.contains_key(k));
+            .find(|k| self.torques.contains_key(k) || self.applied.contains_key(k));
         let to = match (resume, through) {
             (Some(r), Some(end)) if r <= end => r.saturating_sub(1),
             (_, Some(end)) => end,
@@ -499,7 +555,8 @@ impl<W: Write> Recorder<W> {
         }
         let missing = match (
             self.states.range(from..=to).next().is_some(),
-            self.torques.range(from..=to).next().is_some(),
+            self.torques.range(from..=to).next().is_some()
+                || self.applied.range(from..=to).next().is_some(),
         ) {
             (false, true) => "JointState",
             (true, false) => "TorqueCommand",
@@ -508,6 +565,8 @@ impl<W: Write> Recorder<W> {
         self.notices.push(Notice::Gap { from, to, missing });
         self.states = self.states.split_off(&(to + 1));
         self.torques = self.torques.split_off(&(to + 1));
+        self.others = self.others.split_off(&(to + 1));
+        self.applied = self.applied.split_off(&(to + 1));
         self.refused = self.refused.split_off(&(to + 1));
         self.next = Some(to + 1);
         self.drain(done)?;

@@ -100,11 +100,59 @@ fn exact_text() {
     let mut done = |_: &StepRecord| {};
     rec.on_state(state(1), &mut done).expect("io");
     rec.on_torque(torque(1), &mut done).expect("io");
+    // The last step: no state after it says what the plant applied; finish writes it.
+    assert_eq!(rec.steps_written(), 0);
+    rec.finish(1, &mut done).expect("io");
     let text = String::from_utf8(rec.into_inner().expect("out")).expect("utf8");
     assert_eq!(
         text,
         "{\"step\":1,\"t\":0.001,\"q\":[0.1,0.2,0.3,0.4],\"qd\":[0.0,-0.0,1e-300,3.141592653589793],\
          \"tau\":[1.0,0.30000000000000004,-1.5e-17,9.81]}\n"
+    );
+}
+
+#[test]
+fn the_torque_the_plant_applied_is_recorded_not_the_first_heard() {
+    let mut rec = Recorder::new(Some(Vec::new()), 1000);
+    let mut parts = Vec::new();
+    let mut done = |r: &StepRecord| parts.push(r.torque.feedforward);
+    let mut real = torque(0);
+    real.feedforward = Some([1.0, 2.0, 3.0, 4.0]);
+    let mut stranger = torque(0);
+    stranger.tau = [99.0, 0.0, 0.0, 0.0];
+    rec.on_state(state(0), &mut done).expect("io");
+    // A stranger's command for step 0 arrives first, then the real one.
+    rec.on_torque(stranger, &mut done).expect("io");
+    rec.on_torque(real, &mut done).expect("io");
+    assert_eq!(rec.steps_written(), 0, "waits for what the plant applied");
+    // JointState 1 says the plant applied the real one.
+    rec.on_applied(0, real.tau, &mut done).expect("io");
+    rec.on_state(state(1), &mut done).expect("io");
+    // Step 1: only a stranger's command, and the plant applied something else (its hold).
+    let mut other = torque(1);
+    other.tau = [5.0; 4];
+    rec.on_torque(other, &mut done).expect("io");
+    rec.on_applied(1, [0.5; 4], &mut done).expect("io");
+    rec.on_state(state(2), &mut done).expect("io");
+    rec.on_torque(torque(2), &mut done).expect("io");
+    rec.finish(2, &mut done).expect("io");
+    assert_eq!(
+        rec.take_notices(),
+        vec![Notice::TorqueConflict { step: 0 }],
+        "the conflict is reported"
+    );
+    assert_eq!(
+        parts,
+        vec![real.feedforward, None, None],
+        "matching command's parts"
+    );
+    let got = lines(rec);
+    assert_eq!(got[0].tau, real.tau);
+    assert_eq!(got[1].tau, [0.5; 4]);
+    assert_eq!(
+        got[2].tau,
+        torque(2).tau,
+        "the last step keeps the command heard"
     );
 }
 
@@ -117,6 +165,8 @@ fn conflicts_are_reported_first_kept() {
     rec.on_torque(torque(0), &mut done).expect("io");
     other.tau[0] = 42.0;
     rec.on_torque(other, &mut done).expect("io");
+    // Without the plant's word (the last step), the first heard is kept.
+    rec.finish(0, &mut done).expect("io");
     let notices = rec.take_notices();
     assert_eq!(notices, vec![Notice::TorqueConflict { step: 0 }]);
     assert_eq!(lines(rec)[0].tau[0], 0.0);
@@ -214,6 +264,7 @@ fn refused_torque_is_given_up_once_the_plant_moves_on() {
     assert_eq!(rec.steps_written(), 1);
     rec.on_state(state(2), &mut done).expect("io");
     rec.on_torque(torque(2), &mut done).expect("io");
+    rec.finish(2, &mut done).expect("io");
     let n = rec.take_notices();
     assert_eq!(n.len(), 1);
     assert_eq!(n[0].code(), "recording_gap");
@@ -237,6 +288,7 @@ fn overflow_skips_oldest() {
     rec.on_torque(torque(3), &mut done).expect("io");
     rec.on_state(state(4), &mut done).expect("io");
     rec.on_torque(torque(4), &mut done).expect("io");
+    rec.finish(4, &mut done).expect("io");
     let notices = rec.take_notices();
     assert_eq!(
         notices,

@@ -227,7 +227,7 @@ impl Controller {
                     .insert(goal_id, (step, planner.map(str::to_string), raw));
             }
             return vec![Output::Event(ev_at(
-                EventSpec::warn(codes::PLAN_REFUSED, reason).goal(goal_id),
+                EventSpec::refusal(codes::PLAN_REFUSED, reason).goal(goal_id),
                 step,
                 None,
             ))];
@@ -241,7 +241,7 @@ impl Controller {
             .collect();
         if owed.is_empty() {
             return vec![Output::Event(ev_at(
-                EventSpec::warn(
+                EventSpec::refusal(
                     codes::PLAN_REFUSED,
                     format!("{reason} (no goal awaited from it: nothing ended)"),
                 )
@@ -366,7 +366,7 @@ impl Controller {
             Ok(s) => s,
             Err(e) => {
                 return vec![Output::Event(
-                    EventSpec::warn(
+                    EventSpec::refusal(
                         "invalid_state",
                         format!("refused JointState {}: {e}", msg.step),
                     )

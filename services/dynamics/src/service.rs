@@ -44,16 +44,11 @@ pub async fn run(
     let mut retry_at: Option<tokio::time::Instant> = None;
     loop {
         let overdue_at = since.values().min().map(|t| *t + plan_timeout);
+        // Biased: the control path first — states, then plans (a state waiting for its plan
+        // is released when the plan comes) — then the timers.
         let outputs = tokio::select! {
             biased;
             () = &mut shutdown => break,
-            r = plans.recv_raw_bytes() => {
-                let (bytes, r) = r.context("plan subscription")?;
-                match r {
-                    Ok(r) => ctl.on_plan(&r),
-                    Err(e) => refused_plan(&mut ctl, plans.key(), &bytes, &e),
-                }
-            }
             r = states.recv_raw() => match r.context("state subscription")? {
                 Ok(s) => {
                     let mut out = Vec::new();
@@ -71,6 +66,13 @@ pub async fn run(
                 }
                 Err(e) => vec![Output::Event(wmra_bus::refused(states.key(), &e, e.code()))],
             },
+            r = plans.recv_raw_bytes() => {
+                let (bytes, r) = r.context("plan subscription")?;
+                match r {
+                    Ok(r) => ctl.on_plan(&r),
+                    Err(e) => refused_plan(&mut ctl, plans.key(), &bytes, &e),
+                }
+            }
             () = sleep_until(retry_at), if retry_at.is_some() => {
                 retry_at = None;
                 match ctl.epoch() {

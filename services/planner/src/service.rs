@@ -251,17 +251,11 @@ pub async fn run(
 
     tokio::pin!(shutdown);
     loop {
+        // Biased: the history queries first (a dynamics service waits on them), then the
+        // admissions.
         let outputs = tokio::select! {
             biased;
             () = &mut shutdown => break,
-            r = admissions.recv_raw() => match r.context("admission subscription")? {
-                Ok(a) => {
-                    // Its Events belong to the run of the admission.
-                    node.set_epoch(wmra_proto::epoch_of(&a));
-                    planner.on_admission(&a)
-                }
-                Err(e) => vec![Output::Event(wmra_bus::refused(admissions.key(), &e, e.code()))],
-            },
             q = queryable.recv_async() => {
                 let query = q.map_err(|e| anyhow::anyhow!("history queryable closed: {e}"))?;
                 for r in planner.history() {
@@ -278,6 +272,14 @@ pub async fn run(
                 }
                 Vec::new()
             }
+            r = admissions.recv_raw() => match r.context("admission subscription")? {
+                Ok(a) => {
+                    // Its Events belong to the run of the admission.
+                    node.set_epoch(wmra_proto::epoch_of(&a));
+                    planner.on_admission(&a)
+                }
+                Err(e) => vec![Output::Event(wmra_bus::refused(admissions.key(), &e, e.code()))],
+            },
         };
         for o in outputs {
             match o {

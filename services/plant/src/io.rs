@@ -135,10 +135,28 @@ impl Io {
         }
     }
 
+    /// A goal refused: an Event, rate-limited per code (a storm of bad goals costs a counter
+    /// each, not a log line and a message each).
     pub(crate) async fn refuse_goal(&self, id: u64, reason: String) {
         self.node
-            .event(EventSpec::error("goal_refused", reason).goal(id))
+            .event(EventSpec::error("goal_refused", reason).goal(id).folded())
             .await;
+    }
+
+    /// One payload from `goal`: a goal to handle, or a refusal (decode error, wrong schema).
+    pub(crate) async fn on_goal_payload(
+        &mut self,
+        clock: &mut Clock,
+        r: Result<v1::Goal, wmra_proto::DecodeError>,
+    ) {
+        match r {
+            Ok(g) => self.on_goal(clock, g).await,
+            Err(e) => {
+                self.node
+                    .event(wmra_bus::refused(self.goal.key(), &e, e.code()))
+                    .await
+            }
+        }
     }
 
     /// Admit the waiting goals whose planner is alive now; refuse those past their deadline.

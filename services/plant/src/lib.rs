@@ -157,10 +157,11 @@ pub async fn run(
         while !clock.has_goals() {
             let next = io.waiting.next_deadline();
             tokio::select! {
+                biased;
                 _ = &mut shutdown => return Ok(ended(&clock, false, "shutdown before the first goal")),
-                g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(&mut clock, g).await; }
                 ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(&mut clock).await; }
                 _ = sleep_until(next), if next.is_some() => io.settle_waiting(&mut clock).await,
+                g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(&mut clock, g).await; }
             }
         }
     }
@@ -299,7 +300,25 @@ fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
 async fn accept(io: &Io, clock: &mut Clock, cmd: &v1::TorqueCommand) -> Option<Vector4<f64>> {
     match clock.check_torque(cmd) {
         TorqueVerdict::Accept(tau) => Some(tau),
-        TorqueVerdict::Ignore => None,
+        TorqueVerdict::Ignore => {
+            // Another step's or another run's: counted (rate-limited), never applied.
+            io.node
+                .event(
+                    EventSpec::info(
+                        "torque_ignored",
+                        format!(
+                            "TorqueCommand for step {} of epoch {} ignored: the plant waits for step {} of epoch {}",
+                            cmd.step,
+                            wmra_proto::epoch_of(cmd),
+                            clock.step(),
+                            io.node.epoch()
+                        ),
+                    )
+                    .folded(),
+                )
+                .await;
+            None
+        }
         TorqueVerdict::Refuse(reason, hold) => {
             io.node
                 .event(
@@ -340,7 +359,7 @@ async fn handle_control(io: &Io, clock: &mut Clock, c: v1::ClockControl) -> anyh
         Ok(v1::ControlCommand::Stop) => clock.request_stop(),
         _ => {
             io.node
-                .event(EventSpec::warn(
+                .event(EventSpec::refusal(
                     "control_refused",
                     format!(
                         "ClockControl.command = {} is not one of 1 (pause), 2 (resume), 3 (stop)",
@@ -375,8 +394,17 @@ async fn wait_lockstep(
             }
         }
         let next_goal = io.waiting.next_deadline();
+        // Biased: the control path first (the torque, then operator commands, then the
+        // peers and timers); goals last, one payload per turn, so a storm on `goal` can
+        // never hold a torque back.
         tokio::select! {
+            biased;
             _ = shutdown.as_mut() => return Ok(Wait::Shutdown),
+            c = io.node.recv(&io.torque), if tau.is_none() => {
+                let c = c?;
+                tau = accept(io, clock, &c).await;
+            }
+            c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
             _ = tokio::time::sleep_until(give_up), if tau.is_none() => {
                 let alive: Vec<&String> = io.dynamics.alive().iter().collect();
                 return Ok(Wait::GaveUp(format!(
@@ -384,12 +412,6 @@ async fn wait_lockstep(
                     io.node.topics().torque()
                 )));
             }
-            c = io.node.recv(&io.torque), if tau.is_none() => {
-                let c = c?;
-                tau = accept(io, clock, &c).await;
-            }
-            g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
-            c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
             ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
             _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
             ch = io.dynamics.changed() => {
@@ -419,6 +441,7 @@ async fn wait_lockstep(
                     io.publish_state(clock).await?;
                 }
             }
+            g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
         }
     }
 }
@@ -435,18 +458,19 @@ async fn wait_realtime(
     loop {
         let next_goal = io.waiting.next_deadline();
         tokio::select! {
+            biased;
             _ = shutdown.as_mut() => return Ok(Some(Wait::Shutdown)),
             c = io.node.recv(&io.torque), if tau.is_none() => {
                 let c = c?;
                 tau = accept(io, clock, &c).await;
             }
-            g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
             c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
-            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
-            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
             _ = tokio::time::sleep_until(deadline) => {
                 return Ok(tau.map(Wait::Torque));
             }
+            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
+            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
+            g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
         }
     }
 }

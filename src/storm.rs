@@ -1,0 +1,295 @@
+//! A storm client: while a run goes on, publish random bytes and wrong-but-valid messages on a
+//! run's keys at a set rate — the load of issue 14 ("refusals never stall the run"). Every
+//! message it sends is one the run must refuse or ignore: random bytes, a wrong schema, NaN
+//! targets and states, goals with id 0 or a duration out of bounds or naming no live planner,
+//! bogus plans, states and admissions of a stale epoch, torques for stale or future steps or
+//! absurd ones of another run's epoch, replays of the run's own torque commands, unknown
+//! control commands, stale clock statuses. It never impersonates a producer with the run's
+//! own epoch at the run's current step (nothing on the bus can tell such a message from the
+//! real one).
+//!
+//! [`Kinds`] picks the keys: everything ([`Kinds::All`], the issue's storm), goals only
+//! ([`Kinds::Goals`]: 1000 goals/s in the soak), torques only ([`Kinds::Torques`]).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use wmra_proto::check::to_vec3;
+use wmra_proto::topics::Topics;
+use wmra_proto::v1;
+use zenoh::qos::CongestionControl;
+
+/// Which keys a storm hits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Kinds {
+    /// Every key of the run.
+    All,
+    /// `goal` only.
+    Goals,
+    /// `torque` only: wrong steps, duplicates (replays), other epochs, absurd values.
+    Torques,
+}
+
+/// What a storm sent.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct StormCounts {
+    /// Messages published.
+    pub sent: u64,
+    /// Of them on `goal`.
+    pub goals: u64,
+    /// Of them on `torque`.
+    pub torques: u64,
+    /// Wall seconds it ran.
+    pub seconds: f64,
+}
+
+/// Stops a running storm.
+#[derive(Debug, Clone, Default)]
+pub struct StormStop(Arc<AtomicBool>);
+
+impl StormStop {
+    /// Stop it.
+    pub fn stop(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+    fn stopped(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+/// The epoch of the storm's wrong-but-valid messages: older than any real run's.
+const STALE_EPOCH: u64 = 1;
+
+fn hdr(epoch: u64) -> Option<v1::Header> {
+    Some(wmra_proto::header_in("cli/storm", epoch))
+}
+
+fn wrong_schema() -> Option<v1::Header> {
+    Some(v1::Header {
+        schema: 999,
+        source: "cli/storm".into(),
+        epoch: STALE_EPOCH,
+    })
+}
+
+fn random_bytes(rng: &mut StdRng) -> Vec<u8> {
+    let n = rng.random_range(0..200);
+    (0..n).map(|_| rng.random()).collect()
+}
+
+fn bad_goal(rng: &mut StdRng) -> Vec<u8> {
+    let mut g = v1::Goal {
+        header: hdr(STALE_EPOCH),
+        id: rng.random_range(1_000_000..u64::MAX / 2),
+        target: Some(to_vec3([0.2, 0.3, 0.25])),
+        ..Default::default()
+    };
+    match rng.random_range(0..7) {
+        0 => return random_bytes(rng),
+        1 => g.header = wrong_schema(),
+        2 => g.target = Some(to_vec3([f64::NAN, 0.2, 0.2])),
+        3 => g.id = 0,
+        4 => g.duration = Some(-1.0),
+        5 => g.planner = "no-such-planner".into(),
+        _ => g.start_time = Some(f64::INFINITY),
+    }
+    wmra_proto::encode(&g)
+}
+
+fn bad_torque(rng: &mut StdRng, latest: Option<&(u64, u64, Vec<u8>)>) -> Vec<u8> {
+    let (epoch, step) = latest.map_or((STALE_EPOCH, 0), |(e, s, _)| (*e, *s));
+    let mut c = v1::TorqueCommand {
+        header: hdr(epoch),
+        step,
+        tau: vec![0.0; 4],
+        ..Default::default()
+    };
+    match rng.random_range(0..7) {
+        0 => return random_bytes(rng),
+        1 => c.header = wrong_schema(),
+        // A stale step of the run's epoch.
+        2 => c.step = step.saturating_sub(rng.random_range(1..100)),
+        // A future step of the run's epoch.
+        3 => c.step = step + rng.random_range(2..1000),
+        // Another run's epoch, at the current step, absurd or NaN.
+        4 => {
+            c.header = hdr(STALE_EPOCH);
+            c.tau = vec![1e9, f64::NAN, 0.0, 0.0];
+        }
+        // A duplicate: the run's own last command, replayed.
+        5 => {
+            if let Some((_, _, bytes)) = latest {
+                return bytes.clone();
+            }
+        }
+        _ => {
+            c.header = hdr(epoch.wrapping_add(rng.random_range(1..1000)));
+            c.tau = vec![0.0; 3];
+        }
+    }
+    wmra_proto::encode(&c)
+}
+
+fn bad_other(rng: &mut StdRng, key: usize) -> Vec<u8> {
+    if rng.random_bool(0.3) {
+        return random_bytes(rng);
+    }
+    let stale = hdr(STALE_EPOCH);
+    let bad = if rng.random_bool(0.3) {
+        wrong_schema()
+    } else {
+        stale
+    };
+    match key {
+        // admission/default
+        0 => wmra_proto::encode(&v1::Admission {
+            header: bad,
+            step: rng.random_range(0..100_000),
+            t: 0.0,
+            q: vec![f64::NAN; 4],
+            qd: vec![0.0; 4],
+            goal: None,
+        }),
+        // plan
+        1 => wmra_proto::encode(&v1::PlanResult {
+            header: bad,
+            goal_id: rng.random_range(0..1000),
+            step: rng.random_range(0..100_000),
+            outcome: Some(v1::plan_result::Outcome::Trajectory(v1::Trajectory {
+                segments: vec![v1::Segment {
+                    t0: 0.0,
+                    duration: 0.0,
+                    joints: vec![
+                        v1::Polynomial {
+                            coeffs: vec![f64::NAN; 7],
+                        };
+                        4
+                    ],
+                }],
+                target_q: vec![0.0; 4],
+            })),
+            info: None,
+        }),
+        // state
+        2 => wmra_proto::encode(&v1::JointState {
+            header: bad,
+            step: rng.random_range(0..1_000_000),
+            t: 0.0,
+            q: if rng.random_bool(0.5) {
+                vec![f64::NAN; 4]
+            } else {
+                vec![0.0; 4]
+            },
+            qd: vec![0.0; 4],
+            ..Default::default()
+        }),
+        // event
+        3 => wmra_proto::encode(&v1::Event {
+            header: bad,
+            severity: 7,
+            source: "storm".into(),
+            code: "storm".into(),
+            message: "x".repeat(rng.random_range(0..100)),
+            ..Default::default()
+        }),
+        // clock
+        4 => wmra_proto::encode(&v1::ClockStatus {
+            header: bad,
+            phase: v1::ClockPhase::Finished as i32,
+            step: rng.random_range(0..100),
+            reason: "storm".into(),
+            ..Default::default()
+        }),
+        // control: commands that are not commands
+        _ => wmra_proto::encode(&v1::ClockControl {
+            header: hdr(STALE_EPOCH),
+            command: rng.random_range(4..1000),
+        }),
+    }
+}
+
+/// Publish the storm on `topics`' keys at about `rate` messages per second until `stop`, from
+/// `seed`. With [`Kinds::Torques`] and [`Kinds::All`] it follows the run's torque stream to
+/// replay it and to aim at steps near the current one. Returns what it sent.
+pub async fn storm(
+    session: &zenoh::Session,
+    topics: &Topics,
+    kinds: Kinds,
+    rate: f64,
+    seed: u64,
+    stop: StormStop,
+) -> anyhow::Result<StormCounts> {
+    let declare = |key: String| async move {
+        session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Drop)
+            .await
+            .map_err(|e| anyhow::anyhow!("storm: declare publisher {key}: {e}"))
+    };
+    let goal = declare(topics.goal()).await?;
+    let torque = declare(topics.torque()).await?;
+    let others = [
+        declare(topics.admission("default")).await?,
+        declare(topics.plan()).await?,
+        declare(topics.state()).await?,
+        declare(topics.event()).await?,
+        declare(topics.clock()).await?,
+        declare(topics.control()).await?,
+    ];
+    let torques = session
+        .declare_subscriber(topics.torque())
+        .with(zenoh::handlers::RingChannel::new(1))
+        .await
+        .map_err(|e| anyhow::anyhow!("storm: subscribe {}: {e}", topics.torque()))?;
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut counts = StormCounts::default();
+    let mut latest: Option<(u64, u64, Vec<u8>)> = None;
+    let started = Instant::now();
+    let tick = Duration::from_millis(2);
+    let per_tick = (rate * tick.as_secs_f64()).max(1.0);
+    let mut owed = 0.0f64;
+    let mut next = tokio::time::Instant::now();
+    while !stop.stopped() {
+        // The run's latest torque command (from the run or from the storm's own replays).
+        while let Ok(Some(s)) = torques.try_recv() {
+            let bytes = s.payload().to_bytes().to_vec();
+            if let Ok(c) = wmra_proto::decode::<v1::TorqueCommand>(&bytes) {
+                let e = wmra_proto::epoch_of(&c);
+                if e != STALE_EPOCH && latest.as_ref().is_none_or(|(_, k, _)| c.step >= *k) {
+                    latest = Some((e, c.step, bytes));
+                }
+            }
+        }
+        owed += per_tick;
+        while owed >= 1.0 {
+            owed -= 1.0;
+            let which = match kinds {
+                Kinds::Goals => 0,
+                Kinds::Torques => 1,
+                Kinds::All => rng.random_range(0..8),
+            };
+            let (publ, bytes) = match which {
+                0 => {
+                    counts.goals += 1;
+                    (&goal, bad_goal(&mut rng))
+                }
+                1 => {
+                    counts.torques += 1;
+                    (&torque, bad_torque(&mut rng, latest.as_ref()))
+                }
+                k => (&others[k - 2], bad_other(&mut rng, k - 2)),
+            };
+            publ.put(bytes)
+                .await
+                .map_err(|e| anyhow::anyhow!("storm: put on {}: {e}", publ.key_expr()))?;
+            counts.sent += 1;
+        }
+        next += tick;
+        tokio::time::sleep_until(next).await;
+    }
+    counts.seconds = started.elapsed().as_secs_f64();
+    Ok(counts)
+}

@@ -1,0 +1,143 @@
+//! Refusals never stall the run (issue 14 item 7), and the load of item 6, over one Zenoh
+//! router with every service its own process: a client publishing random bytes and
+//! wrong-but-valid messages on every key of the run at a high rate (`wmra::storm`) while a
+//! goal is sent and the run goes on; the goal is admitted, the run finishes, the record is
+//! identical (`wmra diff`) to a quiet run's, and the refusals are counted in the Events.
+//! Also the goal storm (1000 goals/s) and the torque storm (wrong steps, duplicates, other
+//! runs' epochs) of item 6.
+
+mod common;
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use wmra::routed::{self, Client, Router};
+use wmra::storm::{self, Kinds, StormStop};
+use wmra_proto::topics::Topics;
+
+const GOAL: [f64; 3] = [0.20, 0.30, 0.25];
+const DURATION: f64 = 1.0;
+
+fn env_f64(name: &str, default: f64) -> f64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// One run on `router` under `run_id`, with a storm of `kinds` at `rate` beside it from
+/// 0.5 s before its goal until it finishes; returns what the client saw and what the storm
+/// sent.
+async fn one_run(
+    router: &Router,
+    run_id: &str,
+    dir: &Path,
+    storm: Option<(Kinds, f64)>,
+) -> (routed::Seen, Option<storm::StormCounts>) {
+    let exe = Path::new(env!("CARGO_BIN_EXE_wmra"));
+    let record = dir.join(format!("{run_id}.jsonl"));
+    let topics = Topics::new(run_id).expect("run id");
+    let session = router.client(run_id).await.expect("client session");
+    let mut client = Client::join(&session, &topics, "test").await.expect("join");
+    let mut run = routed::start(exe, router, run_id, &record, dir).expect("services");
+    client
+        .wait_ready(Duration::from_secs(60))
+        .await
+        .expect("the run comes up");
+    let stop = StormStop::default();
+    let storm_task = storm.map(|(kinds, rate)| {
+        let (s, t, stop) = (session.clone(), topics.clone(), stop.clone());
+        tokio::spawn(async move { storm::storm(&s, &t, kinds, rate, 14, stop).await })
+    });
+    if storm_task.is_some() {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    let sent = Instant::now();
+    client.send_goal(GOAL, DURATION).await.expect("goal");
+    let seen = routed::follow(
+        &client,
+        sent,
+        Duration::from_secs(10),
+        Duration::from_secs(90),
+    )
+    .await;
+    stop.stop();
+    let counts = match storm_task {
+        Some(t) => Some(
+            tokio::time::timeout(Duration::from_secs(10), t)
+                .await
+                .expect("the storm stops")
+                .expect("no panic")
+                .expect("storm"),
+        ),
+        None => None,
+    };
+    let mut seen =
+        seen.unwrap_or_else(|e| panic!("run {run_id}: {e:#} (logs in {})", dir.display()));
+    if counts.is_some() {
+        // What the services folded in during the last second comes a second later, or when
+        // they stop.
+        routed::count_refusals(&client, Duration::from_secs(3), &mut seen.refusals)
+            .await
+            .expect("events");
+    }
+    routed::finish(&mut run, Duration::from_secs(30))
+        .await
+        .unwrap_or_else(|e| panic!("run {run_id}: {e:#} (logs in {})", dir.display()));
+    let _ = session.close().await;
+    (seen, counts)
+}
+
+fn diff(dir: &Path, a: &str, b: &str) {
+    let out = common::wmra()
+        .arg("diff")
+        .arg(dir.join(format!("{a}.jsonl")))
+        .arg(dir.join(format!("{b}.jsonl")))
+        .output()
+        .expect("wmra diff");
+    assert!(
+        out.status.success(),
+        "{a} vs {b}: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn storms_on_every_key_on_goal_and_on_torque_leave_the_record_identical_to_a_quiet_run() {
+    let dir = common::scratch("storm");
+    let router = Router::open().await.expect("router");
+    let rate = env_f64("WMRA_STORM_RATE", 19_000.0);
+    let (quiet, _) = one_run(&router, "quiet", &dir, None).await;
+    eprintln!("quiet: {quiet:?}");
+
+    for (name, kinds, rate) in [
+        ("storm-all", Kinds::All, rate),
+        ("storm-goals", Kinds::Goals, 1000.0),
+        ("storm-torques", Kinds::Torques, rate.min(5000.0)),
+    ] {
+        let (seen, counts) = one_run(&router, name, &dir, Some((kinds, rate))).await;
+        let counts = counts.expect("storm counts");
+        eprintln!("{name}: sent {counts:?}; saw {seen:?}");
+        diff(&dir, "quiet", name);
+        assert_eq!(seen.finished_step, quiet.finished_step, "{name}");
+        let refusals: u64 = seen.refusals.values().sum();
+        // Every storm message on goal is refused with an Event (folded or not).
+        if kinds == Kinds::Goals {
+            let goal_refusals = seen.refusals.get("goal_refused").copied().unwrap_or(0)
+                + seen.refusals.get("decode_error").copied().unwrap_or(0)
+                + seen.refusals.get("schema_mismatch").copied().unwrap_or(0);
+            assert!(
+                goal_refusals * 10 >= counts.goals * 5,
+                "{name}: {goal_refusals} refusals counted for {} storm goals: {:?}",
+                counts.goals,
+                seen.refusals
+            );
+        }
+        assert!(
+            refusals > 0,
+            "{name}: no refusal counted: {:?}",
+            seen.refusals
+        );
+    }
+    let _ = router.session.close().await;
+}
