@@ -144,6 +144,10 @@ pub async fn run(exe: &Path, args: &SoakArgs) -> anyhow::Result<SoakReport> {
     mesh.rust_log = "warn".into();
     let rec = record.display().to_string();
     let par = params.display().to_string();
+    // This process's client first, so that it hears the plant's first statuses.
+    let session = mesh.args(4).open().await?;
+    let topics = mesh.args(4).topics()?;
+    let mut client = crate::routed::Client::join(&session, &topics, "soak").await?;
     let mut procs: Vec<Proc> = vec![
         mesh.spawn(0, &["planner"], &[], Some(&dir))?,
         mesh.spawn(1, &["dynamics"], &[], Some(&dir))?,
@@ -162,9 +166,6 @@ pub async fn run(exe: &Path, args: &SoakArgs) -> anyhow::Result<SoakReport> {
             Some(&dir),
         )?,
     ];
-    let session = mesh.args(4).open().await?;
-    let topics = mesh.args(4).topics()?;
-    let mut client = crate::routed::Client::join(&session, &topics, "soak").await?;
     let result = async {
         client.wait_ready(Duration::from_secs(60)).await?;
         let stop = StormStop::default();

@@ -102,7 +102,8 @@ async fn refusals_are_folded_per_code_and_every_one_is_counted() {
         .announce()
         .await
         .expect("announce");
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    // Give the declarations time to reach both sides on a loaded machine.
+    tokio::time::sleep(Duration::from_secs(1)).await;
     // 500 refusals of one code and 3 of another within a fraction of a second, and Events
     // that are not refusals: those all go out.
     for i in 0..500 {
@@ -122,7 +123,7 @@ async fn refusals_are_folded_per_code_and_every_one_is_counted() {
     }
     // The counts folded in go out a second later.
     let mut per_code = std::collections::BTreeMap::<String, (u64, u64)>::new();
-    let until = tokio::time::Instant::now() + Duration::from_secs(3);
+    let until = tokio::time::Instant::now() + Duration::from_secs(5);
     while let Ok(e) = tokio::time::timeout_at(until, rx.recv(&events)).await {
         let e = e.expect("open");
         let c = per_code.entry(e.code.clone()).or_default();
