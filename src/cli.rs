@@ -68,6 +68,10 @@ pub enum Command {
     /// Many fused runs from one TOML file (a base, a grid and/or a list of runs) in parallel:
     /// results.csv and summary.png in --out.
     Sweep(crate::sweep::SweepArgs),
+    /// Fuzz every message decoder and validator, the `wmra model` line parser and every TOML
+    /// loader with seeded, structure-aware inputs; exit 1 on any panic or hang.
+    Fuzz(crate::fuzz::FuzzArgs),
+
     /// A Zenoh router for runs across machines: serves any number of runs and outlives them
     /// (listens on tcp/0.0.0.0:7447 unless -l or --config say otherwise).
     Router(crate::router_cmd::RouterArgs),
@@ -142,6 +146,10 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 5)]
         runs: u32,
     },
+    /// A long lockstep run (planner, dynamics, plant, recording bridge as processes): memory
+    /// of each process when warm and at the end, steps/s over the first and last tenth, one
+    /// record line per step; optionally a storm client beside it. One JSON object.
+    Soak(crate::soak::SoakArgs),
     /// (internal) The echo side of the round-trip probe.
     #[command(hide = true)]
     Pong {
@@ -601,6 +609,14 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             Ok(0)
         }
         Command::Bench {
+            what: BenchWhat::Soak(args),
+        } => {
+            let exe = std::env::current_exe().context("locating the wmra executable")?;
+            let r = crate::soak::run(&exe, &args).await?;
+            println!("{}", serde_json::to_string(&r)?);
+            Ok(0)
+        }
+        Command::Bench {
             what: BenchWhat::Pong { zenoh },
         } => {
             crate::bench::pong(&zenoh).await?;
@@ -640,6 +656,10 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 .context("the sweep")??;
             Ok(0)
         }
+        Command::Fuzz(args) => tokio::task::spawn_blocking(move || crate::fuzz::main(&args))
+            .await
+            .context("the fuzz run")?,
+
         Command::Router(args) => {
             crate::router_cmd::run(args, wmra_bus::shutdown_signal()).await?;
             Ok(0)

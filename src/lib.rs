@@ -10,10 +10,14 @@
 //! - [`planners_cmd`]: `wmra planners`, the planners alive on a run and what they accept.
 //! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
+//! - [`fuzz`]: `wmra fuzz`, the seeded structure-aware fuzz driver of every decoder and loader.
 //! - [`bench`]: `wmra bench model`, `wmra bench lockstep`, `wmra bench fused`.
 //! - [`router_cmd`]: `wmra router`, a Zenoh router that outlives runs (across machines).
 //! - [`pki`]: `wmra pki init`, mutual-TLS certificates and the secured router's access control.
 //! - [`procs`]: service processes on a loopback mesh (bench and tests).
+//! - [`soak`]: `wmra bench soak`, a long lockstep run: memory, rate at start and end, lines.
+//! - [`routed`]: runs whose services are processes on one Zenoh router (load tests, soak).
+//! - [`storm`]: a client publishing random bytes and wrong-but-valid messages on a run's keys.
 //! - [`workspace_cmd`]: `wmra workspace`.
 //! - [`report_cmd`]: `wmra report`, the paper's figures and numbers (crate `wmra-report`).
 //! - [`sweep`]: `wmra sweep`, many fused runs from one file in parallel, a results table.
@@ -28,12 +32,16 @@ pub mod cli;
 pub mod diff_cmd;
 pub mod embedded;
 pub mod fused;
+pub mod fuzz;
 pub mod goal;
 pub mod model_cmd;
 pub mod pki;
 pub mod planners_cmd;
 pub mod procs;
 pub mod report_cmd;
+pub mod routed;
 pub mod router_cmd;
+pub mod soak;
+pub mod storm;
 pub mod sweep;
 pub mod workspace_cmd;

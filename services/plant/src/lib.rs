@@ -279,11 +279,12 @@ async fn steps(
         while !clock.has_goals() {
             let next = io.waiting.next_deadline();
             tokio::select! {
+                biased;
                 _ = shutdown.as_mut() => return Ok(ended(clock, false, "shutdown before the first goal")),
-                q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
-                g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
                 ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
                 _ = sleep_until(next), if next.is_some() => io.settle_waiting(clock).await,
+                q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
+                g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
             }
         }
     }
@@ -442,7 +443,25 @@ fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
 async fn accept(io: &Io, clock: &mut Clock, cmd: &v1::TorqueCommand) -> Option<Vector4<f64>> {
     match clock.check_torque(cmd) {
         TorqueVerdict::Accept(tau) => Some(tau),
-        TorqueVerdict::Ignore => None,
+        TorqueVerdict::Ignore => {
+            // Another step's or another run's: counted (rate-limited), never applied.
+            io.node
+                .event(
+                    EventSpec::info(
+                        "torque_ignored",
+                        format!(
+                            "TorqueCommand for step {} of epoch {} ignored: the plant waits for step {} of epoch {}",
+                            cmd.step,
+                            wmra_proto::epoch_of(cmd),
+                            clock.step(),
+                            io.node.epoch()
+                        ),
+                    )
+                    .folded(),
+                )
+                .await;
+            None
+        }
         TorqueVerdict::Refuse(reason, hold) => {
             io.node
                 .event(
@@ -483,7 +502,7 @@ async fn handle_control(io: &mut Io, clock: &mut Clock, c: v1::ClockControl) -> 
         Ok(v1::ControlCommand::Stop) => clock.request_stop(),
         _ => {
             io.node
-                .event(EventSpec::warn(
+                .event(EventSpec::refusal(
                     "control_refused",
                     format!(
                         "ClockControl.command = {} is not one of 1 (pause), 2 (resume), 3 (stop)",
@@ -518,15 +537,12 @@ async fn wait_lockstep(
             }
         }
         let next_goal = io.waiting.next_deadline();
+        // Biased: the control path first (the torque, then operator commands, then the
+        // peers and timers); goals last, one payload per turn, so a storm on `goal` can
+        // never hold a torque back.
         tokio::select! {
+            biased;
             _ = shutdown.as_mut() => return Ok(Wait::Shutdown),
-            _ = tokio::time::sleep_until(give_up), if tau.is_none() => {
-                let alive: Vec<&String> = io.dynamics.alive().iter().collect();
-                return Ok(Wait::GaveUp(format!(
-                    "no torque for step {k} on {} within step_timeout = {step_timeout} s (dynamics alive: {alive:?}): the run is abandoned",
-                    io.node.topics().torque()
-                )));
-            }
             c = io.node.recv(&io.torque), if tau.is_none() => {
                 let c = c?;
                 let ours = c.step == k && wmra_proto::epoch_of(&c) == clock.epoch();
@@ -536,9 +552,14 @@ async fn wait_lockstep(
                     None => tau = accept(io, clock, &c).await,
                 }
             }
-            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
-            g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
             c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
+            _ = tokio::time::sleep_until(give_up), if tau.is_none() => {
+                let alive: Vec<&String> = io.dynamics.alive().iter().collect();
+                return Ok(Wait::GaveUp(format!(
+                    "no torque for step {k} on {} within step_timeout = {step_timeout} s (dynamics alive: {alive:?}): the run is abandoned",
+                    io.node.topics().torque()
+                )));
+            }
             ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
             _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
             ch = io.dynamics.changed() => {
@@ -568,6 +589,8 @@ async fn wait_lockstep(
                     io.publish_state(clock).await?;
                 }
             }
+            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
+            g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
         }
     }
 }
@@ -584,19 +607,20 @@ async fn wait_realtime(
     loop {
         let next_goal = io.waiting.next_deadline();
         tokio::select! {
+            biased;
             _ = shutdown.as_mut() => return Ok(Some(Wait::Shutdown)),
             c = io.node.recv(&io.torque), if tau.is_none() => {
                 let c = c?;
                 tau = accept(io, clock, &c).await;
             }
-            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
-            g = io.node.recv(&io.goal) => { let g = g?; io.on_goal(clock, g).await; }
             c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
-            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
-            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
             _ = tokio::time::sleep_until(deadline) => {
                 return Ok(tau.map(Wait::Torque));
             }
+            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
+            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
+            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
+            g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
         }
     }
 }
