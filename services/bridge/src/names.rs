@@ -30,8 +30,18 @@ pub mod paths {
     pub const TRAIL: &str = "world/tool_trail";
     /// Goal targets: Points3D with a label per goal, logged when the plan result arrives.
     pub const GOAL: &str = "world/goal";
+    /// The goals' labels, a little above each goal (at the goal they would cover the tool
+    /// that reaches it).
+    pub const GOAL_LABELS: &str = "world/goal/labels";
     /// The accepted path in Cartesian space (the paper's Fig. 7), logged at its start step.
     pub const PLAN_PATH: &str = "world/plan/path";
+    /// The paper's Fig. 8-10: the planned path and the tool's path projected on the planes
+    /// of frame 0, `projections/<xy|xz|yz>/{plan,goal,axes}` and `.../tool/<segment>` (2D, m;
+    /// each plane's first axis to the right, its second up).
+    pub const PROJECTIONS: &str = "projections";
+    /// The three planes of [`PROJECTIONS`], with the frame-0 axes (0 = x, 1 = y, 2 = z) each
+    /// shows to the right and up.
+    pub const PLANES: [(&str, [usize; 2]); 3] = [("xy", [0, 1]), ("xz", [0, 2]), ("yz", [1, 2])];
     /// Joint positions `plots/q/<joint>`; references `plots/q_ref/<joint>`.
     pub const Q: &str = "plots/q";
     /// Reference positions (TorqueCommand.q_ref).

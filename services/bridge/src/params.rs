@@ -29,6 +29,10 @@ pub struct Params {
     pub plan_samples: usize,
     /// Log the workspace point sets of the model core (static).
     pub workspace: bool,
+    /// Show the workspace point sets in the 3D view from the start. Default false: they are
+    /// logged (with `workspace`) but switched off in the default layout, where they would hide
+    /// the arm; the eye icon of `world/workspace` in the blueprint panel shows them.
+    pub show_workspace: bool,
     /// Messages queued for the Rerun logging thread before the receive path waits. 1..=1_000_000.
     pub queue: usize,
     /// Wall seconds to wait, after ClockStatus FINISHED, for states or torques still on their
@@ -64,6 +68,7 @@ impl Default for Params {
             live_interval: 0.1,
             plan_samples: 200,
             workspace: true,
+            show_workspace: false,
             queue: 1024,
             finish_timeout: 2.0,
             linger: 0.2,
@@ -137,6 +142,7 @@ impl Params {
             live_interval: Duration::from_secs_f64(self.live_interval),
             plan_samples: self.plan_samples,
             workspace: self.workspace,
+            show_workspace: self.show_workspace,
             flush_timeout: Duration::from_secs_f64(self.flush_timeout),
         }
     }

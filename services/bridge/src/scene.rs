@@ -52,14 +52,21 @@ fn quat(xyzw: [f32; 4]) -> rerun::Quaternion {
 /// Log everything that never changes. `workspace`: include the workspace point sets.
 pub fn log_static(rec: &RecordingStream, model: &Model, workspace: bool) -> LogResult {
     rec.log_static(paths::WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    let axes = [[0.15, 0.0, 0.0], [0.0, 0.15, 0.0], [0.0, 0.0, 0.15]];
     rec.log_static(
         paths::FRAME0,
-        &rerun::Arrows3D::from_vectors([[0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]])
-            .with_colors([
-                rerun::Color::from_rgb(230, 50, 50),
-                rerun::Color::from_rgb(50, 200, 50),
-                rerun::Color::from_rgb(60, 90, 230),
-            ])
+        &rerun::Arrows3D::from_vectors(axes).with_colors([
+            rerun::Color::from_rgb(230, 50, 50),
+            rerun::Color::from_rgb(50, 200, 50),
+            rerun::Color::from_rgb(60, 90, 230),
+        ]),
+    )?;
+    // The axis names just beyond the tips (an arrow's own label sits near its origin, where
+    // the three would overlap the carriage).
+    rec.log_static(
+        format!("{}/labels", paths::FRAME0),
+        &rerun::Points3D::new(axes.map(|v| v.map(|x| x * 1.2)))
+            .with_radii([0.001])
             .with_labels(["x0", "y0", "z0"]),
     )?;
     let track = model.limits().position[wmra_model::Y_B];
@@ -67,12 +74,12 @@ pub fn log_static(rec: &RecordingStream, model: &Model, workspace: bool) -> LogR
         paths::TRACK,
         &rerun::LineStrips3D::new([[[0.0, track.min as f32, 0.0], [0.0, track.max as f32, 0.0]]])
             .with_colors([rerun::Color::from_rgb(120, 120, 130)])
-            .with_radii([0.006])
-            .with_labels(["track"]),
+            .with_radii([0.006]),
     )?;
     log_wheelchair(rec)?;
     log_series_styles(rec)?;
     log_arm_geometry(rec, model)?;
+    log_projection_axes(rec)?;
     if workspace {
         log_workspace(rec, model)?;
     }
@@ -80,7 +87,10 @@ pub fn log_static(rec: &RecordingStream, model: &Model, workspace: bool) -> LogR
 }
 
 fn log_wheelchair(rec: &RecordingStream) -> LogResult {
-    let chair = rerun::Color::from_unmultiplied_rgba(70, 80, 95, 200);
+    // Light enough to read against the viewer's dark background, opaque (it stands behind the
+    // arm from the default camera, see `crate::blueprint::EYE`).
+    let chair = rerun::Color::from_rgb(105, 115, 132);
+    let tyre = rerun::Color::from_rgb(150, 155, 165);
     let seat_z = -SEAT_DROP - SEAT_SIZE[2] / 2.0;
     let seat_y = 0.0 + SEAT_SIZE[1] / 2.0;
     rec.log_static(
@@ -113,7 +123,8 @@ fn log_wheelchair(rec: &RecordingStream) -> LogResult {
         &rerun::Cylinders3D::from_lengths_and_radii([0.03, 0.03], [WHEEL_RADIUS, WHEEL_RADIUS])
             .with_centers([[0.04, 0.05, axle_z], [SEAT_X * 2.0 - 0.04, 0.05, axle_z]])
             .with_quaternions([quat(Z_TO_X), quat(Z_TO_X)])
-            .with_colors([rerun::Color::from_rgb(30, 30, 30)]),
+            .with_colors([tyre])
+            .with_fill_mode(rerun::FillMode::Solid),
     )?;
     let caster_z = -TRACK_HEIGHT + CASTER_RADIUS;
     rec.log_static(
@@ -124,7 +135,8 @@ fn log_wheelchair(rec: &RecordingStream) -> LogResult {
                 [SEAT_X * 2.0 + 0.04, 0.48, caster_z],
             ])
             .with_quaternions([quat(Z_TO_X), quat(Z_TO_X)])
-            .with_colors([rerun::Color::from_rgb(30, 30, 30)]),
+            .with_colors([tyre])
+            .with_fill_mode(rerun::FillMode::Solid),
     )?;
     Ok(())
 }
@@ -135,7 +147,7 @@ fn log_wheelchair(rec: &RecordingStream) -> LogResult {
 fn log_arm_geometry(rec: &RecordingStream, model: &Model) -> LogResult {
     let g = model.geometry();
     let (d1, a2, a3) = (g.d1 as f32, g.a2 as f32, g.a3 as f32);
-    let metal = rerun::Color::from_rgb(190, 195, 205);
+    let metal = rerun::Color::from_rgb(225, 228, 235);
     let joint = rerun::Color::from_rgb(240, 150, 40);
     let [carriage, turntable, upper, fore, tool] = paths::FRAMES;
     for frame in paths::FRAMES {
@@ -151,34 +163,40 @@ fn log_arm_geometry(rec: &RecordingStream, model: &Model) -> LogResult {
         format!("{turntable}/geometry"),
         &rerun::Cylinders3D::from_lengths_and_radii([d1], [0.04])
             .with_centers([[0.0, 0.0, -d1 / 2.0]])
-            .with_colors([metal]),
+            .with_colors([metal])
+            .with_fill_mode(rerun::FillMode::Solid),
     )?;
     rec.log_static(
         format!("{upper}/geometry"),
         &rerun::Capsules3D::from_lengths_and_radii([a2], [0.015])
             .with_quaternions([quat(Z_TO_X)])
-            .with_colors([metal]),
+            .with_colors([metal])
+            .with_fill_mode(rerun::FillMode::Solid),
     )?;
     rec.log_static(
         format!("{upper}/joint"),
-        &rerun::Cylinders3D::from_lengths_and_radii([0.045], [0.02]).with_colors([joint]),
+        &rerun::Cylinders3D::from_lengths_and_radii([0.045], [0.02])
+            .with_colors([joint])
+            .with_fill_mode(rerun::FillMode::Solid),
     )?;
     rec.log_static(
         format!("{fore}/geometry"),
         &rerun::Capsules3D::from_lengths_and_radii([a3], [0.012])
             .with_quaternions([quat(Z_TO_X)])
-            .with_colors([metal]),
+            .with_colors([metal])
+            .with_fill_mode(rerun::FillMode::Solid),
     )?;
     rec.log_static(
         format!("{fore}/joint"),
-        &rerun::Cylinders3D::from_lengths_and_radii([0.04], [0.017]).with_colors([joint]),
+        &rerun::Cylinders3D::from_lengths_and_radii([0.04], [0.017])
+            .with_colors([joint])
+            .with_fill_mode(rerun::FillMode::Solid),
     )?;
     rec.log_static(
         format!("{tool}/geometry"),
         &rerun::Points3D::new([[0.0f32, 0.0, 0.0]])
             .with_radii([0.012])
-            .with_colors([rerun::Color::from_rgb(255, 170, 0)])
-            .with_labels(["tool"]),
+            .with_colors([rerun::Color::from_rgb(255, 170, 0)]),
     )?;
     Ok(())
 }
@@ -248,43 +266,101 @@ fn entity_name(name: &str) -> String {
     }
 }
 
-/// Names, colours and widths of the plotted series (static, on the scalar entities).
+/// The 2D frame of each projection (`projections/<plane>/path`: the plane's second axis up,
+/// as in the paper's figures) and its axes, 0.1 m long.
+fn log_projection_axes(rec: &RecordingStream) -> LogResult {
+    let names = ["x0", "y0", "z0"];
+    let colors = [
+        rerun::Color::from_rgb(230, 50, 50),
+        rerun::Color::from_rgb(50, 200, 50),
+        rerun::Color::from_rgb(60, 90, 230),
+    ];
+    for (plane, [a, b]) in paths::PLANES {
+        let frame = format!("{}/{plane}/path", paths::PROJECTIONS);
+        // 2D views draw +y down; flip it so that the plane's second axis points up.
+        rec.log_static(
+            frame.as_str(),
+            &rerun::Transform3D::from_scale([1.0, -1.0, 1.0]),
+        )?;
+        rec.log_static(
+            format!("{frame}/axes"),
+            &rerun::Arrows2D::from_vectors([[0.1, 0.0], [0.0, 0.1]])
+                .with_colors([colors[a], colors[b]])
+                .with_radii([0.002]),
+        )?;
+        // The names beyond the tips, as in 3D.
+        rec.log_static(
+            format!("{frame}/axes/labels"),
+            &rerun::Points2D::new([[0.13, 0.0], [0.0, 0.13]])
+                .with_labels([names[a], names[b]])
+                .with_colors([colors[a], colors[b]])
+                .with_radii([rerun::Radius::new_ui_points(0.5)]),
+        )?;
+    }
+    Ok(())
+}
+
+/// Colour of joint `j` (θ1 red, θ2 green, θ3 blue, y_b violet), bright enough for a black plot.
+pub const JOINT_COLORS: [[u8; 3]; 4] = [
+    [240, 90, 90],
+    [90, 210, 100],
+    [100, 150, 255],
+    [200, 130, 255],
+];
+
+/// Names, colours and widths of the plotted series (static, on the scalar entities). A plot
+/// shows one kind of series of θ1-θ3 (each joint its colour) or the parts of one quantity of
+/// the track (each part its colour); references and torque parts that are switched off in
+/// the default layout are lighter and thinner.
 pub fn log_series_styles(rec: &RecordingStream) -> LogResult {
     use crate::names::paths as p;
-    let base = [[220, 60, 60], [50, 170, 60], [60, 100, 230], [150, 80, 200]];
     let lighten = |c: [u8; 3]| c.map(|x| x + (255 - x) / 2);
-    let darken = |c: [u8; 3]| c.map(|x| x / 2);
-    let sets: [(&str, &[&str; 4], &str, f32); 8] = [
-        (p::Q, &wmra_model::JOINT_NAMES, "", 2.0),
-        (p::Q_REF, &wmra_model::JOINT_NAMES, " ref", 1.0),
-        (p::QD, &wmra_model::JOINT_NAMES, " rate", 2.0),
-        (p::QD_REF, &wmra_model::JOINT_NAMES, " rate ref", 1.0),
-        (p::TAU, &p::TAU_NAMES, "", 2.0),
-        (p::TAU_FF, &p::TAU_NAMES, " feed-forward", 1.0),
-        (p::TAU_FB, &p::TAU_NAMES, " feedback", 1.0),
-        (p::ERROR, &wmra_model::JOINT_NAMES, " error", 1.5),
+    let sets: [(&str, &[&str; 4], &str, f32, bool); 8] = [
+        (p::Q, &wmra_model::JOINT_NAMES, "", 2.0, false),
+        (p::Q_REF, &wmra_model::JOINT_NAMES, " ref", 1.0, true),
+        (p::QD, &wmra_model::JOINT_NAMES, " rate", 2.0, false),
+        (p::QD_REF, &wmra_model::JOINT_NAMES, " rate ref", 1.0, true),
+        (p::TAU, &p::TAU_NAMES, "", 2.0, false),
+        (p::TAU_FF, &p::TAU_NAMES, " feed-forward", 1.5, true),
+        (p::TAU_FB, &p::TAU_NAMES, " feedback", 1.5, false),
+        (p::ERROR, &wmra_model::JOINT_NAMES, " error", 1.5, false),
     ];
-    for (i, (path, names, suffix, width)) in sets.iter().enumerate() {
+    for (path, names, suffix, width, light) in sets {
         for (j, name) in names.iter().enumerate() {
-            let c = match i {
-                1 | 3 | 5 => lighten(base[j]),
-                6 => darken(base[j]),
-                _ => base[j],
+            let c = if light {
+                lighten(JOINT_COLORS[j])
+            } else {
+                JOINT_COLORS[j]
             };
             rec.log_static(
                 format!("{path}/{name}"),
                 &rerun::SeriesLines::new()
                     .with_names([format!("{name}{suffix}")])
                     .with_colors([rerun::Color::from_rgb(c[0], c[1], c[2])])
-                    .with_widths([*width]),
+                    .with_widths([width]),
             )?;
         }
+    }
+    // The track force plot shows F4 and its two parts: three colours of their own.
+    for (path, c) in [(p::TAU_FF, [90, 210, 230]), (p::TAU_FB, [255, 175, 60])] {
+        let suffix = if path == p::TAU_FF {
+            "feed-forward"
+        } else {
+            "feedback"
+        };
+        rec.log_static(
+            format!("{path}/F4"),
+            &rerun::SeriesLines::new()
+                .with_names([format!("F4 {suffix}")])
+                .with_colors([rerun::Color::from_rgb(c[0], c[1], c[2])])
+                .with_widths([1.5]),
+        )?;
     }
     rec.log_static(
         format!("{}/tool", p::ERROR),
         &rerun::SeriesLines::new()
-            .with_names(["tool position error, m"])
-            .with_colors([rerun::Color::from_rgb(40, 40, 40)])
+            .with_names(["tool position error"])
+            .with_colors([rerun::Color::from_rgb(255, 210, 70)])
             .with_widths([2.0]),
     )?;
     Ok(())

@@ -31,6 +31,8 @@ pub struct TelemetrySettings {
     pub plan_samples: usize,
     /// Log the workspace point sets.
     pub workspace: bool,
+    /// Show them in the 3D view from the start (else they are there, switched off).
+    pub show_workspace: bool,
     /// Longest wait for the sink when flushing at the end.
     pub flush_timeout: Duration,
 }
@@ -92,7 +94,8 @@ pub struct Telemetry {
     buffered_steps: usize,
     last_send: std::time::Instant,
     goals: HashMap<u64, [f64; 3]>,
-    goal_markers: Vec<([f32; 3], String, rerun::Color)>,
+    /// Goal, label, colour, where its label goes.
+    goal_markers: Vec<([f32; 3], String, rerun::Color, [f32; 3])>,
     stats: TelemetryStats,
 }
 
@@ -146,8 +149,48 @@ struct PoseBuf {
     rotations: Vec<rerun::Quaternion>,
 }
 
+/// The tool trail: wider than the planned path and of another colour, so that it shows on it.
 fn trail_color() -> rerun::Color {
-    rerun::Color::from_rgb(255, 170, 0)
+    rerun::Color::from_rgb(255, 190, 40)
+}
+const TRAIL_RADIUS: f32 = 0.004;
+fn plan_color() -> rerun::Color {
+    rerun::Color::from_rgb(80, 160, 255)
+}
+const PLAN_RADIUS: f32 = 0.0015;
+/// How far from its goal a goal's label sits, m.
+const GOAL_LABEL_OFFSET: f32 = 0.06;
+
+/// Where the label of a goal at `p` goes: [`GOAL_LABEL_OFFSET`] beyond it, horizontally away
+/// from `base` (the carriage at the plan's end), a little higher; straight above without one.
+fn label_spot(p: [f32; 3], base: Option<[f32; 3]>) -> [f32; 3] {
+    let d = base
+        .map(|b| [p[0] - b[0], p[1] - b[1]])
+        .unwrap_or([0.0, 0.0]);
+    let n = (d[0] * d[0] + d[1] * d[1]).sqrt();
+    if n > 1e-3 {
+        let k = GOAL_LABEL_OFFSET / n;
+        [
+            p[0] + k * d[0],
+            p[1] + k * d[1],
+            p[2] + 0.3 * GOAL_LABEL_OFFSET,
+        ]
+    } else {
+        [p[0], p[1], p[2] + GOAL_LABEL_OFFSET]
+    }
+}
+/// Line widths in the 2D projections, in UI points (their scale changes with the view).
+const TRAIL_POINTS_2D: f32 = 1.5;
+const PLAN_POINTS_2D: f32 = 0.75;
+
+/// `p` on the plane of `axes` (see [`paths::PLANES`]).
+fn project(p: &[f32; 3], axes: [usize; 2]) -> [f32; 2] {
+    [p[axes[0]], p[axes[1]]]
+}
+
+/// `projections/<plane>/path/<what>`.
+fn projection_path(plane: &str, what: &str) -> String {
+    format!("{}/{plane}/path/{what}", paths::PROJECTIONS)
 }
 
 fn v3(p: &wmra_model::Vector3<f64>) -> [f32; 3] {
@@ -208,14 +251,8 @@ impl Telemetry {
     /// Send the default blueprint and log the static scene (first, so that a bridge joining a
     /// run mid-way still shows it).
     pub fn start(&mut self) {
-        let bp = crate::blueprint::default_blueprint();
-        let r = bp.send(
-            &self.rec,
-            rerun::blueprint::BlueprintActivation {
-                make_active: true,
-                make_default: true,
-            },
-        );
+        let layout = crate::blueprint::Layout::new(&self.model, self.settings.show_workspace);
+        let r = crate::blueprint::send(&self.rec, layout);
         self.count(r);
         let r = crate::scene::log_static(&self.rec, &self.model, self.settings.workspace);
         self.count(r);
@@ -366,25 +403,36 @@ impl Telemetry {
     /// logged step; when it is full it is logged once more as the next segment entity and a
     /// new tail starts at its last point. So every logged step costs a bounded strip and the
     /// whole trail stays visible at full resolution, however long the run.
+    /// The trail is drawn in 3D (`world/tool_trail`) and in each projection
+    /// (`projections/<plane>/path/tool`), with the same segments.
     fn push_trail(&mut self, p: [f32; 3]) -> LogResult {
         self.trail.push(p);
         let full = self.trail.len() > self.settings.trail_segment;
         if full {
-            self.rec.log(
-                format!("{}/s{:05}", paths::TRAIL, self.trail_segments),
-                &rerun::LineStrips3D::new([self.trail.iter().copied()])
-                    .with_colors([trail_color()])
-                    .with_radii([0.002]),
-            )?;
+            let segment = format!("s{:05}", self.trail_segments);
+            self.log_trail(&segment)?;
             self.trail_segments += 1;
             self.trail.drain(..self.trail.len() - 1);
         }
+        self.log_trail("tail")
+    }
+
+    fn log_trail(&self, name: &str) -> LogResult {
         self.rec.log(
-            format!("{}/tail", paths::TRAIL),
+            format!("{}/{name}", paths::TRAIL),
             &rerun::LineStrips3D::new([self.trail.iter().copied()])
                 .with_colors([trail_color()])
-                .with_radii([0.002]),
-        )
+                .with_radii([TRAIL_RADIUS]),
+        )?;
+        for (plane, axes) in paths::PLANES {
+            self.rec.log(
+                projection_path(plane, &format!("tool/{name}")),
+                &rerun::LineStrips2D::new([self.trail.iter().map(|p| project(p, axes))])
+                    .with_colors([trail_color()])
+                    .with_radii([rerun::Radius::new_ui_points(TRAIL_POINTS_2D)]),
+            )?;
+        }
+        Ok(())
     }
 
     /// Draw a plan result: the goal marker and, for an accepted plan, the Cartesian path.
@@ -396,13 +444,21 @@ impl Telemetry {
                 let pts =
                     crate::path::cartesian_path(&self.model, traj, self.settings.plan_samples);
                 if !pts.is_empty() {
+                    // Unlabelled: the goal's label says which goal it is.
                     self.rec.log(
                         paths::PLAN_PATH,
                         &rerun::LineStrips3D::new([pts.iter().copied()])
-                            .with_colors([rerun::Color::from_rgb(80, 160, 255)])
-                            .with_radii([0.003])
-                            .with_labels([format!("plan for goal {}", plan.goal_id)]),
+                            .with_colors([plan_color()])
+                            .with_radii([PLAN_RADIUS]),
                     )?;
+                    for (plane, axes) in paths::PLANES {
+                        self.rec.log(
+                            projection_path(plane, "plan"),
+                            &rerun::LineStrips2D::new([pts.iter().map(|p| project(p, axes))])
+                                .with_colors([plan_color()])
+                                .with_radii([rerun::Radius::new_ui_points(PLAN_POINTS_2D)]),
+                        )?;
+                    }
                 }
                 let target = requested.map(|p| p.map(|x| x as f32)).or_else(|| {
                     wmra_proto::check::joints("Trajectory.target_q", &traj.target_q)
@@ -410,20 +466,32 @@ impl Telemetry {
                         .map(|q| v3(&kinematics::tool_position(&self.model, &Vector4::from(q))))
                 });
                 if let Some(p) = target {
+                    // The label beyond the goal, away from the carriage that will stand at the
+                    // plan's end: the arm lies between the two, so the label never covers it.
+                    let base = wmra_proto::check::joints("Trajectory.target_q", &traj.target_q)
+                        .ok()
+                        .map(|q| {
+                            v3(&kinematics::frames(&self.model, &Vector4::from(q))[0]
+                                .translation
+                                .vector)
+                        });
                     self.goal_markers.push((
                         p,
                         format!("goal {}", plan.goal_id),
                         rerun::Color::from_rgb(40, 200, 80),
+                        label_spot(p, base),
                     ));
                 }
                 self.stats.plans += 1;
             }
             Some(v1::plan_result::Outcome::Rejected(rej)) => {
                 if let Some(p) = requested {
+                    let p = p.map(|x| x as f32);
                     self.goal_markers.push((
-                        p.map(|x| x as f32),
+                        p,
                         format!("goal {} rejected: {}", plan.goal_id, rej.code),
                         rerun::Color::from_rgb(230, 40, 40),
+                        label_spot(p, None),
                     ));
                 }
             }
@@ -436,10 +504,26 @@ impl Telemetry {
             self.rec.log(
                 paths::GOAL,
                 &rerun::Points3D::new(self.goal_markers.iter().map(|m| m.0))
+                    .with_colors(self.goal_markers.iter().map(|m| m.2))
+                    // Smaller than the tool's marker: a reached goal hides inside the tool.
+                    .with_radii([0.008]),
+            )?;
+            self.rec.log(
+                paths::GOAL_LABELS,
+                &rerun::Points3D::new(self.goal_markers.iter().map(|m| m.3))
                     .with_labels(self.goal_markers.iter().map(|m| m.1.clone()))
                     .with_colors(self.goal_markers.iter().map(|m| m.2))
-                    .with_radii([0.012]),
+                    .with_radii([0.001]),
             )?;
+            for (plane, axes) in paths::PLANES {
+                self.rec.log(
+                    projection_path(plane, "goal"),
+                    &rerun::Points2D::new(self.goal_markers.iter().map(|m| project(&m.0, axes)))
+                        .with_labels(self.goal_markers.iter().map(|m| m.1.clone()))
+                        .with_colors(self.goal_markers.iter().map(|m| m.2))
+                        .with_radii([rerun::Radius::new_ui_points(4.0)]),
+                )?;
+            }
         }
         Ok(())
     }
@@ -452,7 +536,9 @@ impl Telemetry {
             Ok(v1::Severity::Warn) => rerun::TextLogLevel::WARN,
             _ => rerun::TextLogLevel::INFO,
         };
-        let mut text = format!("[{}] {}", ev.code, ev.message);
+        // The source leads: the default layout hides the entity path column (too narrow to
+        // read), and the body is what shows.
+        let mut text = format!("{}: [{}] {}", ev.source, ev.code, ev.message);
         if ev.goal_id != 0 {
             text.push_str(&format!(" (goal {})", ev.goal_id));
         }

@@ -362,7 +362,20 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
     assert_eq!(path.steps, BTreeSet::from([first as i64]));
     let goal = e.get(paths::GOAL).expect("goal marker");
     assert!(goal.components.contains("Points3D:positions"));
-    assert!(goal.components.contains("Points3D:labels"));
+    let labels = e.get(paths::GOAL_LABELS).expect("goal labels");
+    assert!(labels.components.contains("Points3D:labels"));
+    // The paper's Fig. 8-10: plan, goal and tool path on each plane.
+    for (plane, _) in paths::PLANES {
+        for what in ["plan", "goal", "tool/tail"] {
+            let p = format!("{}/{plane}/path/{what}", paths::PROJECTIONS);
+            let ent = e.get(&p).unwrap_or_else(|| panic!("{p} missing"));
+            assert!(!ent.steps.is_empty(), "{p}");
+        }
+    }
+    assert_eq!(
+        e[&format!("{}/xy/path/tool/tail", paths::PROJECTIONS)].steps,
+        want_steps
+    );
 
     // Events and clock changes as text logs.
     let ev = e
