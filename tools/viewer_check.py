@@ -143,18 +143,34 @@ class Viewer:
         from rerun.experimental import ViewerClient
 
         self.client = ViewerClient.connect(f"rerun+http://127.0.0.1:{self.port}/proxy")
+        self.loaded()
+
+    def request(self, path: Path, view: str | None) -> None:
+        """Ask for a screenshot, the call itself bounded (it can block on a busy viewer)."""
+        import threading
+
+        t = threading.Thread(target=self.client.save_screenshot, args=(str(path), view), daemon=True)
+        t.start()
+        t.join(self.timeout)
+        if t.is_alive():
+            fail(2, f"the viewer did not take the screenshot request for {view or 'the window'} within {self.timeout:.0f} s")
+
+    def loaded(self) -> None:
+        """Wait until the window's frame is still (the file and its blueprint loaded): a view
+        screenshot asked for before that is dropped by the viewer."""
+        self.settled(self.log.with_suffix(".window.png"))
 
     def shot(self, path: Path, view: str | None = None) -> np.ndarray:
         """One screenshot: the viewer writes the file after the call returns."""
         path.unlink(missing_ok=True)
-        self.client.save_screenshot(str(path), view)
+        self.request(path, view)
         deadline = time.monotonic() + self.timeout
         # A request that comes before the file (its blueprint) is loaded is dropped by the
         # viewer ("View ... not found for screenshot"): ask again every few seconds.
         again = time.monotonic() + 3.0
         while True:
             if time.monotonic() > again:
-                self.client.save_screenshot(str(path), view)
+                self.request(path, view)
                 again = time.monotonic() + 3.0
             try:
                 with Image.open(path) as im:
