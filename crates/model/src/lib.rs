@@ -13,6 +13,7 @@
 //! - [`workspace`]: the paper's workspace maps (Fig. 4-6) with their area and volume.
 //! - [`urdf`]: URDF export of the same model.
 
+pub mod chain;
 pub mod dynamics;
 mod dynamics_generated;
 pub mod ik;
@@ -20,6 +21,7 @@ pub mod integrator;
 pub mod kinematics;
 pub mod model;
 pub mod rnea;
+pub mod track;
 pub mod trajectory;
 pub mod urdf;
 pub mod workspace;
