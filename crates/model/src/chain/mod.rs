@@ -32,10 +32,10 @@
 //!   rail) and the reach of the floor and of the user's mouth.
 
 pub mod dynamics;
-// pub mod ik;
+pub mod ik;
 pub mod integrator;
 pub mod rnea;
-// pub mod workspace;
+pub mod workspace;
 
 use crate::kinematics;
 use crate::model::{Model, ModelConfig, ModelError, Range, RigidBody, JOINT_NAMES, Y_B};

@@ -149,7 +149,7 @@ pub(super) fn select(
     }
 }
 
-pub(super) fn solve_joints(
+pub(crate) fn solve_joints(
     m: &Model,
     target: &Vector3<f64>,
     y_b: f64,

@@ -76,9 +76,11 @@ mod limits;
 mod policy;
 mod track;
 
+pub(crate) use closed_form::solve_joints;
 pub use closed_form::{branches, solve_at};
 pub use error::IkError;
 pub use limits::{fit_to_limits, normalize_angle};
+pub(crate) use policy::manipulability_candidates;
 pub use policy::solve;
 pub(crate) use track::feasible_offsets;
 pub use track::feasible_track;

@@ -77,7 +77,7 @@ pub fn solve(m: &Model, target: &Vector3<f64>, opts: &IkOptions) -> Result<Vecto
 /// Candidate maximisers of the manipulability over the feasible interval `[lo, hi]`: its ends,
 /// `u = 0`, and the stationary points of `t (1 - c3(t)²)`, `t = X² + u²` (see
 /// [`TrackPolicy::Manipulability`]).
-fn manipulability_candidates(
+pub(crate) fn manipulability_candidates(
     m: &Model,
     target: &Vector3<f64>,
     lo: f64,
