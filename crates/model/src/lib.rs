@@ -12,6 +12,14 @@
 //! - [`integrator`]: the RK4 step, the physical end stops.
 //! - [`workspace`]: the paper's workspace maps (Fig. 4-6) with their area and volume.
 //! - [`urdf`]: URDF export of the same model.
+//! - [`track`]: the track as a G1 chain of lines and arcs by arc length `s` (paper Fig. 13), its
+//!   `[track]` section of the model file, the base frame `0T_B(s)` (axes turn with the tangent).
+//! - [`chain`]: the arm on that track with an optional vertical rail `z_b` (the paper's
+//!   "path in the Z direction"), `q = [theta1, theta2, theta3, s(, z_b)]`: FK, Jacobian, IK with
+//!   the redundancy over `(s, z_b)` ([`chain::ik`]), dynamics ([`chain::dynamics`], checked by
+//!   the independent Newton-Euler [`chain::rnea`]), RK4 and end stops ([`chain::integrator`]),
+//!   reachable volumes and the reach of the floor and the mouth ([`chain::workspace`]). Today's
+//!   straight track without a rail is the special case and runs today's code bit for bit.
 
 pub mod chain;
 pub mod dynamics;
