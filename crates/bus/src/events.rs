@@ -1,5 +1,5 @@
-//! A node's Events: published without waiting on the network (dropped under congestion, at a
-//! priority below the control path), logged with `tracing`, and — for refusals — rate-limited
+//! A node's Events: at a priority below the control path, refusals dropped under congestion
+//! (never waiting on the network) and lifecycle Events reliable ([`EventPubs`]), logged with `tracing`, and — for refusals — rate-limited
 //! per group (a code, or a code and the key the refused payload came on): one per [`WINDOW`],
 //! the next carrying how many were folded in meanwhile. So a
 //! storm of bad messages costs a counter increment each, never a log line and a network
@@ -20,17 +20,32 @@ use crate::{zerr, BusError, EventSpec, EVENT_PRIORITY};
 /// At most one refusal Event per code in this window.
 pub const WINDOW: Duration = Duration::from_secs(1);
 
-pub(crate) async fn declare(
-    session: &Session,
-    key: String,
-) -> Result<Publisher<'static>, BusError> {
-    session
-        .declare_publisher(key.clone())
-        .congestion_control(CongestionControl::Drop)
-        .priority(EVENT_PRIORITY)
-        .express(true)
-        .await
-        .map_err(zerr(format!("declare publisher {key}")))
+/// The two Event publishers of a node: refusals (rate-limited, the ones a storm multiplies) are
+/// dropped under congestion; the few lifecycle Events a client waits for (`goal_admitted`,
+/// `goal_rejected`, `run_finished`, ...) are reliable, so a storm that congests a subscriber's
+/// link can never make `wmra goal` miss its goal's admission. Both below the control path.
+#[derive(Debug)]
+pub(crate) struct EventPubs {
+    droppable: Publisher<'static>,
+    reliable: Publisher<'static>,
+}
+
+pub(crate) async fn declare(session: &Session, key: String) -> Result<EventPubs, BusError> {
+    let declare = |cc: CongestionControl| {
+        session
+            .declare_publisher(key.clone())
+            .congestion_control(cc)
+            .priority(EVENT_PRIORITY)
+            .express(true)
+    };
+    Ok(EventPubs {
+        droppable: declare(CongestionControl::Drop)
+            .await
+            .map_err(zerr(format!("declare publisher {key}")))?,
+        reliable: declare(CongestionControl::Block)
+            .await
+            .map_err(zerr(format!("declare publisher {key}")))?,
+    })
 }
 
 /// The refusals of one code since the last one published.
@@ -44,7 +59,7 @@ struct Fold {
 
 #[derive(Debug)]
 pub(crate) struct Events {
-    publisher: Publisher<'static>,
+    publishers: EventPubs,
     service: &'static str,
     source: String,
     epoch: AtomicU64,
@@ -59,13 +74,9 @@ fn with_count(mut e: v1::Event, others: u64) -> v1::Event {
 }
 
 impl Events {
-    pub(crate) fn new(
-        publisher: Publisher<'static>,
-        service: &'static str,
-        source: String,
-    ) -> Self {
+    pub(crate) fn new(publishers: EventPubs, service: &'static str, source: String) -> Self {
         Self {
-            publisher,
+            publishers,
             service,
             source,
             epoch: AtomicU64::new(0),
@@ -129,9 +140,14 @@ impl Events {
     }
 
     pub(crate) async fn publish(&self, ev: EventSpec<'_>) {
+        let publisher = if ev.fold.is_some() {
+            &self.publishers.droppable
+        } else {
+            &self.publishers.reliable
+        };
         if let Some(e) = self.admit(ev) {
             self.log(&e);
-            if let Err(err) = self.publisher.put(wmra_proto::encode(&e)).await {
+            if let Err(err) = publisher.put(wmra_proto::encode(&e)).await {
                 tracing::warn!("event not published: {err}");
             }
         }
@@ -158,7 +174,7 @@ impl Events {
     async fn flush_due(&self) {
         for e in self.due(false) {
             self.log(&e);
-            if let Err(err) = self.publisher.put(wmra_proto::encode(&e)).await {
+            if let Err(err) = self.publishers.droppable.put(wmra_proto::encode(&e)).await {
                 tracing::warn!("event not published: {err}");
             }
         }
@@ -168,7 +184,7 @@ impl Events {
     pub(crate) fn flush_all(&self) {
         for e in self.due(true) {
             self.log(&e);
-            if let Err(err) = self.publisher.put(wmra_proto::encode(&e)).wait() {
+            if let Err(err) = self.publishers.droppable.put(wmra_proto::encode(&e)).wait() {
                 tracing::warn!("event not published: {err}");
             }
         }

@@ -389,7 +389,7 @@ pub struct NodeBuilder {
     service: &'static str,
     source: String,
     alive_key: String,
-    events: Publisher<'static>,
+    events: events::EventPubs,
 }
 
 impl NodeBuilder {
