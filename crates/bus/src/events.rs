@@ -1,11 +1,12 @@
-//! A node's Events: at a priority below the control path, refusals dropped under congestion
-//! (never waiting on the network) and lifecycle Events reliable ([`EventPubs`]), logged with `tracing`, and — for refusals — rate-limited
+//! A node's Events: queued by the caller (never waiting on the network: the step loop only
+//! pushes onto a bounded in-memory queue) and sent, in order and reliably, by a task of their
+//! own at a priority below the control path; logged with `tracing`, and — for refusals — rate-limited
 //! per group (a code, or a code and the key the refused payload came on): one per [`WINDOW`],
 //! the next carrying how many were folded in meanwhile. So a
 //! storm of bad messages costs a counter increment each, never a log line and a network
 //! message each, and can never hold the step loop behind a backed-up Event stream.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -20,32 +21,24 @@ use crate::{zerr, BusError, EventSpec, EVENT_PRIORITY};
 /// At most one refusal Event per code in this window.
 pub const WINDOW: Duration = Duration::from_secs(1);
 
-/// The two Event publishers of a node: refusals (rate-limited, the ones a storm multiplies) are
-/// dropped under congestion; the few lifecycle Events a client waits for (`goal_admitted`,
-/// `goal_rejected`, `run_finished`, ...) are reliable, so a storm that congests a subscriber's
-/// link can never make `wmra goal` miss its goal's admission. Both below the control path.
-#[derive(Debug)]
-pub(crate) struct EventPubs {
-    droppable: Publisher<'static>,
-    reliable: Publisher<'static>,
-}
+/// Events waiting for the sender task at most; past it a new Event is dropped and counted
+/// (logged once per [`WINDOW`]): the step loop never waits for the network.
+pub const QUEUE_CAP: usize = 4096;
 
-pub(crate) async fn declare(session: &Session, key: String) -> Result<EventPubs, BusError> {
-    let declare = |cc: CongestionControl| {
-        session
-            .declare_publisher(key.clone())
-            .congestion_control(cc)
-            .priority(EVENT_PRIORITY)
-            .express(true)
-    };
-    Ok(EventPubs {
-        droppable: declare(CongestionControl::Drop)
-            .await
-            .map_err(zerr(format!("declare publisher {key}")))?,
-        reliable: declare(CongestionControl::Block)
-            .await
-            .map_err(zerr(format!("declare publisher {key}")))?,
-    })
+/// The node's Event publisher: reliable (a refusal or a `goal_admitted` that reaches the
+/// network is delivered even through a congested link), below the control path. Only the
+/// sender task waits on it.
+pub(crate) async fn declare(
+    session: &Session,
+    key: String,
+) -> Result<Publisher<'static>, BusError> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .priority(EVENT_PRIORITY)
+        .express(true)
+        .await
+        .map_err(zerr(format!("declare publisher {key}")))
 }
 
 /// The refusals of one code since the last one published.
@@ -59,7 +52,14 @@ struct Fold {
 
 #[derive(Debug)]
 pub(crate) struct Events {
-    publishers: EventPubs,
+    publisher: Publisher<'static>,
+    /// Events admitted and logged, not sent yet (the sender task's work).
+    queue: Mutex<VecDeque<v1::Event>>,
+    wake: tokio::sync::Notify,
+    /// Events dropped because the queue was full.
+    overflow: AtomicU64,
+    /// No sender task (no Tokio runtime at announce): send at once, blocking.
+    direct: std::sync::atomic::AtomicBool,
     service: &'static str,
     source: String,
     epoch: AtomicU64,
@@ -74,9 +74,17 @@ fn with_count(mut e: v1::Event, others: u64) -> v1::Event {
 }
 
 impl Events {
-    pub(crate) fn new(publishers: EventPubs, service: &'static str, source: String) -> Self {
+    pub(crate) fn new(
+        publisher: Publisher<'static>,
+        service: &'static str,
+        source: String,
+    ) -> Self {
         Self {
-            publishers,
+            publisher,
+            queue: Mutex::new(VecDeque::new()),
+            wake: tokio::sync::Notify::new(),
+            overflow: AtomicU64::new(0),
+            direct: std::sync::atomic::AtomicBool::new(true),
             service,
             source,
             epoch: AtomicU64::new(0),
@@ -140,14 +148,51 @@ impl Events {
     }
 
     pub(crate) async fn publish(&self, ev: EventSpec<'_>) {
-        let publisher = if ev.fold.is_some() {
-            &self.publishers.droppable
-        } else {
-            &self.publishers.reliable
-        };
         if let Some(e) = self.admit(ev) {
             self.log(&e);
-            if let Err(err) = publisher.put(wmra_proto::encode(&e)).await {
+            self.enqueue(e);
+        }
+    }
+
+    /// Hand `e` to the sender task (or send it at once without one). Never waits.
+    fn enqueue(&self, e: v1::Event) {
+        if self.direct.load(Ordering::Relaxed) {
+            self.send_now(&e);
+            return;
+        }
+        {
+            let mut q = self.queue.lock().unwrap_or_else(|p| p.into_inner());
+            if q.len() >= QUEUE_CAP {
+                let n = self.overflow.fetch_add(1, Ordering::Relaxed) + 1;
+                if n == 1 || n.is_power_of_two() {
+                    tracing::warn!(
+                        "{n} Event(s) dropped: {QUEUE_CAP} already wait for the network ({})",
+                        e.code
+                    );
+                }
+                return;
+            }
+            q.push_back(e);
+        }
+        self.wake.notify_one();
+    }
+
+    fn send_now(&self, e: &v1::Event) {
+        if let Err(err) = self.publisher.put(wmra_proto::encode(e)).wait() {
+            tracing::warn!("event not published: {err}");
+        }
+    }
+
+    /// Send what is queued, in order (the sender task).
+    async fn send_queued(&self) {
+        loop {
+            let next = self
+                .queue
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .pop_front();
+            let Some(e) = next else { break };
+            if let Err(err) = self.publisher.put(wmra_proto::encode(&e)).await {
                 tracing::warn!("event not published: {err}");
             }
         }
@@ -171,36 +216,66 @@ impl Events {
         out
     }
 
-    async fn flush_due(&self) {
+    fn flush_due(&self) {
         for e in self.due(false) {
             self.log(&e);
-            if let Err(err) = self.publishers.droppable.put(wmra_proto::encode(&e)).await {
-                tracing::warn!("event not published: {err}");
-            }
+            self.enqueue(e);
         }
     }
 
-    /// Publish every count still folded in (the node is going away).
+    /// Send everything still queued and every count still folded in (the node is going
+    /// away), blocking.
     pub(crate) fn flush_all(&self) {
+        self.direct.store(true, Ordering::Relaxed);
+        let queued: Vec<v1::Event> = self
+            .queue
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .drain(..)
+            .collect();
+        for e in &queued {
+            self.send_now(e);
+        }
         for e in self.due(true) {
             self.log(&e);
-            if let Err(err) = self.publishers.droppable.put(wmra_proto::encode(&e)).wait() {
-                tracing::warn!("event not published: {err}");
-            }
+            self.send_now(&e);
         }
     }
 }
 
-/// Publish the folded counts a window after they were folded in, for as long as the node
-/// lives (outside a Tokio runtime: only when the next refusal comes or the node is dropped).
+/// The sender task: sends queued Events as they come, and the folded counts a window after
+/// they were folded in, for as long as the node lives. Outside a Tokio runtime there is no
+/// task and every Event is sent at once (blocking).
 pub(crate) fn spawn_flusher(events: &Arc<Events>) {
     let weak = Arc::downgrade(events);
     if let Ok(rt) = tokio::runtime::Handle::try_current() {
+        events.direct.store(false, Ordering::Relaxed);
         rt.spawn(async move {
+            let mut next_flush = tokio::time::Instant::now() + WINDOW;
             loop {
-                tokio::time::sleep(WINDOW).await;
+                let woken = {
+                    let Some(e) = weak.upgrade() else { break };
+                    let notified = e.wake.notified();
+                    tokio::pin!(notified);
+                    // Register before looking, so a push between the two is not missed.
+                    notified.as_mut().enable();
+                    // Holds the node's Events at most until next_flush (a WINDOW): a node
+                    // dropped meanwhile is gone at the next turn.
+                    if e.queue.lock().unwrap_or_else(|p| p.into_inner()).is_empty() {
+                        tokio::select! {
+                            _ = notified => true,
+                            _ = tokio::time::sleep_until(next_flush) => false,
+                        }
+                    } else {
+                        true
+                    }
+                };
                 let Some(e) = weak.upgrade() else { break };
-                e.flush_due().await;
+                if !woken || tokio::time::Instant::now() >= next_flush {
+                    e.flush_due();
+                    next_flush = tokio::time::Instant::now() + WINDOW;
+                }
+                e.send_queued().await;
             }
         });
     }

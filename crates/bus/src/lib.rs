@@ -389,7 +389,7 @@ pub struct NodeBuilder {
     service: &'static str,
     source: String,
     alive_key: String,
-    events: events::EventPubs,
+    events: Publisher<'static>,
 }
 
 impl NodeBuilder {
