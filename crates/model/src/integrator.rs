@@ -13,7 +13,7 @@
 
 use crate::dynamics::{forward_dynamics, DynamicsError};
 use crate::model::{Model, NDOF};
-use nalgebra::Vector4;
+use nalgebra::{SVector, Vector4};
 
 /// Position and velocity of the generalised coordinates `Theta = [theta1, theta2, theta3, y_b]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,28 +42,32 @@ pub fn rk4<E>(
     dt: f64,
     mut f: impl FnMut(&State) -> Result<Vector4<f64>, E>,
 ) -> Result<State, E> {
+    let (q, qd) = rk4_n(&s.q, &s.qd, dt, |q, qd| f(&State { q: *q, qd: *qd }))?;
+    Ok(State { q, qd })
+}
+
+/// [`rk4`] for any number of coordinates (the chain's 5 uses it too): the same operations in
+/// the same order, so the 4-coordinate step is bit for bit the one it always was.
+#[inline]
+pub fn rk4_n<const N: usize, E>(
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+    dt: f64,
+    mut f: impl FnMut(&SVector<f64, N>, &SVector<f64, N>) -> Result<SVector<f64, N>, E>,
+) -> Result<(SVector<f64, N>, SVector<f64, N>), E> {
     let h2 = 0.5 * dt;
-    let a1 = f(s)?;
-    let s2 = State {
-        q: s.q + s.qd * h2,
-        qd: s.qd + a1 * h2,
-    };
-    let a2 = f(&s2)?;
-    let s3 = State {
-        q: s.q + s2.qd * h2,
-        qd: s.qd + a2 * h2,
-    };
-    let a3 = f(&s3)?;
-    let s4 = State {
-        q: s.q + s3.qd * dt,
-        qd: s.qd + a3 * dt,
-    };
-    let a4 = f(&s4)?;
+    let a1 = f(q, qd)?;
+    let (q2, qd2) = (q + qd * h2, qd + a1 * h2);
+    let a2 = f(&q2, &qd2)?;
+    let (q3, qd3) = (q + qd2 * h2, qd + a2 * h2);
+    let a3 = f(&q3, &qd3)?;
+    let (q4, qd4) = (q + qd3 * dt, qd + a3 * dt);
+    let a4 = f(&q4, &qd4)?;
     let h6 = dt / 6.0;
-    Ok(State {
-        q: s.q + (s.qd + (s2.qd + s3.qd) * 2.0 + s4.qd) * h6,
-        qd: s.qd + (a1 + (a2 + a3) * 2.0 + a4) * h6,
-    })
+    Ok((
+        q + (qd + (qd2 + qd3) * 2.0 + qd4) * h6,
+        qd + (a1 + (a2 + a3) * 2.0 + a4) * h6,
+    ))
 }
 
 /// One RK4 step of the free dynamics with `tau` held over the step (no end stops).

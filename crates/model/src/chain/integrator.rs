@@ -93,35 +93,16 @@ impl ChainEndStops {
     }
 }
 
-/// One classic RK4 step of `(q, q')' = (q', f(q, q'))`.
+/// One classic RK4 step of `(q, q')' = (q', f(q, q'))` ([`i4::rk4_n`], the 4-DOF step's
+/// own arithmetic).
 #[inline]
 pub fn rk4<E>(
     s: &ChainState,
     dt: f64,
     mut f: impl FnMut(&ChainState) -> Result<Vector5<f64>, E>,
 ) -> Result<ChainState, E> {
-    let h2 = 0.5 * dt;
-    let a1 = f(s)?;
-    let s2 = ChainState {
-        q: s.q + s.qd * h2,
-        qd: s.qd + a1 * h2,
-    };
-    let a2 = f(&s2)?;
-    let s3 = ChainState {
-        q: s.q + s2.qd * h2,
-        qd: s.qd + a2 * h2,
-    };
-    let a3 = f(&s3)?;
-    let s4 = ChainState {
-        q: s.q + s3.qd * dt,
-        qd: s.qd + a3 * dt,
-    };
-    let a4 = f(&s4)?;
-    let h6 = dt / 6.0;
-    Ok(ChainState {
-        q: s.q + (s.qd + (s2.qd + s3.qd) * 2.0 + s4.qd) * h6,
-        qd: s.qd + (a1 + (a2 + a3) * 2.0 + a4) * h6,
-    })
+    let (q, qd) = i4::rk4_n(&s.q, &s.qd, dt, |q, qd| f(&ChainState { q: *q, qd: *qd }))?;
+    Ok(ChainState { q, qd })
 }
 
 fn check_dt(dt: f64) -> Result<(), DynamicsError> {
