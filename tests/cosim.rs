@@ -44,13 +44,7 @@ async fn reference(name: &str) -> (std::path::PathBuf, Vec<wmra_bridge::Line>) {
 
 /// `p` exits by itself, with status 0, within 30 s.
 fn assert_exits_ok(p: &mut common::Proc, dir: &std::path::Path) {
-    let status = p.wait_timeout(Duration::from_secs(30));
-    assert!(
-        status.is_some_and(|s| s.success()),
-        "{} did not exit 0, logs in {}",
-        p.name,
-        dir.display()
-    );
+    common::assert_exits_ok(p, Duration::from_secs(30), dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

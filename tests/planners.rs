@@ -213,12 +213,7 @@ async fn a_restarted_planner_keeps_its_history_and_a_later_dynamics_restart_resu
         .wait_timeout(Duration::from_secs(240))
         .expect("goal client finishes");
     assert!(status.success(), "goal client, logs in {}", dir.display());
-    let s = bridge.wait_timeout(Duration::from_secs(30));
-    assert!(
-        s.is_some_and(|s| s.success()),
-        "bridge, logs in {}",
-        dir.display()
-    );
+    common::assert_exits_ok(&mut bridge, Duration::from_secs(30), &dir);
     assert_bit_identical(&reference, &read_record(&record));
     drop((planner, dynamics));
     let _ = session.close().await;
@@ -266,12 +261,7 @@ async fn the_torque_planner_runs_a_goal_end_to_end() {
         .wait_timeout(Duration::from_secs(150))
         .expect("goal client finishes");
     assert!(status.success(), "goal client, logs in {}", dir.display());
-    let s = bridge.wait_timeout(Duration::from_secs(30));
-    assert!(
-        s.is_some_and(|s| s.success()),
-        "bridge, logs in {}",
-        dir.display()
-    );
+    common::assert_exits_ok(&mut bridge, Duration::from_secs(30), &dir);
     let lines = read_record(&record);
     assert!(lines.iter().enumerate().all(|(k, l)| l.step == k as u64));
     let last = lines.last().expect("lines");

@@ -223,13 +223,7 @@ async fn the_python_line_planner_moves_the_tool_along_a_straight_line() {
     let _ = goal.stop(Duration::from_secs(5)).await;
     // The bridge and the plant end by themselves once the FINISHED step is written.
     for p in &mut services[1..] {
-        let s = p.wait_timeout(Duration::from_secs(30));
-        assert!(
-            s.is_some_and(|s| s.success()),
-            "{} did not exit 0: logs in {}",
-            p.name,
-            dir.display()
-        );
+        common::assert_exits_ok(p, Duration::from_secs(30), &dir);
     }
     // SIGTERM ends the Python planner cleanly (exit status 0).
     let pid = planner.child.id().to_string();

@@ -351,13 +351,7 @@ fn one_run_with(
         dir.display()
     );
     for p in [&mut bridge, &mut plant] {
-        let st = p.wait_timeout(Duration::from_secs(30));
-        assert!(
-            st.is_some_and(|s| s.success()),
-            "{} did not exit 0: logs in {}",
-            p.name,
-            dir.display()
-        );
+        common::assert_exits_ok(p, Duration::from_secs(30), dir);
     }
 }
 

@@ -22,6 +22,17 @@ pub fn wmra() -> Command {
     Command::new(env!("CARGO_BIN_EXE_wmra"))
 }
 
+/// `p` exits by itself, with status 0, within `within` (logs in `dir`).
+pub fn assert_exits_ok(p: &mut Proc, within: std::time::Duration, dir: &Path) {
+    let status = p.wait_timeout(within);
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{} did not exit 0 within {within:?}, logs in {}",
+        p.name,
+        dir.display()
+    );
+}
+
 /// Parse a JSONL record.
 pub fn read_record(path: &Path) -> Vec<Line> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
