@@ -61,6 +61,12 @@ impl Identity {
         v.extend([Identity::Bridge, Identity::Operator]);
         v
     }
+    /// Every identity that joins the router as its client (all but the router).
+    pub fn clients(planners: &[String]) -> Vec<Identity> {
+        let mut v = Self::all(planners);
+        v.retain(|i| *i != Identity::Router);
+        v
+    }
 }
 
 /// What one ACL rule allows: messages of `messages` in direction `flow` on `keys`, for the
@@ -83,10 +89,7 @@ pub struct Rule {
 
 /// The router's allow-list (everything else is denied).
 pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
-    let clients: Vec<Identity> = Identity::all(planners)
-        .into_iter()
-        .filter(|i| *i != Identity::Router)
-        .collect();
+    let clients = Identity::clients(planners);
     let one =
         |id: &str, reason: &str, messages: Vec<&'static str>, keys: &[&str], who: Identity| Rule {
             id: id.into(),
@@ -274,10 +277,7 @@ pub fn router_config(pki_dir: &Path, listen: &str, planners: &[String]) -> Strin
         );
     }
     s.push_str("    ],\n    subjects: [\n");
-    for id in Identity::all(planners)
-        .into_iter()
-        .filter(|i| *i != Identity::Router)
-    {
+    for id in Identity::clients(planners) {
         let _ = writeln!(
             s,
             "      {{ id: {}, cert_common_names: [{}] }},",

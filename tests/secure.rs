@@ -308,13 +308,11 @@ fn deploy_secure_is_what_wmra_pki_init_writes() {
         "router.json5".to_string(),
         wmra::pki::router_config(pki, "tls/0.0.0.0:7447", &planners),
     )];
-    for id in wmra::pki::Identity::all(&planners) {
-        if id != wmra::pki::Identity::Router {
-            expected.push((
-                format!("{}.json5", id.stem()),
-                wmra::pki::client_config(pki, &id, "tls/127.0.0.1:7447"),
-            ));
-        }
+    for id in wmra::pki::Identity::clients(&planners) {
+        expected.push((
+            format!("{}.json5", id.stem()),
+            wmra::pki::client_config(pki, &id, "tls/127.0.0.1:7447"),
+        ));
     }
     for (name, text) in expected {
         let path = root.join(&name);
