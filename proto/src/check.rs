@@ -1,6 +1,7 @@
 //! Field checks applied on receipt: every refusal names the field and the bound.
 
 use crate::v1;
+use wmra_model::Vector5;
 
 /// A field of a received message is out of bounds.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -22,20 +23,44 @@ impl FieldError {
     }
 }
 
-/// A joint vector: exactly 4 finite entries, `[theta1, theta2, theta3, y_b]`.
-pub fn joints(field: &str, v: &[f64]) -> Result<[f64; 4], FieldError> {
-    if v.len() != 4 {
+/// The joint coordinates of a model with `dof` coordinates, for messages.
+pub fn joint_list(dof: usize) -> &'static str {
+    if dof == 5 {
+        "[theta1, theta2, theta3, s, z_b]"
+    } else {
+        "[theta1, theta2, theta3, y_b]"
+    }
+}
+
+/// A model's DOF count as the wire states it: 4 (`[theta1, theta2, theta3, y_b or s]`) or 5
+/// (with the rail, `[theta1, theta2, theta3, s, z_b]`).
+pub fn dof(field: &str, dof: usize) -> Result<usize, FieldError> {
+    if dof == 4 || dof == 5 {
+        Ok(dof)
+    } else {
+        Err(FieldError::new(
+            field,
+            format!("is {dof}, must be 4 (no rail) or 5 (with the rail)"),
+        ))
+    }
+}
+
+/// A joint vector of a model with `dof` (4 or 5) coordinates: exactly `dof` finite entries,
+/// returned in the first `dof` slots of a 5-vector (slot 4 is 0 at 4 DOF).
+pub fn joints(field: &str, v: &[f64], dof: usize) -> Result<Vector5<f64>, FieldError> {
+    if v.len() != dof {
         return Err(FieldError::new(
             field,
             format!(
-                "has {} entries, expected 4 [theta1, theta2, theta3, y_b]",
-                v.len()
+                "has {} entries, expected {dof} {}",
+                v.len(),
+                joint_list(dof)
             ),
         ));
     }
-    let mut out = [0.0; 4];
-    for (i, (o, x)) in out.iter_mut().zip(v).enumerate() {
-        *o = finite(&format!("{field}[{i}]"), *x)?;
+    let mut out = Vector5::zeros();
+    for (i, x) in v.iter().enumerate() {
+        out[i] = finite(&format!("{field}[{i}]"), *x)?;
     }
     Ok(out)
 }
@@ -130,11 +155,21 @@ mod tests {
 
     #[test]
     fn joint_vectors_are_checked() {
-        assert!(joints("q", &[0.0; 4]).is_ok());
-        let e = joints("q", &[0.0; 3]).expect_err("short");
+        assert!(joints("q", &[0.0; 4], 4).is_ok());
+        let e = joints("q", &[0.0; 3], 4).expect_err("short");
         assert!(e.to_string().contains("3 entries"), "{e}");
-        let e = joints("q", &[0.0, f64::NAN, 0.0, 0.0]).expect_err("nan");
+        let e = joints("q", &[0.0, f64::NAN, 0.0, 0.0], 4).expect_err("nan");
         assert_eq!(e.field, "q[1]");
+        // The rail's fifth coordinate: 5 entries at 5 DOF, never at 4 (and the reverse).
+        let q = joints("q", &[0.1, 0.2, 0.3, 0.4, 0.5], 5).expect("5 DOF");
+        assert_eq!(q[4], 0.5);
+        let e = joints("q", &[0.0; 5], 4).expect_err("5 at 4 DOF");
+        assert!(e.problem.contains("expected 4"), "{e}");
+        let e = joints("q", &[0.0; 4], 5).expect_err("4 at 5 DOF");
+        assert!(e.problem.contains("expected 5 [theta1, theta2, theta3, s, z_b]"), "{e}");
+        assert_eq!(joints("q", &[1.0; 4], 4).expect("4 DOF")[4], 0.0);
+        assert!(dof("dof", 3).is_err() && dof("dof", 6).is_err());
+        assert_eq!(dof("dof", 5), Ok(5));
     }
 
     #[test]

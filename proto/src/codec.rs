@@ -8,8 +8,8 @@
 
 use crate::check::{self, FieldError};
 use crate::v1;
-use wmra_model::trajectory::{Poly, Segment, Trajectory};
-use wmra_model::{Vector4, NDOF};
+use wmra_model::trajectory::{Poly, Segment, Trajectory, SLOTS};
+use wmra_model::Vector5;
 
 /// Most segments a decoded trajectory may have (64 via points + the target, with room to spare).
 pub const MAX_SEGMENTS: usize = 1024;
@@ -21,8 +21,13 @@ pub const CONTIGUITY_TOLERANCE: f64 = 1e-9;
 /// Most coefficients per polynomial: the model's polynomials are at most quintic.
 pub const MAX_COEFFS: usize = 6;
 
-/// The wire form of `trajectory`, with `target_q` the joint target at its end.
-pub fn trajectory_to_proto(trajectory: &Trajectory, target_q: &Vector4<f64>) -> v1::Trajectory {
+/// The wire form of `trajectory` for a model of `dof` coordinates (4, or 5 with the rail),
+/// with `target_q` the joint target at its end: `dof` polynomials a segment, `dof` entries.
+pub fn trajectory_to_proto(
+    trajectory: &Trajectory,
+    target_q: &Vector5<f64>,
+    dof: usize,
+) -> v1::Trajectory {
     v1::Trajectory {
         segments: trajectory
             .segments
@@ -33,22 +38,24 @@ pub fn trajectory_to_proto(trajectory: &Trajectory, target_q: &Vector4<f64>) -> 
                 joints: s
                     .joints
                     .iter()
+                    .take(dof)
                     .map(|p| v1::Polynomial {
                         coeffs: p.coeffs.to_vec(),
                     })
                     .collect(),
             })
             .collect(),
-        target_q: target_q.iter().copied().collect(),
+        target_q: target_q.iter().take(dof).copied().collect(),
     }
 }
 
 /// Decode and check a wire trajectory: at least one and at most [`MAX_SEGMENTS`] segments,
-/// each with a finite `t0`, a finite duration > 0, exactly 4 polynomials of at most
-/// [`MAX_COEFFS`] finite coefficients, segments contiguous in time (to
-/// [`CONTIGUITY_TOLERANCE`]), and `target_q` a joint vector of 4 finite entries.
-pub fn trajectory_from_proto(msg: &v1::Trajectory) -> Result<Trajectory, FieldError> {
-    check::joints("Trajectory.target_q", &msg.target_q)?;
+/// each with a finite `t0`, a finite duration > 0, exactly `dof` polynomials (the model's DOF
+/// count: 4, or 5 with the rail) of at most [`MAX_COEFFS`] finite coefficients, segments
+/// contiguous in time (to [`CONTIGUITY_TOLERANCE`]), and `target_q` a joint vector of `dof`
+/// finite entries. Slot 4 of a 4-DOF trajectory is the zero polynomial.
+pub fn trajectory_from_proto(msg: &v1::Trajectory, dof: usize) -> Result<Trajectory, FieldError> {
+    check::joints("Trajectory.target_q", &msg.target_q, dof)?;
     if msg.segments.is_empty() {
         return Err(FieldError::new(
             "Trajectory.segments",
@@ -87,16 +94,17 @@ pub fn trajectory_from_proto(msg: &v1::Trajectory) -> Result<Trajectory, FieldEr
                 ));
             }
         }
-        if s.joints.len() != NDOF {
+        if s.joints.len() != dof {
             return Err(FieldError::new(
                 format!("{field}.joints"),
                 format!(
-                    "has {} polynomials, expected 4 [theta1, theta2, theta3, y_b]",
-                    s.joints.len()
+                    "has {} polynomials, expected {dof} {}",
+                    s.joints.len(),
+                    check::joint_list(dof)
                 ),
             ));
         }
-        let mut joints = [Poly::new([0.0; MAX_COEFFS]); NDOF];
+        let mut joints = [Poly::new([0.0; MAX_COEFFS]); SLOTS];
         for (j, (out, p)) in joints.iter_mut().zip(&s.joints).enumerate() {
             let pfield = format!("{field}.joints[{j}].coeffs");
             if p.coeffs.len() > MAX_COEFFS {
@@ -133,9 +141,9 @@ mod tests {
 
     fn sample_trajectory() -> Trajectory {
         let pts = [
-            Vector4::new(0.1, 0.2, 0.5, 0.0),
-            Vector4::new(0.6, 0.4, 0.9, 0.1),
-            Vector4::new(1.2, 0.3, 1.4, 0.3),
+            Vector5::new(0.1, 0.2, 0.5, 0.0, 0.0),
+            Vector5::new(0.6, 0.4, 0.9, 0.1, 0.0),
+            Vector5::new(1.2, 0.3, 1.4, 0.3, 0.0),
         ];
         Trajectory::via_points(0.25, &pts, &[0.7, 1.1], ViaKind::Quintic).expect("valid")
     }
@@ -143,30 +151,30 @@ mod tests {
     #[test]
     fn roundtrip_is_bit_exact() {
         let tr = sample_trajectory();
-        let target = Vector4::new(1.2, 0.3, 1.4, 0.3);
-        let msg = trajectory_to_proto(&tr, &target);
+        let target = Vector5::new(1.2, 0.3, 1.4, 0.3, 0.0);
+        let msg = trajectory_to_proto(&tr, &target, 4);
         assert_eq!(msg.segments.len(), 2);
         assert!(msg.segments.iter().all(|s| s.joints.len() == 4));
         assert_eq!(msg.target_q, vec![1.2, 0.3, 1.4, 0.3]);
-        let back = trajectory_from_proto(&msg).expect("decodes");
+        let back = trajectory_from_proto(&msg, 4).expect("decodes");
         assert_eq!(back, tr);
         // Through bytes as well.
         let bytes = prost::Message::encode_to_vec(&msg);
         let again: v1::Trajectory = prost::Message::decode(&bytes[..]).expect("prost");
-        assert_eq!(trajectory_from_proto(&again).expect("decodes"), tr);
+        assert_eq!(trajectory_from_proto(&again, 4).expect("decodes"), tr);
     }
 
     #[test]
     fn short_polynomials_are_zero_padded() {
-        let mut msg = trajectory_to_proto(&sample_trajectory(), &Vector4::zeros());
+        let mut msg = trajectory_to_proto(&sample_trajectory(), &Vector5::zeros(), 4);
         msg.segments[0].joints[2].coeffs.truncate(2);
-        let tr = trajectory_from_proto(&msg).expect("decodes");
+        let tr = trajectory_from_proto(&msg, 4).expect("decodes");
         assert_eq!(tr.segments[0].joints[2].coeffs[2..], [0.0; 4]);
     }
 
     #[test]
     fn malformed_trajectories_name_the_field() {
-        let good = trajectory_to_proto(&sample_trajectory(), &Vector4::zeros());
+        let good = trajectory_to_proto(&sample_trajectory(), &Vector5::zeros(), 4);
         type Mutation = Box<dyn Fn(&mut v1::Trajectory)>;
         let cases: Vec<(Mutation, &str, &str)> = vec![
             (
@@ -220,7 +228,7 @@ mod tests {
         for (mutate, field, bound) in cases {
             let mut m = good.clone();
             mutate(&mut m);
-            let e = trajectory_from_proto(&m).expect_err(field);
+            let e = trajectory_from_proto(&m, 4).expect_err(field);
             assert_eq!(e.field, field, "{e}");
             assert!(e.problem.contains(bound), "{e}");
         }

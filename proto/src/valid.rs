@@ -6,7 +6,7 @@
 //! test holds the two together).
 
 use wmra_model::trajectory::Trajectory;
-use wmra_model::Vector4;
+use wmra_model::Vector5;
 
 use crate::check::{self, FieldError};
 use crate::codec::trajectory_from_proto;
@@ -69,15 +69,15 @@ pub struct StateView {
     /// Sim time, s.
     pub t: f64,
     /// Joint position.
-    pub q: Vector4<f64>,
+    pub q: Vector5<f64>,
     /// Joint velocity.
-    pub qd: Vector4<f64>,
+    pub qd: Vector5<f64>,
     /// Tool position, when sent.
     pub tool: Option<[f64; 3]>,
     /// Goals admitted at this step: (goal id, planner).
     pub admitted: Vec<(u64, String)>,
     /// Torque held over the previous step, when sent.
-    pub applied_tau: Option<Vector4<f64>>,
+    pub applied_tau: Option<Vector5<f64>>,
     /// The latest goal admitted so far: (goal id, planner, admission step).
     pub latest: Option<(u64, String, u64)>,
 }
@@ -90,26 +90,26 @@ fn time(field: &str, t: f64) -> Result<f64, FieldError> {
     Ok(t)
 }
 
-fn opt_joints(field: &str, v: &[f64]) -> Result<Option<Vector4<f64>>, FieldError> {
+fn opt_joints(field: &str, v: &[f64], dof: usize) -> Result<Option<Vector5<f64>>, FieldError> {
     if v.is_empty() {
         Ok(None)
     } else {
-        check::joints(field, v).map(|a| Some(Vector4::from(a)))
+        check::joints(field, v, dof).map(Some)
     }
 }
 
-/// Check a JointState: `t` finite and >= 0, `q` and `qd` 4 finite entries, `tool` absent or
-/// finite, `applied_tau` empty or 4 finite entries, admitted goals with non-zero ids and valid
+/// Check a JointState: `t` finite and >= 0, `q` and `qd` `dof` finite entries, `tool` absent or
+/// finite, `applied_tau` empty or `dof` finite entries, admitted goals with non-zero ids and valid
 /// planner names.
-pub fn joint_state(s: &v1::JointState) -> Result<StateView, FieldError> {
+pub fn joint_state(s: &v1::JointState, dof: usize) -> Result<StateView, FieldError> {
     let t = time("JointState.t", s.t)?;
-    let q = check::joints("JointState.q", &s.q)?;
-    let qd = check::joints("JointState.qd", &s.qd)?;
+    let q = check::joints("JointState.q", &s.q, dof)?;
+    let qd = check::joints("JointState.qd", &s.qd, dof)?;
     let tool = match &s.tool {
         Some(v) => Some(check::vec3("JointState.tool", Some(v))?),
         None => None,
     };
-    let applied_tau = opt_joints("JointState.applied_tau", &s.applied_tau)?;
+    let applied_tau = opt_joints("JointState.applied_tau", &s.applied_tau, dof)?;
     let mut admitted = Vec::with_capacity(s.admitted_goals.len());
     for (i, a) in s.admitted_goals.iter().enumerate() {
         if a.goal_id == 0 {
@@ -160,8 +160,8 @@ pub fn joint_state(s: &v1::JointState) -> Result<StateView, FieldError> {
         epoch: crate::epoch_of(s),
         step: s.step,
         t,
-        q: Vector4::from(q),
-        qd: Vector4::from(qd),
+        q: q,
+        qd: qd,
         tool,
         admitted,
         applied_tau,
@@ -179,21 +179,21 @@ pub struct AdmissionView {
     /// Its sim time, s.
     pub t: f64,
     /// Joint position at `step`.
-    pub q: Vector4<f64>,
+    pub q: Vector5<f64>,
     /// Joint velocity at `step`.
-    pub qd: Vector4<f64>,
+    pub qd: Vector5<f64>,
     /// The goal (valid).
     pub goal: v1::Goal,
     /// Its checked content.
     pub view: GoalView,
 }
 
-/// Check an Admission: `t` finite and >= 0, `q`, `qd` 4 finite entries, `goal` present and
+/// Check an Admission: `t` finite and >= 0, `q`, `qd` `dof` finite entries, `goal` present and
 /// valid ([`goal`]).
-pub fn admission(a: &v1::Admission) -> Result<AdmissionView, FieldError> {
+pub fn admission(a: &v1::Admission, dof: usize) -> Result<AdmissionView, FieldError> {
     let t = time("Admission.t", a.t)?;
-    let q = check::joints("Admission.q", &a.q)?;
-    let qd = check::joints("Admission.qd", &a.qd)?;
+    let q = check::joints("Admission.q", &a.q, dof)?;
+    let qd = check::joints("Admission.qd", &a.qd, dof)?;
     let g = a
         .goal
         .as_ref()
@@ -206,8 +206,8 @@ pub fn admission(a: &v1::Admission) -> Result<AdmissionView, FieldError> {
         epoch: crate::epoch_of(a),
         step: a.step,
         t,
-        q: Vector4::from(q),
-        qd: Vector4::from(qd),
+        q: q,
+        qd: qd,
         goal: g.clone(),
         view,
     })
@@ -221,7 +221,7 @@ pub enum PlanOutcome {
         /// The trajectory.
         trajectory: Trajectory,
         /// Its joint target.
-        target_q: Vector4<f64>,
+        target_q: Vector5<f64>,
     },
     /// A refusal.
     Rejected {
@@ -278,10 +278,10 @@ pub fn planner_of_source(source: &str) -> Option<String> {
 }
 
 /// Check a PlanResult: `goal_id` non-zero, `outcome` present, a trajectory valid as
-/// [`trajectory_from_proto`] says (1..=1024 contiguous segments of duration > 0, 4
-/// polynomials of at most 6 finite coefficients, `target_q` 4 finite entries), a rejection
+/// [`trajectory_from_proto`] says (1..=1024 contiguous segments of duration > 0, `dof`
+/// polynomials of at most 6 finite coefficients, `target_q` `dof` finite entries), a rejection
 /// with a code of 1..=64 characters and a reason of at most 4096.
-pub fn plan_result(r: &v1::PlanResult) -> Result<PlanView, FieldError> {
+pub fn plan_result(r: &v1::PlanResult, dof: usize) -> Result<PlanView, FieldError> {
     if r.goal_id == 0 {
         return Err(FieldError::new(
             "PlanResult.goal_id",
@@ -300,14 +300,11 @@ pub fn plan_result(r: &v1::PlanResult) -> Result<PlanView, FieldError> {
             PlanOutcome::Rejected { code, reason }
         }
         Some(v1::plan_result::Outcome::Trajectory(t)) => {
-            let trajectory = trajectory_from_proto(t).map_err(|e| {
+            let trajectory = trajectory_from_proto(t, dof).map_err(|e| {
                 let rest = e.field.strip_prefix("Trajectory").unwrap_or(&e.field);
                 FieldError::new(format!("PlanResult.trajectory{rest}"), e.problem)
             })?;
-            let target_q = Vector4::from(check::joints(
-                "PlanResult.trajectory.target_q",
-                &t.target_q,
-            )?);
+            let target_q = check::joints("PlanResult.trajectory.target_q", &t.target_q, dof)?;
             PlanOutcome::Accepted {
                 trajectory,
                 target_q,
@@ -322,7 +319,7 @@ pub fn plan_result(r: &v1::PlanResult) -> Result<PlanView, FieldError> {
             ));
         }
         if !info.peak_effort_ratio.is_empty() {
-            let v = check::joints("PlanResult.info.peak_effort_ratio", &info.peak_effort_ratio)?;
+            let v = check::joints("PlanResult.info.peak_effort_ratio", &info.peak_effort_ratio, dof)?;
             if let Some(i) = v.iter().position(|x| *x < 0.0) {
                 return Err(FieldError::new(
                     format!("PlanResult.info.peak_effort_ratio[{i}]"),
@@ -348,15 +345,15 @@ pub struct TorqueView {
     /// The step it answers.
     pub step: u64,
     /// The command.
-    pub tau: Vector4<f64>,
+    pub tau: Vector5<f64>,
     /// Feed-forward part, when sent.
-    pub feedforward: Option<Vector4<f64>>,
+    pub feedforward: Option<Vector5<f64>>,
     /// Feedback part, when sent.
-    pub feedback: Option<Vector4<f64>>,
+    pub feedback: Option<Vector5<f64>>,
     /// Reference position, when sent.
-    pub q_ref: Option<Vector4<f64>>,
+    pub q_ref: Option<Vector5<f64>>,
     /// Reference velocity, when sent.
-    pub qd_ref: Option<Vector4<f64>>,
+    pub qd_ref: Option<Vector5<f64>>,
     /// Goal tracked (0: holding).
     pub goal_id: u64,
     /// End of the tracked trajectory.
@@ -369,11 +366,11 @@ pub struct TorqueView {
     pub reference_done: bool,
 }
 
-/// Check a TorqueCommand: `tau` 4 finite entries; `feedforward`, `feedback`, `q_ref`,
-/// `qd_ref` empty or 4 finite entries; `reference_end_t` absent or finite; a rejection as in
+/// Check a TorqueCommand: `tau` `dof` finite entries; `feedforward`, `feedback`, `q_ref`,
+/// `qd_ref` empty or `dof` finite entries; `reference_end_t` absent or finite; a rejection as in
 /// [`plan_result`], only with a non-zero `latest_goal_id`.
-pub fn torque_command(c: &v1::TorqueCommand) -> Result<TorqueView, FieldError> {
-    let tau = check::joints("TorqueCommand.tau", &c.tau)?;
+pub fn torque_command(c: &v1::TorqueCommand, dof: usize) -> Result<TorqueView, FieldError> {
+    let tau = check::joints("TorqueCommand.tau", &c.tau, dof)?;
     let reference_end_t = match c.reference_end_t {
         Some(t) => Some(check::finite("TorqueCommand.reference_end_t", t)?),
         None => None,
@@ -393,11 +390,11 @@ pub fn torque_command(c: &v1::TorqueCommand) -> Result<TorqueView, FieldError> {
     Ok(TorqueView {
         epoch: crate::epoch_of(c),
         step: c.step,
-        tau: Vector4::from(tau),
-        feedforward: opt_joints("TorqueCommand.feedforward", &c.feedforward)?,
-        feedback: opt_joints("TorqueCommand.feedback", &c.feedback)?,
-        q_ref: opt_joints("TorqueCommand.q_ref", &c.q_ref)?,
-        qd_ref: opt_joints("TorqueCommand.qd_ref", &c.qd_ref)?,
+        tau: tau,
+        feedforward: opt_joints("TorqueCommand.feedforward", &c.feedforward, dof)?,
+        feedback: opt_joints("TorqueCommand.feedback", &c.feedback, dof)?,
+        q_ref: opt_joints("TorqueCommand.q_ref", &c.q_ref, dof)?,
+        qd_ref: opt_joints("TorqueCommand.qd_ref", &c.qd_ref, dof)?,
         goal_id: c.goal_id,
         reference_end_t,
         latest_goal_id: c.latest_goal_id,
@@ -417,15 +414,15 @@ pub struct HistoryView {
     /// The oldest step the plant still holds.
     pub oldest: u64,
     /// The steps, in order, each checked as a JointState, with its torque.
-    pub steps: Vec<(v1::JointState, StateView, Option<Vector4<f64>>)>,
+    pub steps: Vec<(v1::JointState, StateView, Option<Vector5<f64>>)>,
     /// The run's FINISHED status, when it is over.
     pub finished: Option<v1::ClockStatus>,
 }
 
 /// Check a StateHistory: at most [`MAX_HISTORY_STEPS`] steps, each state valid (as
 /// [`joint_state`]) and of the history's epoch, steps strictly increasing and not before
-/// `oldest`, each `tau` empty or 4 finite entries; `finished` of phase FINISHED.
-pub fn state_history(h: &v1::StateHistory) -> Result<HistoryView, FieldError> {
+/// `oldest`, each `tau` empty or `dof` finite entries; `finished` of phase FINISHED.
+pub fn state_history(h: &v1::StateHistory, dof: usize) -> Result<HistoryView, FieldError> {
     if h.steps.len() > MAX_HISTORY_STEPS {
         return Err(FieldError::new(
             "StateHistory.steps",
@@ -442,7 +439,7 @@ pub fn state_history(h: &v1::StateHistory) -> Result<HistoryView, FieldError> {
                 "is missing",
             ));
         };
-        let v = joint_state(s).map_err(|e| {
+        let v = joint_state(s, dof).map_err(|e| {
             FieldError::new(format!("StateHistory.steps[{i}].state"), e.to_string())
         })?;
         if v.epoch != epoch {
@@ -461,7 +458,7 @@ pub fn state_history(h: &v1::StateHistory) -> Result<HistoryView, FieldError> {
             ));
         }
         prev = Some(v.step);
-        let tau = opt_joints(&format!("StateHistory.steps[{i}].tau"), &p.tau)?;
+        let tau = opt_joints(&format!("StateHistory.steps[{i}].tau"), &p.tau, dof)?;
         steps.push((s.clone(), v, tau));
     }
     if let Some(f) = &h.finished {
@@ -505,7 +502,7 @@ mod tests {
 
     #[test]
     fn states_are_checked_field_by_field() {
-        let v = joint_state(&state()).expect("valid");
+        let v = joint_state(&state(), 4).expect("valid");
         assert_eq!((v.epoch, v.step), (7, 3));
         assert_eq!(v.admitted, vec![(1, "default".to_string())]);
         assert_eq!(v.applied_tau, None);
@@ -527,7 +524,7 @@ mod tests {
         for (mutate, field) in cases {
             let mut s = state();
             mutate(&mut s);
-            assert_eq!(joint_state(&s).expect_err(field).field, field);
+            assert_eq!(joint_state(&s, 4).expect_err(field).field, field);
         }
     }
 
@@ -552,7 +549,7 @@ mod tests {
             goal: Some(g),
         };
         assert_eq!(
-            admission(&a).expect_err("bad").field,
+            admission(&a, 4).expect_err("bad").field,
             "Admission.goal.planner"
         );
     }
@@ -569,13 +566,13 @@ mod tests {
             })),
             info: None,
         };
-        let v = plan_result(&r).expect("valid");
+        let v = plan_result(&r, 4).expect("valid");
         assert_eq!(v.planner.as_deref(), Some("line"));
         assert_eq!(v.epoch, 9);
         let mut bad = r.clone();
         bad.outcome = Some(v1::plan_result::Outcome::Rejected(v1::Rejection::default()));
         assert_eq!(
-            plan_result(&bad).expect_err("empty code").field,
+            plan_result(&bad, 4).expect_err("empty code").field,
             "PlanResult.rejected.code"
         );
         let c = v1::TorqueCommand {
@@ -584,7 +581,7 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(
-            torque_command(&c).expect_err("short part").field,
+            torque_command(&c, 4).expect_err("short part").field,
             "TorqueCommand.feedforward"
         );
         let c = v1::TorqueCommand {
@@ -596,7 +593,7 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(
-            torque_command(&c).expect_err("no goal").field,
+            torque_command(&c, 4).expect_err("no goal").field,
             "TorqueCommand.latest_goal_rejected"
         );
     }
@@ -613,9 +610,9 @@ mod tests {
             steps: vec![step(3), step(4)],
             finished: None,
         };
-        let v = state_history(&h).expect("valid");
+        let v = state_history(&h, 4).expect("valid");
         assert_eq!((v.epoch, v.steps.len()), (7, 2));
-        assert_eq!(v.steps[1].2, Some(Vector4::from([0.5; 4])));
+        assert_eq!(v.steps[1].2, Some(Vector5::new(0.5, 0.5, 0.5, 0.5, 0.0)));
         for (mutate, field) in [
             (
                 (|h: &mut v1::StateHistory| h.steps.swap(0, 1)) as fn(&mut v1::StateHistory),
@@ -638,7 +635,7 @@ mod tests {
         ] {
             let mut bad = h.clone();
             mutate(&mut bad);
-            assert_eq!(state_history(&bad).expect_err(field).field, field);
+            assert_eq!(state_history(&bad, 4).expect_err(field).field, field);
         }
     }
 
@@ -656,8 +653,10 @@ mod tests {
             "1..=64 characters of [A-Za-z0-9_-]".to_string(),
             format!("1..={MAX_REJECTION_CODE} characters"),
             format!("at most {MAX_REJECTION_REASON} characters"),
-            "Joint target at the end: required, 4 finite entries".to_string(),
-            "empty or 4 finite entries".to_string(),
+            "Joint target at the end: required, DOF finite entries".to_string(),
+            "empty or DOF finite entries".to_string(),
+            "exactly DOF entries, the model's DOF count".to_string(),
+            "Exactly DOF polynomials".to_string(),
             format!("At most {MAX_HISTORY_STEPS} steps per reply"),
         ];
         for n in needles {

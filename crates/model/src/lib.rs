@@ -38,4 +38,4 @@ pub use model::{
     Model, ModelError, ModelParams, Range, RigidBody, JOINT_NAMES, NDOF, THETA1, THETA2, THETA3,
     Y_B,
 };
-pub use nalgebra::{Matrix3x4, Matrix4, Vector3, Vector4};
+pub use nalgebra::{Matrix3x4, Matrix4, Vector3, Vector4, Vector5};

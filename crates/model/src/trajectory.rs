@@ -3,15 +3,24 @@
 //! that respects speed bounds.
 //!
 //! A [`Trajectory`] is a list of contiguous [`Segment`]s; each holds one polynomial
-//! ([`Poly`]) per coordinate of `Theta = [theta1, theta2, theta3, y_b]` in the local time
+//! ([`Poly`]) per coordinate of `Theta = [theta1, theta2, theta3, y_b]` (and `z_b` with the rail,
+//! [`SLOTS`]) in the local time
 //! `tau = t - t0` of the segment. Positions are in rad (m for `y_b`), times in s.
 //!
 //! The paper's cubic (eq. 20) `theta(t) = b0 + b1 t + b2 t² + b3 t³` with rest at both ends
 //! (eq. 16-19) has `b0 = theta0`, `b1 = 0`, `b2 = 3 (thetaf - theta0) / tf²`,
 //! `b3 = -2 (thetaf - theta0) / tf³` (eq. 23-26); [`Trajectory::cubic`] builds exactly that.
 
-use crate::model::{JOINT_NAMES, NDOF};
-use nalgebra::Vector4;
+use nalgebra::Vector5;
+
+/// Slots of a trajectory's joint vectors: `[theta1, theta2, theta3, y_b (or s), z_b]`. A
+/// 4-DOF model (no rail) uses the first four; slot 4 then stays 0 and is never sent.
+pub const SLOTS: usize = 5;
+
+/// The name of slot `j` in error messages.
+fn slot_name(j: usize) -> &'static str {
+    ["theta1", "theta2", "theta3", "y_b", "z_b"][j.min(SLOTS - 1)]
+}
 
 /// A polynomial of degree at most 5 in the local time `tau`:
 /// `c0 + c1 tau + c2 tau² + c3 tau³ + c4 tau⁴ + c5 tau⁵`.
@@ -90,7 +99,7 @@ pub struct Segment {
     /// Duration, s (> 0).
     pub duration: f64,
     /// One polynomial per coordinate, Theta order.
-    pub joints: [Poly; NDOF],
+    pub joints: [Poly; SLOTS],
 }
 
 impl Segment {
@@ -102,9 +111,9 @@ impl Segment {
     /// Position, velocity and acceleration at local time `tau` (not clamped).
     pub fn sample_local(&self, tau: f64) -> Sample {
         Sample {
-            q: Vector4::from_fn(|i, _| self.joints[i].value(tau)),
-            qd: Vector4::from_fn(|i, _| self.joints[i].derivative(tau)),
-            qdd: Vector4::from_fn(|i, _| self.joints[i].second_derivative(tau)),
+            q: Vector5::from_fn(|i, _| self.joints[i].value(tau)),
+            qd: Vector5::from_fn(|i, _| self.joints[i].derivative(tau)),
+            qdd: Vector5::from_fn(|i, _| self.joints[i].second_derivative(tau)),
         }
     }
 }
@@ -113,11 +122,11 @@ impl Segment {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
     /// Positions, Theta order (rad, rad, rad, m).
-    pub q: Vector4<f64>,
+    pub q: Vector5<f64>,
     /// Velocities (rad/s, m/s).
-    pub qd: Vector4<f64>,
+    pub qd: Vector5<f64>,
     /// Accelerations (rad/s², m/s²).
-    pub qdd: Vector4<f64>,
+    pub qdd: Vector5<f64>,
 }
 
 /// Polynomial family of [`Trajectory::via_points`] and [`min_duration`].
@@ -210,11 +219,11 @@ fn check_scalar(field: &str, value: f64) -> Result<(), TrajectoryError> {
     }
 }
 
-fn check_vec(field: &str, v: &Vector4<f64>) -> Result<(), TrajectoryError> {
+fn check_vec(field: &str, v: &Vector5<f64>) -> Result<(), TrajectoryError> {
     for (i, x) in v.iter().enumerate() {
         if !x.is_finite() {
             return Err(TrajectoryError::NonFinite {
-                field: format!("{field}.{}", JOINT_NAMES[i]),
+                field: format!("{field}.{}", slot_name(i)),
                 value: *x,
             });
         }
@@ -246,11 +255,11 @@ impl Trajectory {
     /// `tf` seconds (the paper's `t_f`, a duration: the segment spans `[t0, t0 + tf]`).
     pub fn cubic(
         t0: f64,
-        q0: Vector4<f64>,
-        qf: Vector4<f64>,
+        q0: Vector5<f64>,
+        qf: Vector5<f64>,
         tf: f64,
     ) -> Result<Self, TrajectoryError> {
-        Self::cubic_with_velocity(t0, q0, Vector4::zeros(), qf, Vector4::zeros(), tf)
+        Self::cubic_with_velocity(t0, q0, Vector5::zeros(), qf, Vector5::zeros(), tf)
     }
 
     /// The general cubic from `(q0, v0)` at `t0` to `(qf, vf)` at `t0 + tf`, e.g. for a new
@@ -258,10 +267,10 @@ impl Trajectory {
     /// `c2 = 3 (qf - q0) / tf² - (2 v0 + vf) / tf`, `c3 = -2 (qf - q0) / tf³ + (v0 + vf) / tf²`.
     pub fn cubic_with_velocity(
         t0: f64,
-        q0: Vector4<f64>,
-        v0: Vector4<f64>,
-        qf: Vector4<f64>,
-        vf: Vector4<f64>,
+        q0: Vector5<f64>,
+        v0: Vector5<f64>,
+        qf: Vector5<f64>,
+        vf: Vector5<f64>,
         tf: f64,
     ) -> Result<Self, TrajectoryError> {
         check_scalar("t0", t0)?;
@@ -286,12 +295,12 @@ impl Trajectory {
     #[allow(clippy::too_many_arguments)]
     pub fn quintic(
         t0: f64,
-        q0: Vector4<f64>,
-        v0: Vector4<f64>,
-        a0: Vector4<f64>,
-        qf: Vector4<f64>,
-        vf: Vector4<f64>,
-        af: Vector4<f64>,
+        q0: Vector5<f64>,
+        v0: Vector5<f64>,
+        a0: Vector5<f64>,
+        qf: Vector5<f64>,
+        vf: Vector5<f64>,
+        af: Vector5<f64>,
         tf: f64,
     ) -> Result<Self, TrajectoryError> {
         check_scalar("t0", t0)?;
@@ -337,7 +346,7 @@ impl Trajectory {
     ///   acceleration are continuous (C2) everywhere, including the ends.
     pub fn via_points(
         t0: f64,
-        points: &[Vector4<f64>],
+        points: &[Vector5<f64>],
         durations: &[f64],
         kind: ViaKind,
     ) -> Result<Self, TrajectoryError> {
@@ -358,11 +367,11 @@ impl Trajectory {
             check_duration(|| format!("durations[{k}]"), *d)?;
         }
         let n = points.len();
-        let mut vel = vec![Vector4::zeros(); n];
-        let mut acc = vec![Vector4::zeros(); n];
+        let mut vel = vec![Vector5::zeros(); n];
+        let mut acc = vec![Vector5::zeros(); n];
         match kind {
             ViaKind::Cubic => {
-                for j in 0..NDOF {
+                for j in 0..SLOTS {
                     let q: Vec<f64> = points.iter().map(|p| p[j]).collect();
                     let v = clamped_spline_velocities(&q, durations);
                     for (k, vk) in v.into_iter().enumerate() {
@@ -373,7 +382,7 @@ impl Trajectory {
             ViaKind::Quintic => {
                 for k in 1..n - 1 {
                     let (ta, tb) = (durations[k - 1], durations[k]);
-                    for j in 0..NDOF {
+                    for j in 0..SLOTS {
                         let sa = (points[k][j] - points[k - 1][j]) / ta;
                         let sb = (points[k + 1][j] - points[k][j]) / tb;
                         let same_sign = (sa > 0.0 && sb > 0.0) || (sa < 0.0 && sb < 0.0);
@@ -426,15 +435,15 @@ impl Trajectory {
     pub fn sample(&self, t: f64) -> Sample {
         let (Some(first), Some(last)) = (self.segments.first(), self.segments.last()) else {
             return Sample {
-                q: Vector4::zeros(),
-                qd: Vector4::zeros(),
-                qdd: Vector4::zeros(),
+                q: Vector5::zeros(),
+                qd: Vector5::zeros(),
+                qdd: Vector5::zeros(),
             };
         };
-        let at_rest = |q: Vector4<f64>| Sample {
+        let at_rest = |q: Vector5<f64>| Sample {
             q,
-            qd: Vector4::zeros(),
-            qdd: Vector4::zeros(),
+            qd: Vector5::zeros(),
+            qdd: Vector5::zeros(),
         };
         // Before the start, NaN included.
         if t.partial_cmp(&first.t0).is_none_or(|o| o.is_lt()) {
@@ -546,7 +555,8 @@ fn peak_speed(kind: ViaKind, v0: f64, k: f64) -> f64 {
 }
 
 /// The shortest duration `T` (s) for which the single segment from `q0` with velocity `v0` to
-/// rest at `qf` stays within the speed bounds `vmax` (rad/s, m/s; Theta order) on every
+/// rest at `qf` stays within the speed bounds `vmax` (rad/s, m/s; Theta order, one per coordinate of the
+/// model: 4, or 5 with the rail) on every
 /// coordinate, so that a planner can time a goal that gives no duration.
 ///
 /// `kind` selects the profile: [`ViaKind::Cubic`] = [`Trajectory::cubic_with_velocity`] with
@@ -559,10 +569,10 @@ fn peak_speed(kind: ViaKind, v0: f64, k: f64) -> f64 {
 /// Errors: non-finite input, a bound that is not > 0 (`f64::INFINITY` means unbounded), or an
 /// initial speed above its bound ([`TrajectoryError::InitialSpeed`]).
 pub fn min_duration(
-    q0: &Vector4<f64>,
-    qf: &Vector4<f64>,
-    v0: &Vector4<f64>,
-    vmax: &[f64; NDOF],
+    q0: &Vector5<f64>,
+    qf: &Vector5<f64>,
+    v0: &Vector5<f64>,
+    vmax: &[f64],
     kind: ViaKind,
 ) -> Result<f64, TrajectoryError> {
     check_vec("q0", q0)?;
@@ -573,18 +583,18 @@ pub fn min_duration(
         ViaKind::Quintic => 1.875,
     };
     let mut t_min: f64 = 0.0;
-    for j in 0..NDOF {
+    for j in 0..vmax.len().min(SLOTS) {
         let bound = vmax[j];
         if bound.is_nan() || bound <= 0.0 {
             return Err(TrajectoryError::Bound {
-                field: format!("vmax.{}", JOINT_NAMES[j]),
+                field: format!("vmax.{}", slot_name(j)),
                 value: bound,
             });
         }
         let v = v0[j];
         if v.abs() > bound {
             return Err(TrajectoryError::InitialSpeed {
-                joint: JOINT_NAMES[j],
+                joint: slot_name(j),
                 value: v,
                 max: bound,
             });
@@ -641,13 +651,13 @@ mod tests {
         }
     }
 
-    fn vec4() -> impl Strategy<Value = Vector4<f64>> {
+    fn vec4() -> impl Strategy<Value = Vector5<f64>> {
         (-2.0..2.0, -2.0..2.0, -2.0..2.0, -0.5..0.5f64)
-            .prop_map(|(a, b, c, d)| Vector4::new(a, b, c, d))
+            .prop_map(|(a, b, c, d)| Vector5::new(a, b, c, d, 0.0))
     }
 
-    fn v(a: f64, b: f64, c: f64, d: f64) -> Vector4<f64> {
-        Vector4::new(a, b, c, d)
+    fn v(a: f64, b: f64, c: f64, d: f64) -> Vector5<f64> {
+        Vector5::new(a, b, c, d, 0.0)
     }
 
     /// Largest deviation of the analytic derivatives from central differences.
@@ -672,7 +682,7 @@ mod tests {
         let (q0, qf, tf) = (v(0.1, 0.2, 0.3, 0.0), v(1.0, -0.5, 1.2, 0.5), 2.5);
         let tr = Trajectory::cubic(0.0, q0, qf, tf).expect("valid");
         assert_eq!(tr.segments.len(), 1);
-        for i in 0..NDOF {
+        for i in 0..4 {
             let d = qf[i] - q0[i];
             let c = tr.segments[0].joints[i].coeffs;
             assert_eq!(c[0], q0[i]); // eq. 23
@@ -760,8 +770,8 @@ mod tests {
             let t = min_duration(&q0, &qf, &v0, &vmax, kind).expect("|v0| < vmax");
             prop_assume!(t > 1e-3);
             let build = |t: f64| match kind {
-                ViaKind::Cubic => Trajectory::cubic_with_velocity(0.0, q0, v0, qf, Vector4::zeros(), t),
-                ViaKind::Quintic => Trajectory::quintic(0.0, q0, v0, Vector4::zeros(), qf, Vector4::zeros(), Vector4::zeros(), t),
+                ViaKind::Cubic => Trajectory::cubic_with_velocity(0.0, q0, v0, qf, Vector5::zeros(), t),
+                ViaKind::Quintic => Trajectory::quintic(0.0, q0, v0, Vector5::zeros(), qf, Vector5::zeros(), Vector5::zeros(), t),
             }.expect("valid");
             let peak = |tr: &Trajectory| -> [f64; 4] {
                 let mut p = [0.0f64; 4];
@@ -784,10 +794,10 @@ mod tests {
         let q0 = v(0.0, 0.0, 0.0, 0.0);
         let qf = v(1.0, -0.5, 0.2, 0.3);
         let vmax = [2.0, 2.0, 2.0, 0.5];
-        let t = min_duration(&q0, &qf, &Vector4::zeros(), &vmax, ViaKind::Cubic).expect("valid");
+        let t = min_duration(&q0, &qf, &Vector5::zeros(), &vmax, ViaKind::Cubic).expect("valid");
         // max(1.5 * 1 / 2, 1.5 * 0.3 / 0.5) = 0.9 s, set by the track.
         assert_relative_eq!(t, 0.9, max_relative = 1e-15);
-        let t5 = min_duration(&q0, &qf, &Vector4::zeros(), &vmax, ViaKind::Quintic).expect("valid");
+        let t5 = min_duration(&q0, &qf, &Vector5::zeros(), &vmax, ViaKind::Quintic).expect("valid");
         assert_relative_eq!(t5, 1.125, max_relative = 1e-15);
         // The bisection path agrees with the closed form for a vanishing initial speed.
         let tiny = v(1e-300, 0.0, 0.0, 0.0);
@@ -798,14 +808,14 @@ mod tests {
             .expect("valid");
         assert_relative_eq!(tb5, 0.9375, max_relative = 1e-12);
         assert_eq!(
-            min_duration(&q0, &q0, &Vector4::zeros(), &vmax, ViaKind::Cubic),
+            min_duration(&q0, &q0, &Vector5::zeros(), &vmax, ViaKind::Cubic),
             Ok(0.0)
         );
     }
 
     #[test]
     fn min_duration_errors() {
-        let z = Vector4::zeros();
+        let z = Vector5::zeros();
         let err = min_duration(&z, &z, &v(0.0, 3.0, 0.0, 0.0), &[2.0; 4], ViaKind::Cubic)
             .expect_err("too fast already");
         assert_eq!(
@@ -848,7 +858,7 @@ mod tests {
 
     #[test]
     fn constructor_errors_name_the_field() {
-        let z = Vector4::zeros();
+        let z = Vector5::zeros();
         let e = Trajectory::cubic(0.0, z, z, 0.0).expect_err("zero duration");
         assert_eq!(
             e,
@@ -895,21 +905,21 @@ mod tests {
         for t in [-10.0, 1.999, f64::NAN] {
             let s = tr.sample(t);
             assert_eq!(s.q, q0);
-            assert_eq!((s.qd, s.qdd), (Vector4::zeros(), Vector4::zeros()));
+            assert_eq!((s.qd, s.qdd), (Vector5::zeros(), Vector5::zeros()));
         }
         let s = tr.sample(5.0 + 1e-9);
         assert_abs_diff_eq!(s.q, qf, epsilon = 1e-12);
-        assert_eq!((s.qd, s.qdd), (Vector4::zeros(), Vector4::zeros()));
+        assert_eq!((s.qd, s.qdd), (Vector5::zeros(), Vector5::zeros()));
         // At the end itself: the polynomial (rest velocity, the cubic's final acceleration).
         let s = tr.sample(5.0);
-        assert_abs_diff_eq!(s.qd, Vector4::zeros(), epsilon = 1e-12);
+        assert_abs_diff_eq!(s.qd, Vector5::zeros(), epsilon = 1e-12);
         assert_abs_diff_eq!(s.qdd[0], -6.0 * 0.9 / 9.0, epsilon = 1e-12);
         // Mid-way the cubic is at the half point with peak speed 1.5 delta / T.
         let s = tr.sample(3.5);
         assert_abs_diff_eq!(s.q, 0.5 * (q0 + qf), epsilon = 1e-12);
         assert_abs_diff_eq!(s.qd, (qf - q0) * 1.5 / 3.0, epsilon = 1e-12);
         let empty = Trajectory { segments: vec![] };
-        assert_eq!(empty.sample(1.0).q, Vector4::zeros());
+        assert_eq!(empty.sample(1.0).q, Vector5::zeros());
         assert_eq!((empty.start_time(), empty.end_time()), (0.0, 0.0));
     }
 
