@@ -130,6 +130,9 @@ pub fn goal(g: &v1::Goal) -> Result<[f64; 3], FieldError> {
         if let Some(y) = opts.track_position {
             finite("Goal.options.track_position", y)?;
         }
+        if let Some(z) = opts.rail_position {
+            finite("Goal.options.rail_position", z)?;
+        }
         if v1::TrackPolicy::try_from(opts.track_policy).is_err() {
             return Err(FieldError::new(
                 "Goal.options.track_policy",

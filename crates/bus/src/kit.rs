@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use serde::de::DeserializeOwned;
-use wmra_model::Model;
+use wmra_model::chain::Chain;
 use wmra_proto::topics::{validate_name, Topics};
 
 use crate::{EventSpec, ZenohArgs};
@@ -86,7 +86,7 @@ pub trait ServiceParams: Sized + Default + DeserializeOwned {
     const SERVICE: &'static str;
 
     /// Check every bound (some depend on the model: the plant's initial pose).
-    fn validate(&self, model: &Model) -> Result<(), ParamsError>;
+    fn validate(&self, model: &Chain) -> Result<(), ParamsError>;
 
     /// An `Invalid` error of this service.
     fn invalid(
@@ -115,7 +115,7 @@ pub trait ServiceParams: Sized + Default + DeserializeOwned {
     }
 
     /// Parse and validate TOML text.
-    fn from_toml_str(text: &str, model: &Model) -> Result<Self, ParamsError> {
+    fn from_toml_str(text: &str, model: &Chain) -> Result<Self, ParamsError> {
         let p = Self::parse(text)?;
         p.validate(model)?;
         Ok(p)
@@ -149,7 +149,7 @@ pub struct ServiceConfig<P> {
     /// goals address it by).
     pub instance: String,
     /// The arm.
-    pub model: Model,
+    pub model: Chain,
     /// The service's parameters.
     pub params: P,
 }
@@ -160,7 +160,8 @@ pub struct ServiceArgs {
     /// Zenoh flags and the run id.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
-    /// Model file (TOML); default: the built-in uArm-like model (docs/model.md).
+    /// Model file (TOML); default: the built-in uArm-like model (docs/model.md). Its optional
+    /// `[track]` (lines and arcs) and `[rail]` (5 DOF) sections make the chain (docs/model.md).
     #[arg(long, value_name = "FILE.toml")]
     pub model: Option<PathBuf>,
     /// Parameter file (TOML) of this service; the flags override it.
@@ -180,7 +181,7 @@ impl ServiceArgs {
         apply: impl FnOnce(&mut P),
     ) -> anyhow::Result<ServiceConfig<P>> {
         let topics = self.zenoh.topics()?;
-        let model = Model::from_optional_file(self.model.as_deref()).context("--model")?;
+        let model = Chain::from_optional_file(self.model.as_deref()).context("--model")?;
         let mut params = P::load(self.params.as_deref()).with_context(|| match &self.params {
             Some(p) => format!("--params {}", p.display()),
             None => "defaults".to_string(),
@@ -233,14 +234,14 @@ mod tests {
     }
     impl ServiceParams for P {
         const SERVICE: &'static str = "test";
-        fn validate(&self, _: &Model) -> Result<(), ParamsError> {
+        fn validate(&self, _: &Chain) -> Result<(), ParamsError> {
             Self::in_range("gain", self.gain, 0.0, 10.0)
         }
     }
 
     #[test]
     fn loader_names_the_service_field_and_bound() {
-        let m = Model::default();
+        let m = Chain::default();
         assert_eq!(P::from_toml_str("gain = 2.0", &m).expect("ok").gain, 2.0);
         let e = P::from_toml_str("gain = 20.0", &m).expect_err("bound");
         assert_eq!(e.field(), Some("gain"));

@@ -273,6 +273,15 @@ impl Chain {
         Self::from_toml_str(&text)
     }
 
+    /// Read and parse a model file, or today's built-in model (the straight track, no rail)
+    /// when there is none.
+    pub fn from_optional_file(path: Option<&Path>) -> Result<Self, ModelError> {
+        match path {
+            Some(p) => Self::from_file(p),
+            None => Ok(Self::default()),
+        }
+    }
+
     /// The same chain with a different arm model (geometry, limits, bodies, gravity); the track
     /// and rail are kept. The arm's track limit is replaced by this chain's `s` range.
     pub fn with_model(&self, model: &Model) -> Result<Self, ModelError> {
