@@ -169,7 +169,11 @@ mod tests {
         let e = joints("q", &[0.0; 5], 4).expect_err("5 at 4 DOF");
         assert!(e.problem.contains("expected 4"), "{e}");
         let e = joints("q", &[0.0; 4], 5).expect_err("4 at 5 DOF");
-        assert!(e.problem.contains("expected 5 [theta1, theta2, theta3, s, z_b]"), "{e}");
+        assert!(
+            e.problem
+                .contains("expected 5 [theta1, theta2, theta3, s, z_b]"),
+            "{e}"
+        );
         assert_eq!(joints("q", &[1.0; 4], 4).expect("4 DOF")[4], 0.0);
         assert!(dof("dof", 3).is_err() && dof("dof", 6).is_err());
         assert_eq!(dof("dof", 5), Ok(5));

@@ -319,7 +319,11 @@ pub fn plan_result(r: &v1::PlanResult, dof: usize) -> Result<PlanView, FieldErro
             ));
         }
         if !info.peak_effort_ratio.is_empty() {
-            let v = check::joints("PlanResult.info.peak_effort_ratio", &info.peak_effort_ratio, dof)?;
+            let v = check::joints(
+                "PlanResult.info.peak_effort_ratio",
+                &info.peak_effort_ratio,
+                dof,
+            )?;
             if let Some(i) = v.iter().position(|x| *x < 0.0) {
                 return Err(FieldError::new(
                     format!("PlanResult.info.peak_effort_ratio[{i}]"),

@@ -1,0 +1,31 @@
+//! The example model files of the chain (`examples/models/`) parse, and hold what their
+//! comments say: the track round the chair of docs/model.md, 4 DOF without the rail, 5 with.
+
+use std::path::PathBuf;
+use wmra_model::chain::Chain;
+use wmra_model::track::Track;
+
+fn file(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/models")
+        .join(name)
+}
+
+#[test]
+fn the_example_chains_are_the_chair_track() {
+    let chair = Track::new(&Track::around_the_chair()).expect("the built-in chair track");
+    let plain = Chain::from_file(&file("around-chair.toml")).expect("around-chair.toml");
+    assert_eq!(plain.dof(), 4);
+    assert!(!plain.is_straight());
+    assert_eq!(plain.track(), &chair);
+    let rail = Chain::from_file(&file("around-chair-rail.toml")).expect("around-chair-rail.toml");
+    assert_eq!(rail.dof(), 5);
+    assert_eq!(rail.track(), &chair);
+    let r = rail.rail().expect("a rail");
+    assert_eq!((r.range.min, r.range.max), (-0.5, 0.3));
+    assert_eq!(
+        rail.joint_names(),
+        &["theta1", "theta2", "theta3", "s", "z_b"]
+    );
+    assert!((plain.track().length() - (1.38 + 0.1 * std::f64::consts::PI)).abs() < 1e-12);
+}
