@@ -149,7 +149,7 @@ fn report_writes_every_file_and_the_models_numbers() {
         "fig11_joints_limits",
         "fig12_torques_paper",
         "fig12_torques_limits",
-        "fig13_arm_torques_track_vs_fixed",
+        "compare_arm_torques_track_vs_fixed",
     ];
     let page = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     for stem in figures {

@@ -216,6 +216,8 @@ pub struct Report {
     pub comparison: Option<Comparison>,
     /// Extra remarks for the page (Markdown, one bullet each).
     pub notes: Vec<String>,
+    /// The paper's future work: the track round the chair and the rail (absent: not shown).
+    pub future: Option<Future>,
 }
 
 impl Report {
@@ -253,6 +255,104 @@ impl Report {
         for name in ["xz_plane", "along_track", "full", "full_fixed_base"] {
             self.workspace.map(name)?;
         }
+        if let Some(f) = &self.future {
+            if f.rows.is_empty() || f.track.len() < 2 {
+                return Err(ReportError::Input {
+                    what: "future".to_string(),
+                    message: "needs at least one workspace row and a track of 2 points or more"
+                        .to_string(),
+                });
+            }
+            if let Some(c) = &f.corner {
+                if c.t.len() != c.simulated_tool.len() || c.t.len() != c.carriage.len() {
+                    return Err(ReportError::Input {
+                        what: "future.corner".to_string(),
+                        message: format!(
+                            "traces differ in length: t {}, tool {}, carriage {}",
+                            c.t.len(),
+                            c.simulated_tool.len(),
+                            c.carriage.len()
+                        ),
+                    });
+                }
+            }
+        }
         Ok(())
+    }
+}
+
+/// One configuration of the chain's workspace table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReachRow {
+    /// Short key, e.g. `round_rail`.
+    pub key: String,
+    /// What it is, e.g. "around the chair + rail".
+    pub name: String,
+    /// Reachable volume, m³.
+    pub volume_m3: f64,
+    /// Lowest and highest reachable cube centre, m.
+    pub z_range: [f64; 2],
+    /// Reachable area of the floor plane, m².
+    pub floor_area_m2: f64,
+    /// How the mouth is reached: `Ok((s, z_b))` or the reason it is not.
+    pub mouth: Result<(f64, f64), String>,
+}
+
+/// The co-simulated run round the chair's front corner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CornerRun {
+    /// The goal, frame 0, m.
+    pub goal: Vector3<f64>,
+    /// Arc length at the start and at the end, m.
+    pub s: [f64; 2],
+    /// Sim time per sample, s.
+    pub t: Vec<f64>,
+    /// Planned tool positions (the trajectory through the forward kinematics).
+    pub planned_tool: Vec<Vector3<f64>>,
+    /// Tool positions of the co-simulation (from its record).
+    pub simulated_tool: Vec<Vector3<f64>>,
+    /// The carriage's path (the track point at each simulated `s`).
+    pub carriage: Vec<Vector3<f64>>,
+    /// Distance of the final tool position from the goal, m.
+    pub final_error_m: f64,
+    /// The record file, relative to the report folder.
+    pub record_file: Option<String>,
+}
+
+/// The paper's future work (Fig. 13 and the Z-rail paragraph): the track round the chair, the
+/// rail, their workspace and a run round a corner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Future {
+    /// The model file of the track round the chair, as given to `wmra run --model`.
+    pub model_file: String,
+    /// Height of the floor, frame 0, m.
+    pub floor_z: f64,
+    /// The user's mouth, frame 0, m.
+    pub mouth: Vector3<f64>,
+    /// The rail's range, m.
+    pub rail: [f64; 2],
+    /// The shoulder's height above the base (Table 2's d1), m.
+    pub d1: f64,
+    /// The track's length, m.
+    pub track_length: f64,
+    /// The track's centre line, sampled, frame 0 (z = 0).
+    pub track: Vec<Vector3<f64>>,
+    /// Side of the measuring cubes, m.
+    pub cell: f64,
+    /// The table, fixed base first.
+    pub rows: Vec<ReachRow>,
+    /// Reachable cube centres per row key (for the figures).
+    pub clouds: Vec<(String, Vec<Vector3<f64>>)>,
+    /// The run round the front-right corner (absent with `--no-sim`).
+    pub corner: Option<CornerRun>,
+}
+
+impl Future {
+    /// The cloud of row `key` (empty when absent).
+    pub fn cloud(&self, key: &str) -> &[Vector3<f64>] {
+        self.clouds
+            .iter()
+            .find(|(k, _)| k == key)
+            .map_or(&[][..], |(_, v)| v.as_slice())
     }
 }

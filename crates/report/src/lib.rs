@@ -20,7 +20,10 @@ pub mod font;
 pub mod numbers;
 pub mod page;
 
-pub use data::{Comparison, Param, PointCheck, Report, Scenario, SimRun, Trace, Workspace};
+pub use data::{
+    Comparison, CornerRun, Future, Param, PointCheck, ReachRow, Report, Scenario, SimRun, Trace,
+    Workspace,
+};
 pub use numbers::Numbers;
 
 /// Name of the page in the output folder.

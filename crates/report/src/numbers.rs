@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 use wmra_model::Vector4;
 
-use crate::data::{Comparison, PointCheck, Report, Scenario, Trace, Workspace};
+use crate::data::{Comparison, Future, PointCheck, Report, Scenario, Trace, Workspace};
 
 /// Peaks of one force trace.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -276,6 +276,69 @@ pub struct Numbers {
     pub runs: Vec<RunNumbers>,
     /// The arm-torque comparison.
     pub comparison: Option<ComparisonNumbers>,
+    /// The paper's future work (Fig. 13, the rail).
+    #[serde(default)]
+    pub future: Option<FutureNumbers>,
+}
+
+/// One row of the chain's workspace table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReachNumbers {
+    /// Row key.
+    pub key: String,
+    /// Reachable volume, m³.
+    pub volume_m3: f64,
+    /// `volume_m3` over the fixed base's (the first row's).
+    pub ratio_to_fixed: f64,
+    /// Lowest and highest reachable cube centre, m.
+    pub z_range: [f64; 2],
+    /// Reachable floor area, m².
+    pub floor_area_m2: f64,
+    /// The mouth is reached within every limit.
+    pub reaches_mouth: bool,
+    /// From where: `[s, z_b]`, m.
+    pub mouth_from: Option<[f64; 2]>,
+}
+
+/// The paper's future work as numbers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FutureNumbers {
+    /// Side of the cubes, m.
+    pub cell_m: f64,
+    /// The track's length, m.
+    pub track_length_m: f64,
+    /// The table.
+    pub rows: Vec<ReachNumbers>,
+    /// Final tool error of the run round the corner, m.
+    pub corner_final_error_m: Option<f64>,
+    /// Arc length at its start and end, m.
+    pub corner_s: Option<[f64; 2]>,
+}
+
+impl FutureNumbers {
+    /// From the section's data.
+    pub fn of(f: &Future) -> Self {
+        let fixed = f.rows.first().map_or(f64::NAN, |r| r.volume_m3);
+        Self {
+            cell_m: f.cell,
+            track_length_m: f.track_length,
+            rows: f
+                .rows
+                .iter()
+                .map(|r| ReachNumbers {
+                    key: r.key.clone(),
+                    volume_m3: r.volume_m3,
+                    ratio_to_fixed: r.volume_m3 / fixed,
+                    z_range: r.z_range,
+                    floor_area_m2: r.floor_area_m2,
+                    reaches_mouth: r.mouth.is_ok(),
+                    mouth_from: r.mouth.as_ref().ok().map(|&(s, z)| [s, z]),
+                })
+                .collect(),
+            corner_final_error_m: f.corner.as_ref().map(|c| c.final_error_m),
+            corner_s: f.corner.as_ref().map(|c| c.s),
+        }
+    }
 }
 
 impl Numbers {
@@ -286,6 +349,7 @@ impl Numbers {
             checks: r.checks.iter().map(CheckNumbers::of).collect(),
             runs: r.scenarios.iter().map(RunNumbers::of).collect(),
             comparison: r.comparison.as_ref().map(ComparisonNumbers::of),
+            future: r.future.as_ref().map(FutureNumbers::of),
         }
     }
 

@@ -5,8 +5,8 @@ use std::fmt::Write as _;
 
 use wmra_model::{Range, Vector3, Vector4};
 
-use crate::data::{PointCheck, Report};
-use crate::numbers::{Numbers, Peaks};
+use crate::data::{Future, PointCheck, Report};
+use crate::numbers::{FutureNumbers, Numbers, Peaks};
 
 /// `[x, y, z] m` with millimetre resolution.
 pub fn point(p: &Vector3<f64>) -> String {
@@ -414,7 +414,7 @@ pub fn markdown(r: &Report, n: &Numbers, figures: &[(String, String)]) -> String
                 )
             };
             let _ = writeln!(out, "{verdict}\n");
-            let stem = "fig13_arm_torques_track_vs_fixed";
+            let stem = "compare_arm_torques_track_vs_fixed";
             figure(&mut out, stem, &caption(stem));
         }
         _ => {
@@ -424,6 +424,10 @@ pub fn markdown(r: &Report, n: &Numbers, figures: &[(String, String)]) -> String
                  model.\n"
             );
         }
+    }
+
+    if let (Some(f), Some(fnum)) = (&r.future, &n.future) {
+        future_section(&mut out, f, fnum, &caption);
     }
 
     if !r.notes.is_empty() {
@@ -449,4 +453,122 @@ pub fn markdown(r: &Report, n: &Numbers, figures: &[(String, String)]) -> String
         }
     }
     out
+}
+
+/// The paper's future work: the track round the chair (Fig. 13) and the rail.
+fn future_section(
+    out: &mut String,
+    f: &Future,
+    n: &FutureNumbers,
+    caption: &dyn Fn(&str) -> String,
+) {
+    let _ = writeln!(
+        out,
+        "## The paper's future work: the track round the chair (Fig. 13) and the rail\n\n\
+         The paper ends with two ideas it did not model: a track \"along all the edges of the \
+         wheelchair\" (Fig. 13) and a path in the Z direction \"to pick up things from the \
+         ground, or reach something to the person's head or face\". Both are modelled here \
+         (`wmra_model::chain`, docs/model.md): the track of `{}` runs along the right armrest, \
+         round the front of the seat and back along the left armrest (L = {:.3} m, arcs of \
+         0.10 m radius at the front corners), and the rail lifts the arm's base by z_b in \
+         [{:.2}, {:.2}] m. Chair frame: origin at the rear end of the right armrest's track on \
+         the armrest's top, x to the user's right, y forward, z up; floor at z = {:.2} m, the \
+         user's mouth at {}. Volumes by {:.0} mm cubes (a cube counts when its centre is \
+         reachable within every limit).\n",
+        f.model_file,
+        f.track_length,
+        f.rail[0],
+        f.rail[1],
+        f.floor_z,
+        point(&f.mouth),
+        f.cell * 1e3
+    );
+    let _ = writeln!(
+        out,
+        "| configuration | volume | × fixed base | lowest / highest reach | floor area | the mouth |\n|---|---|---|---|---|---|"
+    );
+    for (row, num) in f.rows.iter().zip(&n.rows) {
+        let mouth = match &row.mouth {
+            Ok((s, z)) => format!("reached from s = {s:.3} m, z_b = {z:.3} m"),
+            Err(e) => format!("no: {e}"),
+        };
+        let _ = writeln!(
+            out,
+            "| {} | {:.4} m³ | {:.2} | {:.3} / {:.3} m | {:.4} m² | {mouth} |",
+            row.name,
+            row.volume_m3,
+            num.ratio_to_fixed,
+            row.z_range[0],
+            row.z_range[1],
+            row.floor_area_m2
+        );
+    }
+    out.push('\n');
+    let floor = f.rows.iter().find(|r| r.key == "round_rail");
+    if let Some(r) = floor {
+        if r.floor_area_m2 > 0.0 {
+            let _ = writeln!(
+                out,
+                "**The floor** is reached with the rail: {:.4} m² of it.\n",
+                r.floor_area_m2
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "**The floor is not reached** within Table 2's limits even with the rail at its \
+                 lowest: the lowest reachable point is z = {:.3} m, {:.3} m above the floor, while \
+                 the shoulder is then at z = {:.3} m. Table 2's ranges of θ2 ([0°, 90°]) and θ3 \
+                 keep the tool above the shoulder's height, so a longer rail alone cannot pick \
+                 things up from the ground: the arm must also reach down (the last row, if shown, \
+                 widens θ2).\n",
+                r.z_range[0],
+                r.z_range[0] - f.floor_z,
+                f.rail[0] + f.d1,
+            );
+        }
+    }
+    if let Some(r) = floor {
+        match &r.mouth {
+            Ok((s, z)) => {
+                let _ = writeln!(
+                    out,
+                    "**The mouth** is reached with the rail, the base at s = {s:.3} m (on the \
+                     right armrest) raised by z_b = {z:.3} m; without the rail it is out of \
+                     reach from every point of the track.\n"
+                );
+            }
+            Err(e) => {
+                let _ = writeln!(out, "**The mouth is not reached** with the rail: {e}.\n");
+            }
+        }
+    }
+    let stem = "fig13_track_round_chair";
+    figure(out, stem, &caption(stem));
+    match &f.corner {
+        Some(c) => {
+            let _ = writeln!(
+                out,
+                "**A run round the front-right corner** (`wmra run --model {} --goal {:.3},{:.3},{:.3}`, \
+                 all four services over Zenoh): the carriage moves from s = {:.3} m on the right \
+                 armrest round the corner arc (s in [0.540, 0.697] m) to s = {:.3} m; the tool \
+                 ends {:.3} mm from the goal.{}\n",
+                f.model_file,
+                c.goal.x,
+                c.goal.y,
+                c.goal.z,
+                c.s[0],
+                c.s[1],
+                c.final_error_m * 1e3,
+                c.record_file
+                    .as_ref()
+                    .map(|r| format!(" Record: `{r}`."))
+                    .unwrap_or_default()
+            );
+        }
+        None => {
+            let _ = writeln!(out, "No run round the corner (`--no-sim`).\n");
+        }
+    }
+    let stem = "fig13b_rail_reach";
+    figure(out, stem, &caption(stem));
 }

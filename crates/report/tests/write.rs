@@ -6,18 +6,92 @@ use wmra_model::dynamics::inverse_dynamics;
 use wmra_model::kinematics::tool_position;
 use wmra_model::trajectory::Trajectory;
 use wmra_model::workspace::{self, WorkspaceSettings};
-use wmra_model::{Model, Range, Vector3, Vector4};
+use wmra_model::{Model, Range, Vector3, Vector4, Vector5};
 use wmra_report::{
-    Comparison, Param, PointCheck, Report, ReportError, Scenario, SimRun, Trace, Workspace,
+    Comparison, CornerRun, Future, Param, PointCheck, ReachRow, Report, ReportError, Scenario,
+    SimRun, Trace, Workspace,
 };
 
+fn future() -> Future {
+    let row = |key: &str, v: f64, mouth: Result<(f64, f64), String>| ReachRow {
+        key: key.to_string(),
+        name: key.replace('_', " "),
+        volume_m3: v,
+        z_range: [0.13, 0.39],
+        floor_area_m2: 0.0,
+        mouth,
+    };
+    let cube = |c: Vector3<f64>| -> Vec<Vector3<f64>> {
+        (0..125)
+            .map(|i| c + Vector3::new((i % 5) as f64, ((i / 5) % 5) as f64, (i / 25) as f64) * 0.02)
+            .collect()
+    };
+    let t: Vec<f64> = (0..50).map(|k| k as f64 * 0.02).collect();
+    let tool: Vec<Vector3<f64>> = t
+        .iter()
+        .map(|&s| Vector3::new(-0.2 * s, 0.6 + 0.2 * s, 0.2))
+        .collect();
+    Future {
+        model_file: "examples/models/around-chair.toml".to_string(),
+        floor_z: -0.7,
+        mouth: Vector3::new(-0.25, 0.15, 0.45),
+        rail: [-0.5, 0.3],
+        d1: 0.1,
+        track_length: 1.694,
+        track: (0..=20)
+            .map(|k| Vector3::new(0.0, 0.54 * k as f64 / 20.0, 0.0))
+            .collect(),
+        cell: 0.02,
+        rows: vec![
+            row("fixed", 0.0175, Err("out of reach".to_string())),
+            row("straight", 0.0962, Err("out of reach".to_string())),
+            row("round", 0.2425, Err("out of reach".to_string())),
+            row("round_rail", 1.184, Ok((0.079, 0.183))),
+        ],
+        clouds: vec![
+            ("round".to_string(), cube(Vector3::new(-0.2, 0.6, 0.2))),
+            (
+                "round_rail".to_string(),
+                cube(Vector3::new(-0.2, 0.6, -0.2)),
+            ),
+        ],
+        corner: Some(CornerRun {
+            goal: *tool.last().expect("points"),
+            s: [0.3, 0.8],
+            t,
+            planned_tool: tool.clone(),
+            simulated_tool: tool.clone(),
+            carriage: tool.iter().map(|p| Vector3::new(p.x, p.y, 0.0)).collect(),
+            final_error_m: 2e-4,
+            record_file: Some("corner.jsonl".to_string()),
+        }),
+    }
+}
+
+struct Sample4 {
+    q: Vector4<f64>,
+    qd: Vector4<f64>,
+    qdd: Vector4<f64>,
+}
+
+fn v5(q: &Vector4<f64>) -> Vector5<f64> {
+    Vector5::new(q[0], q[1], q[2], q[3], 0.0)
+}
+
 fn cubic_trace(model: &Model, q0: Vector4<f64>, qf: Vector4<f64>, tf: f64, dt: f64) -> Trace {
-    let traj = Trajectory::cubic(0.0, q0, qf, tf).expect("cubic");
+    let traj = Trajectory::cubic(0.0, v5(&q0), v5(&qf), tf).expect("cubic");
     let mut tr = Trace::default();
     let n = (tf / dt).round() as usize;
     for k in 0..=n {
         let t = k as f64 * dt;
-        let s = traj.sample(t);
+        let s5 = traj.sample(t);
+        let four = |v: &Vector5<f64>| Vector4::new(v[0], v[1], v[2], v[3]);
+        let s = (four(&s5.q), four(&s5.qd), four(&s5.qdd));
+        let s = Sample4 {
+            q: s.0,
+            qd: s.1,
+            qdd: s.2,
+        };
         tr.t.push(t);
         tr.q.push(s.q);
         tr.tau.push(inverse_dynamics(model, &s.q, &s.qd, &s.qdd));
@@ -88,6 +162,7 @@ fn report() -> Report {
             carriage_still: still,
         }),
         notes: vec!["a note".to_string()],
+        future: Some(future()),
     }
 }
 
@@ -100,9 +175,9 @@ fn writes_every_file_with_the_traces_numbers() {
     let written = wmra_report::write(&dir, &r, &mut |s: &str| steps.push(s.to_string()))
         .expect("report written");
     assert_eq!(steps.len(), wmra_report::steps(&r));
-    // 7 shared figures + Fig. 11 and 12 for the one scenario + the comparison, PNG and SVG,
-    // then numbers.json and report.md.
-    assert_eq!(written.files.len(), 2 * 10 + 2);
+    // 7 shared figures + Fig. 11 and 12 for the one scenario + the comparison + Fig. 13 and
+    // the rail's, PNG and SVG, then numbers.json and report.md.
+    assert_eq!(written.files.len(), 2 * 12 + 2);
     for f in &written.files {
         let len = std::fs::metadata(f).expect("file").len();
         assert!(len > 1000, "{}: {len} bytes", f.display());
@@ -135,6 +210,16 @@ fn writes_every_file_with_the_traces_numbers() {
     assert!(page.contains("](fig12_torques_demo.png)"));
     assert!(page.contains(&format!("{:.4}", peak1)));
     assert!(page.contains("**Verdict:**"));
+    assert!(page.contains("](fig13_track_round_chair.png)"));
+    assert!(page.contains("](fig13b_rail_reach.png)"));
+    assert!(page.contains("The floor is not reached"), "floor verdict");
+    assert!(
+        page.contains("the tool ends 0.200 mm from the goal"),
+        "corner run"
+    );
+    let fnum = n.future.as_ref().expect("future numbers");
+    assert_relative_eq!(fnum.rows[3].ratio_to_fixed, 1.184 / 0.0175);
+    assert_eq!(fnum.rows[3].mouth_from, Some([0.079, 0.183]));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -75,6 +75,18 @@ fn axis(lo: f64, hi: f64, h: f64) -> (f64, usize) {
 
 /// The reachable volume of `c` with the base in `base`, cubes of side `cell` (m, > 0).
 pub fn reach(c: &Chain, base: BaseSet, cell: f64, chair: &Chair) -> Reach {
+    reach_visit(c, base, cell, chair, &mut |_| {})
+}
+
+/// [`reach`], calling `visit` with the centre of every reachable cube (in x, then y, then z
+/// order: z varies fastest), e.g. to draw the reachable set.
+pub fn reach_visit(
+    c: &Chain,
+    base: BaseSet,
+    cell: f64,
+    chair: &Chair,
+    visit: &mut dyn FnMut(Vector3<f64>),
+) -> Reach {
     let g = c.model().geometry();
     let r = g.a2 + g.a3;
     let lim = c.position_limits();
@@ -147,6 +159,7 @@ pub fn reach(c: &Chain, base: BaseSet, cell: f64, chair: &Chair) -> Reach {
                 if *v {
                     cells += 1;
                     let z = zs5 + (k as f64 + 0.5) * cell;
+                    visit(Vector3::new(x, y, z));
                     zmin = zmin.min(z);
                     zmax = zmax.max(z);
                     if k as i64 == floor_k {

@@ -16,8 +16,10 @@
 //! - `workspace.rs`: Fig. 4-6, the workspace maps.
 //! - `path.rs`: Fig. 7-10, the tool path.
 //! - `motion.rs`: Fig. 11-12 and the track-vs-fixed-base comparison.
+//! - `future.rs`: Fig. 13 (the track round the chair) and the rail's reach.
 //! - `thin.rs`: deterministic thinning of clouds and curves.
 
+mod future;
 mod motion;
 mod panel;
 mod path;
@@ -33,7 +35,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use wmra_model::Model;
 
-use crate::data::{Comparison, Report, Scenario};
+use crate::data::{Comparison, Future, Report, Scenario};
 use crate::font::FAMILY;
 use crate::ReportError;
 use panel::{Panel, Plot};
@@ -119,8 +121,20 @@ pub fn list(r: &Report) -> Vec<(String, String)> {
     }
     if r.comparison.is_some() {
         v.push((
-            "fig13_arm_torques_track_vs_fixed".to_string(),
+            "compare_arm_torques_track_vs_fixed".to_string(),
             "Arm torques for one tool task: track moving vs fixed base".to_string(),
+        ));
+    }
+    if r.future.is_some() {
+        v.push((
+            "fig13_track_round_chair".to_string(),
+            "Fig. 13 — the track round the chair: reach from above, and a run round the front-right corner"
+                .to_string(),
+        ));
+        v.push((
+            "fig13b_rail_reach".to_string(),
+            "The vertical rail: reach from the floor to the user's mouth (front and side views)"
+                .to_string(),
         ));
     }
     v
@@ -166,6 +180,8 @@ enum Fig<'a> {
     Joints(&'a Model, &'a Scenario),
     Torques(&'a Scenario),
     Compare(&'a Comparison),
+    RoundChair(&'a Future),
+    Rail(&'a Future),
 }
 
 impl<'a> Fig<'a> {
@@ -183,7 +199,9 @@ impl<'a> Fig<'a> {
             "fig08_path_xy" => Some(Fig::PathProj(r, Proj::Xy)),
             "fig09_path_xz" => Some(Fig::PathProj(r, Proj::Xz)),
             "fig10_path_yz" => Some(Fig::PathProj(r, Proj::Yz)),
-            "fig13_arm_torques_track_vs_fixed" => r.comparison.as_ref().map(Fig::Compare),
+            "compare_arm_torques_track_vs_fixed" => r.comparison.as_ref().map(Fig::Compare),
+            "fig13_track_round_chair" => r.future.as_ref().map(Fig::RoundChair),
+            "fig13b_rail_reach" => r.future.as_ref().map(Fig::Rail),
             _ => scenario("fig11_joints_")
                 .map(|s| Fig::Joints(&r.model, s))
                 .or_else(|| scenario("fig12_torques_").map(Fig::Torques)),
@@ -202,6 +220,8 @@ impl<'a> Fig<'a> {
             Fig::Path3d(_) => (1300, 850),
             Fig::PathProj(..) => (1200, 900),
             Fig::Joints(..) | Fig::Torques(_) | Fig::Compare(_) => (1300, 950),
+            Fig::RoundChair(_) => (1300, 1300),
+            Fig::Rail(_) => (1700, 900),
         }
     }
 
@@ -219,6 +239,8 @@ impl<'a> Fig<'a> {
             Fig::Joints(m, s) => motion::joints(m, s),
             Fig::Torques(s) => motion::torques(s),
             Fig::Compare(c) => motion::compare(c),
+            Fig::RoundChair(f) => future::track_round_chair(f, budget),
+            Fig::Rail(f) => future::rail_reach(f, budget),
         })
     }
 }
