@@ -498,6 +498,14 @@ impl Model {
         m
     }
 
+    /// The same model with the track's range `y_b` (or `s`) set to `r`, unchecked (the chain
+    /// keeps its track's ends with the arm's limits off).
+    pub(crate) fn with_track_range(&self, r: Range) -> Self {
+        let mut m = self.clone();
+        m.params.limits.position[Y_B] = r;
+        m
+    }
+
     /// The same model with every position range shrunk by `margin[i]` at both ends (rad, rad,
     /// rad, m), or `None` when a range is narrower than twice its margin (or a margin is
     /// negative or not finite). Planners solve with it first to keep off the end stops.

@@ -29,3 +29,33 @@ fn the_example_chains_are_the_chair_track() {
     );
     assert!((plain.track().length() - (1.38 + 0.1 * std::f64::consts::PI)).abs() < 1e-12);
 }
+
+#[test]
+fn limits_off_and_margins_on_the_chain() {
+    use wmra_model::Model;
+    let today = Chain::default().without_limits();
+    assert_eq!(today, Chain::straight(Model::default().without_limits()));
+    let rail = Chain::from_file(&file("around-chair-rail.toml")).expect("around-chair-rail.toml");
+    let free = rail.without_limits();
+    let (a, b) = (rail.position_limits(), free.position_limits());
+    assert!(b[0].min.is_infinite() && b[1].max.is_infinite() && b[2].min.is_infinite());
+    assert_eq!(
+        (b[3], b[4]),
+        (a[3], a[4]),
+        "the track's and the rail's ends stay"
+    );
+    let m = rail
+        .with_position_margin(&[0.01, 0.01, 0.01, 0.02, 0.05])
+        .expect("margins fit");
+    let c = m.position_limits();
+    assert!(
+        (c[4].min - (a[4].min + 0.05)).abs() < 1e-15
+            && (c[4].max - (a[4].max - 0.05)).abs() < 1e-15
+    );
+    assert!((c[3].max - (a[3].max - 0.02)).abs() < 1e-15);
+    assert!(
+        rail.with_position_margin(&[0.0, 0.0, 0.0, 0.0, 0.5])
+            .is_none(),
+        "0.8 m rail, 2 x 0.5 m margin"
+    );
+}

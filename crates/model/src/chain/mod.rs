@@ -294,6 +294,44 @@ impl Chain {
         ))
     }
 
+    /// The chain with its position limits off (the paper's own example runs so): the arm's
+    /// joints unbounded. On today's straight track this is [`Model::without_limits`] (`y_b`
+    /// unbounded too, bit for bit today's); on any other track `s` keeps `[0, L]` (the track
+    /// has ends). The rail keeps its range (it has ends too).
+    pub fn without_limits(&self) -> Self {
+        if self.track.is_straight_y() {
+            return Self::assemble(self.model.without_limits(), self.track.clone(), self.rail);
+        }
+        let s = self.model.limits().position[Y_B];
+        Self::assemble(
+            self.model.without_limits().with_track_range(s),
+            self.track.clone(),
+            self.rail,
+        )
+    }
+
+    /// The chain with every position range shrunk by `margin[i]` at both ends (q order: rad,
+    /// rad, rad, m, m; slot 4 only with a rail), or `None` when a range is narrower than twice
+    /// its margin or a margin is negative or not finite ([`Model::with_position_margin`]).
+    pub fn with_position_margin(&self, margin: &[f64; 5]) -> Option<Self> {
+        let m4 = [margin[0], margin[1], margin[2], margin[3]];
+        let model = self.model.with_position_margin(&m4)?;
+        let rail = match self.rail {
+            None => None,
+            Some(r) => {
+                let d = margin[Z_B];
+                if !(d.is_finite() && d >= 0.0) || r.range.span() < 2.0 * d {
+                    return None;
+                }
+                Some(Rail {
+                    range: Range::new(r.range.min + d, r.range.max - d),
+                    ..r
+                })
+            }
+        };
+        Some(Self::assemble(model, self.track.clone(), rail))
+    }
+
     /// The same chain with the rail `rail` (or none).
     pub fn with_rail(&self, rail: Option<Rail>) -> Self {
         Self::assemble(self.model.clone(), self.track.clone(), rail)
