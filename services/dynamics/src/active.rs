@@ -71,13 +71,13 @@ pub fn latest_goal(plans: &BTreeMap<u64, KnownPlan>, k: u64) -> Option<(u64, &Kn
 #[cfg(test)]
 mod tests {
     use super::*;
-    use wmra_model::Vector4;
+    use wmra_model::Vector5;
 
     fn accepted(step: u64, to: f64) -> KnownPlan {
         let tr = Trajectory::cubic(
             step as f64 * 1e-3,
-            Vector4::zeros(),
-            Vector4::repeat(to),
+            Vector5::zeros(),
+            Vector5::new(to, to, to, to, 0.0),
             1.0,
         )
         .expect("valid");

@@ -20,7 +20,8 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use wmra_bus::EventSpec;
-use wmra_model::{Vector4, JOINT_NAMES, NDOF, Y_B};
+use wmra_model::chain::S;
+use wmra_model::Vector5;
 use wmra_proto::topics::service;
 use wmra_proto::v1;
 use wmra_proto::valid::{self, StateView};
@@ -86,8 +87,9 @@ pub struct Controller {
     pending: Option<StateView>,
     /// The last command published.
     last: Option<v1::TorqueCommand>,
-    /// Coordinates whose last command exceeded the effort limit (warned once per excursion).
-    over_effort: [bool; NDOF],
+    /// Coordinates whose last command exceeded the effort limit (warned once per excursion);
+    /// the first `dof` are used.
+    over_effort: [bool; 5],
 }
 
 fn ev_at(mut e: EventSpec<'static>, step: u64, t: Option<f64>) -> EventSpec<'static> {
@@ -117,8 +119,14 @@ impl Controller {
             other_epochs: VecDeque::new(),
             pending: None,
             last: None,
-            over_effort: [false; NDOF],
+            over_effort: [false; 5],
         }
+    }
+
+    /// The model's DOF count (4, or 5 with the rail): the entries of every joint vector on
+    /// the wire.
+    pub fn dof(&self) -> usize {
+        self.cfg.model.dof()
     }
 
     /// The epoch being served.
@@ -276,7 +284,7 @@ impl Controller {
             self.other_epochs.push_back(r.clone());
             return Vec::new();
         }
-        let view = match valid::plan_result(r) {
+        let view = match valid::plan_result(r, self.cfg.model.dof()) {
             Ok(v) => v,
             Err(e) => {
                 let planner = r
@@ -364,7 +372,7 @@ impl Controller {
 
     /// A received JointState.
     pub fn on_state(&mut self, msg: &v1::JointState) -> Vec<Output> {
-        let s = match valid::joint_state(msg) {
+        let s = match valid::joint_state(msg, self.cfg.model.dof()) {
             Ok(s) => s,
             Err(e) => {
                 return vec![Output::Event(
@@ -474,9 +482,16 @@ impl Controller {
             &s.qd,
             &reference,
         );
+        let dof = self.cfg.model.dof();
+        let names = self.cfg.model.joint_names();
         let bad_ref = [("q_ref", &reference.q), ("qd_ref", &reference.qd)]
             .into_iter()
-            .find_map(|(n, v)| v.iter().position(|x| !x.is_finite()).map(|i| (n, i, v[i])));
+            .find_map(|(n, v)| {
+                v.iter()
+                    .take(dof)
+                    .position(|x| !x.is_finite())
+                    .map(|i| (n, i, v[i]))
+            });
         if let Some((field, i, value)) = torque.first_non_finite().or(bad_ref) {
             return vec![Output::Event(
                 EventSpec::error(
@@ -484,7 +499,8 @@ impl Controller {
                     format!(
                         "TorqueCommand {}: {field}[{i}] ({}) = {value}, not finite: no command \
                          published (goal {goal_id})",
-                        s.step, JOINT_NAMES[i]
+                        s.step,
+                        names.get(i).copied().unwrap_or("?")
                     ),
                 )
                 .goal(goal_id)
@@ -492,11 +508,13 @@ impl Controller {
             )];
         }
         let mut out = Vec::new();
-        let effort = self.cfg.model.limits().effort;
-        for j in 0..NDOF {
+        let effort = self.cfg.model.effort_limits();
+        for j in 0..dof {
             let over = torque.tau[j].abs() > effort[j];
             if over && !self.over_effort[j] {
-                let unit = if j == Y_B { "N" } else { "N·m" };
+                // The revolute joints take a torque; the track (`y_b` or `s`) and the rail
+                // (`z_b`) are prismatic and take a force.
+                let unit = if j >= S { "N" } else { "N·m" };
                 out.push(Output::Event(
                     EventSpec::warn(
                         "effort_limit",
@@ -504,7 +522,7 @@ impl Controller {
                             "TorqueCommand {}: tau[{j}] ({}) = {:.6} {unit} exceeds the effort \
                              limit {} {unit}; published unclamped (further excesses of this \
                              coordinate are not reported until it is back within the limit)",
-                            s.step, JOINT_NAMES[j], torque.tau[j], effort[j]
+                            s.step, names[j], torque.tau[j], effort[j]
                         ),
                     )
                     .goal(goal_id)
@@ -527,7 +545,7 @@ impl Controller {
                     (id, rejected, done)
                 }
             };
-        let list = |v: &Vector4<f64>| v.iter().copied().collect::<Vec<f64>>();
+        let list = |v: &Vector5<f64>| v.iter().take(dof).copied().collect::<Vec<f64>>();
         let cmd = v1::TorqueCommand {
             header: Some(wmra_proto::header_in(&self.source, s.epoch)),
             step: s.step,

@@ -15,10 +15,15 @@
 //!
 //! This file holds the service's parameters ([`Params`], a TOML file), its configuration
 //! ([`Config`]) and command-line arguments ([`Args`]).
+//!
+//! The model is the chain (`wmra_model::chain::Chain`): 4 DOF `[theta1, theta2, theta3, y_b]`
+//! (`s` on a curved track) or 5 with the rail `z_b`; joint vectors are `Vector5`, slot 4 used
+//! only at 5 DOF, and the wire carries the model's `dof` entries.
 
 use serde::{Deserialize, Serialize};
 use wmra_bus::{ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
-use wmra_model::{Model, Vector4, NDOF};
+use wmra_model::chain::Chain;
+use wmra_model::Vector5;
 
 pub mod active;
 pub mod control;
@@ -33,10 +38,13 @@ pub use service::run;
 /// The instance name used when none is given.
 pub const DEFAULT_INSTANCE: &str = "main";
 
+/// Natural frequency of the default gains, rad/s (`kp = 900 s⁻²`, `kd = 60 s⁻¹`).
+pub const DEFAULT_NATURAL_FREQUENCY: f64 = 30.0;
+
 /// Dynamics parameters (a TOML file; every key optional).
 ///
 /// ```toml
-/// kp = [900.0, 900.0, 900.0, 900.0]   # s^-2
+/// kp = [900.0, 900.0, 900.0, 900.0]   # s^-2, one per coordinate (5 with the rail)
 /// kd = [60.0, 60.0, 60.0, 60.0]       # s^-1
 /// plan_timeout = 5.0                  # s
 /// history_timeout = 2.0               # s
@@ -44,11 +52,16 @@ pub const DEFAULT_INSTANCE: &str = "main";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Params {
-    /// Position gain per coordinate `[theta1, theta2, theta3, y_b]`, s⁻² (finite, >= 0).
-    /// Default 900 (natural frequency 30 rad/s).
-    pub kp: [f64; NDOF],
-    /// Velocity gain per coordinate, s⁻¹ (finite, >= 0). Default 60 (critically damped).
-    pub kd: [f64; NDOF],
+    /// Position gain per coordinate in `q` order, exactly the model's DOF count of entries
+    /// (`[theta1, theta2, theta3, y_b]`, or `s` for `y_b` on a curved track, plus `z_b` with
+    /// the rail), s⁻² (finite, >= 0). `None` (the key absent): 900 on every coordinate
+    /// (natural frequency [`DEFAULT_NATURAL_FREQUENCY`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kp: Option<Vec<f64>>,
+    /// Velocity gain per coordinate, s⁻¹ (finite, >= 0), as many as `kp`. `None`: 60 on
+    /// every coordinate (critically damped).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kd: Option<Vec<f64>>,
     /// Wall-clock seconds a state admitting a goal waits for that goal's PlanResult (the plant
     /// is held meanwhile: lockstep). After it the goal ends rejected (`plan_timeout`), the
     /// plant hears so from the torque stream, and the run goes on holding. (0, 3600], default
@@ -61,10 +74,9 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        let g = Gains::critically_damped(30.0);
         Self {
-            kp: g.kp.into(),
-            kd: g.kd.into(),
+            kp: None,
+            kd: None,
             plan_timeout: 5.0,
             history_timeout: 2.0,
         }
@@ -74,8 +86,20 @@ impl Default for Params {
 impl ServiceParams for Params {
     const SERVICE: &'static str = "dynamics";
 
-    fn validate(&self, _model: &Model) -> Result<(), ParamsError> {
+    fn validate(&self, model: &Chain) -> Result<(), ParamsError> {
+        let dof = model.dof();
         for (name, gains) in [("kp", &self.kp), ("kd", &self.kd)] {
+            let Some(gains) = gains else { continue };
+            if gains.len() != dof {
+                return Err(Self::invalid(
+                    name,
+                    format!("{gains:?}"),
+                    format!(
+                        "{dof} entries, one per coordinate: the model has {dof} DOF [{}]",
+                        model.joint_names().join(", ")
+                    ),
+                ));
+            }
             for (i, g) in gains.iter().enumerate() {
                 if !(g.is_finite() && *g >= 0.0) {
                     return Err(Self::invalid(format!("{name}[{i}]"), g, "finite and >= 0"));
@@ -88,12 +112,26 @@ impl ServiceParams for Params {
 }
 
 impl Params {
-    /// The gains as vectors.
+    /// The gains as vectors: a key absent is [`DEFAULT_NATURAL_FREQUENCY`]'s critically
+    /// damped gain on all five slots; a list given fills its slots (the model's `dof`, once
+    /// validated) and leaves the rest 0.
     pub fn gains(&self) -> Gains {
+        let d = Gains::critically_damped(DEFAULT_NATURAL_FREQUENCY);
+        let slots = |v: &Option<Vec<f64>>, d: Vector5<f64>| match v {
+            None => d,
+            Some(v) => Vector5::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0)),
+        };
         Gains {
-            kp: Vector4::from(self.kp),
-            kd: Vector4::from(self.kd),
+            kp: slots(&self.kp, d.kp),
+            kd: slots(&self.kd, d.kd),
         }
+    }
+
+    /// Set `kp` and `kd` to the first `dof` slots of `g` (e.g.
+    /// `Gains::critically_damped(w)` for a natural frequency `w`).
+    pub fn set_gains(&mut self, g: &Gains, dof: usize) {
+        self.kp = Some(g.kp.iter().take(dof).copied().collect());
+        self.kd = Some(g.kd.iter().take(dof).copied().collect());
     }
 }
 
@@ -127,11 +165,11 @@ impl Args {
                 anyhow::bail!("--natural-frequency = {w} is invalid: must be finite and >= 0");
             }
         }
-        self.service.load(DEFAULT_INSTANCE, |p: &mut Params| {
-            if let Some(w) = self.natural_frequency {
-                let g = Gains::critically_damped(w);
-                p.kp = g.kp.into();
-                p.kd = g.kd.into();
+        let mut cfg = self.service.load(DEFAULT_INSTANCE, |p: &mut Params| {
+            if self.natural_frequency.is_some() {
+                // Replaced below, once the model's DOF count is known.
+                p.kp = None;
+                p.kd = None;
             }
             if let Some(v) = self.plan_timeout {
                 p.plan_timeout = v;
@@ -139,7 +177,13 @@ impl Args {
             if let Some(v) = self.history_timeout {
                 p.history_timeout = v;
             }
-        })
+        })?;
+        if let Some(w) = self.natural_frequency {
+            let dof = cfg.model.dof();
+            cfg.params.set_gains(&Gains::critically_damped(w), dof);
+            cfg.params.validate(&cfg.model)?;
+        }
+        Ok(cfg)
     }
 }
 
@@ -159,13 +203,13 @@ mod tests {
 
     #[test]
     fn params_defaults_validate_and_parse() {
-        let m = Model::default();
+        let m = Chain::default();
         let d = Params::default();
         d.validate(&m).expect("defaults");
-        assert_eq!(d.kp, [900.0; 4]);
-        assert_eq!(d.kd, [60.0; 4]);
+        assert_eq!(d.gains().kp, Vector5::repeat(900.0));
+        assert_eq!(d.gains().kd, Vector5::repeat(60.0));
         let p = Params::from_toml_str("kp = [100.0, 200.0, 300.0, 400.0]\n", &m).expect("parses");
-        assert_eq!(p.kp[3], 400.0);
+        assert_eq!(p.gains().kp[3], 400.0);
         assert_eq!(p.kd, d.kd);
         let e = Params::from_toml_str("kd = [1.0, -1.0, 0.0, 0.0]\n", &m).expect_err("bound");
         assert!(e.to_string().contains("kd[1]"), "{e}");
@@ -174,6 +218,49 @@ mod tests {
         assert!(e.to_string().contains("plan_timeout"), "{e}");
         let e = Params::from_toml_str("ki = 1.0\n", &m).expect_err("unknown");
         assert!(e.to_string().contains("ki"), "{e}");
+    }
+
+    #[test]
+    fn gains_have_the_model_s_dof_count() {
+        let rail = Chain::from_file(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../examples/models/around-chair-rail.toml"),
+        )
+        .expect("the example model");
+        assert_eq!(rail.dof(), 5);
+        // Defaults: every coordinate, the rail's included.
+        let d = Params::default();
+        d.validate(&rail).expect("defaults at 5 DOF");
+        assert_eq!(d.gains(), Gains::critically_damped(30.0));
+        // Four gains on a 5-DOF model: refused, naming the key and the DOF.
+        let e = Params::from_toml_str("kp = [100.0, 200.0, 300.0, 400.0]\n", &rail)
+            .expect_err("4 entries at 5 DOF");
+        assert_eq!(e.field(), Some("kp"));
+        let text = e.to_string();
+        assert!(
+            text.contains("the model has 5 DOF [theta1, theta2, theta3, s, z_b]"),
+            "{text}"
+        );
+        assert_eq!(
+            text,
+            "dynamics params: kp = [100.0, 200.0, 300.0, 400.0] is invalid: must be 5 entries, \
+             one per coordinate: the model has 5 DOF [theta1, theta2, theta3, s, z_b]"
+        );
+        let p = Params::from_toml_str("kd = [1.0, 2.0, 3.0, 4.0, 5.0]\n", &rail).expect("5");
+        assert_eq!(p.gains().kd, Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0));
+        assert_eq!(p.gains().kp, Vector5::repeat(900.0));
+        // Five on today's 4-DOF model: refused too.
+        let e = Params::from_toml_str("kd = [1.0, 2.0, 3.0, 4.0, 5.0]\n", &Chain::default())
+            .expect_err("5 entries at 4 DOF");
+        assert_eq!(e.field(), Some("kd"));
+        assert!(
+            e.to_string()
+                .contains("the model has 4 DOF [theta1, theta2, theta3, y_b]"),
+            "{e}"
+        );
+        // A bad entry at 5 DOF names its index as at 4.
+        let e = Params::from_toml_str("kp = [1.0, 1.0, 1.0, 1.0, -1.0]\n", &rail).expect_err("<0");
+        assert_eq!(e.field(), Some("kp[4]"));
     }
 
     #[test]
@@ -189,9 +276,18 @@ mod tests {
         };
         let cfg = args.clone().into_config().expect("valid");
         assert_eq!(cfg.instance, "main");
-        assert_eq!(cfg.params.kp, [100.0; 4]);
-        assert_eq!(cfg.params.kd, [20.0; 4]);
+        assert_eq!(cfg.params.kp, Some(vec![100.0; 4]));
+        assert_eq!(cfg.params.kd, Some(vec![20.0; 4]));
         assert_eq!(cfg.params.plan_timeout, 0.5);
+        // With the rail, the natural frequency sets all five.
+        let mut rail = args.clone();
+        rail.service.model = Some(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../examples/models/around-chair-rail.toml"),
+        );
+        let cfg = rail.into_config().expect("valid");
+        assert_eq!(cfg.params.kp, Some(vec![100.0; 5]));
+        assert_eq!(cfg.params.gains(), Gains::critically_damped(10.0));
         let mut bad = args;
         bad.natural_frequency = Some(f64::NAN);
         assert!(bad.into_config().is_err());

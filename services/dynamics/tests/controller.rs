@@ -3,13 +3,13 @@
 
 mod common;
 
-use common::q0;
+use common::{list4, q0};
 use wmra_bus::EventSpec;
 use wmra_dynamics::controller::{Controller, Output};
 use wmra_dynamics::{Config, Params};
+use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
-use wmra_model::Model;
-use wmra_model::Vector4;
+use wmra_model::Vector5;
 use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
@@ -18,24 +18,24 @@ fn controller() -> Controller {
     Controller::new(Config {
         topics: Topics::new("t").expect("run"),
         instance: "main".into(),
-        model: Model::default(),
+        model: Chain::default(),
         params: Params::default(),
     })
 }
 
-fn state(step: u64, q: Vector4<f64>, admitted: Vec<u64>) -> v1::JointState {
-    common::state(step, q, Vector4::zeros(), admitted)
+fn state(step: u64, q: Vector5<f64>, admitted: Vec<u64>) -> v1::JointState {
+    common::state(step, q, Vector5::zeros(), admitted)
 }
 
 fn plan_result(goal: u64, step: u64) -> v1::PlanResult {
-    let qf = Vector4::new(1.3, 0.4, 1.0, 0.2);
+    let qf = Vector5::new(1.3, 0.4, 1.0, 0.2, 0.0);
     let tr = Trajectory::cubic(step as f64 * 1e-3, q0(), qf, 1.0).expect("valid");
     v1::PlanResult {
         header: Some(wmra_proto::header("planner/default")),
         goal_id: goal,
         step,
         outcome: Some(v1::plan_result::Outcome::Trajectory(trajectory_to_proto(
-            &tr, &qf,
+            &tr, &qf, 4,
         ))),
         info: None,
     }
@@ -66,10 +66,10 @@ fn without_a_plan_it_holds_against_gravity() {
     let cmd = commands(&out)[0];
     assert_eq!(cmd.step, 0);
     assert_eq!(cmd.goal_id, 0);
-    assert_eq!(cmd.q_ref, q0().iter().copied().collect::<Vec<_>>());
+    assert_eq!(cmd.q_ref, list4(&q0()));
     assert_eq!(cmd.qd_ref, vec![0.0; 4]);
     assert_eq!(cmd.feedback, vec![0.0; 4]);
-    let g = wmra_model::dynamics::gravity_terms(&Model::default(), &q0());
+    let g = wmra_model::chain::dynamics::gravity_terms(&Chain::default(), &q0());
     for j in 0..4 {
         approx::assert_relative_eq!(cmd.tau[j], g[j], epsilon = 1e-12);
     }
@@ -128,7 +128,7 @@ fn repeated_and_earlier_states_get_the_same_command_again() {
 #[test]
 fn the_command_is_a_pure_function_of_state_and_plans() {
     // `a` lives through the run; `b` starts at step 400 with the history, in another order.
-    let q = q0() + Vector4::new(0.01, -0.02, 0.0, 0.001);
+    let q = q0() + Vector5::new(0.01, -0.02, 0.0, 0.001, 0.0);
     let mut a = controller();
     a.on_state(&state(0, q, vec![1]));
     a.on_plan(&plan_result(1, 0));
@@ -285,7 +285,7 @@ fn conflicting_plan_is_an_event_and_the_first_is_kept() {
 #[test]
 fn huge_torque_is_published_with_one_warning() {
     let mut c = controller();
-    let far = q0() + Vector4::new(1.0, 1.0, 1.0, 0.3);
+    let far = q0() + Vector5::new(1.0, 1.0, 1.0, 0.3, 0.0);
     c.on_plan(&plan_result(1, 0));
     let out = c.on_state(&state(1, far, vec![]));
     assert_eq!(commands(&out).len(), 1);

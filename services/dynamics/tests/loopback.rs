@@ -11,8 +11,9 @@ use std::time::Duration;
 
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Pub, Sub, ZenohArgs};
 use wmra_dynamics::{Config, Params};
+use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
-use wmra_model::{Model, Vector4};
+use wmra_model::Vector5;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
 
@@ -104,7 +105,7 @@ fn dynamics_config(topics: &Topics) -> Config {
     Config {
         topics: topics.clone(),
         instance: "main".into(),
-        model: Model::default(),
+        model: Chain::default(),
         params: Params {
             plan_timeout: 0.5,
             history_timeout: 3.0,
@@ -164,7 +165,7 @@ async fn plan_result_and_state_give_a_torque_command() {
             "{}",
             ev.message
         );
-        let mut bad = state(0, q0(), Vector4::zeros(), vec![]);
+        let mut bad = state(0, q0(), Vector5::zeros(), vec![]);
         bad.qd = vec![0.0, 0.0, f64::INFINITY, 0.0];
         within("put", c.state.put(&bad)).await.expect("put");
         let ev = c.event("dynamics/main", "invalid_state").await;
@@ -173,7 +174,7 @@ async fn plan_result_and_state_give_a_torque_command() {
         // No plan: hold.
         within(
             "put",
-            c.state.put(&state(0, q0(), Vector4::zeros(), vec![])),
+            c.state.put(&state(0, q0(), Vector5::zeros(), vec![])),
         )
         .await
         .expect("put");
@@ -183,19 +184,19 @@ async fn plan_result_and_state_give_a_torque_command() {
         // A state admitting goal 5 waits for its plan, then is answered.
         within(
             "put",
-            c.state.put(&state(10, q0(), Vector4::zeros(), vec![5])),
+            c.state.put(&state(10, q0(), Vector5::zeros(), vec![5])),
         )
         .await
         .expect("put");
         tokio::time::sleep(Duration::from_millis(100)).await;
-        let qf = Vector4::new(1.3, 0.4, 1.0, 0.2);
+        let qf = Vector5::new(1.3, 0.4, 1.0, 0.2, 0.0);
         let tr = Trajectory::cubic(0.01, q0(), qf, 1.0).expect("valid");
         let result = v1::PlanResult {
             header: Some(wmra_proto::header("planner/default")),
             goal_id: 5,
             step: 10,
             outcome: Some(v1::plan_result::Outcome::Trajectory(
-                wmra_proto::codec::trajectory_to_proto(&tr, &qf),
+                wmra_proto::codec::trajectory_to_proto(&tr, &qf, 4),
             )),
             info: None,
         };
@@ -205,15 +206,19 @@ async fn plan_result_and_state_give_a_torque_command() {
         assert_eq!(cmd.tau, cmd.feedforward);
         assert_eq!(cmd.feedback, vec![0.0; 4]);
         let s = tr.sample(0.01);
-        let ff = wmra_model::dynamics::inverse_dynamics(&Model::default(), &s.q, &s.qd, &s.qdd);
-        assert_eq!(cmd.feedforward, ff.iter().copied().collect::<Vec<_>>());
+        let ff =
+            wmra_model::chain::dynamics::inverse_dynamics(&Chain::default(), &s.q, &s.qd, &s.qdd);
+        assert_eq!(
+            cmd.feedforward,
+            ff.iter().take(4).copied().collect::<Vec<_>>()
+        );
         assert_eq!((cmd.latest_goal_id, cmd.reference_end_t), (5, Some(1.01)));
 
         // Goal 6 gets no plan at all: after plan_timeout it ends rejected, naming the wait.
         let asked = std::time::Instant::now();
         within(
             "put",
-            c.state.put(&state(20, q0(), Vector4::zeros(), vec![6])),
+            c.state.put(&state(20, q0(), Vector5::zeros(), vec![6])),
         )
         .await
         .expect("put");
