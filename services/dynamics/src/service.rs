@@ -53,7 +53,9 @@ pub async fn run(
                 Ok(s) => {
                     let mut out = Vec::new();
                     let epoch = wmra_proto::epoch_of(&s);
-                    if ctl.epoch().is_none_or(|e| epoch > e) && valid::joint_state(&s, ctl.dof()).is_ok() {
+                    if ctl.epoch().is_none_or(|e| epoch > e)
+                        && valid::joint_state(&s, ctl.dof()).is_ok()
+                    {
                         // A new run (or this service's first state): start afresh from the
                         // planners' history of that run.
                         out.extend(ctl.begin_epoch(epoch));
