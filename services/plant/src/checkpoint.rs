@@ -13,13 +13,15 @@
 //! torque a pure function of the state and the plans (ARCHITECTURE.md).
 //!
 //! Format: `{"format": 1, ...}`; a file of another format (a newer build's) is refused with
-//! the versions named, never guessed at. No I/O here beyond the file itself.
+//! the versions named, never guessed at. The joint lists (`q`, `qd`, `applied`) have the
+//! model's `dof` entries (4, or 5 with the rail), so a checkpoint of today's model is the same
+//! file as before the chain. No I/O here beyond the file itself.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use wmra_model::Model;
+use wmra_model::chain::Chain;
 
 use crate::params::Params;
 
@@ -110,12 +112,13 @@ pub struct Checkpoint {
     pub step: u64,
     /// The last step published before the checkpoint (goals arriving now are admitted after it).
     pub published: Option<u64>,
-    /// Joint positions at `step`.
-    pub q: [f64; 4],
-    /// Joint velocities at `step`.
-    pub qd: [f64; 4],
-    /// The torque held over step `step - 1` (`JointState.applied_tau` of `step`).
-    pub applied: Option<[f64; 4]>,
+    /// Joint positions at `step` (the model's `dof` entries).
+    pub q: Vec<f64>,
+    /// Joint velocities at `step` (`dof` entries).
+    pub qd: Vec<f64>,
+    /// The torque held over step `step - 1` (`JointState.applied_tau` of `step`; `dof`
+    /// entries).
+    pub applied: Option<Vec<f64>>,
     /// Admitted goals, in admission order.
     pub goals: Vec<SavedGoal>,
     /// The goal status of the last accepted torque.
@@ -134,7 +137,13 @@ pub struct Checkpoint {
 }
 
 /// The parameters and model a run's steps depend on, as one string (compared on resume).
-pub fn physics(model: &Model, params: &Params) -> String {
+///
+/// It is JSON: the arm's parameters (`model`), the plant's parameters (the initial state and
+/// end stops as integrated, `dof` entries each) and, on a chain other than today's straight
+/// track, the track's pieces (`track`, when the track is not today's line) and the rail
+/// (`rail`, with one). For today's model the string is the one it was before the chain, so
+/// its checkpoints still resume.
+pub fn physics(model: &Chain, params: &Params) -> String {
     #[derive(Serialize)]
     struct Physics {
         /// `Debug` of the model's parameters (f64 `Debug` is the shortest exact form).
@@ -142,31 +151,57 @@ pub fn physics(model: &Model, params: &Params) -> String {
         dt: f64,
         substeps: u32,
         mode: crate::params::ClockModeParam,
-        initial_q: [f64; 4],
-        initial_qd: [f64; 4],
+        initial_q: Vec<f64>,
+        initial_qd: Vec<f64>,
         stop_at_rest: bool,
         rest_velocity: f64,
         max_steps: u64,
         torque_bound_factor: f64,
         hold_deceleration: f64,
-        end_stops: ([f64; 4], [f64; 4]),
+        end_stops: (Vec<f64>, Vec<f64>),
+        /// `Debug` of the track's pieces, unless it is today's straight line.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        track: Option<String>,
+        /// `Debug` of the rail, when there is one.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        rail: Option<String>,
     }
+    let dof = model.dof();
+    let list = |v: &[f64]| v.iter().take(dof).copied().collect::<Vec<f64>>();
     let stops = params.end_stops();
+    let s = params.initial_state(model);
     let p = Physics {
-        model: format!("{:?}", model.params()),
+        model: format!("{:?}", model.model().params()),
         dt: params.dt,
         substeps: params.substeps,
         mode: params.mode,
-        initial_q: params.initial_q,
-        initial_qd: params.initial_qd,
+        initial_q: list(s.q.as_slice()),
+        initial_qd: list(s.qd.as_slice()),
         stop_at_rest: params.stop_at_rest,
         rest_velocity: params.rest_velocity,
         max_steps: params.max_steps,
         torque_bound_factor: params.torque_bound_factor,
         hold_deceleration: params.hold_deceleration,
-        end_stops: (stops.stiffness, stops.damping),
+        end_stops: (list(&stops.stiffness), list(&stops.damping)),
+        track: (!model.track().is_straight_y()).then(|| format!("{:?}", model.track().pieces())),
+        rail: model.rail().map(|r| format!("{r:?}")),
     };
     serde_json::to_string(&p).unwrap_or_default()
+}
+
+/// The part of the physics that differs first between two fingerprints ([`physics`]): the
+/// track, the rail, or else the model and plant parameters as a whole.
+fn physics_field(a: &str, b: &str) -> &'static str {
+    let parse = |s: &str| serde_json::from_str::<serde_json::Value>(s).ok();
+    let (a, b) = (parse(a), parse(b));
+    let part = |v: &Option<serde_json::Value>, k: &str| v.as_ref().and_then(|v| v.get(k)).cloned();
+    if part(&a, "track") != part(&b, "track") {
+        "physics.track (the model file's [track])"
+    } else if part(&a, "rail") != part(&b, "rail") {
+        "physics.rail (the model file's [rail])"
+    } else {
+        "physics (model and plant parameters)"
+    }
 }
 
 /// The checkpoint file of run `run` in `dir`.
@@ -274,7 +309,7 @@ impl Checkpoint {
         }
         if self.physics != physics {
             return Err(mismatch(
-                "physics (model and plant parameters)",
+                physics_field(&self.physics, physics),
                 self.physics.clone(),
                 physics.to_string(),
             ));
@@ -299,9 +334,9 @@ mod tests {
             epoch: 42,
             step: 1000,
             published: Some(999),
-            q: [0.1, 1.0 / 3.0, std::f64::consts::PI, 5e-324],
-            qd: [-0.0, 1e-300, 2.5, -7.123456789012345],
-            applied: Some([0.1 + 0.2, 1e308, -1e-308, 0.0]),
+            q: vec![0.1, 1.0 / 3.0, std::f64::consts::PI, 5e-324],
+            qd: vec![-0.0, 1e-300, 2.5, -7.123456789012345],
+            applied: Some(vec![0.1 + 0.2, 1e308, -1e-308, 0.0]),
             goals: vec![SavedGoal {
                 id: 1,
                 step: 0,
@@ -313,11 +348,11 @@ mod tests {
             missed_deadlines: 0,
             user_paused: false,
             stop: false,
-            physics: physics(&Model::default(), &Params::default()),
+            physics: physics(&Chain::default(), &Params::default()),
         }
     }
 
-    fn bits(a: &[f64; 4]) -> Vec<u64> {
+    fn bits(a: &[f64]) -> Vec<u64> {
         a.iter().map(|x| x.to_bits()).collect()
     }
 
@@ -330,7 +365,10 @@ mod tests {
         let back = Checkpoint::read(&path).expect("read").expect("there");
         assert_eq!(bits(&back.q), bits(&c.q));
         assert_eq!(bits(&back.qd), bits(&c.qd));
-        assert_eq!(back.applied.map(|a| bits(&a)), c.applied.map(|a| bits(&a)));
+        assert_eq!(
+            back.applied.as_deref().map(bits),
+            c.applied.as_deref().map(bits)
+        );
         assert_eq!(back, c);
         // No temporary file is left behind.
         let names: Vec<String> = std::fs::read_dir(&dir)
@@ -363,7 +401,7 @@ mod tests {
         assert!(e.to_string().contains("not a valid checkpoint"), "{e}");
 
         let c = sample();
-        let phys = physics(&Model::default(), &Params::default());
+        let phys = physics(&Chain::default(), &Params::default());
         c.check(p, "r", &phys, None).expect("same run");
         c.check(p, "r", &phys, Some(42)).expect("same epoch");
         let e = c.check(p, "other", &phys, None).expect_err("run");
@@ -373,7 +411,7 @@ mod tests {
             ..Params::default()
         };
         let e = c
-            .check(p, "r", &physics(&Model::default(), &slow), None)
+            .check(p, "r", &physics(&Chain::default(), &slow), None)
             .expect_err("dt");
         assert!(e.to_string().contains("physics"), "{e}");
         let e = c.check(p, "r", &phys, Some(7)).expect_err("epoch");

@@ -4,9 +4,10 @@
 
 use std::collections::BTreeMap;
 
-use wmra_model::dynamics;
-use wmra_model::integrator::{plant_step, EndStops, State};
-use wmra_model::{Model, Vector4, JOINT_NAMES, NDOF};
+use wmra_model::chain::dynamics as chain_dynamics;
+use wmra_model::chain::integrator::{plant_step, ChainEndStops, ChainState};
+use wmra_model::chain::Chain;
+use wmra_model::{dynamics, Vector4, Vector5};
 use wmra_proto::{v1, valid};
 
 use crate::checkpoint::{self, Checkpoint, SavedGoal, SavedStatus};
@@ -26,13 +27,13 @@ pub struct Admission {
 /// What the plant does with a received torque command.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TorqueVerdict {
-    /// Integrate with it.
-    Accept(Vector4<f64>),
+    /// Integrate with it (slots `0..dof`; slot 4 is 0 at 4 DOF).
+    Accept(Vector5<f64>),
     /// Not for the current step (stale or duplicate): ignore it.
     Ignore,
     /// For the current step but invalid or absurd: refuse it (the reason names the field and the
     /// bound) and integrate with the given safe-hold torque instead.
-    Refuse(String, Vector4<f64>),
+    Refuse(String, Vector5<f64>),
 }
 
 /// Where the goals stand, as the last accepted TorqueCommand says.
@@ -46,12 +47,12 @@ struct GoalStatus {
 /// The plant's state and bookkeeping.
 #[derive(Debug, Clone)]
 pub struct Clock {
-    model: Model,
+    model: Chain,
     params: Params,
-    stops: EndStops,
+    stops: ChainEndStops,
     epoch: u64,
     step: u64,
-    state: State,
+    state: ChainState,
     published: Option<u64>,
     /// Admission step of every admitted goal, and the goals of each step in admission order.
     goal_step: BTreeMap<u64, u64>,
@@ -65,18 +66,17 @@ pub struct Clock {
     reported: std::collections::BTreeSet<u64>,
     missed: u64,
     /// The torque held over the last integrated step.
-    applied: Option<Vector4<f64>>,
+    applied: Option<Vector5<f64>>,
     user_paused: bool,
     stop: bool,
 }
 
 impl Clock {
-    /// A clock at step 0 in the initial state of `params`, for run generation `epoch`.
-    pub fn new(model: Model, params: Params, epoch: u64) -> Self {
-        let state = State {
-            q: Vector4::from(params.initial_q),
-            qd: Vector4::from(params.initial_qd),
-        };
+    /// A clock on `model` at step 0 in the initial state of `params`
+    /// ([`Params::initial_state`]), for run generation `epoch`. `params` are expected to
+    /// validate against `model` ([`wmra_bus::ServiceParams::validate`]).
+    pub fn new(model: Chain, params: Params, epoch: u64) -> Self {
+        let state = params.initial_state(&model);
         Self {
             stops: params.end_stops(),
             model,
@@ -106,6 +106,14 @@ impl Clock {
     pub fn params(&self) -> &Params {
         &self.params
     }
+    /// The chain it integrates.
+    pub fn model(&self) -> &Chain {
+        &self.model
+    }
+    /// The chain's DOF count: the entries of every joint vector on the wire.
+    pub fn dof(&self) -> usize {
+        self.model.dof()
+    }
     /// Current step.
     pub fn step(&self) -> u64 {
         self.step
@@ -114,8 +122,8 @@ impl Clock {
     pub fn t(&self) -> f64 {
         self.step as f64 * self.params.dt
     }
-    /// Current state.
-    pub fn state(&self) -> &State {
+    /// Current state (slot 4 is 0 at 4 DOF).
+    pub fn state(&self) -> &ChainState {
         &self.state
     }
     /// The clock mode as a message enum.
@@ -183,9 +191,10 @@ impl Clock {
             &self.state,
             admitted,
         );
+        let dof = self.dof();
         msg.applied_tau = self
             .applied
-            .map(|t| t.iter().copied().collect())
+            .map(|t| t.iter().take(dof).copied().collect())
             .unwrap_or_default();
         msg.latest_goal = self.latest_goal().map(|id| v1::AdmittedGoal {
             goal_id: id,
@@ -253,6 +262,7 @@ impl Clock {
         let Some(ids) = self.by_step.get(&self.step) else {
             return Vec::new();
         };
+        let dof = self.dof();
         ids.iter()
             .filter_map(|id| self.goal_msgs.get(id))
             .map(|(goal, planner)| {
@@ -262,8 +272,8 @@ impl Clock {
                         header: Some(header.clone()),
                         step: self.step,
                         t: self.t(),
-                        q: self.state.q.iter().copied().collect(),
-                        qd: self.state.qd.iter().copied().collect(),
+                        q: self.state.q.iter().take(dof).copied().collect(),
+                        qd: self.state.qd.iter().take(dof).copied().collect(),
                         goal: Some(goal.clone()),
                     },
                 )
@@ -328,7 +338,7 @@ impl Clock {
 
     /// The safe hold at the current state: gravity compensation plus a brake that decelerates
     /// every coordinate at `hold_deceleration` (tau = G + V − M · rate · qd).
-    pub fn hold_torque(&self) -> Vector4<f64> {
+    pub fn hold_torque(&self) -> Vector5<f64> {
         hold_torque(&self.model, self.params.hold_deceleration, &self.state)
     }
 
@@ -339,7 +349,8 @@ impl Clock {
         if cmd.step != self.step || wmra_proto::epoch_of(cmd) != self.epoch {
             return TorqueVerdict::Ignore;
         }
-        let view = match valid::torque_command(cmd) {
+        let dof = self.dof();
+        let view = match valid::torque_command(cmd, dof) {
             Ok(v) => v,
             Err(e) => {
                 return TorqueVerdict::Refuse(
@@ -349,14 +360,15 @@ impl Clock {
             }
         };
         let tau = view.tau;
-        let effort = &self.model.limits().effort;
-        for i in 0..NDOF {
+        let effort = self.model.effort_limits();
+        let names = self.model.joint_names();
+        for i in 0..dof {
             let bound = self.params.torque_bound_factor * effort[i];
             if tau[i].abs() > bound {
                 return TorqueVerdict::Refuse(
                     format!(
                         "step {}: TorqueCommand.tau[{i}] ({}) = {} is absurd: beyond ±{bound} (torque_bound_factor {} × effort limit {})",
-                        self.step, JOINT_NAMES[i], tau[i], self.params.torque_bound_factor, effort[i]
+                        self.step, names[i], tau[i], self.params.torque_bound_factor, effort[i]
                     ),
                     self.hold_torque(),
                 );
@@ -385,15 +397,17 @@ impl Clock {
                 })
             })
             .collect();
+        let dof = self.dof();
+        let list = |v: &Vector5<f64>| v.iter().take(dof).copied().collect::<Vec<f64>>();
         Checkpoint {
             format: checkpoint::FORMAT,
             run: run.to_string(),
             epoch: self.epoch,
             step: self.step,
             published: self.published,
-            q: self.state.q.into(),
-            qd: self.state.qd.into(),
-            applied: self.applied.map(Into::into),
+            q: list(&self.state.q),
+            qd: list(&self.state.qd),
+            applied: self.applied.as_ref().map(list),
             goals,
             status: SavedStatus {
                 latest_goal_id: self.status.latest_goal_id,
@@ -409,16 +423,26 @@ impl Clock {
     }
 
     /// The clock a checkpoint describes (checked against the run and physics by the caller,
-    /// [`Checkpoint::check`]). The error names the goal whose bytes do not decode.
-    pub fn resume(model: Model, params: Params, cp: &Checkpoint) -> Result<Self, String> {
+    /// [`Checkpoint::check`]). The error names the goal whose bytes do not decode, or the
+    /// joint list without the model's `dof` entries.
+    pub fn resume(model: Chain, params: Params, cp: &Checkpoint) -> Result<Self, String> {
+        let dof = model.dof();
+        let joints = |field: &str, v: &[f64]| {
+            wmra_proto::check::joints(&format!("checkpoint {field}"), v, dof)
+                .map_err(|e| e.to_string())
+        };
         let mut c = Clock::new(model, params, cp.epoch);
         c.step = cp.step;
         c.published = cp.published;
-        c.state = State {
-            q: Vector4::from(cp.q),
-            qd: Vector4::from(cp.qd),
+        c.state = ChainState {
+            q: joints("q", &cp.q)?,
+            qd: joints("qd", &cp.qd)?,
         };
-        c.applied = cp.applied.map(Vector4::from);
+        c.applied = cp
+            .applied
+            .as_deref()
+            .map(|a| joints("applied", a))
+            .transpose()?;
         for g in &cp.goals {
             let goal: v1::Goal = prost::Message::decode(g.goal.as_slice())
                 .map_err(|e| format!("checkpoint goals[id = {}].goal: {e}", g.id))?;
@@ -439,7 +463,7 @@ impl Clock {
     }
 
     /// Integrate the current step under `tau` (held over the step) and move to the next.
-    pub fn advance(&mut self, tau: &Vector4<f64>) -> Result<(), dynamics::DynamicsError> {
+    pub fn advance(&mut self, tau: &Vector5<f64>) -> Result<(), dynamics::DynamicsError> {
         self.state = plant_step(
             &self.model,
             &self.stops,
@@ -454,11 +478,23 @@ impl Clock {
     }
 }
 
-/// The safe hold at state `s`: gravity compensation plus a brake that decelerates every
-/// coordinate at `rate` (1/s): tau = G + V − M · rate · qd.
-pub fn hold_torque(model: &Model, rate: f64, s: &State) -> Vector4<f64> {
-    let t = dynamics::terms(model, &s.q, &s.qd);
-    t.gravity + t.velocity - t.mass_matrix * (s.qd * rate)
+/// The safe hold at state `s` on `chain`: gravity compensation plus a brake that decelerates
+/// every coordinate at `rate` (1/s): tau = G + V − M · rate · qd, slots `0..dof` (slot 4 is 0
+/// at 4 DOF). On today's straight track this is today's 4-DOF arithmetic, bit for bit.
+pub fn hold_torque(chain: &Chain, rate: f64, s: &ChainState) -> Vector5<f64> {
+    if chain.is_straight() {
+        let v4 = |v: &Vector5<f64>| Vector4::new(v[0], v[1], v[2], v[3]);
+        let (q, qd) = (v4(&s.q), v4(&s.qd));
+        let t = dynamics::terms(chain.model(), &q, &qd);
+        let h = t.gravity + t.velocity - t.mass_matrix * (qd * rate);
+        return Vector5::new(h[0], h[1], h[2], h[3], 0.0);
+    }
+    let t = chain_dynamics::terms(chain, &s.q, &s.qd);
+    let mut h = t.gravity + t.velocity - t.mass_matrix * (s.qd * rate);
+    for x in h.iter_mut().skip(chain.dof()) {
+        *x = 0.0;
+    }
+    h
 }
 
 #[cfg(test)]
@@ -467,7 +503,7 @@ mod tests {
     use wmra_proto::check;
 
     fn clock() -> Clock {
-        Clock::new(Model::default(), Params::default(), 5)
+        Clock::new(Chain::default(), Params::default(), 5)
     }
     fn goal(id: u64, start: Option<f64>) -> v1::Goal {
         v1::Goal {
@@ -482,7 +518,7 @@ mod tests {
         v1::TorqueCommand {
             header: Some(wmra_proto::header_in("dynamics/main", 5)),
             step: c.step(),
-            tau: c.hold_torque().iter().copied().collect(),
+            tau: c.hold_torque().iter().take(c.dof()).copied().collect(),
             latest_goal_id: latest,
             reference_done: done,
             latest_goal_rejected: rejected.map(|r| v1::Rejection {
@@ -586,7 +622,7 @@ mod tests {
         c.advance(&tau).expect("step");
         let msg = c.state_message(wmra_proto::header("p"));
         assert_eq!(msg.step, 1);
-        assert_eq!(msg.applied_tau, tau.iter().copied().collect::<Vec<_>>());
+        assert_eq!(msg.applied_tau, tau.iter().take(4).copied().collect::<Vec<_>>());
     }
 
     #[test]
@@ -606,11 +642,11 @@ mod tests {
                 );
             }
             a.state_message(wmra_proto::header_in("p", 5));
-            let tau = a.hold_torque() + Vector4::new(0.01, -0.02, 0.03, 0.5);
+            let tau = a.hold_torque() + Vector5::new(0.01, -0.02, 0.03, 0.5, 0.0);
             a.advance(&tau).expect("step");
         }
         let cp = cp.expect("taken");
-        let mut b = Clock::resume(Model::default(), Params::default(), &cp).expect("resumes");
+        let mut b = Clock::resume(Chain::default(), Params::default(), &cp).expect("resumes");
         assert_eq!((b.step(), b.epoch()), (150, 5));
         assert_eq!(
             b.checkpoint("r"),
@@ -619,7 +655,7 @@ mod tests {
         );
         for _ in 150..400u64 {
             b.state_message(wmra_proto::header_in("p", 5));
-            let tau = b.hold_torque() + Vector4::new(0.01, -0.02, 0.03, 0.5);
+            let tau = b.hold_torque() + Vector5::new(0.01, -0.02, 0.03, 0.5, 0.0);
             b.advance(&tau).expect("step");
         }
         let bits = |c: &Clock| {

@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use wmra_model::Vector4;
+use wmra_model::Vector5;
 use wmra_proto::v1;
 use wmra_proto::valid::MAX_HISTORY_STEPS;
 
@@ -12,15 +12,18 @@ use wmra_proto::valid::MAX_HISTORY_STEPS;
 #[derive(Debug, Clone)]
 pub struct History {
     capacity: usize,
+    dof: usize,
     steps: VecDeque<v1::PlantStep>,
     finished: Option<v1::ClockStatus>,
 }
 
 impl History {
-    /// Keep at most `capacity` steps (at least 1).
-    pub fn new(capacity: usize) -> Self {
+    /// Keep at most `capacity` steps (at least 1) of a model with `dof` coordinates (the
+    /// entries of each torque kept).
+    pub fn new(capacity: usize, dof: usize) -> Self {
         Self {
             capacity: capacity.max(1),
+            dof,
             steps: VecDeque::new(),
             finished: None,
         }
@@ -46,10 +49,11 @@ impl History {
         }
     }
 
-    /// The torque held over step `k` (the accepted command, or the safe hold).
-    pub fn on_torque(&mut self, k: u64, tau: &Vector4<f64>) {
+    /// The torque held over step `k` (the accepted command, or the safe hold): its first
+    /// `dof` entries.
+    pub fn on_torque(&mut self, k: u64, tau: &Vector5<f64>) {
         if let Some(pos) = self.position(k) {
-            self.steps[pos].tau = tau.iter().copied().collect();
+            self.steps[pos].tau = tau.iter().take(self.dof).copied().collect();
         }
     }
 
@@ -134,19 +138,22 @@ mod tests {
 
     #[test]
     fn the_history_keeps_the_last_steps_and_answers_from_a_step() {
-        let mut h = History::new(5000);
+        let mut h = History::new(5000, 4);
         for k in 0..6000 {
             h.on_state(&state(k));
-            h.on_torque(k, &Vector4::from([k as f64; 4]));
+            h.on_torque(k, &Vector5::new(k as f64, k as f64, k as f64, k as f64, 0.0));
         }
         assert_eq!(h.oldest(), Some(1000));
         let header = wmra_proto::header_in("plant/main", 3);
         let r = h.replies(&header, 1500);
         assert_eq!(r.len(), 2, "4500 steps in chunks of 4096");
         assert_eq!(r[0].steps.len() + r[1].steps.len(), 4500);
-        let first = wmra_proto::valid::state_history(&r[0]).expect("valid");
+        let first = wmra_proto::valid::state_history(&r[0], 4).expect("valid");
         assert_eq!(first.steps[0].1.step, 1500);
-        assert_eq!(first.steps[0].2, Some(Vector4::from([1500.0; 4])));
+        assert_eq!(
+            first.steps[0].2,
+            Some(Vector5::new(1500.0, 1500.0, 1500.0, 1500.0, 0.0))
+        );
         assert!(r[1].finished.is_none());
         h.on_finished(v1::ClockStatus {
             phase: v1::ClockPhase::Finished as i32,

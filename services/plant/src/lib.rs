@@ -1,8 +1,10 @@
 //! `wmra-plant`: the simulated arm and the owner of sim time.
 //!
-//! It integrates the forward dynamics of `wmra-model` with its RK4 plant step (joint limits and
-//! the track's ends are physical: one-sided spring-dampers inside the ODE, see
-//! `wmra_model::integrator::end_stop_forces`), publishes a `JointState` per control step, admits
+//! It integrates the forward dynamics of the model's chain (`wmra_model::chain`: the arm on its
+//! track, straight or round the chair, and on the optional vertical rail) with its RK4 plant
+//! step (joint limits, the track's ends and the rail's are physical: one-sided spring-dampers
+//! inside the ODE, see `wmra_model::chain::integrator::end_stop_forces`), publishes a
+//! `JointState` per control step (joint vectors of the model's `dof` entries, 4 or 5), admits
 //! goals at a step (forwarding each to its planner as an `Admission`), and in lockstep mode (the
 //! default) integrates step `k → k+1` only once the `TorqueCommand` for step `k` is there; it
 //! learns where the goals stand from that torque stream alone. See ARCHITECTURE.md for the
@@ -31,8 +33,9 @@ use std::time::Duration;
 
 use tokio::time::Instant;
 use wmra_bus::{EventSpec, Liveness, Node, ServiceConfig, ServiceParams};
-use wmra_model::integrator::{plant_step, State};
-use wmra_model::{kinematics, Model, Vector4};
+use wmra_model::chain::integrator::{plant_step, ChainState};
+use wmra_model::chain::Chain;
+use wmra_model::Vector5;
 use wmra_proto::topics::service;
 use wmra_proto::v1;
 
@@ -61,15 +64,15 @@ pub struct Outcome {
     pub reason: String,
     /// Realtime mode: steps whose torque missed its deadline.
     pub missed_deadlines: u64,
-    /// The last state published.
-    pub final_state: State,
+    /// The last state published (slot 4 is 0 at 4 DOF).
+    pub final_state: ChainState,
     /// When the run ended because the latest goal was rejected: its `(code, reason)`.
     pub rejection: Option<(String, String)>,
 }
 
 /// What happened while waiting for the torque of the current step.
 enum Wait {
-    Torque(Vector4<f64>),
+    Torque(Vector5<f64>),
     Shutdown,
     /// No torque within `step_timeout`: the reason.
     GaveUp(String),
@@ -146,6 +149,7 @@ pub async fn run(
         waiting: WaitingGoals::default(),
         history: history::History::new(
             usize::try_from(cfg.params.history_steps).unwrap_or(usize::MAX),
+            cfg.model.dof(),
         ),
         queryable,
         checkpoint: checkpoint_path,
@@ -440,7 +444,7 @@ fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
 }
 
 /// Take a torque command for the current step (checked; a refused one gives the safe hold).
-async fn accept(io: &Io, clock: &mut Clock, cmd: &v1::TorqueCommand) -> Option<Vector4<f64>> {
+async fn accept(io: &Io, clock: &mut Clock, cmd: &v1::TorqueCommand) -> Option<Vector5<f64>> {
     match clock.check_torque(cmd) {
         TorqueVerdict::Accept(tau) => Some(tau),
         TorqueVerdict::Ignore => {
@@ -529,7 +533,7 @@ async fn wait_lockstep(
     let mut deadline = Instant::now() + timeout;
     let mut resent = 0u32;
     let mut peer_paused = false;
-    let mut tau: Option<Vector4<f64>> = None;
+    let mut tau: Option<Vector5<f64>> = None;
     loop {
         if let Some(t) = tau {
             if !clock.user_paused() {
@@ -603,7 +607,7 @@ async fn wait_realtime(
     deadline: Instant,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
 ) -> anyhow::Result<Option<Wait>> {
-    let mut tau: Option<Vector4<f64>> = None;
+    let mut tau: Option<Vector5<f64>> = None;
     loop {
         let next_goal = io.waiting.next_deadline();
         tokio::select! {
@@ -625,22 +629,24 @@ async fn wait_realtime(
     }
 }
 
-/// The state message for `s` at `step`.
+/// The state message for `s` at `step` on `model`: `q`, `qd` of the chain's `dof` entries,
+/// the tool position from the chain's kinematics.
 pub fn state_message(
-    model: &Model,
+    model: &Chain,
     header: v1::Header,
     step: u64,
     t: f64,
-    s: &State,
+    s: &ChainState,
     admitted: Vec<v1::AdmittedGoal>,
 ) -> v1::JointState {
-    let tool = kinematics::tool_position(model, &s.q);
+    let dof = model.dof();
+    let tool = model.tool_position(&s.q);
     v1::JointState {
         header: Some(header),
         step,
         t,
-        q: s.q.iter().copied().collect(),
-        qd: s.qd.iter().copied().collect(),
+        q: s.q.iter().take(dof).copied().collect(),
+        qd: s.qd.iter().take(dof).copied().collect(),
         tool: Some(wmra_proto::check::to_vec3([tool.x, tool.y, tool.z])),
         admitted_goals: admitted,
         applied_tau: Vec::new(),
@@ -650,11 +656,11 @@ pub fn state_message(
 
 /// One plant step exactly as the plant takes it (tests hold recorded runs against this).
 pub fn step_once(
-    model: &Model,
+    model: &Chain,
     params: &Params,
-    s: &State,
-    tau: &Vector4<f64>,
-) -> Result<State, wmra_model::dynamics::DynamicsError> {
+    s: &ChainState,
+    tau: &Vector5<f64>,
+) -> Result<ChainState, wmra_model::dynamics::DynamicsError> {
     plant_step(
         model,
         &params.end_stops(),

@@ -2,12 +2,14 @@
 
 use serde::{Deserialize, Serialize};
 use wmra_bus::{ParamsError, ServiceParams};
-use wmra_model::integrator::EndStops;
-use wmra_model::{Model, JOINT_NAMES, NDOF};
+use wmra_model::chain::integrator::{ChainEndStops, ChainState};
+use wmra_model::chain::{Chain, S, Z_B};
+use wmra_model::{Vector5, NDOF};
 
 /// The documented home pose `[theta1, theta2, theta3, y_b]` = [90°, 45°, 90°, 0 m]: the arm
 /// folded over its turntable, turned to the middle of theta1's range (largest margin to both
-/// limits), the carriage at the start of the track.
+/// limits), the carriage at the start of the track. The default `initial_q` on today's
+/// straight track; on another chain see [`home`].
 pub const HOME: [f64; NDOF] = [
     std::f64::consts::FRAC_PI_2,
     std::f64::consts::FRAC_PI_4,
@@ -47,10 +49,12 @@ pub struct Params {
     pub mode: ClockModeParam,
     /// When to start.
     pub start: StartParam,
-    /// Initial joint position, Theta order (rad, rad, rad, m); must be within the limits.
-    pub initial_q: [f64; NDOF],
-    /// Initial joint velocity.
-    pub initial_qd: [f64; NDOF],
+    /// Initial joint position, q order (rad, rad, rad, m, and m for `z_b` with the rail):
+    /// exactly the model's `dof` entries, each within its limit. Absent: [`home`] (today's
+    /// [`HOME`] on the straight track).
+    pub initial_q: Option<Vec<f64>>,
+    /// Initial joint velocity: exactly `dof` finite entries. Absent: at rest.
+    pub initial_qd: Option<Vec<f64>>,
     /// Finish once every admitted goal's path has ended and the arm is at rest.
     pub stop_at_rest: bool,
     /// At rest: every |qd_i| at most this (rad/s, m/s). > 0.
@@ -76,10 +80,13 @@ pub struct Params {
     /// Services (by name, e.g. `"bridge"`) that must be alive, as seen by the plant, before it
     /// starts stepping — so that a recorder misses no step. The dynamics service always is.
     pub wait_for: Vec<String>,
-    /// End-stop stiffness override (default: `EndStops::default()`).
-    pub end_stop_stiffness: Option<[f64; NDOF]>,
-    /// End-stop damping override.
-    pub end_stop_damping: Option<[f64; NDOF]>,
+    /// End-stop stiffness override, q order, exactly `dof` entries (default:
+    /// `ChainEndStops::default()`: today's `EndStops::default()` for the first four, the
+    /// rail's 5e5 N/m for `z_b`).
+    pub end_stop_stiffness: Option<Vec<f64>>,
+    /// End-stop damping override, q order, exactly `dof` entries (default: today's for the
+    /// first four, the rail's 700 N·s/m).
+    pub end_stop_damping: Option<Vec<f64>>,
     /// Write a checkpoint into this folder (`<run>.plant.json`) every `checkpoint_every` steps
     /// and at every admission (`wmra plant --checkpoint DIR`).
     pub checkpoint_dir: Option<std::path::PathBuf>,
@@ -116,8 +123,8 @@ impl Default for Params {
             substeps: 1,
             mode: ClockModeParam::Lockstep,
             start: StartParam::Immediately,
-            initial_q: HOME,
-            initial_qd: [0.0; NDOF],
+            initial_q: None,
+            initial_qd: None,
             stop_at_rest: false,
             rest_velocity: 1e-4,
             max_steps: 10_000_000,
@@ -152,15 +159,25 @@ fn in_range(field: &str, v: f64, lo_open: f64, hi: f64) -> Result<(), ParamsErro
 impl ServiceParams for Params {
     const SERVICE: &'static str = "plant";
 
-    /// Check every bound (the initial pose against the model's limits).
-    fn validate(&self, model: &Model) -> Result<(), ParamsError> {
+    /// Check every bound (the initial pose against the model's limits; every joint list has
+    /// the model's `dof` entries).
+    fn validate(&self, model: &Chain) -> Result<(), ParamsError> {
         in_range("dt", self.dt, 0.0, 0.1)?;
         if !(1..=1000).contains(&self.substeps) {
             return Err(bad("substeps", self.substeps, "in 1..=1000"));
         }
-        for (i, name) in JOINT_NAMES.iter().enumerate() {
-            let r = model.limits().position[i];
-            let v = self.initial_q[i];
+        for (name, list) in [
+            ("initial_q", &self.initial_q),
+            ("initial_qd", &self.initial_qd),
+        ] {
+            dof_entries(model, name, list.as_deref())?;
+        }
+        let q = self.initial_q(model);
+        let qd = self.initial_qd(model);
+        let limits = model.position_limits();
+        for (i, name) in model.joint_names().iter().enumerate() {
+            let r = limits[i];
+            let v = q[i];
             if !v.is_finite() || !r.contains(v, 0.0) {
                 return Err(bad(
                     &format!("initial_q[{i}] ({name})"),
@@ -168,7 +185,7 @@ impl ServiceParams for Params {
                     &format!("within the limit [{}, {}]", r.min, r.max),
                 ));
             }
-            let w = self.initial_qd[i];
+            let w = qd[i];
             if !w.is_finite() {
                 return Err(bad(&format!("initial_qd[{i}]"), w, "finite"));
             }
@@ -232,9 +249,10 @@ impl ServiceParams for Params {
             }
         }
         for (name, arr) in [
-            ("end_stop_stiffness", self.end_stop_stiffness),
-            ("end_stop_damping", self.end_stop_damping),
+            ("end_stop_stiffness", &self.end_stop_stiffness),
+            ("end_stop_damping", &self.end_stop_damping),
         ] {
+            dof_entries(model, name, arr.as_deref())?;
             if let Some(a) = arr {
                 for (i, v) in a.iter().enumerate() {
                     if !(v.is_finite() && *v >= 0.0) {
@@ -247,14 +265,85 @@ impl ServiceParams for Params {
     }
 }
 
-impl Params {
-    /// The end stops to integrate with.
-    pub fn end_stops(&self) -> EndStops {
-        let d = EndStops::default();
-        EndStops {
-            stiffness: self.end_stop_stiffness.unwrap_or(d.stiffness),
-            damping: self.end_stop_damping.unwrap_or(d.damping),
+/// A joint list given for `key` must have the model's `dof` entries (absent is fine).
+fn dof_entries(model: &Chain, key: &str, list: Option<&[f64]>) -> Result<(), ParamsError> {
+    let dof = model.dof();
+    match list {
+        Some(v) if v.len() != dof => Err(bad(
+            key,
+            format!("{v:?}"),
+            &format!(
+                "{dof} entries: the model has {dof} DOF [{}]",
+                model.joint_names().join(", ")
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// A joint list of `dof` entries as a 5-vector: slots `0..dof` from `list` where it has them,
+/// else from `default`; slot 4 is 0 at 4 DOF.
+fn joints(dof: usize, list: Option<&[f64]>, default: &Vector5<f64>) -> Vector5<f64> {
+    let mut out = Vector5::zeros();
+    for i in 0..dof {
+        out[i] = list.and_then(|l| l.get(i)).copied().unwrap_or(default[i]);
+    }
+    out
+}
+
+/// The default initial pose on `chain`. On today's straight track (no rail) it is [`HOME`]
+/// as it stands. On any other chain it is HOME's arm angles, with `s` = HOME's `y_b` (0 m)
+/// clamped into the track's range (`limits.track_m`, else `[0, L]`) and, with the rail,
+/// `z_b` = 0 m clamped into the rail's range (`rail.z_m`).
+pub fn home(chain: &Chain) -> Vector5<f64> {
+    let mut q = Vector5::new(HOME[0], HOME[1], HOME[2], HOME[3], 0.0);
+    if !chain.is_straight() {
+        let lim = chain.position_limits();
+        q[S] = q[S].clamp(lim[S].min, lim[S].max);
+        if chain.dof() > Z_B {
+            q[Z_B] = q[Z_B].clamp(lim[Z_B].min, lim[Z_B].max);
         }
+    }
+    q
+}
+
+impl Params {
+    /// The initial position on `chain`: `initial_q`, or [`home`] when absent. (Slots `0..dof`;
+    /// parameters that did not validate against `chain` fill what `initial_q` lacks from the
+    /// default.)
+    pub fn initial_q(&self, chain: &Chain) -> Vector5<f64> {
+        joints(chain.dof(), self.initial_q.as_deref(), &home(chain))
+    }
+
+    /// The initial velocity on `chain`: `initial_qd`, or at rest when absent.
+    pub fn initial_qd(&self, chain: &Chain) -> Vector5<f64> {
+        joints(chain.dof(), self.initial_qd.as_deref(), &Vector5::zeros())
+    }
+
+    /// The state the run starts in on `chain`.
+    pub fn initial_state(&self, chain: &Chain) -> ChainState {
+        ChainState {
+            q: self.initial_q(chain),
+            qd: self.initial_qd(chain),
+        }
+    }
+
+    /// The end stops to integrate with: `ChainEndStops::default()` with the entries of
+    /// `end_stop_stiffness` / `end_stop_damping` over the first ones (the model's `dof`, once
+    /// validated).
+    pub fn end_stops(&self) -> ChainEndStops {
+        let mut s = ChainEndStops::default();
+        for (dst, src) in [
+            (&mut s.stiffness, &self.end_stop_stiffness),
+            (&mut s.damping, &self.end_stop_damping),
+        ] {
+            if let Some(v) = src {
+                for (d, x) in dst.iter_mut().zip(v) {
+                    *d = *x;
+                }
+            }
+        }
+        s
     }
 }
 
@@ -265,13 +354,13 @@ mod tests {
     #[test]
     fn defaults_are_valid() {
         Params::default()
-            .validate(&Model::default())
+            .validate(&Chain::default())
             .expect("defaults validate");
     }
 
     #[test]
     fn errors_name_field_and_bound() {
-        let m = Model::default();
+        let m = Chain::default();
         let e = Params::parse("dt = 0.5").expect("parses").validate(&m);
         let msg = e.expect_err("dt too large").to_string();
         assert!(
