@@ -622,7 +622,10 @@ mod tests {
         c.advance(&tau).expect("step");
         let msg = c.state_message(wmra_proto::header("p"));
         assert_eq!(msg.step, 1);
-        assert_eq!(msg.applied_tau, tau.iter().take(4).copied().collect::<Vec<_>>());
+        assert_eq!(
+            msg.applied_tau,
+            tau.iter().take(4).copied().collect::<Vec<_>>()
+        );
     }
 
     #[test]

@@ -141,7 +141,10 @@ mod tests {
         let mut h = History::new(5000, 4);
         for k in 0..6000 {
             h.on_state(&state(k));
-            h.on_torque(k, &Vector5::new(k as f64, k as f64, k as f64, k as f64, 0.0));
+            h.on_torque(
+                k,
+                &Vector5::new(k as f64, k as f64, k as f64, k as f64, 0.0),
+            );
         }
         assert_eq!(h.oldest(), Some(1000));
         let header = wmra_proto::header_in("plant/main", 3);

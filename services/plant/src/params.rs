@@ -383,4 +383,112 @@ mod tests {
         );
         assert!(Params::parse("mode = \"fast\"").is_err());
     }
+
+    /// A chain round a corner with the rail, its ranges excluding today's y_b = 0 and z_b = 0.
+    fn offset_rail() -> Chain {
+        Chain::from_toml_str(
+            r#"
+[limits]
+track_m = [0.2, 0.4]
+[[track.segment]]
+kind = "line"
+from = [0.0, 0.0]
+to = [0.0, 0.3]
+[[track.segment]]
+kind = "arc"
+center = [-0.1, 0.3]
+radius = 0.1
+from_deg = 0.0
+sweep_deg = 90.0
+[rail]
+z_m = [0.1, 0.3]
+"#,
+        )
+        .expect("a valid model")
+    }
+
+    #[test]
+    fn the_default_start_is_home_clamped_into_the_chains_ranges() {
+        let straight = Chain::default();
+        let h = Vector5::new(HOME[0], HOME[1], HOME[2], HOME[3], 0.0);
+        assert_eq!(home(&straight), h, "today's HOME on today's track");
+        let c = offset_rail();
+        assert_eq!(c.dof(), 5);
+        let q = home(&c);
+        assert_eq!(q, Vector5::new(HOME[0], HOME[1], HOME[2], 0.2, 0.1));
+        let p = Params::default();
+        p.validate(&c).expect("the default start validates");
+        assert_eq!(p.initial_state(&c), ChainState::at_rest(q));
+    }
+
+    #[test]
+    fn joint_lists_have_the_models_dof_entries() {
+        let four = Chain::default();
+        let five = offset_rail();
+        let e = Params::parse("initial_q = [1.5, 0.7, 1.5, 0.0, 0.0]")
+            .expect("parses")
+            .validate(&four)
+            .expect_err("5 entries at 4 DOF")
+            .to_string();
+        assert!(
+            e.contains("initial_q = [1.5, 0.7, 1.5, 0.0, 0.0] is invalid")
+                && e.contains("4 entries: the model has 4 DOF [theta1, theta2, theta3, y_b]"),
+            "{e}"
+        );
+        let e = Params::parse("initial_qd = [0.0, 0.0, 0.0, 0.0]")
+            .expect("parses")
+            .validate(&five)
+            .expect_err("4 entries at 5 DOF")
+            .to_string();
+        assert!(
+            e.contains("initial_qd =")
+                && e.contains("the model has 5 DOF [theta1, theta2, theta3, s, z_b]"),
+            "{e}"
+        );
+        for key in ["end_stop_stiffness", "end_stop_damping"] {
+            let e = Params::parse(&format!("{key} = [1.0, 2.0, 3.0, 4.0]"))
+                .expect("parses")
+                .validate(&five)
+                .expect_err("4 entries at 5 DOF")
+                .to_string();
+            assert!(
+                e.contains(&format!("{key} =")) && e.contains("5 DOF"),
+                "{e}"
+            );
+            let e = Params::parse(&format!("{key} = [1.0, 2.0, 3.0, 4.0, -5.0]"))
+                .expect("parses")
+                .validate(&five)
+                .expect_err("negative")
+                .to_string();
+            assert!(e.contains(&format!("{key}[4] = -5")), "{e}");
+        }
+        let p = Params::parse(
+            "end_stop_stiffness = [1.0, 2.0, 3.0, 4.0, 5.0]\nend_stop_damping = [0.1, 0.2, 0.3, 0.4, 0.5]",
+        )
+        .expect("parses");
+        p.validate(&five).expect("5 entries at 5 DOF");
+        let s = p.end_stops();
+        assert_eq!(
+            (s.stiffness, s.damping),
+            ([1.0, 2.0, 3.0, 4.0, 5.0], [0.1, 0.2, 0.3, 0.4, 0.5])
+        );
+        // At 4 DOF the four entries are today's, the unused fifth the default.
+        let p = Params::parse("end_stop_stiffness = [1.0, 2.0, 3.0, 4.0]").expect("parses");
+        p.validate(&four).expect("4 entries at 4 DOF");
+        let d = ChainEndStops::default();
+        assert_eq!(
+            p.end_stops().stiffness,
+            [1.0, 2.0, 3.0, 4.0, d.stiffness[4]]
+        );
+        assert_eq!(p.end_stops().damping, d.damping);
+        let e = Params::parse("initial_q = [1.5, 0.7, 1.5, 0.6, 0.2]")
+            .expect("parses")
+            .validate(&five)
+            .expect_err("s beyond track_m")
+            .to_string();
+        assert!(
+            e.contains("initial_q[3] (s) = 0.6") && e.contains("[0.2, 0.4]"),
+            "{e}"
+        );
+    }
 }
