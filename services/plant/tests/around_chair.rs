@@ -111,8 +111,8 @@ fn zero_torque_conserves_energy_round_the_corner() {
         clock.advance(&Vector5::zeros()).expect("step");
         let s = clock.state();
         drift = drift.max((e(&s.q, &s.qd) - e0).abs());
-        for i in 0..4 {
-            margin = margin.min(s.q[i] - lim[i].min).min(lim[i].max - s.q[i]);
+        for (q, r) in s.q.iter().zip(&lim).take(4) {
+            margin = margin.min(q - r.min).min(r.max - q);
         }
         assert_eq!((s.q[4], s.qd[4]), (0.0, 0.0));
     }
