@@ -202,3 +202,24 @@ fn the_script_drives_the_carriage_into_its_end_stop() {
         assert!(beyond, "{name}: y_b never passed {top}");
     }
 }
+
+#[test]
+fn a_checkpoint_of_the_pre_chain_plant_resumes() {
+    // Written by the pre-chain plant: the "default" script's checkpoint at step 250.
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/pre-chain.plant.json");
+    let text = std::fs::read_to_string(&path).expect("fixture");
+    let cp = wmra_plant::Checkpoint::read(&path)
+        .expect("parses")
+        .expect("there");
+    let p = Params::default();
+    cp.check(&path, "r", &physics(&p), Some(5))
+        .expect("the same physics fingerprint as before the chain");
+    let c = Clock::resume(model(), p, &cp).expect("resumes");
+    assert_eq!(c.step(), 250);
+    assert_eq!(
+        serde_json::to_string(&c.checkpoint("r")).expect("json"),
+        text,
+        "the resumed clock writes the same file"
+    );
+}
