@@ -2,8 +2,10 @@
 //! moved onto the chain: every Admission, JointState, torque refusal, checkpoint, physics
 //! fingerprint and StateHistory reply of two scripted runs of the clock (default parameters;
 //! a given start, sub-steps and end stops, the track's end stop engaged), hashed. The hashes
-//! were taken from the pre-chain plant (`services/plant` of main at 3f59ae8, its `Model` and
-//! `Vector4` clock) running this same script.
+//! were taken from the pre-chain plant (`services/plant/src` of main at 3f59ae8, its `Model`
+//! and `Vector4` clock, with the two edits it needs to build against that main: `validate`
+//! taking the kit's `&Chain` and reading `.model()`, and `valid::torque_command(cmd, 4)` read
+//! back into a `Vector4`) running this same script.
 
 use wmra_bus::ServiceParams;
 use wmra_model::chain::Chain;
