@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use wmra_model::chain::Chain;
 use wmra_model::Model;
 
 /// `--config FILE.toml` selecting a model.
@@ -25,4 +26,9 @@ impl ModelArgs {
 /// The model of `path`, or the default model.
 pub(crate) fn load_model(path: Option<&Path>) -> anyhow::Result<Model> {
     Model::from_optional_file(path).context("model")
+}
+
+/// The chain of `path` (a model file with optional `[track]` and `[rail]`), or today's model.
+pub(crate) fn load_chain(path: Option<&Path>) -> anyhow::Result<Chain> {
+    Chain::from_optional_file(path).context("model")
 }

@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use wmra_bus::{ServiceParams, ZenohArgs};
 use wmra_proto::v1;
 
-use crate::args::load_model;
+use crate::args::load_chain;
 pub use crate::args::ModelArgs;
 use crate::embedded::{self, RunOptions};
 pub use crate::workspace_cmd::{MapFormat, WorkspaceArgs};
@@ -194,9 +194,14 @@ pub struct GoalOptionArgs {
     /// How the track position is chosen.
     #[arg(long, value_enum, default_value_t = TrackPolicyArg::Nearest)]
     pub track_policy: TrackPolicyArg,
-    /// y_b in metres for --track-policy fixed (setting it implies fixed).
+    /// y_b (or s, the arc length on a model with a [track]) in metres for --track-policy fixed
+    /// (setting it implies fixed).
     #[arg(long, value_name = "M")]
     pub track: Option<f64>,
+    /// z_b in metres (the rail, on a model with a [rail]) for --track-policy fixed (setting it
+    /// implies fixed; absent: where the base is). Refused by a model without a rail.
+    #[arg(long, value_name = "M")]
+    pub rail: Option<f64>,
     /// Joint path kind.
     #[arg(long, value_enum, default_value_t = PathArg::Cubic)]
     pub path: PathArg,
@@ -204,14 +209,15 @@ pub struct GoalOptionArgs {
 
 impl GoalOptionArgs {
     fn options(&self) -> anyhow::Result<v1::GoalOptions> {
-        let policy = match (self.track_policy, self.track) {
+        let policy = match (self.track_policy, self.track.or(self.rail)) {
             (_, Some(_)) | (TrackPolicyArg::Fixed, None) => v1::TrackPolicy::Fixed,
             (TrackPolicyArg::Nearest, None) => v1::TrackPolicy::Nearest,
             (TrackPolicyArg::Manipulability, None) => v1::TrackPolicy::Manipulability,
         };
-        if policy == v1::TrackPolicy::Fixed && self.track.is_none() {
+        if policy == v1::TrackPolicy::Fixed && self.track.is_none() && self.rail.is_none() {
             bail!("--track-policy fixed needs --track Y_B (metres)");
         }
+
         if let Some(d) = self.duration {
             if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
                 bail!("--duration {d}: must be in (0, 3600] seconds");
@@ -225,6 +231,7 @@ impl GoalOptionArgs {
                 PathArg::Cubic => v1::PathKind::Cubic,
                 PathArg::Quintic => v1::PathKind::Quintic,
             } as i32,
+            rail_position: self.rail,
         })
     }
 }
@@ -360,7 +367,7 @@ impl RunArgs {
     /// Build the run's options (reads the files, validates).
     pub fn options(&self) -> anyhow::Result<RunOptions> {
         let mut o = RunOptions::new(self.goal);
-        o.model = load_model(self.model.as_deref())?;
+        o.model = load_chain(self.model.as_deref())?;
         o.duration = self.goal_options.duration;
         o.via = self.goal_options.via.clone();
         o.goal_options = self.goal_options.options()?;

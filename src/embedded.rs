@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use tokio::sync::watch;
 use wmra_bus::{free_local_ports, tcp_local, EventSpec, Liveness, Node, ZenohArgs};
-use wmra_model::{kinematics, Model, Vector3};
+use wmra_model::chain::Chain;
+use wmra_model::Vector3;
 use wmra_proto::topics::{service, Topics};
 use wmra_proto::v1;
 
@@ -29,10 +30,11 @@ pub struct RunOptions {
     /// Tool via points before the target, m.
     pub via: Vec<[f64; 3]>,
     /// Goal options (limits, track policy, path kind). With `ignore_limits` the plant runs
-    /// without end stops too ([`Model::without_limits`]).
+    /// without end stops too ([`Chain::without_limits`]).
     pub goal_options: v1::GoalOptions,
-    /// Model.
-    pub model: Model,
+    /// The model: today's arm on its straight track, or the chain of a model file with a
+    /// `[track]` and a `[rail]` (`--model`).
+    pub model: Chain,
     /// Plant parameters (`start` and `stop_at_rest` are set by the run).
     pub plant: wmra_plant::Params,
     /// Planner parameters.
@@ -62,7 +64,7 @@ impl RunOptions {
             duration: None,
             via: Vec::new(),
             goal_options: v1::GoalOptions::default(),
-            model: Model::default(),
+            model: Chain::default(),
             plant: wmra_plant::Params::default(),
             planner: wmra_planner::Params::default(),
             dynamics: wmra_dynamics::Params::default(),
@@ -406,7 +408,7 @@ async fn run_on(
     if let Some(why) = &summary.incomplete {
         bail!("{why}");
     }
-    let tool = kinematics::tool_position(&opts.model, &outcome.final_state.q);
+    let tool = opts.model.tool_position(&outcome.final_state.q);
     let tool_error = (tool - Vector3::from(opts.goal)).norm();
     let rejection = outcome
         .rejection

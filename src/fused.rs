@@ -11,9 +11,10 @@ use std::io::Write;
 
 use wmra_bridge::Line;
 use wmra_dynamics::{computed_torque, Gains, Reference};
-use wmra_model::integrator::State;
+use wmra_model::chain::integrator::ChainState;
+use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
-use wmra_model::{kinematics, Model, Vector3, Vector4, NDOF};
+use wmra_model::{Vector3, Vector5};
 use wmra_proto::codec::{trajectory_from_proto, trajectory_to_proto};
 use wmra_proto::v1;
 
@@ -111,10 +112,8 @@ pub fn run_with(
     wmra_proto::valid::goal(&goal).map_err(|e| FusedError::Invalid(e.to_string()))?;
     let dt = plant.dt;
     let gains = opts.dynamics.gains();
-    let mut state = State {
-        q: Vector4::from(plant.initial_q),
-        qd: Vector4::from(plant.initial_qd),
-    };
+    let dof = model.dof();
+    let mut state = plant.initial_state(&plant_model);
 
     // Step 0 admits the goal: the planner answers from state 0, the dynamics service decodes
     // the trajectory from its wire form.
@@ -127,8 +126,8 @@ pub fn run_with(
     // The rejection as the torque stream carries it: (code, reason).
     let (trajectory, rejection): (Option<Trajectory>, Option<(String, String)>) = match planned {
         Ok(p) => {
-            let wire = trajectory_to_proto(&p.trajectory, &p.target_q);
-            match trajectory_from_proto(&wire) {
+            let wire = trajectory_to_proto(&p.trajectory, &p.target_q, dof);
+            match trajectory_from_proto(&wire, dof) {
                 Ok(tr) => (Some(tr), None),
                 Err(e) => (
                     None,
@@ -146,8 +145,8 @@ pub fn run_with(
     let end = trajectory.as_ref().map(Trajectory::end_time);
 
     let mut line = Vec::with_capacity(256);
-    let effort = plant_model.limits().effort;
-    let bound: [f64; NDOF] = std::array::from_fn(|i| plant.torque_bound_factor * effort[i]);
+    let effort = plant_model.effort_limits();
+    let bound: [f64; 5] = std::array::from_fn(|i| plant.torque_bound_factor * effort[i]);
     let mut written = 0u64;
     let mut k = 0u64;
     let (success, reason) = loop {
@@ -160,7 +159,7 @@ pub fn run_with(
         let torque = command(model, &gains, &state, &reference)
             .map_err(|field| FusedError::NonFinite { step: k, field })?;
         // The plant's verdict: an absurd command gets the safe hold.
-        let applied = if (0..NDOF).all(|i| torque[i].abs() <= bound[i]) {
+        let applied = if (0..dof).all(|i| torque[i].abs() <= bound[i]) {
             torque
         } else {
             wmra_plant::clock::hold_torque(&plant_model, plant.hold_deceleration, &state)
@@ -213,7 +212,7 @@ pub fn run_with(
     if let Some(w) = out.as_mut() {
         w.flush()?;
     }
-    let tool = kinematics::tool_position(model, &state.q);
+    let tool = model.tool_position(&state.q);
     let tool_error = (tool - Vector3::from(opts.goal)).norm();
     let report = RunReport {
         outcome: wmra_plant::Outcome {
@@ -258,11 +257,11 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<RunReport> {
 
 /// The dynamics service's command (`computed_torque`), or the field that is not finite.
 fn command(
-    model: &Model,
+    model: &Chain,
     gains: &Gains,
-    s: &State,
+    s: &ChainState,
     reference: &Reference,
-) -> Result<Vector4<f64>, &'static str> {
+) -> Result<Vector5<f64>, &'static str> {
     let t = computed_torque(model, gains, &s.q, &s.qd, reference);
     if let Some((field, _, _)) = t.first_non_finite() {
         return Err(field);
