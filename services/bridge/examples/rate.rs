@@ -39,7 +39,7 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
     let cfg = Config {
         topics: topics.clone(),
         instance: "rate".into(),
-        model: wmra_model::Model::default(),
+        model: wmra_model::chain::Chain::default(),
         params: Params {
             every,
             history_timeout: 0.0,
@@ -172,7 +172,7 @@ async fn lockstep(label: &str, steps: u64, bridge: Option<bool>) -> anyhow::Resu
         let cfg = Config {
             topics: topics.clone(),
             instance: "rate".into(),
-            model: wmra_model::Model::default(),
+            model: wmra_model::chain::Chain::default(),
             params: Params {
                 history_timeout: 0.0,
                 ..Params::default()
@@ -274,12 +274,12 @@ fn telemetry_cost(n: u64) -> anyhow::Result<(f64, f64)> {
         ..Params::default()
     };
     let mut tel =
-        wmra_bridge::Telemetry::new(rec, wmra_model::Model::default(), params.telemetry());
+        wmra_bridge::Telemetry::new(rec, wmra_model::chain::Chain::default(), params.telemetry());
     tel.start();
     let t0 = Instant::now();
     for k in 0..n {
         let s = (k as f64 * 3e-2).sin();
-        let q = [1.0 + 0.3 * s, 0.6, 0.9 - 0.2 * s, 0.1 + 0.05 * s];
+        let q: wmra_bridge::Joints = [1.0 + 0.3 * s, 0.6, 0.9 - 0.2 * s, 0.1 + 0.05 * s].into();
         let r = wmra_bridge::StepRecord {
             state: wmra_bridge::StateRec {
                 step: k * 10,

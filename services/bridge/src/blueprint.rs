@@ -16,6 +16,11 @@
 //! └────────────────────────────────┴───────────────────┴───────────────────┘
 //! ```
 //!
+//! On another track than today's straight one the track plots name its coordinate `s` (the
+//! arc length) instead of `y_b`; with the rail they hold `z_b` too (position, rate and the
+//! rail's force F5 beside the track's F4, whose parts are then switched off) and the tracking
+//! error of `z_b`.
+//!
 //! Every plot has one unit and at most three series on show, its legend in a corner; the
 //! references (`q_ref`, `qd_ref`) and the torque's feed-forward and feedback parts of θ1-θ3
 //! are in their plots but switched off (the eye icon in the blueprint panel shows them). The
@@ -37,8 +42,8 @@ use crate::names::{paths, SIM_TIME};
 
 type LogResult = Result<(), RecordingStreamError>;
 
-/// What the layout depends on: the model's reach (the camera, the projections' bounds, the
-/// angle plots' range) and whether the workspace clouds are on.
+/// What the layout depends on: the chain's reach (the camera, the projections' bounds, the
+/// angle plots' range), its track coordinate and rail, and whether the workspace clouds are on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Layout {
     /// Show the workspace point sets in the 3D view from the start.
@@ -47,13 +52,20 @@ pub struct Layout {
     pub reach: [[f32; 2]; 3],
     /// The range of θ1-θ3 (rad): the union of their limits.
     pub angles: [f32; 2],
-    /// The track's range (m).
+    /// The track position plot's range (m): the track coordinate's range, and with the rail
+    /// the union with `z_b`'s.
     pub track: [f32; 2],
+    /// The name of the track coordinate (`chain.joint_names()[3]`): `y_b` on today's
+    /// straight track, `s` otherwise.
+    pub track_name: &'static str,
+    /// The rail's range of `z_b` (m), with a rail.
+    pub rail: Option<[f32; 2]>,
 }
 
 impl Layout {
-    /// The layout for `model`.
-    pub fn new(model: &wmra_model::Model, workspace: bool) -> Self {
+    /// The layout for `chain`.
+    pub fn new(chain: &wmra_model::chain::Chain, workspace: bool) -> Self {
+        let model = chain.model();
         let g = model.geometry();
         let l = model.limits().position;
         let r = (g.a2 + g.a3) as f32;
@@ -64,11 +76,26 @@ impl Layout {
             .iter()
             .map(|x| x.max)
             .fold(f64::NEG_INFINITY, f64::max) as f32;
+        let rail = chain
+            .rail()
+            .map(|rl| [rl.range.min as f32, rl.range.max as f32]);
+        let (xy, track) = if chain.track().is_straight_y() {
+            ([[-r, r], [y0 - r, y1 + r]], [y0, y1])
+        } else {
+            let [[xa, xb], [ya, yb]] = track_box(chain, l[wmra_model::Y_B]);
+            ([[xa - r, xb + r], [ya - r, yb + r]], [y0, y1])
+        };
+        let (z, track) = match rail {
+            Some([a, b]) => ([d1 - r + a, d1 + r + b], [track[0].min(a), track[1].max(b)]),
+            None => ([d1 - r, d1 + r], track),
+        };
         Self {
             workspace,
-            reach: [[-r, r], [y0 - r, y1 + r], [d1 - r, d1 + r]],
+            reach: [xy[0], xy[1], z],
             angles: [lo.min(0.0), hi],
-            track: [y0, y1],
+            track,
+            track_name: chain.joint_names()[3],
+            rail,
         }
     }
 
@@ -94,6 +121,32 @@ impl Layout {
         let dist = EYE_DISTANCE * half_diagonal;
         [0, 1, 2].map(|i| c[i] + dist * dir[i] / n)
     }
+}
+
+/// The horizontal box `[[x min, x max], [y min, y max]]` (m) of the carriage's path over the
+/// range `s` of the track: the ends of every piece within it and 1000 points along it.
+fn track_box(chain: &wmra_model::chain::Chain, s: wmra_model::Range) -> [[f32; 2]; 2] {
+    let track = chain.track();
+    let len = track.length();
+    let (a, b) = (
+        if s.min.is_finite() { s.min } else { 0.0 },
+        if s.max.is_finite() { s.max } else { len },
+    );
+    let b = if b.is_finite() { b } else { a };
+    let ends = track
+        .pieces()
+        .iter()
+        .flat_map(|p| [p.s0(), p.s0() + p.length()])
+        .filter(|x| (a..=b).contains(x));
+    let along = (0..=1000).map(|k| a + (b - a) * k as f64 / 1000.0);
+    let mut bx = [[f32::INFINITY, f32::NEG_INFINITY]; 2];
+    for x in along.chain(ends) {
+        let p = chain.track_point(x).p;
+        for (i, v) in [p.x as f32, p.y as f32].into_iter().enumerate() {
+            bx[i] = [bx[i][0].min(v), bx[i][1].max(v)];
+        }
+    }
+    bx
 }
 
 /// The camera's direction from the middle of the reach: about 60° from +x towards +y (the
@@ -127,13 +180,13 @@ pub enum ViewName {
     Torques,
     /// Joint tracking error.
     JointError,
-    /// Track position.
+    /// Track position (and the rail's, with one).
     Track,
-    /// Track rate.
+    /// Track rate (and the rail's).
     TrackRate,
-    /// Track force.
+    /// Track force (and the rail's).
     TrackForce,
-    /// Track and tool error.
+    /// Track (and rail) and tool error.
     TrackError,
 }
 
@@ -312,6 +365,46 @@ fn layout(opts: &Layout) -> Part {
     use bpc::Corner2D::{LeftTop, RightBottom, RightTop};
     let angles = ["theta1", "theta2", "theta3"];
     let torques = ["tau1", "tau2", "tau3"];
+    let t = opts.track_name;
+    let rail = opts.rail.is_some();
+    // The track's coordinate, and the rail's.
+    let coords: Vec<&str> = if rail { vec![t, "z_b"] } else { vec![t] };
+    let (pos_title, rate_title, force_title, error_title) = if rail {
+        (
+            format!("Track position {t} and rail z_b, m"),
+            format!("Track rate of {t} and rail rate of z_b, m/s"),
+            format!("Track force F4 along {t} and rail force F5, N"),
+            format!("Tracking error of {t}, z_b and the tool, m"),
+        )
+    } else if t == "y_b" {
+        (
+            "Track position y_b, m".to_string(),
+            "Track rate of y_b, m/s".to_string(),
+            "Track force F4, N".to_string(),
+            "Tracking error of y_b and the tool, m".to_string(),
+        )
+    } else {
+        (
+            format!("Track position {t}, m"),
+            format!("Track rate of {t}, m/s"),
+            format!("Track force F4 along {t}, N"),
+            format!("Tracking error of {t} and the tool, m"),
+        )
+    };
+    // With the rail the force plot shows F4 and F5, their parts switched off.
+    let (force_shown, force_hidden) = if rail {
+        (
+            each(&[paths::TAU], &["F4", "F5"]),
+            each(&[paths::TAU_FF, paths::TAU_FB], &["F4", "F5"]),
+        )
+    } else {
+        (
+            each(&[paths::TAU, paths::TAU_FF, paths::TAU_FB], &["F4"]),
+            Vec::new(),
+        )
+    };
+    let mut errors = coords.clone();
+    errors.push("tool");
     let mut scene = View::new(
         ViewName::Scene,
         "3D",
@@ -413,32 +506,32 @@ fn layout(opts: &Layout) -> Part {
             ),
             plot(
                 ViewName::Track,
-                "Track position y_b, m",
-                each(&[paths::Q], &["y_b"]),
-                each(&[paths::Q_REF], &["y_b"]),
+                &pos_title,
+                each(&[paths::Q], &coords),
+                each(&[paths::Q_REF], &coords),
                 RightBottom,
                 Some(opts.track),
             ),
             plot(
                 ViewName::TrackRate,
-                "Track rate of y_b, m/s",
-                each(&[paths::QD], &["y_b"]),
-                each(&[paths::QD_REF], &["y_b"]),
+                &rate_title,
+                each(&[paths::QD], &coords),
+                each(&[paths::QD_REF], &coords),
                 RightTop,
                 None,
             ),
             plot(
                 ViewName::TrackForce,
-                "Track force F4, N",
-                each(&[paths::TAU, paths::TAU_FF, paths::TAU_FB], &["F4"]),
-                Vec::new(),
+                &force_title,
+                force_shown,
+                force_hidden,
                 RightTop,
                 None,
             ),
             plot(
                 ViewName::TrackError,
-                "Tracking error of y_b and the tool, m",
-                each(&[paths::ERROR], &["y_b", "tool"]),
+                &error_title,
+                each(&[paths::ERROR], &errors),
                 Vec::new(),
                 RightTop,
                 None,

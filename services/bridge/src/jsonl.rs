@@ -54,8 +54,9 @@ pub struct Existing {
 
 /// Where a record's complete lines end: the byte length of the prefix to keep and what it
 /// holds. A last line without its newline or that does not parse is torn (a writer killed
-/// mid-line) and cut; a bad line before the last, or steps that are not contiguous, make the
-/// file no record to append to (the error names the line).
+/// mid-line) and cut; a bad line before the last, steps that are not contiguous, or lines of
+/// another DOF count than the first make the file no record to append to (the error names
+/// the line).
 pub fn complete_prefix(bytes: &[u8]) -> Result<(usize, Option<Existing>), String> {
     let mut keep = 0usize;
     let mut existing: Option<Existing> = None;
@@ -76,6 +77,13 @@ pub fn complete_prefix(bytes: &[u8]) -> Result<(usize, Option<Existing>), String
             None => return Err(format!("line {lineno} is not a record line")),
         };
         if let Some(e) = &existing {
+            if line.dof() != e.last.dof() {
+                return Err(format!(
+                    "line {lineno} has {} entries per joint vector, the lines before it {}",
+                    line.dof(),
+                    e.last.dof()
+                ));
+            }
             if line.step != e.last.step + 1 {
                 return Err(format!(
                     "line {lineno} has step {}, expected {} (the steps are not contiguous)",
@@ -111,8 +119,9 @@ impl JsonlFile {
     }
 
     /// Reopen `path` to append after its last complete line (cutting a torn one), or create it:
-    /// what it already holds, if anything.
-    pub fn append(path: &Path) -> io::Result<(Self, Option<Existing>)> {
+    /// what it already holds, if anything. Its lines must have `dof` entries per joint vector
+    /// (the model's DOF count); otherwise the file is left as it is and refused.
+    pub fn append(path: &Path, dof: usize) -> io::Result<(Self, Option<Existing>)> {
         let bytes = match std::fs::read(path) {
             Ok(b) => b,
             Err(e) if e.kind() == io::ErrorKind::NotFound => Vec::new(),
@@ -124,6 +133,17 @@ impl JsonlFile {
                 format!("{}: cannot append: {why}", path.display()),
             )
         })?;
+        if let Some(e) = existing.filter(|e| e.last.dof() != dof) {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!(
+                    "{}: cannot append: its lines have {} entries per joint vector, the model has {dof} DOF {}",
+                    path.display(),
+                    e.last.dof(),
+                    wmra_proto::check::joint_list(dof)
+                ),
+            ));
+        }
         let file = OpenOptions::new()
             .create(true)
             .truncate(false)
@@ -239,12 +259,20 @@ mod tests {
                 "{{\"step\":{k},\"t\":0.1,\"q\":[0,0,0,0],\"qd\":[0,0,0,0],\"tau\":[1,2,3,4]}}\n"
             )
         };
-        let (f, e) = JsonlFile::append(&path).expect("new file");
+        let (f, e) = JsonlFile::append(&path, 4).expect("new file");
         assert!(e.is_none());
         f.finish().expect("finish");
         let torn = format!("{}{}{}", line(0), line(1), &line(2)[..20]);
         std::fs::write(&path, &torn).expect("write");
-        let (mut f, e) = JsonlFile::append(&path).expect("reopen");
+        // A model of another DOF count is refused, and the file left as it is.
+        let e = JsonlFile::append(&path, 5).expect_err("5 DOF");
+        assert!(
+            e.to_string()
+                .contains("its lines have 4 entries per joint vector, the model has 5 DOF"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_to_string(&path).expect("read"), torn);
+        let (mut f, e) = JsonlFile::append(&path, 4).expect("reopen");
         let e = e.expect("lines");
         assert_eq!((e.lines, e.first, e.last.step, e.cut), (2, 0, 1, 20));
         f.write_all(line(2).as_bytes()).expect("write");
@@ -256,6 +284,13 @@ mod tests {
         let gap = format!("{}{}", line(0), line(2));
         let e = complete_prefix(gap.as_bytes()).expect_err("gap");
         assert!(e.contains("line 2 has step 2, expected 1"), "{e}");
+        let five = line(1)
+            .replace("\"q\":[0,0,0,0]", "\"q\":[0,0,0,0,0]")
+            .replace("\"qd\":[0,0,0,0]", "\"qd\":[0,0,0,0,0]");
+        let five = five.replace("[1,2,3,4]", "[1,2,3,4,5]");
+        let mixed = format!("{}{}{}", line(0), five, line(2));
+        let e = complete_prefix(mixed.as_bytes()).expect_err("mixed DOF");
+        assert!(e.contains("line 2 has 5 entries per joint vector"), "{e}");
         let bad = format!("nonsense\n{}", line(0));
         assert!(complete_prefix(bad.as_bytes())
             .expect_err("bad")

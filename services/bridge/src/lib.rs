@@ -4,12 +4,13 @@
 //! each message with `wmra_proto::valid`, and keeping to the run epoch of the first state or
 //! clock status it sees) and
 //! - writes the JSON-lines recording of the run (`--record FILE.jsonl`): one line per plant
-//!   step, `{"step":k,"t":s,"q":[4],"qd":[4],"tau":[4]}`, in step order, with the torque held
+//!   step, `{"step":k,"t":s,"q":[dof],"qd":[dof],"tau":[dof]}` (each joint vector with the
+//!   model's DOF count of entries: 4, or 5 with the rail), in step order, with the torque held
 //!   from that state to the next; numbers round-trip bit-exactly ([`recorder`]);
 //! - streams the run to Rerun (`--save FILE.rrd`, `--connect-viewer [URL]`, `--spawn`) on the
 //!   `sim_time` and `step` timelines: the static scene, the moving arm, the tool trail, goals,
 //!   planned paths, plots and events, with a default layout ([`telemetry`], [`scene`],
-//!   [`blueprint`], [`path`]). The logging runs on its own thread behind a bounded queue, and
+//!   [`blueprint`], [`path`]); the arm rides the model's track (lines and arcs) and rail. The logging runs on its own thread behind a bounded queue, and
 //!   only every `every`-th step is logged, so it does not hold up a lockstep run.
 //!
 //! A bridge that restarts (`--append`: it continues its file after the last complete line),
@@ -22,14 +23,18 @@
 //! The run ends at `ClockStatus FINISHED` (every line through its step written and flushed)
 //! or on shutdown. A record that does not hold every step from 0 through the FINISHED step is
 //! a failure: an Event `record_incomplete` and an error from [`main`] (and `wmra run`).
+//! The model is a [`Chain`] (the arm, its track, the optional rail): messages are checked with
+//! its DOF count, and the drawing follows its frames.
+//!
 //! Modules: [`params`] (TOML parameters), [`recorder`] (pairing and JSONL, no I/O of its own),
-//! [`jsonl`] (the file, written on its own thread), [`telemetry`] (Rerun logging), [`names`]
+//! [`joints`] (a record's joint vector), [`jsonl`] (the file, written on its own thread), [`telemetry`] (Rerun logging), [`names`]
 //! (entity paths and timelines), [`scene`] (static geometry), [`blueprint`] (the layout),
 //! [`path`] (trajectory → Cartesian path), [`rerun_sink`] (where Rerun data goes), [`args`]
 //! (the command line); this file wires them to Zenoh.
 
 pub mod args;
 pub mod blueprint;
+pub mod joints;
 pub mod jsonl;
 mod lookup;
 pub mod names;
@@ -49,11 +54,12 @@ use anyhow::Context;
 use rerun::RecordingStream;
 use tokio::time::Instant;
 use wmra_bus::{EventSpec, Node, ServiceParams, Sub};
-use wmra_model::Model;
+use wmra_model::chain::Chain;
 use wmra_proto::topics::{service, Topics};
 use wmra_proto::{v1, valid, DecodeError};
 
 pub use args::{main, Args};
+pub use joints::Joints;
 pub use jsonl::JsonlFile;
 use lookup::{plan_history, Times};
 pub use names::{paths, SIM_TIME, STEP};
@@ -72,8 +78,9 @@ pub struct Config {
     pub topics: Topics,
     /// Instance name (liveliness token `alive/bridge/<instance>`).
     pub instance: String,
-    /// The model (forward kinematics of the drawing, the scene's dimensions).
-    pub model: Model,
+    /// The model: the arm on its track and rail (the DOF count of the messages, the forward
+    /// kinematics of the drawing, the scene's dimensions).
+    pub model: Chain,
     /// Parameters.
     pub params: Params,
     /// The JSON-lines recording to write.
@@ -149,6 +156,8 @@ struct Bridge {
     node: Node,
     session: zenoh::Session,
     topics: Topics,
+    /// The model's DOF count (4, or 5 with the rail): every joint vector has this many entries.
+    dof: usize,
     /// Bound on a `state/history` query.
     history_wait: Duration,
     last_fetch: Option<Instant>,
@@ -246,7 +255,8 @@ impl Bridge {
     }
 
     async fn on_state(&mut self, key: &str, s: v1::JointState) -> anyhow::Result<()> {
-        let v = match valid::joint_state(&s) {
+        let dof = self.dof;
+        let v = match valid::joint_state(&s, dof) {
             Ok(v) => v,
             Err(e) => {
                 self.refuse(key, format!("JointState {}: {e}", s.step), "invalid_field")
@@ -267,15 +277,15 @@ impl Bridge {
         let rec = StateRec {
             step: v.step,
             t: v.t,
-            q: v.q.into(),
-            qd: v.qd.into(),
+            q: Joints::new(&v.q, dof),
+            qd: Joints::new(&v.qd, dof),
             tool: v.tool,
         };
         self.times.push(rec.step, rec.t);
         self.max_state = Some(self.max_state.map_or(rec.step, |m| m.max(rec.step)));
         // What the plant held over the previous step fills a command that never came.
         if let (Some(k), Some(tau)) = (s.step.checked_sub(1), v.applied_tau) {
-            let tau: [f64; 4] = tau.into();
+            let tau = Joints::new(&tau, dof);
             self.feed(|r, done| r.on_applied(k, tau, &mut |x| done(x)))
                 .await?;
         }
@@ -286,7 +296,8 @@ impl Bridge {
         if self.epoch.is_some() && !self.ours(wmra_proto::epoch_of(&c)) {
             return Ok(());
         }
-        let v = match valid::torque_command(&c) {
+        let dof = self.dof;
+        let v = match valid::torque_command(&c, dof) {
             Ok(v) => v,
             Err(e) => {
                 // The plant refuses it too, and its next state's applied_tau fills the step.
@@ -300,10 +311,10 @@ impl Bridge {
                 return self.feed(|r, done| r.on_refused(k, &mut |x| done(x))).await;
             }
         };
-        let a = |x: Option<wmra_model::Vector4<f64>>| x.map(<[f64; 4]>::from);
+        let a = |x: Option<wmra_model::Vector5<f64>>| x.map(|v| Joints::new(&v, dof));
         let rec = TorqueRec {
             step: v.step,
-            tau: v.tau.into(),
+            tau: Joints::new(&v.tau, dof),
             feedforward: a(v.feedforward),
             feedback: a(v.feedback),
             q_ref: a(v.q_ref),
@@ -365,7 +376,7 @@ impl Bridge {
         let mut finished = None;
         let mut fed = 0u64;
         for h in answers.ok {
-            let v = match valid::state_history(&h) {
+            let v = match valid::state_history(&h, self.dof) {
                 Ok(v) => v,
                 Err(e) => {
                     self.refuse(&key, e, "invalid_field").await;
@@ -387,7 +398,7 @@ impl Bridge {
                 fed += 1;
                 self.on_state(&key, msg).await?;
                 if let Some(tau) = tau {
-                    let tau: [f64; 4] = tau.into();
+                    let tau = Joints::new(&tau, self.dof);
                     self.feed(|r, done| r.on_applied(k, tau, &mut |x| done(x)))
                         .await?;
                 }
@@ -474,12 +485,13 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<Summary> {
     cfg.params.validate(&cfg.model)?;
+    let dof = cfg.model.dof();
     let p = cfg.params.clone();
     let topics = cfg.topics.clone();
     let (out, existing) = match &cfg.record {
         Some(path) if p.append => {
-            let (f, e) =
-                JsonlFile::append(path).with_context(|| format!("--record {}", path.display()))?;
+            let (f, e) = JsonlFile::append(path, dof)
+                .with_context(|| format!("--record {}", path.display()))?;
             if let Some(e) = &e {
                 tracing::info!(
                     record = %path.display(),
@@ -530,6 +542,7 @@ pub async fn run(
         node,
         session: session.clone(),
         topics: topics.clone(),
+        dof,
         history_wait: Duration::from_secs_f64(p.history_timeout.max(1.0)),
         last_fetch: None,
         max_state: None,
@@ -673,7 +686,7 @@ pub async fn run(
                     b.on_plan(pl).await;
                 }
             }
-            Incoming::Admission(Ok(a)) => match valid::admission(&a) {
+            Incoming::Admission(Ok(a)) => match valid::admission(&a, b.dof) {
                 Ok(v) if b.epoch.is_none_or(|e| e == v.epoch) => {
                     if let Some(w) = &b.worker {
                         w.send(telemetry::Msg::Goal(Box::new(v.goal))).await;

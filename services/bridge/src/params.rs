@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use wmra_bus::{ParamsError, ServiceParams};
-use wmra_model::Model;
+use wmra_model::chain::Chain;
 
 use crate::telemetry::TelemetrySettings;
 
@@ -116,7 +116,7 @@ impl ServiceParams for Params {
     const SERVICE: &'static str = "bridge";
 
     /// Check every bound; the error names the key, its value and the bound.
-    fn validate(&self, _model: &Model) -> Result<(), ParamsError> {
+    fn validate(&self, _model: &Chain) -> Result<(), ParamsError> {
         in_range("every", self.every, 1, 1_000_000)?;
         in_range("trail_segment", self.trail_segment, 2, 100_000)?;
         in_range("column_batch", self.column_batch, 1, 100_000)?;
@@ -160,7 +160,7 @@ mod tests {
 
     #[test]
     fn defaults_are_valid_and_files_override() {
-        let m = Model::default();
+        let m = Chain::default();
         Params::default().validate(&m).expect("valid");
         let p = Params::from_toml_str("every = 1\nworkspace = false\n", &m).expect("parses");
         assert_eq!(p.every, 1);
@@ -174,7 +174,7 @@ mod tests {
             every: 0,
             ..Params::default()
         };
-        let m = Model::default();
+        let m = Chain::default();
         let e = p.validate(&m).expect_err("every = 0");
         assert!(e.to_string().contains("every = 0"), "{e}");
         assert!(e.to_string().contains("[1, 1000000]"), "{e}");

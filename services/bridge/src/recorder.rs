@@ -30,22 +30,71 @@ use std::io::{self, Write};
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::joints::Joints;
+
 /// One line of the recording: the state of plant step `step` and the torque held from it to
-/// the next step. Serialised exactly as `{"step":k,"t":s,"q":[4],"qd":[4],"tau":[4]}`; numbers
-/// use the shortest representation that parses back to the same `f64` bits.
+/// the next step. Serialised exactly as `{"step":k,"t":s,"q":[dof],"qd":[dof],"tau":[dof]}`,
+/// each joint vector with the model's DOF count of entries (4, or 5 with the rail); numbers
+/// use the shortest representation that parses back to the same `f64` bits. A line parses
+/// back only with 4 or 5 entries in each vector, the same number in all three.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "LineWire")]
 pub struct Line {
     /// Plant step.
     pub step: u64,
     /// Sim time of the state, s.
     pub t: f64,
-    /// Joint positions `[theta1, theta2, theta3, y_b]` (rad, rad, rad, m).
-    pub q: [f64; 4],
+    /// Joint positions `[theta1, theta2, theta3, y_b or s(, z_b)]` (rad, rad, rad, m, m).
+    pub q: Joints,
     /// Joint velocities.
-    pub qd: [f64; 4],
-    /// Torque command `[tau1, tau2, tau3 (N·m), F4 (N)]` held over the step.
-    pub tau: [f64; 4],
+    pub qd: Joints,
+    /// Torque command `[tau1, tau2, tau3 (N·m), F4 (N)(, F5 (N))]` held over the step.
+    pub tau: Joints,
+}
+
+impl Line {
+    /// The number of entries per joint vector (the model's DOF count).
+    pub fn dof(&self) -> usize {
+        self.q.len()
+    }
+}
+
+/// A [`Line`] as read, before its vectors' lengths are checked.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LineWire {
+    step: u64,
+    t: f64,
+    q: Joints,
+    qd: Joints,
+    tau: Joints,
+}
+
+impl TryFrom<LineWire> for Line {
+    type Error = String;
+    fn try_from(w: LineWire) -> Result<Self, String> {
+        let dof = w.q.len();
+        if dof != 4 && dof != 5 {
+            return Err(format!(
+                "q has {dof} entries, expected 4 (no rail) or 5 (with the rail)"
+            ));
+        }
+        for (name, v) in [("qd", &w.qd), ("tau", &w.tau)] {
+            if v.len() != dof {
+                return Err(format!(
+                    "{name} has {} entries, expected {dof} (as q)",
+                    v.len()
+                ));
+            }
+        }
+        Ok(Self {
+            step: w.step,
+            t: w.t,
+            q: w.q,
+            qd: w.qd,
+            tau: w.tau,
+        })
+    }
 }
 
 /// A checked `JointState`.
@@ -55,10 +104,10 @@ pub struct StateRec {
     pub step: u64,
     /// Sim time, s.
     pub t: f64,
-    /// Positions.
-    pub q: [f64; 4],
+    /// Positions (the model's DOF count of entries).
+    pub q: Joints,
     /// Velocities.
-    pub qd: [f64; 4],
+    pub qd: Joints,
     /// Tool position in frame 0, when the plant sent it.
     pub tool: Option<[f64; 3]>,
 }
@@ -68,16 +117,16 @@ pub struct StateRec {
 pub struct TorqueRec {
     /// The step it answers.
     pub step: u64,
-    /// Total command.
-    pub tau: [f64; 4],
+    /// Total command (the model's DOF count of entries).
+    pub tau: Joints,
     /// Feed-forward part.
-    pub feedforward: Option<[f64; 4]>,
+    pub feedforward: Option<Joints>,
     /// Feedback part.
-    pub feedback: Option<[f64; 4]>,
+    pub feedback: Option<Joints>,
     /// Reference position.
-    pub q_ref: Option<[f64; 4]>,
+    pub q_ref: Option<Joints>,
     /// Reference velocity.
-    pub qd_ref: Option<[f64; 4]>,
+    pub qd_ref: Option<Joints>,
     /// Goal tracked (0: holding).
     pub goal_id: u64,
 }
@@ -197,7 +246,7 @@ pub struct Recorder<W: Write> {
     /// Other, different commands heard for a step (at most [`MAX_OTHERS`] each).
     others: BTreeMap<u64, Vec<TorqueRec>>,
     /// The torque the plant applied over each step (`JointState k+1`'s `applied_tau`).
-    applied: BTreeMap<u64, [f64; 4]>,
+    applied: BTreeMap<u64, Joints>,
     /// Set by [`Recorder::finish`]: the steps through it complete with the command heard.
     final_through: Option<u64>,
     /// Steps whose torque was invalid (the plant applied its safe hold instead).
@@ -317,11 +366,9 @@ impl<W: Write> Recorder<W> {
         if s.step < next {
             if self.last.is_some_and(|l| {
                 l.state.step == s.step
-                    && (
-                        l.state.t.to_bits(),
-                        l.state.q.map(f64::to_bits),
-                        l.state.qd.map(f64::to_bits),
-                    ) != (s.t.to_bits(), s.q.map(f64::to_bits), s.qd.map(f64::to_bits))
+                    && !(l.state.t.to_bits() == s.t.to_bits()
+                        && l.state.q.same_bits(&s.q)
+                        && l.state.qd.same_bits(&s.qd))
             }) {
                 self.notices.push(Notice::StateConflict { step: s.step });
             }
@@ -386,7 +433,7 @@ impl<W: Write> Recorder<W> {
     pub fn on_applied(
         &mut self,
         k: u64,
-        tau: [f64; 4],
+        tau: Joints,
         done: &mut impl FnMut(&StepRecord),
     ) -> io::Result<()> {
         if self.next.is_some_and(|n| k < n) {
@@ -400,14 +447,13 @@ impl<W: Write> Recorder<W> {
     /// The torque of step `k` once it can be decided: the applied one (with the matching
     /// command's parts), else the first command heard where the plant says nothing.
     fn torque_of(&self, k: u64) -> Option<TorqueRec> {
-        let bits = |t: &[f64; 4]| t.map(f64::to_bits);
         if let Some(applied) = self.applied.get(&k) {
             let heard = self
                 .torques
                 .get(&k)
                 .into_iter()
                 .chain(self.others.get(&k).into_iter().flatten())
-                .find(|c| bits(&c.tau) == bits(applied));
+                .find(|c| c.tau.same_bits(applied));
             return Some(heard.copied().unwrap_or(TorqueRec {
                 step: k,
                 tau: *applied,
@@ -426,7 +472,8 @@ impl<W: Write> Recorder<W> {
         None
     }
 
-    /// The torque of step `k` arrived but is invalid (not 4 finite numbers): the plant refuses
+    /// The torque of step `k` arrived but is invalid (not the model's DOF count of finite
+    /// numbers): the plant refuses
     /// it too and applies its safe hold, which `JointState k+1`'s `applied_tau` then carries
     /// ([`Recorder::on_applied`]); without it (an older plant) step `k` is given up and
     /// reported once the state of step `k + 1` shows the plant moved on. (A finite torque the
@@ -512,7 +559,7 @@ impl<W: Write> Recorder<W> {
                     self.next = Some(next);
                     continue;
                 }
-                None => match self.held_for(next) {
+                None => match self.held_for(next, state.q.len()) {
                     Some(t) => t,
                     None => break,
                 },
@@ -532,8 +579,9 @@ impl<W: Write> Recorder<W> {
     }
 
     /// In real-time mode, the torque the plant held over step `k` when torque `k` is not
-    /// coming: a later torque, or the state two steps on, has already arrived.
-    fn held_for(&mut self, k: u64) -> Option<TorqueRec> {
+    /// coming: a later torque, or the state two steps on, has already arrived. Before any
+    /// torque, the zero torque of `dof` entries.
+    fn held_for(&mut self, k: u64, dof: usize) -> Option<TorqueRec> {
         if !self.realtime {
             return None;
         }
@@ -544,7 +592,7 @@ impl<W: Write> Recorder<W> {
         }
         let held = self.held.unwrap_or(TorqueRec {
             step: k,
-            tau: [0.0; 4],
+            tau: Joints::zeros(dof),
             feedforward: None,
             feedback: None,
             q_ref: None,

@@ -2,6 +2,14 @@
 //! a wheelchair made of boxes and cylinders, the link geometry of the arm (in each link's own
 //! frame, moved by the per-step transforms) and the workspace point sets of the model core.
 //!
+//! The track is drawn as it is ([`track_strip`]): today's straight track as the line from the
+//! least to the greatest `y_b`; any other track as one strip through every piece of
+//! `chain.track()` (lines by their ends, arcs sampled every few degrees) at its height, z = 0.
+//! With the rail, the rail (a vertical line over `z_b`'s range) and the carriage block hang
+//! under frame C ([`paths::RAIL`], moved per step), and the slider block under frame B
+//! ([`paths::SLIDER`]). The workspace point sets are the model core's maps on today's straight
+//! chain, and a joint-space sample of the chain's tool positions on any other.
+//!
 //! The wheelchair is illustrative — the paper gives no dimensions. Frame 0 sits on the track,
 //! which runs along the top of the chair's right armrest (+y0 from the back of the seat towards
 //! the front); +x0 points away from the chair, so theta1 = 0 reaches outwards and theta1 = 180°
@@ -18,7 +26,8 @@
 //! The ground is 0.72 m below the track (a usual armrest height).
 
 use rerun::RecordingStream;
-use wmra_model::Model;
+use wmra_model::chain::{Chain, S, Z_B};
+use wmra_model::track::Piece;
 
 use crate::names::paths;
 
@@ -49,8 +58,38 @@ fn quat(xyzw: [f32; 4]) -> rerun::Quaternion {
     rerun::Quaternion::from_xyzw(xyzw)
 }
 
+/// Longest angle an arc of the drawn track turns between two points, rad (5°).
+const ARC_STEP: f64 = std::f64::consts::PI / 36.0;
+
+/// The track as drawn: points of one line strip at the track's height (z = 0), frame 0. On
+/// today's straight track ([`wmra_model::track::Track::is_straight_y`]), the line from the
+/// least to the greatest `y_b`; otherwise every piece of `chain.track()` in order of `s`,
+/// a line by its ends, an arc every [`ARC_STEP`] at most (its ends included), each junction
+/// once.
+pub fn track_strip(chain: &Chain) -> Vec<[f32; 3]> {
+    let track = chain.track();
+    if track.is_straight_y() {
+        let y = chain.model().limits().position[wmra_model::Y_B];
+        return vec![[0.0, y.min as f32, 0.0], [0.0, y.max as f32, 0.0]];
+    }
+    let mut pts: Vec<[f32; 3]> = Vec::new();
+    for piece in track.pieces() {
+        let (s0, len) = (piece.s0(), piece.length());
+        let n = match *piece {
+            Piece::Line { .. } => 1,
+            Piece::Arc { radius, .. } => ((len / radius / ARC_STEP).ceil() as usize).max(2),
+        };
+        let first = usize::from(!pts.is_empty());
+        for i in first..=n {
+            let p = piece.at(s0 + len * i as f64 / n as f64).p;
+            pts.push([p.x as f32, p.y as f32, 0.0]);
+        }
+    }
+    pts
+}
+
 /// Log everything that never changes. `workspace`: include the workspace point sets.
-pub fn log_static(rec: &RecordingStream, model: &Model, workspace: bool) -> LogResult {
+pub fn log_static(rec: &RecordingStream, chain: &Chain, workspace: bool) -> LogResult {
     rec.log_static(paths::WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
     let axes = [[0.15, 0.0, 0.0], [0.0, 0.15, 0.0], [0.0, 0.0, 0.15]];
     rec.log_static(
@@ -69,19 +108,22 @@ pub fn log_static(rec: &RecordingStream, model: &Model, workspace: bool) -> LogR
             .with_radii([0.001])
             .with_labels(["x0", "y0", "z0"]),
     )?;
-    let track = model.limits().position[wmra_model::Y_B];
     rec.log_static(
         paths::TRACK,
-        &rerun::LineStrips3D::new([[[0.0, track.min as f32, 0.0], [0.0, track.max as f32, 0.0]]])
+        &rerun::LineStrips3D::new([track_strip(chain)])
             .with_colors([rerun::Color::from_rgb(120, 120, 130)])
             .with_radii([0.006]),
     )?;
     log_wheelchair(rec)?;
-    log_series_styles(rec)?;
-    log_arm_geometry(rec, model)?;
+    log_series_styles(rec, chain)?;
+    log_arm_geometry(rec, chain)?;
     log_projection_axes(rec)?;
     if workspace {
-        log_workspace(rec, model)?;
+        if chain.is_straight() {
+            log_workspace(rec, chain.model())?;
+        } else {
+            log_chain_workspace(rec, chain)?;
+        }
     }
     Ok(())
 }
@@ -141,11 +183,20 @@ fn log_wheelchair(rec: &RecordingStream) -> LogResult {
     Ok(())
 }
 
+/// The carriage block, in the frame of the carriage (B without a rail, C with one).
+fn carriage_block() -> rerun::Boxes3D {
+    rerun::Boxes3D::from_centers_and_sizes([[0.0, 0.0, -0.02]], [[0.10, 0.08, 0.04]])
+        .with_colors([rerun::Color::from_rgb(90, 90, 100)])
+        .with_fill_mode(rerun::FillMode::Solid)
+}
+
 /// Link geometry in each frame's own coordinates (see `wmra_model::kinematics`): the carriage
 /// block under frame B, the turntable column from the carriage up to the shoulder (frame 1),
-/// the upper arm along x2 (length a2), the forearm along x3 (length a3), the tool point.
-fn log_arm_geometry(rec: &RecordingStream, model: &Model) -> LogResult {
-    let g = model.geometry();
+/// the upper arm along x2 (length a2), the forearm along x3 (length a3), the tool point. With
+/// a rail, the carriage block and the rail hang under frame C ([`paths::RAIL`]) and the slider
+/// under frame B.
+fn log_arm_geometry(rec: &RecordingStream, chain: &Chain) -> LogResult {
+    let g = chain.model().geometry();
     let (d1, a2, a3) = (g.d1 as f32, g.a2 as f32, g.a3 as f32);
     let metal = rerun::Color::from_rgb(225, 228, 235);
     let joint = rerun::Color::from_rgb(240, 150, 40);
@@ -153,12 +204,26 @@ fn log_arm_geometry(rec: &RecordingStream, model: &Model) -> LogResult {
     for frame in paths::FRAMES {
         rec.log_static(frame, &rerun::TransformAxes3D::new(0.04))?;
     }
-    rec.log_static(
-        format!("{carriage}/geometry"),
-        &rerun::Boxes3D::from_centers_and_sizes([[0.0, 0.0, -0.02]], [[0.10, 0.08, 0.04]])
-            .with_colors([rerun::Color::from_rgb(90, 90, 100)])
-            .with_fill_mode(rerun::FillMode::Solid),
-    )?;
+    match chain.rail() {
+        None => rec.log_static(format!("{carriage}/geometry"), &carriage_block())?,
+        Some(rail) => {
+            rec.log_static(format!("{}/carriage", paths::RAIL), &carriage_block())?;
+            let (lo, hi) = (rail.range.min as f32, rail.range.max as f32);
+            rec.log_static(
+                format!("{}/geometry", paths::RAIL),
+                &rerun::LineStrips3D::new([[[0.0, 0.0, lo], [0.0, 0.0, hi]]])
+                    .with_colors([rerun::Color::from_rgb(150, 150, 165)])
+                    .with_radii([0.008]),
+            )?;
+            // The default slider: an 8 x 8 x 4 cm block under the base.
+            rec.log_static(
+                paths::SLIDER,
+                &rerun::Boxes3D::from_centers_and_sizes([[0.0, 0.0, -0.02]], [[0.08, 0.08, 0.04]])
+                    .with_colors([rerun::Color::from_rgb(120, 110, 150)])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?;
+        }
+    }
     rec.log_static(
         format!("{turntable}/geometry"),
         &rerun::Cylinders3D::from_lengths_and_radii([d1], [0.04])
@@ -202,7 +267,7 @@ fn log_arm_geometry(rec: &RecordingStream, model: &Model) -> LogResult {
 }
 
 /// The workspace maps of the model core, one toggleable entity each.
-fn log_workspace(rec: &RecordingStream, model: &Model) -> LogResult {
+fn log_workspace(rec: &RecordingStream, model: &wmra_model::Model) -> LogResult {
     let maps =
         wmra_model::workspace::maps(model, &wmra_model::workspace::WorkspaceSettings::default());
     let palette = [
@@ -236,6 +301,101 @@ fn log_workspace(rec: &RecordingStream, model: &Model) -> LogResult {
             )),
         )?;
     }
+    Ok(())
+}
+
+/// Values per angle of the chain's workspace sample.
+const CHAIN_ANGLE_SAMPLES: usize = 11;
+/// Spacing of the chain's workspace sample along `s`, m.
+const CHAIN_S_STEP: f64 = 0.05;
+/// Values of `z_b` in the chain's workspace sample (with a rail).
+const CHAIN_ZB_SAMPLES: usize = 5;
+
+/// `n` evenly spaced values over `[r.min, r.max]` (ends included); an infinite range is
+/// `fallback`.
+fn grid(r: wmra_model::Range, n: usize, fallback: [f64; 2]) -> Vec<f64> {
+    let [a, b] = if r.min.is_finite() && r.max.is_finite() {
+        [r.min, r.max]
+    } else {
+        fallback
+    };
+    if n <= 1 || a == b {
+        return vec![a];
+    }
+    (0..n)
+        .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
+        .collect()
+}
+
+/// The tool positions of the chain over a joint-space grid ([`CHAIN_ANGLE_SAMPLES`] per
+/// angle, `s` every [`CHAIN_S_STEP`], [`CHAIN_ZB_SAMPLES`] values of `z_b` with the rail):
+/// where the arm reaches from anywhere on its track and rail (no measure: the model core's
+/// maps are those of today's straight track).
+pub fn chain_workspace_points(chain: &Chain) -> Vec<[f32; 3]> {
+    let lim = chain.position_limits();
+    let pi = std::f64::consts::PI;
+    let angles: Vec<Vec<f64>> = (0..3)
+        .map(|j| grid(lim[j], CHAIN_ANGLE_SAMPLES, [-pi, pi]))
+        .collect();
+    let len = chain.track().length();
+    let s_fallback = if len.is_finite() {
+        [0.0, len]
+    } else {
+        [0.0, 0.0]
+    };
+    let s_span = if lim[S].min.is_finite() && lim[S].max.is_finite() {
+        lim[S].max - lim[S].min
+    } else {
+        s_fallback[1] - s_fallback[0]
+    };
+    let ns = ((s_span / CHAIN_S_STEP).ceil() as usize + 1).max(2);
+    let ss = grid(lim[S], ns, s_fallback);
+    let zs = match chain.rail() {
+        Some(_) => grid(lim[Z_B], CHAIN_ZB_SAMPLES, [0.0, 0.0]),
+        None => vec![0.0],
+    };
+    let mut pts =
+        Vec::with_capacity(angles.iter().map(Vec::len).product::<usize>() * ss.len() * zs.len());
+    for &z in &zs {
+        for &s in &ss {
+            for &t1 in &angles[0] {
+                for &t2 in &angles[1] {
+                    for &t3 in &angles[2] {
+                        let q = wmra_model::Vector5::new(t1, t2, t3, s, z);
+                        let p = chain.tool_position(&q);
+                        pts.push([p.x as f32, p.y as f32, p.z as f32]);
+                    }
+                }
+            }
+        }
+    }
+    pts
+}
+
+/// The chain's workspace sample ([`chain_workspace_points`]) as the toggleable entity
+/// `world/workspace/chain`.
+fn log_chain_workspace(rec: &RecordingStream, chain: &Chain) -> LogResult {
+    let pts = chain_workspace_points(chain);
+    let path = format!("{}/chain", paths::WORKSPACE);
+    rec.log_static(
+        path.as_str(),
+        &rerun::Points3D::new(pts.iter().copied())
+            .with_radii([0.002])
+            .with_colors([rerun::Color::from_unmultiplied_rgba(80, 160, 255, 120)]),
+    )?;
+    let rail = if chain.rail().is_some() {
+        format!(", {CHAIN_ZB_SAMPLES} of z_b")
+    } else {
+        String::new()
+    };
+    rec.log_static(
+        format!("{path}/description"),
+        &rerun::TextDocument::new(format!(
+            "chain: tool positions with the base anywhere on the track{}, over a joint-space grid ({CHAIN_ANGLE_SAMPLES} values per angle, s every {CHAIN_S_STEP} m{rail}; {} points; no measure)",
+            if chain.rail().is_some() { " and the rail" } else { "" },
+            pts.len()
+        )),
+    )?;
     Ok(())
 }
 
@@ -300,30 +460,35 @@ fn log_projection_axes(rec: &RecordingStream) -> LogResult {
     Ok(())
 }
 
-/// Colour of joint `j` (θ1 red, θ2 green, θ3 blue, y_b violet), bright enough for a black plot.
-pub const JOINT_COLORS: [[u8; 3]; 4] = [
+/// Colour of joint `j` (θ1 red, θ2 green, θ3 blue, y_b or s violet, z_b teal), bright enough
+/// for a black plot.
+pub const JOINT_COLORS: [[u8; 3]; 5] = [
     [240, 90, 90],
     [90, 210, 100],
     [100, 150, 255],
     [200, 130, 255],
+    [60, 210, 200],
 ];
 
-/// Names, colours and widths of the plotted series (static, on the scalar entities). A plot
-/// shows one kind of series of θ1-θ3 (each joint its colour) or the parts of one quantity of
-/// the track (each part its colour); references and torque parts that are switched off in
-/// the default layout are lighter and thinner.
-pub fn log_series_styles(rec: &RecordingStream) -> LogResult {
+/// Names, colours and widths of the plotted series (static, on the scalar entities), for the
+/// chain's joints (`chain.joint_names()`) and torques ([`paths::tau_names`]). A plot shows
+/// one kind of series of θ1-θ3 (each joint its colour) or the parts of one quantity of the
+/// track (each part its colour); references and torque parts that are switched off in the
+/// default layout are lighter and thinner.
+pub fn log_series_styles(rec: &RecordingStream, chain: &Chain) -> LogResult {
     use crate::names::paths as p;
     let lighten = |c: [u8; 3]| c.map(|x| x + (255 - x) / 2);
-    let sets: [(&str, &[&str; 4], &str, f32, bool); 8] = [
-        (p::Q, &wmra_model::JOINT_NAMES, "", 2.0, false),
-        (p::Q_REF, &wmra_model::JOINT_NAMES, " ref", 1.0, true),
-        (p::QD, &wmra_model::JOINT_NAMES, " rate", 2.0, false),
-        (p::QD_REF, &wmra_model::JOINT_NAMES, " rate ref", 1.0, true),
-        (p::TAU, &p::TAU_NAMES, "", 2.0, false),
-        (p::TAU_FF, &p::TAU_NAMES, " feed-forward", 1.5, true),
-        (p::TAU_FB, &p::TAU_NAMES, " feedback", 1.5, false),
-        (p::ERROR, &wmra_model::JOINT_NAMES, " error", 1.5, false),
+    let joints = chain.joint_names();
+    let taus = p::tau_names(chain.dof());
+    let sets: [(&str, &[&str], &str, f32, bool); 8] = [
+        (p::Q, joints, "", 2.0, false),
+        (p::Q_REF, joints, " ref", 1.0, true),
+        (p::QD, joints, " rate", 2.0, false),
+        (p::QD_REF, joints, " rate ref", 1.0, true),
+        (p::TAU, taus, "", 2.0, false),
+        (p::TAU_FF, taus, " feed-forward", 1.5, true),
+        (p::TAU_FB, taus, " feedback", 1.5, false),
+        (p::ERROR, joints, " error", 1.5, false),
     ];
     for (path, names, suffix, width, light) in sets {
         for (j, name) in names.iter().enumerate() {

@@ -6,13 +6,16 @@
 //! path.
 //!
 //! Entity paths are the constants of [`paths`]; the static scene is [`crate::scene`], the
-//! default layout [`crate::blueprint`].
+//! default layout [`crate::blueprint`]. The arm's frames are the chain's (`Chain::frames`):
+//! the arm rides the track (lines and arcs) and, with the rail, the rail, whose frame C
+//! ([`paths::RAIL`]) is logged with them. The plots hold one series per coordinate of the
+//! chain (`chain.joint_names()`, [`paths::tau_names`]).
 
 use std::collections::HashMap;
 use std::time::Duration;
 
 use rerun::RecordingStream;
-use wmra_model::{kinematics, Model, Vector4, JOINT_NAMES};
+use wmra_model::chain::{Chain, S};
 use wmra_proto::v1;
 
 pub use crate::names::{paths, SIM_TIME, STEP};
@@ -85,7 +88,9 @@ pub enum Msg {
 #[derive(Debug)]
 pub struct Telemetry {
     rec: RecordingStream,
-    model: Model,
+    chain: Chain,
+    /// `chain.dof()`: the entries of every joint vector, the series per plotted quantity.
+    dof: usize,
     settings: TelemetrySettings,
     trail: Vec<[f32; 3]>,
     trail_segments: u64,
@@ -116,7 +121,8 @@ pub fn sim_nanos(t: f64) -> i64 {
     }
 }
 
-/// The plotted series, in a fixed order: `plots/<base>/<name>`.
+/// The plotted quantities, in a fixed order: `plots/<base>/<name>`, one series per joint (per
+/// torque entry where the flag is set), `dof` of them each.
 const SERIES_BASES: [(&str, bool); 8] = [
     (paths::Q, false),
     (paths::Q_REF, false),
@@ -127,8 +133,6 @@ const SERIES_BASES: [(&str, bool); 8] = [
     (paths::TAU_FB, true),
     (paths::ERROR, false),
 ];
-/// Index of `plots/error/tool` in the series table.
-const SERIES_TOOL_ERROR: usize = SERIES_BASES.len() * 4;
 
 /// Scalars waiting to be sent as one chunk per series (`send_columns`).
 #[derive(Debug, Default)]
@@ -198,15 +202,17 @@ fn v3(p: &wmra_model::Vector3<f64>) -> [f32; 3] {
 }
 
 impl Telemetry {
-    /// A logger on `rec` for `model`. Switches off the wall-clock `log_time` timeline.
-    pub fn new(rec: RecordingStream, model: Model, settings: TelemetrySettings) -> Self {
+    /// A logger on `rec` for `chain`. Switches off the wall-clock `log_time` timeline.
+    pub fn new(rec: RecordingStream, chain: Chain, settings: TelemetrySettings) -> Self {
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
+        let dof = chain.dof();
+        let joints = chain.joint_names();
         let mut series: Vec<SeriesBuf> = SERIES_BASES
             .iter()
             .flat_map(|(base, tau)| {
-                let names = if *tau { paths::TAU_NAMES } else { JOINT_NAMES };
-                names.map(|n| SeriesBuf {
+                let names = if *tau { paths::tau_names(dof) } else { joints };
+                names.iter().map(move |n| SeriesBuf {
                     path: format!("{base}/{n}"),
                     ..SeriesBuf::default()
                 })
@@ -218,8 +224,10 @@ impl Telemetry {
         });
         Self {
             series,
+            // The link frames, then frame C of the rail (with one).
             poses: paths::FRAMES
                 .iter()
+                .chain(chain.rail().map(|_| &paths::RAIL))
                 .map(|p| PoseBuf {
                     path: (*p).to_string(),
                     ..PoseBuf::default()
@@ -228,7 +236,8 @@ impl Telemetry {
             buffered_steps: 0,
             last_send: std::time::Instant::now(),
             rec,
-            model,
+            chain,
+            dof,
             settings,
             trail: Vec::new(),
             trail_segments: 0,
@@ -251,10 +260,10 @@ impl Telemetry {
     /// Send the default blueprint and log the static scene (first, so that a bridge joining a
     /// run mid-way still shows it).
     pub fn start(&mut self) {
-        let layout = crate::blueprint::Layout::new(&self.model, self.settings.show_workspace);
+        let layout = crate::blueprint::Layout::new(&self.chain, self.settings.show_workspace);
         let r = crate::blueprint::send(&self.rec, layout);
         self.count(r);
-        let r = crate::scene::log_static(&self.rec, &self.model, self.settings.workspace);
+        let r = crate::scene::log_static(&self.rec, &self.chain, self.settings.workspace);
         self.count(r);
         // Out to the sink before any step, so a viewer (or file) has the scene first.
         self.flush();
@@ -299,10 +308,12 @@ impl Telemetry {
     pub fn log_step(&mut self, r: &StepRecord) -> LogResult {
         let s = &r.state;
         self.at(s.step, s.t);
-        let q = Vector4::from(s.q);
-        let frames = kinematics::frames(&self.model, &q);
+        let q = s.q.to_vector5();
+        let frames = self.chain.frames(&q);
         let (k, ns) = (seq(s.step), sim_nanos(s.t));
-        for (b, f) in self.poses.iter_mut().zip(frames.iter()) {
+        // Frame C (the carriage on the track, below the rail) follows frame B's poses.
+        let rail = self.chain.rail().map(|_| self.chain.base_frame(q[S], 0.0));
+        for (b, f) in self.poses.iter_mut().zip(frames.iter().chain(rail.iter())) {
             let tr = f.translation.vector;
             let rq = f.rotation.coords; // (x, y, z, w)
             b.steps.push(k);
@@ -322,9 +333,10 @@ impl Telemetry {
         self.push_trail(tool)?;
 
         let t = &r.torque;
-        let mut plot = |series: usize, v: &[f64; 4]| {
-            for (j, x) in v.iter().enumerate() {
-                let b = &mut self.series[series * 4 + j];
+        let dof = self.dof;
+        let mut plot = |series: usize, v: &[f64]| {
+            for (j, x) in v.iter().take(dof).enumerate() {
+                let b = &mut self.series[series * dof + j];
                 b.steps.push(k);
                 b.nanos.push(ns);
                 b.values.push(*x);
@@ -335,7 +347,10 @@ impl Telemetry {
         plot(4, &t.tau);
         if let Some(v) = &t.q_ref {
             plot(1, v);
-            let err: [f64; 4] = std::array::from_fn(|i| v[i] - s.q[i]);
+            let mut err = *v;
+            for (e, x) in err.iter_mut().zip(s.q.iter()) {
+                *e -= x;
+            }
             plot(7, &err);
         }
         if let Some(v) = &t.qd_ref {
@@ -348,8 +363,9 @@ impl Telemetry {
             plot(6, v);
         }
         if let Some(v) = &t.q_ref {
-            let p_ref = kinematics::tool_position(&self.model, &Vector4::from(*v));
-            let b = &mut self.series[SERIES_TOOL_ERROR];
+            let p_ref = self.chain.tool_position(&v.to_vector5());
+            // `plots/error/tool`, after the per-joint series.
+            let b = &mut self.series[SERIES_BASES.len() * dof];
             b.steps.push(k);
             b.nanos.push(ns);
             b.values.push((p_ref - frames[4].translation.vector).norm());
@@ -442,7 +458,7 @@ impl Telemetry {
         match &plan.outcome {
             Some(v1::plan_result::Outcome::Trajectory(traj)) => {
                 let pts =
-                    crate::path::cartesian_path(&self.model, traj, self.settings.plan_samples);
+                    crate::path::cartesian_path(&self.chain, traj, self.settings.plan_samples);
                 if !pts.is_empty() {
                     // Unlabelled: the goal's label says which goal it is.
                     self.rec.log(
@@ -460,21 +476,16 @@ impl Telemetry {
                         )?;
                     }
                 }
-                let target = requested.map(|p| p.map(|x| x as f32)).or_else(|| {
-                    wmra_proto::check::joints("Trajectory.target_q", &traj.target_q)
-                        .ok()
-                        .map(|q| v3(&kinematics::tool_position(&self.model, &Vector4::from(q))))
-                });
+                let dof = self.dof;
+                let target_q =
+                    wmra_proto::check::joints("Trajectory.target_q", &traj.target_q, dof).ok();
+                let target = requested
+                    .map(|p| p.map(|x| x as f32))
+                    .or_else(|| target_q.map(|q| v3(&self.chain.tool_position(&q))));
                 if let Some(p) = target {
                     // The label beyond the goal, away from the carriage that will stand at the
                     // plan's end: the arm lies between the two, so the label never covers it.
-                    let base = wmra_proto::check::joints("Trajectory.target_q", &traj.target_q)
-                        .ok()
-                        .map(|q| {
-                            v3(&kinematics::frames(&self.model, &Vector4::from(q))[0]
-                                .translation
-                                .vector)
-                        });
+                    let base = target_q.map(|q| v3(&self.chain.frames(&q)[0].translation.vector));
                     self.goal_markers.push((
                         p,
                         format!("goal {}", plan.goal_id),

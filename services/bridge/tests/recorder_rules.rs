@@ -8,8 +8,8 @@ fn state(step: u64) -> StateRec {
     StateRec {
         step,
         t: x * 1e-3,
-        q: [0.1 * x, 0.2, 0.3, 0.4],
-        qd: [0.0, -0.0, 1e-300, std::f64::consts::PI],
+        q: [0.1 * x, 0.2, 0.3, 0.4].into(),
+        qd: [0.0, -0.0, 1e-300, std::f64::consts::PI].into(),
         tool: None,
     }
 }
@@ -17,7 +17,7 @@ fn state(step: u64) -> StateRec {
 fn torque(step: u64) -> TorqueRec {
     TorqueRec {
         step,
-        tau: [step as f64, 0.1 + 0.2, -1.5e-17, 9.81],
+        tau: [step as f64, 0.1 + 0.2, -1.5e-17, 9.81].into(),
         feedforward: None,
         feedback: None,
         q_ref: None,
@@ -50,10 +50,7 @@ fn the_plants_applied_torque_fills_a_command_that_never_came() {
     assert!(rec.take_notices().is_empty(), "no conflict, no gap");
     assert_eq!(seen, vec![0, 1, 2]);
     let got = lines(rec);
-    assert_eq!(
-        got[1].tau.map(f64::to_bits),
-        torque(1).tau.map(f64::to_bits)
-    );
+    assert!(got[1].tau.same_bits(&torque(1).tau));
 }
 
 #[test]
@@ -117,9 +114,9 @@ fn the_torque_the_plant_applied_is_recorded_not_the_first_heard() {
     let mut parts = Vec::new();
     let mut done = |r: &StepRecord| parts.push(r.torque.feedforward);
     let mut real = torque(0);
-    real.feedforward = Some([1.0, 2.0, 3.0, 4.0]);
+    real.feedforward = Some([1.0, 2.0, 3.0, 4.0].into());
     let mut stranger = torque(0);
-    stranger.tau = [99.0, 0.0, 0.0, 0.0];
+    stranger.tau = [99.0, 0.0, 0.0, 0.0].into();
     rec.on_state(state(0), &mut done).expect("io");
     // A stranger's command for step 0 arrives first, then the real one.
     rec.on_torque(stranger, &mut done).expect("io");
@@ -130,9 +127,9 @@ fn the_torque_the_plant_applied_is_recorded_not_the_first_heard() {
     rec.on_state(state(1), &mut done).expect("io");
     // Step 1: only a stranger's command, and the plant applied something else (its hold).
     let mut other = torque(1);
-    other.tau = [5.0; 4];
+    other.tau = [5.0; 4].into();
     rec.on_torque(other, &mut done).expect("io");
-    rec.on_applied(1, [0.5; 4], &mut done).expect("io");
+    rec.on_applied(1, [0.5; 4].into(), &mut done).expect("io");
     rec.on_state(state(2), &mut done).expect("io");
     rec.on_torque(torque(2), &mut done).expect("io");
     rec.finish(2, &mut done).expect("io");

@@ -122,7 +122,7 @@ impl Rig {
         Config {
             topics: self.topics.clone(),
             instance: "test".into(),
-            model: wmra_model::Model::default(),
+            model: wmra_model::chain::Chain::default(),
             params,
             record,
             rerun: RerunSink::None,
