@@ -675,3 +675,89 @@ pub fn send(rec: &RecordingStream, opts: Layout) -> LogResult {
     );
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wmra_model::chain::Chain;
+
+    /// (title, series shown, series hidden) of every time-series plot, in layout order.
+    fn plots(opts: &Layout) -> Vec<(String, Vec<String>, Vec<String>)> {
+        fn walk(p: &Part, out: &mut Vec<(String, Vec<String>, Vec<String>)>) {
+            match p {
+                Part::View(v) if v.class == "TimeSeries" => {
+                    let shown = v
+                        .contents
+                        .iter()
+                        .map(|c| c.trim_start_matches("+ /").to_string())
+                        .filter(|c| !v.hidden.contains(c))
+                        .collect();
+                    out.push((v.title.clone(), shown, v.hidden.clone()));
+                }
+                Part::View(_) => {}
+                Part::Container { children, .. } => children.iter().for_each(|c| walk(c, out)),
+            }
+        }
+        let mut out = Vec::new();
+        walk(&layout(opts), &mut out);
+        out
+    }
+
+    fn model(name: &str) -> Chain {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/models")
+            .join(name);
+        Chain::from_file(&path).expect("example model")
+    }
+
+    #[test]
+    fn the_track_plots_follow_the_chain() {
+        let straight = plots(&Layout::new(&Chain::default(), false));
+        let titles: Vec<&str> = straight[4..].iter().map(|p| p.0.as_str()).collect();
+        assert_eq!(
+            titles,
+            [
+                "Track position y_b, m",
+                "Track rate of y_b, m/s",
+                "Track force F4, N",
+                "Tracking error of y_b and the tool, m"
+            ]
+        );
+        assert_eq!(straight[4].1, ["plots/q/y_b"]);
+        assert_eq!(straight[6].1.len(), 3, "F4 and its parts");
+
+        let curved = Layout::new(&model("around-chair.toml"), false);
+        assert_eq!(curved.track_name, "s");
+        assert_eq!(curved.rail, None);
+        let p = plots(&curved);
+        assert_eq!(p.len(), straight.len(), "the same grid");
+        assert_eq!(p[4].0, "Track position s, m");
+        assert_eq!(p[4].1, ["plots/q/s"]);
+        assert_eq!(p[7].1, ["plots/error/s", "plots/error/tool"]);
+        // The reach holds the whole track round the chair (x down to -0.5 m).
+        let r = curved.reach;
+        assert!(r[0][0] < -0.5 && r[1][1] > 0.64, "{r:?}");
+
+        let rail = Layout::new(&model("around-chair-rail.toml"), false);
+        assert_eq!(rail.rail, Some([-0.5, 0.3]));
+        let p = plots(&rail);
+        assert_eq!(p.len(), straight.len(), "the same grid");
+        assert_eq!(p[4].0, "Track position s and rail z_b, m");
+        assert_eq!(p[4].1, ["plots/q/s", "plots/q/z_b"]);
+        assert_eq!(p[5].1, ["plots/qd/s", "plots/qd/z_b"]);
+        assert_eq!(p[6].1, ["plots/tau/F4", "plots/tau/F5"]);
+        assert_eq!(p[6].2.len(), 4, "the parts of F4 and F5, switched off");
+        assert_eq!(
+            p[7].1,
+            ["plots/error/s", "plots/error/z_b", "plots/error/tool"]
+        );
+        assert!(p.iter().all(|v| v.1.len() <= 3), "at most three on show");
+        // The position plot's range holds s and z_b.
+        assert!(
+            rail.track[0] <= -0.5 && rail.track[1] >= 1.69,
+            "{:?}",
+            rail.track
+        );
+        assert!(rail.reach[2][1] - rail.reach[2][0] > curved.reach[2][1] - curved.reach[2][0]);
+    }
+}

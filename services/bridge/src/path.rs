@@ -142,6 +142,28 @@ mod tests {
     }
 
     #[test]
+    fn a_rail_path_goes_through_the_chain() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/models/around-chair-rail.toml");
+        let c = Chain::from_file(&path).expect("model");
+        let mut tr = cubic();
+        // s across the first corner, z_b up the rail.
+        tr.segments[0].joints[3] = poly(&[0.5, 0.05]);
+        tr.segments[0].joints.push(poly(&[-0.2, 0.1]));
+        let pts = cartesian_path(&c, &tr, 20);
+        assert_eq!(pts.len(), 20);
+        let q = joints_at(&tr, 3.0, 5).expect("usable");
+        assert_relative_eq!(q[4], 0.0, epsilon = 1e-12);
+        let want = c.tool_position(&q);
+        let end = pts[pts.len() - 1];
+        assert_relative_eq!(f64::from(end[0]), want.x, epsilon = 1e-6);
+        assert_relative_eq!(f64::from(end[1]), want.y, epsilon = 1e-6);
+        assert_relative_eq!(f64::from(end[2]), want.z, epsilon = 1e-6);
+        // Four polynomials do not draw on the 5-DOF chain.
+        assert!(cartesian_path(&c, &cubic(), 20).is_empty());
+    }
+
+    #[test]
     fn unusable_trajectories_draw_nothing() {
         let m = Chain::default();
         let mut tr = cubic();
