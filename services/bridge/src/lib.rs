@@ -10,8 +10,9 @@
 //! - streams the run to Rerun (`--save FILE.rrd`, `--connect-viewer [URL]`, `--spawn`) on the
 //!   `sim_time` and `step` timelines: the static scene, the moving arm, the tool trail, goals,
 //!   planned paths, plots and events, with a default layout ([`telemetry`], [`scene`],
-//!   [`blueprint`], [`path`]); the arm rides the model's track (lines and arcs) and rail. The logging runs on its own thread behind a bounded queue, and
-//!   only every `every`-th step is logged, so it does not hold up a lockstep run.
+//!   [`blueprint`], [`path`]); the arm rides the model's track (lines and arcs) and rail.
+//!   The logging runs on its own thread behind a bounded queue, and only every `every`-th
+//!   step is logged, so it does not hold up a lockstep run.
 //!
 //! A bridge that restarts (`--append`: it continues its file after the last complete line),
 //! or that notices it missed steps (a state two steps ahead of the next line, or a second
@@ -23,14 +24,16 @@
 //! The run ends at `ClockStatus FINISHED` (every line through its step written and flushed)
 //! or on shutdown. A record that does not hold every step from 0 through the FINISHED step is
 //! a failure: an Event `record_incomplete` and an error from [`main`] (and `wmra run`).
+//!
 //! The model is a [`Chain`] (the arm, its track, the optional rail): messages are checked with
 //! its DOF count, and the drawing follows its frames.
 //!
 //! Modules: [`params`] (TOML parameters), [`recorder`] (pairing and JSONL, no I/O of its own),
-//! [`joints`] (a record's joint vector), [`jsonl`] (the file, written on its own thread), [`telemetry`] (Rerun logging), [`names`]
-//! (entity paths and timelines), [`scene`] (static geometry), [`blueprint`] (the layout),
-//! [`path`] (trajectory → Cartesian path), [`rerun_sink`] (where Rerun data goes), [`args`]
-//! (the command line); this file wires them to Zenoh.
+//! [`joints`] (a record's joint vector), [`jsonl`] (the file, written on its own thread),
+//! [`telemetry`] (Rerun logging), [`names`] (entity paths and timelines), [`scene`] (static
+//! geometry), [`blueprint`] (the layout), [`path`] (trajectory → Cartesian path),
+//! [`rerun_sink`] (where Rerun data goes), [`args`] (the command line); this file wires them
+//! to Zenoh.
 
 pub mod args;
 pub mod blueprint;

@@ -59,7 +59,7 @@ fn quat(xyzw: [f32; 4]) -> rerun::Quaternion {
 }
 
 /// Longest angle an arc of the drawn track turns between two points, rad (5°).
-const ARC_STEP: f64 = std::f64::consts::PI / 36.0;
+pub const ARC_STEP: f64 = std::f64::consts::PI / 36.0;
 
 /// The track as drawn: points of one line strip at the track's height (z = 0), frame 0. On
 /// today's straight track ([`wmra_model::track::Track::is_straight_y`]), the line from the
@@ -305,11 +305,11 @@ fn log_workspace(rec: &RecordingStream, model: &wmra_model::Model) -> LogResult 
 }
 
 /// Values per angle of the chain's workspace sample.
-const CHAIN_ANGLE_SAMPLES: usize = 11;
+pub const CHAIN_ANGLE_SAMPLES: usize = 11;
 /// Spacing of the chain's workspace sample along `s`, m.
-const CHAIN_S_STEP: f64 = 0.05;
+pub const CHAIN_S_STEP: f64 = 0.05;
 /// Values of `z_b` in the chain's workspace sample (with a rail).
-const CHAIN_ZB_SAMPLES: usize = 5;
+pub const CHAIN_ZB_SAMPLES: usize = 5;
 
 /// `n` evenly spaced values over `[r.min, r.max]` (ends included); an infinite range is
 /// `fallback`.
