@@ -104,3 +104,88 @@ pub(super) fn workspace(model: &Model, cell: f64) -> anyhow::Result<Future> {
         corner: None,
     })
 }
+
+/// The goal of the run round the corner: in front of the seat, left of its centre line, 15 cm
+/// above the armrests; from the plant's start on the right armrest's rear end the carriage
+/// must ride the armrest and the whole front-right arc to reach it.
+pub(super) const CORNER_GOAL: [f64; 3] = [-0.35, 0.80, 0.15];
+/// Its duration, s.
+pub(super) const CORNER_SECONDS: f64 = 3.0;
+
+/// The run round the front-right corner: `wmra run --model examples/models/around-chair.toml
+/// --goal CORNER_GOAL --duration CORNER_SECONDS` (all four services in this process over
+/// Zenoh), its record read back.
+pub(super) async fn corner_run(
+    model: &Model,
+    args: &super::ReportArgs,
+    out: &std::path::Path,
+) -> anyhow::Result<wmra_report::CornerRun> {
+    use crate::embedded::{self, RunOptions};
+    use wmra_bus::ServiceParams as _;
+    let chain = chair_chain(model, false)?;
+    let record_name = "run_corner.jsonl".to_string();
+    let record = out.join(&record_name);
+    let mut o = RunOptions::new(CORNER_GOAL);
+    o.duration = Some(CORNER_SECONDS);
+    o.model = chain.clone();
+    o.plant.dt = args.dt;
+    o.plant
+        .validate(&o.model)
+        .context("plant parameters of the corner run")?;
+    o.record = Some(record.clone());
+    o.run_id = "report-corner".to_string();
+    o.timeout = std::time::Duration::from_secs_f64(args.timeout);
+    let start = o.plant.initial_state(&o.model);
+    let goal = crate::fused::run_goal(&o);
+    let plan = wmra_planner::plan(
+        &chain,
+        &o.planner,
+        &goal,
+        &wmra_planner::Start {
+            t: 0.0,
+            q: start.q,
+            qd: start.qd,
+        },
+    )
+    .map_err(|r| anyhow::anyhow!("planning the corner run: {r}"))?;
+    let report = embedded::run(o)
+        .await
+        .context("co-simulation of the corner run")?;
+    if let Some(r) = &report.rejection {
+        anyhow::bail!("the planner rejected the corner run's goal: {r}");
+    }
+    if !report.outcome.success {
+        anyhow::bail!("the corner run failed: {}", report.outcome.reason);
+    }
+    let text = std::fs::read_to_string(&record)
+        .with_context(|| format!("reading {}", record.display()))?;
+    let lines = wmra_bridge::recorder::parse_lines(&text)
+        .with_context(|| format!("parsing {}", record.display()))?;
+    let (mut t, mut tool, mut carriage) = (Vec::new(), Vec::new(), Vec::new());
+    for l in &lines {
+        let q = l.q.to_vector5();
+        t.push(l.t);
+        tool.push(chain.tool_position(&q));
+        let p = chain.track_point(q[wmra_model::chain::S]).p;
+        carriage.push(Vector3::new(p.x, p.y, 0.0));
+    }
+    let tr = &plan.trajectory;
+    let planned_tool = (0..=300)
+        .map(|k| {
+            let tk = tr.start_time() + tr.duration() * f64::from(k) / 300.0;
+            chain.tool_position(&tr.sample(tk).q)
+        })
+        .collect();
+    let s0 = start.q[wmra_model::chain::S];
+    let s1 = report.outcome.final_state.q[wmra_model::chain::S];
+    Ok(wmra_report::CornerRun {
+        goal: Vector3::from(CORNER_GOAL),
+        s: [s0, s1],
+        t,
+        planned_tool,
+        simulated_tool: tool,
+        carriage,
+        final_error_m: report.tool_error,
+        record_file: Some(record_name),
+    })
+}

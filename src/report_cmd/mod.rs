@@ -16,6 +16,7 @@
 //!   dynamics along them) and the track-vs-fixed-base comparison.
 //! - `sim.rs`: one co-simulation run of a motion, read back from its record.
 
+mod future;
 mod scenarios;
 mod sim;
 
@@ -66,6 +67,9 @@ pub struct ReportArgs {
     /// Side of the workspace measuring cells, m.
     #[arg(long, value_name = "M", default_value_t = 0.005)]
     pub cell: f64,
+    /// Side of the measuring cubes of the track round the chair and the rail (Fig. 13), m.
+    #[arg(long, value_name = "M", default_value_t = 0.01)]
+    pub chain_cell: f64,
     /// Skip the co-simulation runs (plans and inverse dynamics only).
     #[arg(long)]
     pub no_sim: bool,
@@ -94,6 +98,9 @@ impl ReportArgs {
         if !(self.cell.is_finite() && (1e-3..=0.1).contains(&self.cell)) {
             bail!("--cell {}: must be in [0.001, 0.1] metres", self.cell);
         }
+        if !(self.chain_cell.is_finite() && (5e-3..=0.1).contains(&self.chain_cell)) {
+            bail!("--chain-cell {}: must be in [0.005, 0.1] metres", self.chain_cell);
+        }
         Ok(())
     }
 
@@ -110,6 +117,7 @@ impl ReportArgs {
             compare_duration: 2.0,
             dt: 0.001,
             cell: 0.005,
+            chain_cell: 0.01,
             no_sim: false,
             timeout: 600.0,
         };
@@ -122,6 +130,7 @@ impl ReportArgs {
             ),
             ("--dt", self.dt, d.dt),
             ("--cell", self.cell, d.cell),
+            ("--chain-cell", self.chain_cell, d.chain_cell),
         ] {
             if v != default {
                 c += &format!(" {flag} {v}");
@@ -163,8 +172,8 @@ pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
 
     let pb = progress_bar();
-    let sims = if args.no_sim { 0 } else { 2 };
-    pb.set_length(4 + sims);
+    let sims = if args.no_sim { 0 } else { 3 };
+    pb.set_length(5 + sims);
 
     pb.set_message("workspace maps (Fig. 4-6)");
     // Track positions every 2 cm for the point clouds (the measures do not depend on it).
@@ -215,7 +224,7 @@ pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
             description: setup.description.clone(),
             limits: setup.limits,
             start_q: setup.start_q,
-            target_q: setup.plan.target_q,
+            target_q: scenarios::v4(&setup.plan.target_q),
             duration: args.duration,
             planned,
             simulated,
@@ -231,6 +240,30 @@ pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
         }
     };
     pb.inc(1);
+
+    pb.set_message("the track round the chair and the rail (Fig. 13)");
+    let future = {
+        let m = model.clone();
+        let cell = args.chain_cell;
+        tokio::task::spawn_blocking(move || future::workspace(&m, cell))
+            .await
+            .context("chain workspace task")?
+    };
+    pb.inc(1);
+    let future = match future {
+        Ok(mut f) => {
+            if !args.no_sim {
+                pb.set_message("co-simulation: round the front-right corner");
+                f.corner = Some(future::corner_run(&model, args, &out).await?);
+                pb.inc(1);
+            }
+            Some(f)
+        }
+        Err(e) => {
+            notes.push(format!("No future-work section: {e:#}."));
+            None
+        }
+    };
 
     notes.extend([
         format!(
@@ -259,6 +292,7 @@ pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
         scenarios,
         comparison,
         notes,
+        future,
     };
     pb.inc_length(wmra_report::steps(&report) as u64);
     let written = {
@@ -320,11 +354,13 @@ fn parameters(args: &ReportArgs, ws: &WorkspaceSettings) -> Vec<Param> {
     let plant = wmra_plant::Params::default();
     let dynp = wmra_dynamics::Params::default();
     let planner = wmra_planner::Params::default();
-    let same = |v: &[f64; NDOF]| v.iter().all(|x| *x == v[0]);
-    let gains = if same(&dynp.kp) && same(&dynp.kd) {
-        format!("Kp = {} s⁻², Kd = {} s⁻¹", dynp.kp[0], dynp.kd[0])
+    let g = dynp.gains();
+    let (kp, kd): (Vec<f64>, Vec<f64>) = (0..NDOF).map(|i| (g.kp[i], g.kd[i])).unzip();
+    let same = |v: &[f64]| v.iter().all(|x| *x == v[0]);
+    let gains = if same(&kp) && same(&kd) {
+        format!("Kp = {} s⁻², Kd = {} s⁻¹", kp[0], kd[0])
     } else {
-        format!("Kp = {:?} s⁻², Kd = {:?} s⁻¹", dynp.kp, dynp.kd)
+        format!("Kp = {kp:?} s⁻², Kd = {kd:?} s⁻¹")
     };
     vec![
         Param::new(

@@ -4,7 +4,8 @@
 
 use anyhow::{anyhow, bail, Context};
 use wmra_model::ik::{self, IkOptions, TrackPolicy};
-use wmra_model::{dynamics, kinematics, Model, Vector3, Vector4, Y_B};
+use wmra_model::chain::Chain;
+use wmra_model::{dynamics, kinematics, Model, Vector3, Vector4, Vector5, Y_B};
 use wmra_proto::v1;
 use wmra_report::{Comparison, PointCheck, Trace};
 
@@ -12,6 +13,16 @@ use super::{ReportArgs, COMPARE_FROM, COMPARE_TO, POS1, POS2};
 
 pub(super) fn fk(model: &Model, q: &Vector4<f64>) -> Vector3<f64> {
     kinematics::tool_position(model, q)
+}
+
+/// The first four coordinates (the services' joint vectors hold five slots).
+pub(super) fn v4(q: &Vector5<f64>) -> Vector4<f64> {
+    Vector4::new(q[0], q[1], q[2], q[3])
+}
+
+/// Today's joint vector in the services' five slots (z_b = 0).
+pub(super) fn v5(q: &Vector4<f64>) -> Vector5<f64> {
+    Vector5::new(q[0], q[1], q[2], q[3], 0.0)
 }
 
 pub(super) fn point_check(model: &Model, name: &str, p: [f64; 3]) -> anyhow::Result<PointCheck> {
@@ -75,10 +86,10 @@ fn plan(
     options: v1::GoalOptions,
 ) -> anyhow::Result<wmra_planner::Plan> {
     wmra_planner::plan(
-        model,
+        &Chain::straight(model.clone()),
         &wmra_planner::Params::default(),
         &goal(target, duration, options),
-        &wmra_planner::Start::at_rest(0.0, *start_q),
+        &wmra_planner::Start::at_rest(0.0, v5(start_q)),
     )
     .map_err(|r| anyhow!("planning to {target:?} from {start_q:?}: {r}"))
 }
@@ -100,6 +111,7 @@ pub(super) fn paper_setup(model: &Model, args: &ReportArgs) -> anyhow::Result<Se
         track_policy: v1::TrackPolicy::Nearest as i32,
         track_position: None,
         path: v1::PathKind::Cubic as i32,
+        rail_position: None,
     };
     let plan = plan(&free, &start_q, POS2, args.duration, options)?;
     let description = format!(
@@ -166,6 +178,7 @@ pub(super) fn limits_setup(
         track_policy: v1::TrackPolicy::Fixed as i32,
         track_position: Some(y_b),
         path: v1::PathKind::Cubic as i32,
+        rail_position: None,
     };
     let plan = plan(model, &start_q, POS2, args.duration, options)?;
     let intervals = pos2.feasible_in_limits.len();
@@ -208,11 +221,11 @@ pub(super) fn planned_trace(
     for k in 0..=n {
         let t = k as f64 * dt;
         let s = trajectory.sample(t);
+        let (q, qd, qdd) = (v4(&s.q), v4(&s.qd), v4(&s.qdd));
         tr.t.push(t);
-        tr.q.push(s.q);
-        tr.tau
-            .push(dynamics::inverse_dynamics(model, &s.q, &s.qd, &s.qdd));
-        tr.tool.push(fk(model, &s.q));
+        tr.q.push(q);
+        tr.tau.push(dynamics::inverse_dynamics(model, &q, &qd, &qdd));
+        tr.tool.push(fk(model, &q));
     }
     tr
 }
@@ -241,6 +254,7 @@ pub(super) fn comparison(model: &Model, args: &ReportArgs) -> anyhow::Result<Com
         track_policy: v1::TrackPolicy::Fixed as i32,
         track_position: Some(y),
         path: v1::PathKind::Cubic as i32,
+        rail_position: None,
     };
     let d = args.compare_duration;
     let fixed_plan = plan(model, &from_q, COMPARE_TO, d, opts(base))
@@ -251,16 +265,17 @@ pub(super) fn comparison(model: &Model, args: &ReportArgs) -> anyhow::Result<Com
     let track = planned_trace(model, &track_plan.trajectory, args.dt, d);
     let mut still = Trace::default();
     for &t in &track.t {
-        let mut s = track_plan.trajectory.sample(t);
-        s.q[Y_B] = base;
-        s.qd[Y_B] = 0.0;
-        s.qdd[Y_B] = 0.0;
+        let s = track_plan.trajectory.sample(t);
+        let (mut q, mut qd, mut qdd) = (v4(&s.q), v4(&s.qd), v4(&s.qdd));
+        q[Y_B] = base;
+        qd[Y_B] = 0.0;
+        qdd[Y_B] = 0.0;
         still.t.push(t);
-        still.q.push(s.q);
+        still.q.push(q);
         still
             .tau
-            .push(dynamics::inverse_dynamics(model, &s.q, &s.qd, &s.qdd));
-        still.tool.push(fk(model, &s.q));
+            .push(dynamics::inverse_dynamics(model, &q, &qd, &qdd));
+        still.tool.push(fk(model, &q));
     }
     let description = format!(
         "The task: carry the tool 20 cm along the side of the chair at constant height and \
@@ -272,8 +287,8 @@ pub(super) fn comparison(model: &Model, args: &ReportArgs) -> anyhow::Result<Com
          row keeps the track variant's arm motion but holds the carriage still: the difference \
          to the track row is what the carriage's acceleration itself costs the arm.",
         wmra_report::page::pose(&from_q),
-        wmra_report::page::pose(&fixed_plan.target_q),
-        wmra_report::page::pose(&track_plan.target_q),
+        wmra_report::page::pose(&v4(&fixed_plan.target_q)),
+        wmra_report::page::pose(&v4(&track_plan.target_q)),
     );
     Ok(Comparison {
         description,

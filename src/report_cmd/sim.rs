@@ -24,9 +24,9 @@ pub(super) async fn simulate(
     let mut o = RunOptions::new(POS2);
     o.duration = Some(args.duration);
     o.goal_options = setup.options;
-    o.model = setup.model.clone();
+    o.model = wmra_model::chain::Chain::straight(setup.model.clone());
     o.plant.dt = args.dt;
-    o.plant.initial_q = setup.start_q.into();
+    o.plant.initial_q = Some(setup.start_q.iter().copied().collect());
     o.plant
         .validate(&o.model)
         .with_context(|| format!("plant parameters of the {} run", setup.key))?;
@@ -45,10 +45,10 @@ pub(super) async fn simulate(
         .with_context(|| format!("parsing {}", record.display()))?;
     let mut trace = Trace::default();
     for l in &lines {
-        let q = Vector4::from(l.q);
+        let q = Vector4::from_column_slice(&l.q);
         trace.t.push(l.t);
         trace.q.push(q);
-        trace.tau.push(Vector4::from(l.tau));
+        trace.tau.push(Vector4::from_column_slice(&l.tau));
         trace.tool.push(fk(&setup.model, &q));
     }
     Ok(SimRun {

@@ -91,7 +91,9 @@ pub fn options(spec: &RunSpec) -> Result<RunOptions, String> {
     };
     let base = spec.model.clone().unwrap_or_default();
     o.model = match l.payload {
-        Some(m) => with_payload(&base, m).map_err(|e| format!("payload = {m}: {e}"))?,
+        Some(m) => with_payload(base.model(), m)
+            .and_then(|arm| base.with_model(&arm))
+            .map_err(|e| format!("payload = {m}: {e}"))?,
         None => base,
     };
     if let Some(dt) = l.dt {
@@ -108,14 +110,13 @@ pub fn options(spec: &RunSpec) -> Result<RunOptions, String> {
     }
     if let Some(w) = l.natural_frequency {
         let g = wmra_dynamics::Gains::critically_damped(w);
-        o.dynamics.kp = g.kp.into();
-        o.dynamics.kd = g.kd.into();
+        o.dynamics.set_gains(&g, o.model.dof());
     }
     if let Some(kp) = l.kp {
-        o.dynamics.kp = kp;
+        o.dynamics.kp = Some(kp.to_vec());
     }
     if let Some(kd) = l.kd {
-        o.dynamics.kd = kd;
+        o.dynamics.kd = Some(kd.to_vec());
     }
     Ok(o)
 }
@@ -197,7 +198,7 @@ pub fn run_options(
     record: Option<&mut dyn Write>,
     started: Instant,
 ) -> std::io::Result<Row> {
-    let effort = opts.model.limits().effort;
+    let effort = opts.model.model().limits().effort;
     let mut meter = Meter::new(opts.plant.dt, opts.plant.rest_velocity);
     let mut observe = |l: &Line| meter.observe(l);
     let out = fused::run_with(opts, record, Some(&mut observe));

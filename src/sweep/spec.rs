@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 pub use super::cells::Cells;
-use wmra_model::Model;
+use wmra_model::chain::Chain;
 use wmra_planner::Timing;
 
 /// Most runs one file may expand to (a guard against a typo multiplying a grid).
@@ -222,7 +222,7 @@ pub struct RunSpec {
     /// `[base]`, then the grid point, then the `[[run]]` entry.
     pub layer: Layer,
     /// The model file's model (`None`: the default model).
-    pub model: Option<Model>,
+    pub model: Option<Chain>,
 }
 
 /// A loaded, validated sweep.
@@ -318,17 +318,28 @@ impl Sweep {
         }
 
         // Models: each distinct file loaded once.
-        let mut models: BTreeMap<PathBuf, Model> = BTreeMap::new();
+        let mut models: BTreeMap<PathBuf, Chain> = BTreeMap::new();
         let mut model_of = |p: &PathBuf, run: usize, src: &str| -> Result<(), SpecError> {
             if models.contains_key(p) {
                 return Ok(());
             }
-            let m = Model::from_file(&dir.join(p)).map_err(|e| SpecError::Model {
+            let m = Chain::from_file(&dir.join(p)).map_err(|e| SpecError::Model {
                 run,
                 source_: src.to_string(),
                 path: p.display().to_string(),
                 message: e.to_string(),
             })?;
+            if m.dof() != 4 {
+                return Err(SpecError::Model {
+                    run,
+                    source_: src.to_string(),
+                    path: p.display().to_string(),
+                    message: format!(
+                        "has {} DOF (a [rail]): a sweep runs 4-DOF models (the straight track or a [track]); run a 5-DOF model with `wmra run --model`",
+                        m.dof()
+                    ),
+                });
+            }
             models.insert(p.clone(), m);
             Ok(())
         };
@@ -414,8 +425,8 @@ pub fn merge(acc: &mut Layer, o: &Layer) {
     if o.kp.is_some() || o.kd.is_some() {
         if let Some(w) = acc.natural_frequency.take() {
             let g = wmra_dynamics::Gains::critically_damped(w);
-            acc.kp = Some(g.kp.into());
-            acc.kd = Some(g.kd.into());
+            acc.kp = Some(std::array::from_fn(|i| g.kp[i]));
+            acc.kd = Some(std::array::from_fn(|i| g.kd[i]));
         }
     }
     acc.overwrite(o);
