@@ -7,7 +7,15 @@
 //! Modules:
 //! - [`mod@plan`]: the pure planning function (IK with the goal's track policy, timing within the
 //!   velocity limits, the paper's cubic, the cubic from a moving state, quintic, via points).
+//! - [`margin`]: the chain with its position ranges shrunk by the planner's margins.
+//! - [`timing`]: torque-limited time scaling (inverse dynamics of the chain along the path).
 //! - [`service`]: the message-driven planner state ([`Planner`]) and [`run`], its bus wiring.
+//! - [`history`]: the plan history on disk (`history_dir`).
+//!
+//! The planner holds the model's chain ([`wmra_model::chain::Chain`]): the arm on today's
+//! straight track (4 DOF, `[theta1, theta2, theta3, y_b]`), on a track of lines and arcs round
+//! the chair (4 DOF, `s` the arc length) or with the vertical rail too (5 DOF, `z_b`). Joint
+//! vectors are `Vector5` (slot 4 is 0 at 4 DOF); the wire carries `chain.dof()` entries.
 //!
 //! The wire form of trajectories and the validity of messages are `wmra_proto::codec` and
 //! `wmra_proto::valid`. This file holds the service's parameters ([`Params`], a TOML file),
@@ -15,9 +23,11 @@
 
 use serde::{Deserialize, Serialize};
 use wmra_bus::{ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
-use wmra_model::{Model, NDOF};
+use wmra_model::chain::{Chain, S, Z_B};
+use wmra_model::trajectory::SLOTS;
 
 pub mod history;
+pub mod margin;
 pub mod plan;
 pub mod service;
 pub mod timing;
@@ -34,7 +44,7 @@ pub use wmra_proto::valid::{effective_planner, DEFAULT_PLANNER};
 /// timing = "velocity"      # or "torque": the shortest duration within the effort bounds
 /// effort_fraction = 0.9    # torque timing: the bounds are this fraction of the effort limits
 /// joint_margin = 0.0087    # rad (0.5 deg): keep the joint targets this far from the limits
-/// track_margin = 0.002     # m: the same for the track
+/// track_margin = 0.002     # m: the same for the track (and the rail)
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -51,13 +61,15 @@ pub struct Params {
     /// Torque timing: the effort bounds are this fraction of `effort_limits` (room for the
     /// feedback part of the controller). (0, 1], default 0.9.
     pub effort_fraction: f64,
-    /// Torque timing: effort limits [N·m, N·m, N·m, N] (finite, > 0); default: the model's.
-    pub effort_limits: Option<[f64; NDOF]>,
+    /// Torque timing: effort limits [N·m, N·m, N·m, N] (and N for the rail), one per
+    /// coordinate of the model (4, or 5 with the rail; finite, > 0); default: the model's.
+    pub effort_limits: Option<Vec<f64>>,
     /// Keep every joint target at least this far inside its position limits when the goal
     /// allows it (else the limits themselves, with a `limit_margin` warning), rad. [0, 0.5],
     /// default 0.5° = 0.008727 rad.
     pub joint_margin: f64,
-    /// The same for the track position, m. [0, 0.1], default 0.002 m.
+    /// The same for the track position (and the rail's `z_b`, 5 DOF), m. [0, 0.1], default
+    /// 0.002 m.
     pub track_margin: f64,
     /// Keep the plan history in this folder (`<run>.<name>.plans`), so that a restarted
     /// planner serves it again and answers a repeated Admission identically. Default: in
@@ -92,16 +104,27 @@ impl Default for Params {
 }
 
 impl Params {
-    /// The effort bounds of torque timing.
-    pub fn effort_bounds(&self, model: &Model) -> [f64; NDOF] {
-        let lim = self.effort_limits.unwrap_or(model.limits().effort);
+    /// The effort bounds of torque timing, in `q` order: the first `model.dof()` entries are
+    /// meaningful (slot 4 is 0 at 4 DOF).
+    pub fn effort_bounds(&self, model: &Chain) -> [f64; SLOTS] {
+        let lim = match &self.effort_limits {
+            Some(e) => {
+                let mut lim = [0.0; SLOTS];
+                for (l, v) in lim.iter_mut().zip(e.iter().take(model.dof())) {
+                    *l = *v;
+                }
+                lim
+            }
+            None => model.effort_limits(),
+        };
         timing::scaled(&lim, self.effort_fraction)
     }
 
-    /// The position margin of each coordinate.
-    pub fn margins(&self) -> [f64; NDOF] {
-        let mut m = [self.joint_margin; NDOF];
-        m[wmra_model::Y_B] = self.track_margin;
+    /// The position margin of each coordinate, in `q` order (the rail's is `track_margin`).
+    pub fn margins(&self) -> [f64; SLOTS] {
+        let mut m = [self.joint_margin; SLOTS];
+        m[S] = self.track_margin;
+        m[Z_B] = self.track_margin;
         m
     }
 }
@@ -109,7 +132,7 @@ impl Params {
 impl ServiceParams for Params {
     const SERVICE: &'static str = "planner";
 
-    fn validate(&self, _model: &Model) -> Result<(), ParamsError> {
+    fn validate(&self, model: &Chain) -> Result<(), ParamsError> {
         if !(self.duration_safety.is_finite() && self.duration_safety >= 1.0) {
             return Err(Self::invalid(
                 "duration_safety",
@@ -119,7 +142,18 @@ impl ServiceParams for Params {
         }
         Self::in_range("min_duration", self.min_duration, 0.0, 3600.0)?;
         Self::in_range("effort_fraction", self.effort_fraction, 0.0, 1.0)?;
-        if let Some(e) = self.effort_limits {
+        if let Some(e) = &self.effort_limits {
+            let dof = model.dof();
+            if e.len() != dof {
+                return Err(Self::invalid(
+                    "effort_limits",
+                    format!("{e:?}"),
+                    format!(
+                        "{dof} entries: the model has {dof} DOF [{}]",
+                        model.joint_names().join(", ")
+                    ),
+                ));
+            }
             for (i, v) in e.iter().enumerate() {
                 if !(v.is_finite() && *v > 0.0) {
                     return Err(Self::invalid(
@@ -209,7 +243,7 @@ mod tests {
 
     #[test]
     fn params_defaults_validate_and_parse() {
-        let m = Model::default();
+        let m = Chain::default();
         Params::default().validate(&m).expect("defaults");
         let p = Params::from_toml_str("duration_safety = 2.0\n", &m).expect("parses");
         assert_eq!(p.duration_safety, 2.0);

@@ -1,16 +1,23 @@
-//! Planning one admitted goal: a pure function of the model, the planner's parameters, the
-//! goal and the state at its admission step.
+//! Planning one admitted goal: a pure function of the model's chain, the planner's parameters,
+//! the goal and the state at its admission step. Joint vectors are `Vector5` in `q` order
+//! `[theta1, theta2, theta3, s, z_b]` (`s = y_b` on today's straight track); `dof =
+//! chain.dof()` of them are used (4, or 5 with the rail; slot 4 is 0 at 4 DOF).
 //!
 //! 1. **IK at every point.** The goal's via points in order, then its target, each solved with
-//!    [`wmra_model::ik::solve`]: `options.ignore_limits` turns the limits off; the track policy
-//!    is `NEAREST` → [`TrackPolicy::Nearest`] from the previous point's `y_b` (the state's for
-//!    the first point), `FIXED` → [`TrackPolicy::Fixed`]`(options.track_position)` (required),
-//!    `MANIPULABILITY` → [`TrackPolicy::Manipulability`]. With the limits off, each angle is
-//!    taken modulo 2 pi nearest to the previous point's (the tool position is the same), so
-//!    that the path never winds round the long way.
+//!    [`wmra_model::chain::ik::solve`]: `options.ignore_limits` turns the limits off; the
+//!    track policy is `NEAREST` → [`ChainPolicy::Nearest`] from the previous point's `(s, z_b)`
+//!    (the state's for the first point), `FIXED` → [`ChainPolicy::Fixed`] at
+//!    `options.track_position` (required) and `options.rail_position` (the state's `z_b`
+//!    when absent), `MANIPULABILITY` → [`ChainPolicy::Manipulability`]. On today's straight
+//!    track these are today's `ik::TrackPolicy` values exactly. A `rail_position` on a model
+//!    without the rail is an invalid goal. Each target is first solved on the chain with its
+//!    ranges shrunk by the margins ([`crate::margin`]), else on the chain itself (with a
+//!    `limit_margin` warning). With the limits off, each angle is taken modulo 2 pi nearest to
+//!    the previous point's (the tool position is the same), so that the path never winds round
+//!    the long way.
 //! 2. **Timing.** With `goal.duration` the whole path takes exactly that long (split over the
 //!    segments in proportion to their shortest durations). Without it every segment takes
-//!    `params.duration_safety` times the shortest duration within the model's velocity limits
+//!    `params.duration_safety` times the shortest duration within the chain's velocity limits
 //!    ([`min_duration`], exact for a single segment), at least `params.min_duration`; a
 //!    multi-segment path is then stretched until its sampled peak speed is within
 //!    `limit / duration_safety`. A goal that fixes a duration too short for the limits is
@@ -31,12 +38,15 @@
 
 use std::f64::consts::TAU;
 
-use wmra_model::ik::{self, IkError, IkOptions, TrackPolicy};
-use wmra_model::trajectory::{min_duration, Trajectory, TrajectoryError, ViaKind};
-use wmra_model::{Model, Vector3, Vector4, JOINT_NAMES, NDOF, Y_B};
+use wmra_model::chain::ik::{self, ChainIkError, ChainPolicy};
+use wmra_model::chain::{Chain, S, Z_B};
+use wmra_model::ik::IkError;
+use wmra_model::trajectory::{min_duration, Trajectory, TrajectoryError, ViaKind, SLOTS};
+use wmra_model::{Vector3, Vector5};
 use wmra_proto::check;
 use wmra_proto::v1;
 
+use crate::margin::with_margin;
 use crate::timing::{peak_effort_ratio, scale_to_effort};
 use crate::{Params, Timing};
 
@@ -52,7 +62,13 @@ pub mod codes {
     pub const NO_TRACK_POSITION: &str = "no_track_position";
     /// A fixed track position is outside the track.
     pub const TRACK: &str = "track";
-    /// The goal's fields are invalid (including `TRACK_POLICY_FIXED` without a position).
+    /// A fixed rail position (`Goal.options.rail_position`) is outside the rail (5 DOF).
+    pub const RAIL: &str = "rail";
+    /// Reachable from some base position, but from no `(s, z_b)` on the track and the rail
+    /// within the joint limits (5 DOF).
+    pub const NO_BASE_POSITION: &str = "no_base_position";
+    /// The goal's fields are invalid (including `TRACK_POLICY_FIXED` without a position, and
+    /// a `rail_position` on a model without the rail).
     pub const INVALID_GOAL: &str = "invalid_goal";
 }
 
@@ -79,19 +95,20 @@ const CHECK_SLACK: f64 = 1e-9;
 pub struct Start {
     /// Sim time of the admission step, s.
     pub t: f64,
-    /// Joint position `[theta1, theta2, theta3, y_b]` (rad, m).
-    pub q: Vector4<f64>,
+    /// Joint position `[theta1, theta2, theta3, s, z_b]` (rad, m; `s = y_b` on today's
+    /// straight track; slot 4 is 0 at 4 DOF).
+    pub q: Vector5<f64>,
     /// Joint velocity (rad/s, m/s).
-    pub qd: Vector4<f64>,
+    pub qd: Vector5<f64>,
 }
 
 impl Start {
     /// A start at rest.
-    pub fn at_rest(t: f64, q: Vector4<f64>) -> Self {
+    pub fn at_rest(t: f64, q: Vector5<f64>) -> Self {
         Self {
             t,
             q,
-            qd: Vector4::zeros(),
+            qd: Vector5::zeros(),
         }
     }
 
@@ -128,7 +145,7 @@ impl Rejection {
     }
 
     /// The rejection for an IK failure at `point` (e.g. `Goal.target`).
-    pub fn from_ik(point: &str, e: &IkError) -> Self {
+    pub fn from_ik(point: &str, e: &ChainIkError) -> Self {
         Self::new(ik_code(e), format!("{point}: {e}"))
     }
 
@@ -142,13 +159,17 @@ impl Rejection {
 }
 
 /// The rejection code of an IK error.
-pub fn ik_code(e: &IkError) -> &'static str {
+pub fn ik_code(e: &ChainIkError) -> &'static str {
     match e {
-        IkError::NonFinite { .. } => codes::INVALID_GOAL,
-        IkError::OutOfReach { .. } => codes::OUT_OF_REACH,
-        IkError::JointLimit { .. } => codes::JOINT_LIMIT,
-        IkError::Track { .. } => codes::TRACK,
-        IkError::NoTrackPosition { .. } => codes::NO_TRACK_POSITION,
+        ChainIkError::Ik(e) => match e {
+            IkError::NonFinite { .. } => codes::INVALID_GOAL,
+            IkError::OutOfReach { .. } => codes::OUT_OF_REACH,
+            IkError::JointLimit { .. } => codes::JOINT_LIMIT,
+            IkError::Track { .. } => codes::TRACK,
+            IkError::NoTrackPosition { .. } => codes::NO_TRACK_POSITION,
+        },
+        ChainIkError::Rail { .. } => codes::RAIL,
+        ChainIkError::NoBasePosition { .. } => codes::NO_BASE_POSITION,
     }
 }
 
@@ -166,26 +187,40 @@ pub struct Warning {
 pub struct Plan {
     /// The joint trajectory, starting at the admission step's time.
     pub trajectory: Trajectory,
-    /// The joint target at its end.
-    pub target_q: Vector4<f64>,
+    /// The joint target at its end (slot 4 is 0 at 4 DOF).
+    pub target_q: Vector5<f64>,
     /// Accepted with these remarks.
     pub warnings: Vec<Warning>,
     /// How the duration was chosen: `goal`, `velocity_limits` or `torque_limits`.
     pub timing: &'static str,
-    /// Peak |inverse-dynamics effort| / effort limit along the path, per coordinate.
-    pub peak_effort_ratio: [f64; NDOF],
+    /// Peak |inverse-dynamics effort| / effort limit along the path, per coordinate (`dof`
+    /// entries).
+    pub peak_effort_ratio: Vec<f64>,
 }
 
-/// Plan `goal` from `start` (see the module docs).
+/// Plan `goal` from `start` on `chain` (see the module docs).
 pub fn plan(
-    model: &Model,
+    chain: &Chain,
     params: &Params,
     goal: &v1::Goal,
     start: &Start,
 ) -> Result<Plan, Rejection> {
+    let dof = chain.dof();
+    let names = chain.joint_names();
     let target = check::goal(goal).map_err(Rejection::invalid)?;
     for (name, v) in [("q", &start.q), ("qd", &start.qd)] {
-        check::joints(&format!("JointState.{name}"), v.as_slice()).map_err(Rejection::invalid)?;
+        let field = format!("JointState.{name}");
+        check::joints(&field, &v.as_slice()[..dof], dof).map_err(Rejection::invalid)?;
+        if chain.rail().is_none() && v[Z_B] != 0.0 {
+            return Err(Rejection::invalid(check::FieldError::new(
+                format!("{field}[{Z_B}]"),
+                format!(
+                    "is {}, must be 0: the model has no rail ({dof} DOF {})",
+                    v[Z_B],
+                    check::joint_list(dof)
+                ),
+            )));
+        }
     }
     check::finite("JointState.t", start.t).map_err(Rejection::invalid)?;
     let opts = goal.options.unwrap_or_default();
@@ -193,7 +228,7 @@ pub fn plan(
     let policy = match v1::TrackPolicy::try_from(opts.track_policy) {
         Ok(v1::TrackPolicy::Nearest) => Policy::Nearest,
         Ok(v1::TrackPolicy::Fixed) => match opts.track_position {
-            Some(y) => Policy::Fixed(y),
+            Some(y) => Policy::Fixed(y, opts.rail_position.unwrap_or(start.q[Z_B])),
             None => {
                 return Err(Rejection::new(
                     codes::INVALID_GOAL,
@@ -220,12 +255,22 @@ pub fn plan(
             )))
         }
     };
+    if let (None, Some(z)) = (chain.rail(), opts.rail_position) {
+        return Err(Rejection::new(
+            codes::INVALID_GOAL,
+            format!(
+                "Goal.options.rail_position: is {z} m, but the model has no rail ({dof} DOF \
+                 [{}]): only a 5-DOF model takes a z_b",
+                names.join(", ")
+            ),
+        ));
+    }
 
     // 1. IK at every point, in order: first with the limits shrunk by the margins (the arm
     // then never rides an end stop at a target), else within the limits themselves.
     let mut warns = Vec::new();
-    let margin_model = if limits {
-        model.with_position_margin(&params.margins())
+    let margin_chain = if limits {
+        with_margin(chain, &params.margins())
     } else {
         None
     };
@@ -242,20 +287,25 @@ pub fn plan(
         )));
     for (name, p) in targets {
         let prev = points.last().copied().unwrap_or(start.q);
-        let track = match policy {
-            Policy::Nearest => TrackPolicy::Nearest(prev[Y_B]),
-            Policy::Fixed(y) => TrackPolicy::Fixed(y),
-            Policy::Manipulability => TrackPolicy::Manipulability,
+        let base = match policy {
+            Policy::Nearest => ChainPolicy::Nearest {
+                s: prev[S],
+                z_b: prev[Z_B],
+            },
+            Policy::Fixed(s, z_b) => ChainPolicy::Fixed { s, z_b },
+            Policy::Manipulability => ChainPolicy::Manipulability,
         };
-        let opts = IkOptions { limits, track };
-        let kept = margin_model
-            .as_ref()
-            .and_then(|m| ik::solve(m, &p, &opts).ok());
+        let kept = margin_chain.as_ref().and_then(|m| {
+            ik::solve(m, &p, &base, limits)
+                .ok()
+                .map(|q| on_chain(chain, &p, q, limits))
+        });
         let mut q = match kept {
             Some(q) => q,
             None => {
-                let q = ik::solve(model, &p, &opts).map_err(|e| Rejection::from_ik(&name, &e))?;
-                if margin_model.is_some() {
+                let q = ik::solve(chain, &p, &base, limits)
+                    .map_err(|e| Rejection::from_ik(&name, &e))?;
+                if margin_chain.is_some() {
                     warns.push(Warning {
                         code: warnings::LIMIT_MARGIN,
                         message: format!(
@@ -268,7 +318,7 @@ pub fn plan(
             }
         };
         if !limits {
-            for i in 0..Y_B {
+            for i in 0..S {
                 q[i] = nearest_turn(q[i], prev[i]);
             }
         }
@@ -277,20 +327,21 @@ pub fn plan(
     let target_q = points.last().copied().unwrap_or(start.q);
 
     // 2. Timing.
-    let vmax = model.limits().velocity;
-    let v0_timing = timing_velocity(&start.qd, &vmax, &mut warns);
+    let vlim = chain.velocity_limits();
+    let vmax = &vlim[..dof];
+    let v0_timing = timing_velocity(&start.qd, vmax, names, &mut warns);
     let tmin: Vec<f64> = points
         .windows(2)
         .enumerate()
         .map(|(k, w)| {
-            let v = if k == 0 { v0_timing } else { Vector4::zeros() };
-            min_duration(&w[0], &w[1], &v, &vmax, kind)
+            let v = if k == 0 { v0_timing } else { Vector5::zeros() };
+            min_duration(&w[0], &w[1], &v, vmax, kind)
         })
         .collect::<Result<_, _>>()
         .map_err(Rejection::invalid)?;
     let fixed = goal.duration;
     let torque = fixed.is_none() && params.timing == Timing::Torque;
-    let bounds = params.effort_bounds(model);
+    let bounds = params.effort_bounds(chain);
     let (mut durations, timing) = match fixed {
         Some(total) => (split(total, &tmin), "goal"),
         None if torque => {
@@ -312,7 +363,7 @@ pub fn plan(
                     }
                 })
                 .collect();
-            let (_, tr) = scale_to_effort(model, &base, &bounds, &vmax, |d| {
+            let (_, tr) = scale_to_effort(chain, &base, &bounds[..dof], vmax, |d| {
                 build(start, &points, d, kind).ok()
             })
             .map_err(|e| {
@@ -320,7 +371,7 @@ pub fn plan(
                     codes::EFFORT_LIMIT,
                     format!(
                         "{} needs {:.3} x its effort bound {:.6} {} even over {:.3} s: no duration keeps the inverse dynamics within effort_fraction = {} of the effort limits",
-                        JOINT_NAMES[e.joint],
+                        names[e.joint],
                         e.ratio,
                         bounds[e.joint],
                         effort_unit(e.joint),
@@ -348,7 +399,7 @@ pub fn plan(
         // Via velocities make the spline faster than its single-segment estimates: stretch.
         for _ in 0..8 {
             let peak = peak_speed(&trajectory);
-            let ratio = (0..NDOF)
+            let ratio = (0..dof)
                 .map(|j| peak[j] * params.duration_safety / vmax[j])
                 .fold(1.0_f64, f64::max);
             if ratio <= 1.0 + CHECK_SLACK {
@@ -363,7 +414,7 @@ pub fn plan(
 
     // 4. Checks.
     let peak = peak_speed(&trajectory);
-    for j in 0..NDOF {
+    for j in 0..dof {
         if peak[j] > vmax[j] * (1.0 + CHECK_SLACK) {
             let why = match fixed {
                 Some(d) => format!("the goal fixed the duration at {d} s"),
@@ -373,7 +424,7 @@ pub fn plan(
                 code: warnings::SPEED_LIMIT,
                 message: format!(
                     "{} peaks at {:.6} {}, above its velocity limit {:.6} ({why})",
-                    JOINT_NAMES[j],
+                    names[j],
                     peak[j],
                     speed_unit(j),
                     vmax[j]
@@ -382,9 +433,10 @@ pub fn plan(
         }
     }
     if limits {
-        let (lo, hi) = excursion(&trajectory);
-        for j in 0..NDOF {
-            let r = model.limits().position[j];
+        let (lo, hi) = excursion(&trajectory, dof);
+        let position = chain.position_limits();
+        for j in 0..dof {
+            let r = position[j];
             let slack = CHECK_SLACK * r.span().max(1.0);
             if lo[j] < r.min - slack || hi[j] > r.max + slack {
                 warns.push(Warning {
@@ -392,7 +444,7 @@ pub fn plan(
                     message: format!(
                         "{} spans [{:.6}, {:.6}] {} along the path, outside its limits \
                          [{:.6}, {:.6}]",
-                        JOINT_NAMES[j],
+                        names[j],
                         lo[j],
                         hi[j],
                         position_unit(j),
@@ -403,7 +455,7 @@ pub fn plan(
             }
         }
     }
-    let peak_effort_ratio = peak_effort_ratio(model, &trajectory, &model.limits().effort);
+    let peak_effort_ratio = peak_effort_ratio(chain, &trajectory, &chain.effort_limits());
     Ok(Plan {
         trajectory,
         target_q,
@@ -416,8 +468,19 @@ pub fn plan(
 #[derive(Debug, Clone, Copy)]
 enum Policy {
     Nearest,
-    Fixed(f64),
+    /// `(s, z_b)`.
+    Fixed(f64, f64),
     Manipulability,
+}
+
+/// A solution `q` found on the margin chain, solved again at its `(s, z_b)` on `chain` itself
+/// (the margin chain's track is rebuilt from `chain`'s and agrees with it only to rounding).
+/// Today's straight chain is left alone: its margin chain has the very same track.
+fn on_chain(chain: &Chain, target: &Vector3<f64>, q: Vector5<f64>, limits: bool) -> Vector5<f64> {
+    if chain.is_straight() {
+        return q;
+    }
+    ik::solve_at(chain, target, q[S], q[Z_B], limits).unwrap_or(q)
 }
 
 /// `a + 2 k pi` nearest to `reference`.
@@ -428,18 +491,19 @@ fn nearest_turn(a: f64, reference: f64) -> f64 {
 /// The start velocity used for timing: clamped into the velocity limits (with a warning),
 /// since no duration can bring an initial speed above its limit back within it.
 fn timing_velocity(
-    qd: &Vector4<f64>,
-    vmax: &[f64; NDOF],
+    qd: &Vector5<f64>,
+    vmax: &[f64],
+    names: &[&str],
     warns: &mut Vec<Warning>,
-) -> Vector4<f64> {
+) -> Vector5<f64> {
     let mut v = *qd;
-    for j in 0..NDOF {
+    for j in 0..vmax.len() {
         if v[j].abs() > vmax[j] {
             warns.push(Warning {
                 code: warnings::INITIAL_SPEED,
                 message: format!(
                     "{} moves at {:.6} {} at the admission step, above its velocity limit {:.6}",
-                    JOINT_NAMES[j],
+                    names[j],
                     v[j],
                     speed_unit(j),
                     vmax[j]
@@ -466,12 +530,12 @@ fn split(total: f64, tmin: &[f64]) -> Vec<f64> {
 /// The path through `points` (the first is the start) with the given segment durations.
 fn build(
     start: &Start,
-    points: &[Vector4<f64>],
+    points: &[Vector5<f64>],
     durations: &[f64],
     kind: ViaKind,
 ) -> Result<Trajectory, TrajectoryError> {
     let (t0, q0, v0) = (start.t, start.q, start.qd);
-    let zero = Vector4::zeros();
+    let zero = Vector5::zeros();
     let moving = v0 != zero;
     if points.len() == 2 {
         let (qf, tf) = (points[1], durations[0]);
@@ -502,9 +566,9 @@ fn check_times(d: f64) -> impl Iterator<Item = f64> {
     (0..=CHECK_SAMPLES).map(move |i| d * i as f64 / CHECK_SAMPLES as f64)
 }
 
-/// Sampled peak speed of every coordinate.
-pub fn peak_speed(tr: &Trajectory) -> [f64; NDOF] {
-    let mut peak = [0.0_f64; NDOF];
+/// Sampled peak speed of every slot of the trajectory (slot 4 is 0 at 4 DOF).
+pub fn peak_speed(tr: &Trajectory) -> [f64; SLOTS] {
+    let mut peak = [0.0_f64; SLOTS];
     for seg in &tr.segments {
         for tau in check_times(seg.duration) {
             let s = seg.sample_local(tau);
@@ -516,14 +580,14 @@ pub fn peak_speed(tr: &Trajectory) -> [f64; NDOF] {
     peak
 }
 
-/// Sampled lowest and highest position of every coordinate.
-fn excursion(tr: &Trajectory) -> ([f64; NDOF], [f64; NDOF]) {
-    let mut lo = [f64::INFINITY; NDOF];
-    let mut hi = [f64::NEG_INFINITY; NDOF];
+/// Sampled lowest and highest position of the first `dof` coordinates.
+fn excursion(tr: &Trajectory, dof: usize) -> ([f64; SLOTS], [f64; SLOTS]) {
+    let mut lo = [f64::INFINITY; SLOTS];
+    let mut hi = [f64::NEG_INFINITY; SLOTS];
     for seg in &tr.segments {
         for tau in check_times(seg.duration) {
             let s = seg.sample_local(tau);
-            for j in 0..NDOF {
+            for j in 0..dof {
                 lo[j] = lo[j].min(s.q[j]);
                 hi[j] = hi[j].max(s.q[j]);
             }
@@ -533,7 +597,7 @@ fn excursion(tr: &Trajectory) -> ([f64; NDOF], [f64; NDOF]) {
 }
 
 fn effort_unit(j: usize) -> &'static str {
-    if j == Y_B {
+    if j >= S {
         "N"
     } else {
         "N·m"
@@ -541,7 +605,7 @@ fn effort_unit(j: usize) -> &'static str {
 }
 
 fn speed_unit(j: usize) -> &'static str {
-    if j == Y_B {
+    if j >= S {
         "m/s"
     } else {
         "rad/s"
@@ -549,7 +613,7 @@ fn speed_unit(j: usize) -> &'static str {
 }
 
 fn position_unit(j: usize) -> &'static str {
-    if j == Y_B {
+    if j >= S {
         "m"
     } else {
         "rad"

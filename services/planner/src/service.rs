@@ -121,7 +121,8 @@ impl Planner {
 
     /// A received Admission.
     pub fn on_admission(&mut self, a: &v1::Admission) -> Vec<Output> {
-        let adm = match valid::admission(a) {
+        let dof = self.cfg.model.dof();
+        let adm = match valid::admission(a, dof) {
             Ok(v) => v,
             Err(e) => {
                 let id = a.goal.as_ref().map_or(0, |g| g.id);
@@ -179,6 +180,7 @@ impl Planner {
                 v1::plan_result::Outcome::Trajectory(trajectory_to_proto(
                     &p.trajectory,
                     &p.target_q,
+                    dof,
                 ))
             }
             Err(r) => {
@@ -303,7 +305,8 @@ pub async fn run(
 mod tests {
     use super::*;
     use crate::Params;
-    use wmra_model::{Model, Vector4};
+    use wmra_model::chain::Chain;
+    use wmra_model::Vector5;
     use wmra_proto::check::to_vec3;
     use wmra_proto::topics::Topics;
 
@@ -311,16 +314,13 @@ mod tests {
         Planner::new(Config {
             topics: Topics::new("t").expect("run"),
             instance: name.to_string(),
-            model: Model::default(),
+            model: Chain::default(),
             params: Params::default(),
         })
     }
 
     fn goal(id: u64, planner: &str) -> v1::Goal {
-        let p = wmra_model::kinematics::tool_position(
-            &Model::default(),
-            &Vector4::new(1.3, 0.4, 1.0, 0.2),
-        );
+        let p = Chain::default().tool_position(&Vector5::new(1.3, 0.4, 1.0, 0.2, 0.0));
         v1::Goal {
             header: Some(wmra_proto::header("test")),
             id,

@@ -5,7 +5,8 @@
 use std::time::Duration;
 
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Sub, ZenohArgs};
-use wmra_model::{Model, Vector4};
+use wmra_model::chain::Chain;
+use wmra_model::Vector5;
 use wmra_planner::{Config, Params};
 use wmra_proto::check::to_vec3;
 use wmra_proto::codec::trajectory_from_proto;
@@ -61,7 +62,7 @@ async fn an_admission_gives_a_plan_result() {
     let cfg = Config {
         topics: topics.clone(),
         instance: "default".into(),
-        model: Model::default(),
+        model: Chain::default(),
         params: Params::default(),
     };
     let session = sa.clone();
@@ -92,8 +93,8 @@ async fn an_admission_gives_a_plan_result() {
     );
 
     // The admission of a goal.
-    let m = Model::default();
-    let p = wmra_model::kinematics::tool_position(&m, &Vector4::new(1.3, 0.4, 1.0, 0.2));
+    let m = Chain::default();
+    let p = m.tool_position(&Vector5::new(1.3, 0.4, 1.0, 0.2, 0.0));
     let goal = v1::Goal {
         header: Some(client.header()),
         id: 42,
@@ -118,7 +119,7 @@ async fn an_admission_gives_a_plan_result() {
     let Some(v1::plan_result::Outcome::Trajectory(tr)) = &result.outcome else {
         panic!("not a trajectory: {result:?}");
     };
-    let tr = trajectory_from_proto(tr).expect("valid trajectory");
+    let tr = trajectory_from_proto(tr, 4).expect("valid trajectory");
     assert_eq!(tr.start_time(), 0.1);
     approx::assert_relative_eq!(tr.end_time(), 1.6, epsilon = 1e-12);
 

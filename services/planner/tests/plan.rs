@@ -2,10 +2,10 @@
 //! cubic / quintic / via points, preemption from a moving state, rejections.
 
 use approx::assert_relative_eq;
-use wmra_model::ik::{self, IkOptions, TrackPolicy};
-use wmra_model::kinematics::tool_position;
+use wmra_model::chain::ik::{self, ChainPolicy};
+use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
-use wmra_model::{Model, Vector3, Vector4, NDOF, Y_B};
+use wmra_model::{Vector3, Vector5, NDOF, Y_B};
 use wmra_planner::plan::*;
 use wmra_planner::Params;
 use wmra_proto::check::to_vec3;
@@ -20,20 +20,20 @@ fn goal(target: [f64; 3]) -> v1::Goal {
     }
 }
 
-fn home() -> Vector4<f64> {
-    Vector4::new(1.0, 0.6, 1.2, 0.2)
+fn home() -> Vector5<f64> {
+    Vector5::new(1.0, 0.6, 1.2, 0.2, 0.0)
 }
 
-fn reachable_from(m: &Model, q: Vector4<f64>) -> [f64; 3] {
-    let p = tool_position(m, &q);
+fn reachable_from(m: &Chain, q: Vector5<f64>) -> [f64; 3] {
+    let p = m.tool_position(&q);
     [p.x, p.y, p.z]
 }
 
 #[test]
 fn rest_to_rest_is_the_papers_cubic() {
-    let m = Model::default();
+    let m = Chain::default();
     let q0 = home();
-    let qf_expected = Vector4::new(1.3, 0.4, 1.0, 0.2);
+    let qf_expected = Vector5::new(1.3, 0.4, 1.0, 0.2, 0.0);
     let mut g = goal(reachable_from(&m, qf_expected));
     g.duration = Some(2.0);
     let start = Start::at_rest(0.5, q0);
@@ -60,7 +60,7 @@ fn rest_to_rest_is_the_papers_cubic() {
         assert_eq!(c[5], 0.0);
     }
     // The tool ends at the target.
-    let end = tool_position(&m, &p.trajectory.sample(2.5).q);
+    let end = m.tool_position(&p.trajectory.sample(2.5).q);
     let target = reachable_from(&m, qf_expected);
     for i in 0..3 {
         assert_relative_eq!(end[i], target[i], epsilon = 1e-9);
@@ -71,17 +71,10 @@ fn rest_to_rest_is_the_papers_cubic() {
 fn papers_example_pos1_to_pos2_without_limits() {
     // Section III.B: Pos1 = [31 0 10] cm (arm straight out at y_b = 0) to
     // Pos2 = [25.1 64.5 17.5] cm with the base at y_b = 54 cm, Table 2's limits left aside.
-    let m = Model::default();
+    let m = Chain::default();
     let pos1 = Vector3::new(0.31, 0.0, 0.10);
-    let q1 = ik::solve(
-        &m,
-        &pos1,
-        &IkOptions {
-            limits: false,
-            track: TrackPolicy::Fixed(0.0),
-        },
-    )
-    .expect("Pos1 reachable");
+    let q1 = ik::solve(&m, &pos1, &ChainPolicy::Fixed { s: 0.0, z_b: 0.0 }, false)
+        .expect("Pos1 reachable");
     let mut g = goal([0.251, 0.645, 0.175]);
     g.duration = Some(5.0);
     g.options = Some(v1::GoalOptions {
@@ -92,7 +85,7 @@ fn papers_example_pos1_to_pos2_without_limits() {
     });
     let p = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, q1)).expect("plans");
     assert_eq!(p.target_q[Y_B], 0.54);
-    let end = tool_position(&m, &p.trajectory.sample(5.0).q);
+    let end = m.tool_position(&p.trajectory.sample(5.0).q);
     assert_relative_eq!(end, Vector3::new(0.251, 0.645, 0.175), epsilon = 1e-9);
     let c = p.trajectory.segments[0].joints[Y_B].coeffs;
     assert_relative_eq!(c[2], 3.0 / 25.0 * 0.54, epsilon = 1e-15);
@@ -101,12 +94,12 @@ fn papers_example_pos1_to_pos2_without_limits() {
 
 #[test]
 fn automatic_duration_respects_the_velocity_limits_with_the_safety_factor() {
-    let m = Model::default();
-    let qf = Vector4::new(2.5, 0.3, 0.5, 0.2);
+    let m = Chain::default();
+    let qf = Vector5::new(2.5, 0.3, 0.5, 0.2, 0.0);
     let g = goal(reachable_from(&m, qf));
     let params = Params::default();
     let p = plan(&m, &params, &g, &Start::at_rest(0.0, home())).expect("plans");
-    let vmax = m.limits().velocity;
+    let vmax = m.velocity_limits();
     let d = p.trajectory.duration();
     let shortest = (0..NDOF)
         .map(|j| 1.5 * (p.target_q[j] - home()[j]).abs() / vmax[j])
@@ -120,9 +113,9 @@ fn automatic_duration_respects_the_velocity_limits_with_the_safety_factor() {
 
 #[test]
 fn preemption_from_a_moving_state_is_velocity_continuous() {
-    let m = Model::default();
-    let g = goal(reachable_from(&m, Vector4::new(0.8, 0.9, 0.7, 0.3)));
-    let qd = Vector4::new(0.4, -0.3, 0.2, 0.05);
+    let m = Chain::default();
+    let g = goal(reachable_from(&m, Vector5::new(0.8, 0.9, 0.7, 0.3, 0.0)));
+    let qd = Vector5::new(0.4, -0.3, 0.2, 0.05, 0.0);
     let start = Start {
         t: 1.25,
         q: home(),
@@ -150,19 +143,19 @@ fn preemption_from_a_moving_state_is_velocity_continuous() {
             assert!(e.qdd.iter().all(|a| a.abs() < 1e-9), "{:?}", e.qdd);
         }
         for j in 0..NDOF {
-            assert!(peak_speed(&p.trajectory)[j] <= m.limits().velocity[j] + 1e-9);
+            assert!(peak_speed(&p.trajectory)[j] <= m.velocity_limits()[j] + 1e-9);
         }
     }
 }
 
 #[test]
 fn via_points_are_passed_in_order() {
-    let m = Model::default();
+    let m = Chain::default();
     let via = [
-        Vector4::new(1.2, 0.5, 1.0, 0.2),
-        Vector4::new(1.5, 0.7, 0.8, 0.2),
+        Vector5::new(1.2, 0.5, 1.0, 0.2, 0.0),
+        Vector5::new(1.5, 0.7, 0.8, 0.2, 0.0),
     ];
-    let qf = Vector4::new(1.8, 0.6, 0.6, 0.2);
+    let qf = Vector5::new(1.8, 0.6, 0.6, 0.2, 0.0);
     let mut g = goal(reachable_from(&m, qf));
     g.via = via
         .iter()
@@ -180,9 +173,9 @@ fn via_points_are_passed_in_order() {
             ..Default::default()
         });
         let qd = if moving {
-            Vector4::new(0.2, 0.1, -0.1, 0.0)
+            Vector5::new(0.2, 0.1, -0.1, 0.0, 0.0)
         } else {
-            Vector4::zeros()
+            Vector5::zeros()
         };
         let start = Start {
             t: 0.0,
@@ -203,7 +196,7 @@ fn via_points_are_passed_in_order() {
         }
         assert_relative_eq!(tr.sample(0.0).qd[0], qd[0], epsilon = 1e-15);
         let peak = peak_speed(tr);
-        for (j, (p, v)) in peak.iter().zip(m.limits().velocity).enumerate() {
+        for (j, (p, v)) in peak.iter().zip(m.velocity_limits()).enumerate() {
             assert!(*p <= v + 1e-9, "{path:?} {j}");
         }
     }
@@ -211,8 +204,8 @@ fn via_points_are_passed_in_order() {
 
 #[test]
 fn fixed_duration_too_short_is_accepted_with_a_warning() {
-    let m = Model::default();
-    let mut g = goal(reachable_from(&m, Vector4::new(2.5, 0.3, 0.5, 0.2)));
+    let m = Chain::default();
+    let mut g = goal(reachable_from(&m, Vector5::new(2.5, 0.3, 0.5, 0.2, 0.0)));
     g.duration = Some(0.05);
     let p = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect("plans");
     assert_eq!(p.trajectory.duration(), 0.05);
@@ -227,7 +220,7 @@ fn fixed_duration_too_short_is_accepted_with_a_warning() {
 
 #[test]
 fn unreachable_target_is_rejected_as_out_of_reach() {
-    let m = Model::default();
+    let m = Chain::default();
     let g = goal([2.0, 0.2, 0.1]);
     let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("far");
     assert_eq!(e.code, codes::OUT_OF_REACH);
@@ -237,9 +230,9 @@ fn unreachable_target_is_rejected_as_out_of_reach() {
 
 #[test]
 fn out_of_limit_target_names_the_joint_and_bound() {
-    let m = Model::default();
+    let m = Chain::default();
     // Reachable only with theta2 < 0 (below the shoulder, in front): FIXED at y_b = 0.2.
-    let below = reachable_from(&m, Vector4::new(1.5, -0.6, 0.3, 0.2));
+    let below = reachable_from(&m, Vector5::new(1.5, -0.6, 0.3, 0.2, 0.0));
     let mut g = goal(below);
     g.options = Some(v1::GoalOptions {
         track_policy: v1::TrackPolicy::Fixed as i32,
@@ -271,7 +264,7 @@ fn out_of_limit_target_names_the_joint_and_bound() {
 
 #[test]
 fn fixed_track_outside_the_track_is_rejected() {
-    let m = Model::default();
+    let m = Chain::default();
     let mut g = goal(reachable_from(&m, home()));
     g.options = Some(v1::GoalOptions {
         track_policy: v1::TrackPolicy::Fixed as i32,
@@ -285,7 +278,7 @@ fn fixed_track_outside_the_track_is_rejected() {
 
 #[test]
 fn fixed_without_track_position_is_rejected_naming_the_field() {
-    let m = Model::default();
+    let m = Chain::default();
     let mut g = goal(reachable_from(&m, home()));
     g.options = Some(v1::GoalOptions {
         track_policy: v1::TrackPolicy::Fixed as i32,
@@ -303,7 +296,7 @@ fn fixed_without_track_position_is_rejected_naming_the_field() {
 
 #[test]
 fn unreachable_via_point_names_the_via_point() {
-    let m = Model::default();
+    let m = Chain::default();
     let mut g = goal(reachable_from(&m, home()));
     g.via = vec![to_vec3([0.2, 0.2, 0.2]), to_vec3([3.0, 0.0, 0.0])];
     let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("via");
@@ -313,7 +306,7 @@ fn unreachable_via_point_names_the_via_point() {
 
 #[test]
 fn invalid_goal_fields_are_rejected() {
-    let m = Model::default();
+    let m = Chain::default();
     let mut g = goal([0.2, 0.2, 0.2]);
     g.target = None;
     let e = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect_err("bad");
@@ -323,29 +316,28 @@ fn invalid_goal_fields_are_rejected() {
 
 #[test]
 fn manipulability_policy_moves_the_track() {
-    let m = Model::default();
+    let m = Chain::default();
     let mut g = goal(reachable_from(&m, home()));
     g.options = Some(v1::GoalOptions {
         track_policy: v1::TrackPolicy::Manipulability as i32,
         ..Default::default()
     });
     let p = plan(&m, &Params::default(), &g, &Start::at_rest(0.0, home())).expect("plans");
-    let mu = wmra_model::kinematics::manipulability;
-    assert!(mu(&m, &p.target_q) >= mu(&m, &home()) - 1e-12);
+    assert!(m.manipulability(&p.target_q) >= m.manipulability(&home()) - 1e-12);
 }
 
 #[test]
 fn planning_is_deterministic() {
-    let m = Model::default();
-    let mut g = goal(reachable_from(&m, Vector4::new(0.8, 0.9, 0.7, 0.3)));
+    let m = Chain::default();
+    let mut g = goal(reachable_from(&m, Vector5::new(0.8, 0.9, 0.7, 0.3, 0.0)));
     g.via = vec![to_vec3(reachable_from(
         &m,
-        Vector4::new(1.2, 0.5, 1.0, 0.1),
+        Vector5::new(1.2, 0.5, 1.0, 0.1, 0.0),
     ))];
     let start = Start {
         t: 0.3,
         q: home(),
-        qd: Vector4::new(0.1, 0.0, 0.0, 0.01),
+        qd: Vector5::new(0.1, 0.0, 0.0, 0.01, 0.0),
     };
     let a = plan(&m, &Params::default(), &g, &start).expect("plans");
     let b = plan(&m, &Params::default(), &g, &start).expect("plans");
@@ -357,14 +349,15 @@ fn planning_is_deterministic() {
 /// the target), where the planner without a margin lands exactly on theta3 = 10 deg.
 #[test]
 fn targets_keep_the_margin_from_the_limits_when_the_goal_allows() {
-    let m = Model::default();
+    let m = Chain::default();
     let pos2 = [0.251, 0.645, 0.175];
     let start = Start::at_rest(
         0.0,
-        Vector4::new(
+        Vector5::new(
             std::f64::consts::FRAC_PI_2,
             std::f64::consts::FRAC_PI_4,
             std::f64::consts::FRAC_PI_2,
+            0.0,
             0.0,
         ),
     );
@@ -374,8 +367,8 @@ fn targets_keep_the_margin_from_the_limits_when_the_goal_allows() {
         ..Params::default()
     };
     let tight = plan(&m, &none, &goal(pos2), &start).expect("plans");
-    let lim = m.limits().position;
-    let gap = |q: &Vector4<f64>| {
+    let lim = m.position_limits();
+    let gap = |q: &Vector5<f64>| {
         (0..NDOF)
             .map(|j| (q[j] - lim[j].min).min(lim[j].max - q[j]))
             .fold(f64::INFINITY, f64::min)
@@ -385,7 +378,7 @@ fn targets_keep_the_margin_from_the_limits_when_the_goal_allows() {
         "without a margin Pos2 sits on a limit"
     );
     let p = plan(&m, &Params::default(), &goal(pos2), &start).expect("plans");
-    let tool = tool_position(&m, &p.target_q);
+    let tool = m.tool_position(&p.target_q);
     assert!((tool - Vector3::from(pos2)).norm() < 1e-9);
     let margins = Params::default().margins();
     for j in 0..NDOF {
@@ -401,7 +394,7 @@ fn targets_keep_the_margin_from_the_limits_when_the_goal_allows() {
         p.warnings
     );
     // A target that only the limit itself reaches: planned there, with a warning.
-    let edge = Vector4::new(1.0, 0.5, lim[2].min, 0.2);
+    let edge = Vector5::new(1.0, 0.5, lim[2].min, 0.2, 0.0);
     let mut g = goal(reachable_from(&m, edge));
     g.options = Some(v1::GoalOptions {
         track_policy: v1::TrackPolicy::Fixed as i32,
@@ -419,8 +412,8 @@ fn targets_keep_the_margin_from_the_limits_when_the_goal_allows() {
 /// Torque timing: the shortest duration within the velocity limits and the effort bounds.
 #[test]
 fn torque_timing_is_the_shortest_within_the_effort_bounds() {
-    let m = Model::default();
-    let g = goal(reachable_from(&m, Vector4::new(2.2, 0.9, 0.5, 0.35)));
+    let m = Chain::default();
+    let g = goal(reachable_from(&m, Vector5::new(2.2, 0.9, 0.5, 0.35, 0.0)));
     let start = Start::at_rest(0.0, home());
     let velocity = plan(&m, &Params::default(), &g, &start).expect("plans");
     assert_eq!(velocity.timing, "velocity_limits");
@@ -441,7 +434,7 @@ fn torque_timing_is_the_shortest_within_the_effort_bounds() {
         let r = wmra_planner::timing::peak_effort_ratio(&m, &faster, &bounds);
         let v = peak_speed(&faster);
         let broken = r.iter().any(|x| *x > 1.0)
-            || (0..NDOF).any(|j| v[j] > m.limits().velocity[j] * (1.0 + 1e-9));
+            || (0..NDOF).any(|j| v[j] > m.velocity_limits()[j] * (1.0 + 1e-9));
         assert!(
             broken,
             "{fraction}: {d} s is not the shortest ({r:?}, {v:?})"
@@ -454,7 +447,7 @@ fn torque_timing_is_the_shortest_within_the_effort_bounds() {
     // Bounds below gravity: no duration works, the reason names the joint.
     let params = Params {
         timing: wmra_planner::Timing::Torque,
-        effort_limits: Some([1e-4; NDOF]),
+        effort_limits: Some(vec![1e-4; NDOF]),
         ..Params::default()
     };
     let e = plan(&m, &params, &g, &start).expect_err("infeasible");
@@ -466,25 +459,26 @@ fn torque_timing_is_the_shortest_within_the_effort_bounds() {
 /// position: a via point out of reach at the current track position moves the track.
 #[test]
 fn via_points_resolve_the_track_per_point() {
-    let m = Model::default();
+    let m = Chain::default();
     let start = Start::at_rest(0.0, home());
-    let via_q = Vector4::new(1.4, 0.5, 1.0, 0.45);
+    let via_q = Vector5::new(1.4, 0.5, 1.0, 0.45, 0.0);
     let via = reachable_from(&m, via_q);
     let at_home = ik::solve(
         &m,
         &Vector3::from(via),
-        &IkOptions {
-            limits: true,
-            track: TrackPolicy::Fixed(home()[Y_B]),
+        &ChainPolicy::Fixed {
+            s: home()[Y_B],
+            z_b: 0.0,
         },
+        true,
     );
     assert!(at_home.is_err(), "the via point needs the track to move");
-    let mut g = goal(reachable_from(&m, Vector4::new(1.2, 0.6, 1.1, 0.45)));
+    let mut g = goal(reachable_from(&m, Vector5::new(1.2, 0.6, 1.1, 0.45, 0.0)));
     g.via = vec![to_vec3(via)];
     let p = plan(&m, &Params::default(), &g, &start).expect("plans");
     let t1 = p.trajectory.segments[1].t0;
     let at_via = p.trajectory.sample(t1).q;
-    let tool = tool_position(&m, &at_via);
+    let tool = m.tool_position(&at_via);
     assert!((tool - Vector3::from(via)).norm() < 1e-9);
     assert!(
         at_via[Y_B] > home()[Y_B] + 0.1,
@@ -499,14 +493,12 @@ fn via_points_resolve_the_track_per_point() {
 /// limits). Printed for the record; the torque plan stays within its bounds.
 #[test]
 fn papers_motion_timed_by_velocity_and_by_torque() {
-    let m = Model::default();
+    let m = Chain::default();
     let q1 = ik::solve(
         &m,
         &Vector3::new(0.31, 0.0, 0.10),
-        &IkOptions {
-            limits: false,
-            track: TrackPolicy::Fixed(0.0),
-        },
+        &ChainPolicy::Fixed { s: 0.0, z_b: 0.0 },
+        false,
     )
     .expect("Pos1 reachable");
     let mut g = goal([0.251, 0.645, 0.175]);

@@ -6,7 +6,8 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Sub, ZenohArgs};
-use wmra_model::{Model, Vector4};
+use wmra_model::chain::Chain;
+use wmra_model::Vector5;
 use wmra_proto::check::to_vec3;
 use wmra_proto::v1;
 
@@ -73,8 +74,8 @@ async fn the_torque_planner_binary_answers_with_torque_limited_timing() {
         info.description
     );
 
-    let m = Model::default();
-    let p = wmra_model::kinematics::tool_position(&m, &Vector4::new(2.2, 0.9, 0.5, 0.0));
+    let m = Chain::default();
+    let p = m.tool_position(&Vector5::new(2.2, 0.9, 0.5, 0.0, 0.0));
     let a = v1::Admission {
         header: Some(wmra_proto::header_in("plant/test", 5)),
         step: 0,
