@@ -7,13 +7,16 @@
 //! chain is rebuilt from its parts: [`Chain::with_model`] keeps the chain's own `s` range, so
 //! the shrunk `s` range needs a chain built anew on the same track ([`track_config`] writes the
 //! validated track back as its `[track]` section; the rebuilt pieces agree with the chain's to
-//! rounding, ~1e-16 m, and the planner solves the final joints on the chain itself, see
-//! [`crate::plan`]). A `Chain::with_position_margin` in the model crate would replace this.
+//! rounding, ~1e-16 m), and a solution found on it is solved again at its `(s, z_b)` on the
+//! chain itself ([`on_chain`]). `Chain::with_position_margin` (same contract, the track kept
+//! as it is) replaces both once the model crate has it.
 
+use wmra_model::chain::ik;
 use wmra_model::chain::{Chain, ChainConfig, Rail, S, Z_B};
 use wmra_model::model::{LimitsConfig, ModelConfig, Range};
 use wmra_model::track::{Piece, SegmentConfig, TrackConfig};
 use wmra_model::trajectory::SLOTS;
+use wmra_model::{Vector3, Vector5};
 
 /// `chain` with each position range `[min, max]` shrunk to `[min + m, max - m]` (`margin` in
 /// `q` order; slot 4 is used with a rail only). `None` when a range is narrower than twice
@@ -99,6 +102,24 @@ pub fn track_config(chain: &Chain) -> Option<TrackConfig> {
         return None;
     }
     Some(TrackConfig { segment })
+}
+
+/// A solution `q` found on the margin chain, solved again at its `(s, z_b)` on `chain` itself
+/// (the margin chain's track is rebuilt from `chain`'s and agrees with it only to rounding), so
+/// that the tool lands on the target by `chain`'s own closed form. The branch is the same: the
+/// closed form keeps the in-limit branch with the largest margin, and every joint's margin is
+/// the margin chain's plus the same `joint_margin`. Today's straight chain is left alone (its
+/// margin chain has the very same track), as is `q` when the solve fails.
+pub fn on_chain(
+    chain: &Chain,
+    target: &Vector3<f64>,
+    q: Vector5<f64>,
+    limits: bool,
+) -> Vector5<f64> {
+    if chain.is_straight() {
+        return q;
+    }
+    ik::solve_at(chain, target, q[S], q[Z_B], limits).unwrap_or(q)
 }
 
 #[cfg(test)]

@@ -46,7 +46,7 @@ use wmra_model::{Vector3, Vector5};
 use wmra_proto::check;
 use wmra_proto::v1;
 
-use crate::margin::with_margin;
+use crate::margin::{on_chain, with_margin};
 use crate::timing::{peak_effort_ratio, scale_to_effort};
 use crate::{Params, Timing};
 
@@ -232,8 +232,11 @@ pub fn plan(
             None => {
                 return Err(Rejection::new(
                     codes::INVALID_GOAL,
-                    "Goal.options.track_position is missing: TRACK_POLICY_FIXED requires it \
-                     (y_b in m)",
+                    format!(
+                        "Goal.options.track_position is missing: TRACK_POLICY_FIXED requires it \
+                         ({} in m)",
+                        names[S]
+                    ),
                 ))
             }
         },
@@ -471,16 +474,6 @@ enum Policy {
     /// `(s, z_b)`.
     Fixed(f64, f64),
     Manipulability,
-}
-
-/// A solution `q` found on the margin chain, solved again at its `(s, z_b)` on `chain` itself
-/// (the margin chain's track is rebuilt from `chain`'s and agrees with it only to rounding).
-/// Today's straight chain is left alone: its margin chain has the very same track.
-fn on_chain(chain: &Chain, target: &Vector3<f64>, q: Vector5<f64>, limits: bool) -> Vector5<f64> {
-    if chain.is_straight() {
-        return q;
-    }
-    ik::solve_at(chain, target, q[S], q[Z_B], limits).unwrap_or(q)
 }
 
 /// `a + 2 k pi` nearest to `reference`.
