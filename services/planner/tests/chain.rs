@@ -501,3 +501,65 @@ fn a_five_dof_planner_answers_five_dof_admissions() {
     assert!(ev.message.contains("Admission.q"), "{}", ev.message);
     assert!(ev.message.contains("expected 5"), "{}", ev.message);
 }
+
+/// A seeded generator in [0, 1).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Targets from random in-limit poses of both example chains, from random in-limit starts,
+/// with every policy (FIXED at the pose's own `s`, `z_b`): each is planned, ends on its target,
+/// and its target joints keep the margins (or the plan says `limit_margin`).
+#[test]
+fn random_reachable_targets_round_the_chair_are_planned() {
+    for c in [curved(), rail()] {
+        let dof = c.dof();
+        let lim = c.position_limits();
+        let margins = Params::default().margins();
+        let mut r = Lcg(2026);
+        let mut pose = |r: &mut Lcg| {
+            let mut q = Vector5::zeros();
+            for j in 0..dof {
+                q[j] = lim[j].min + lim[j].span() * r.next();
+            }
+            q
+        };
+        for case in 0..60 {
+            let (q, q0) = (pose(&mut r), pose(&mut r));
+            let p = c.tool_position(&q);
+            let policy = case % 3;
+            let g = with_options(
+                goal([p.x, p.y, p.z]),
+                v1::GoalOptions {
+                    track_policy: policy,
+                    track_position: Some(q[S]),
+                    rail_position: (dof == 5).then_some(q[Z_B]),
+                    ..Default::default()
+                },
+            );
+            let plan = plan(&c, &Params::default(), &g, &Start::at_rest(0.0, q0))
+                .unwrap_or_else(|e| panic!("{dof} DOF case {case}: {q:?}: {e}"));
+            assert_reaches(&c, &plan, [p.x, p.y, p.z]);
+            let kept = (0..dof).all(|j| {
+                let d = (plan.target_q[j] - lim[j].min).min(lim[j].max - plan.target_q[j]);
+                d >= margins[j] - 1e-9
+            });
+            let warned = plan
+                .warnings
+                .iter()
+                .any(|w| w.code == warnings::LIMIT_MARGIN);
+            assert!(kept || warned, "{dof} DOF case {case}: {:?}", plan.target_q);
+            if policy == v1::TrackPolicy::Fixed as i32 {
+                assert_eq!(plan.target_q[S], q[S]);
+                assert_eq!(plan.target_q[Z_B], q[Z_B]);
+            }
+        }
+    }
+}
