@@ -524,7 +524,7 @@ fn random_reachable_targets_round_the_chair_are_planned() {
         let lim = c.position_limits();
         let margins = Params::default().margins();
         let mut r = Lcg(2026);
-        let mut pose = |r: &mut Lcg| {
+        let pose = |r: &mut Lcg| {
             let mut q = Vector5::zeros();
             for j in 0..dof {
                 q[j] = lim[j].min + lim[j].span() * r.next();
