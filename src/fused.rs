@@ -9,7 +9,7 @@
 
 use std::io::Write;
 
-use wmra_bridge::Line;
+use wmra_bridge::{Joints, Line};
 use wmra_dynamics::{computed_torque, Gains, Reference};
 use wmra_model::chain::integrator::ChainState;
 use wmra_model::chain::Chain;
@@ -168,9 +168,9 @@ pub fn run_with(
             let l = Line {
                 step: k,
                 t,
-                q: state.q.into(),
-                qd: state.qd.into(),
-                tau: torque.into(),
+                q: Joints::new(&state.q, dof),
+                qd: Joints::new(&state.qd, dof),
+                tau: Joints::new(&torque, dof),
             };
             if let Some(w) = out.as_mut() {
                 line.clear();

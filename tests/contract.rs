@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 use common::{assert_bit_identical, read_record, scratch, Mesh};
 use wmra::embedded::{self, loopback_mesh, RunOptions, Shutdown};
 use wmra_bus::{Liveness, Node, Pub, Sub};
+use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
-use wmra_model::{Model, Vector4};
+use wmra_model::{Model, Vector4, Vector5};
 use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
@@ -96,8 +97,8 @@ impl Rogue {
 
 /// A valid answer to `a`: a cubic to a pose near the start.
 fn valid_plan(a: &v1::Admission) -> v1::PlanResult {
-    let q0 = Vector4::from_column_slice(&a.q);
-    let qf = q0 + Vector4::new(0.05, 0.02, -0.02, 0.01);
+    let q0 = Vector5::new(a.q[0], a.q[1], a.q[2], a.q[3], 0.0);
+    let qf = q0 + Vector5::new(0.05, 0.02, -0.02, 0.01, 0.0);
     let tr = Trajectory::cubic(a.t, q0, qf, 0.5).expect("cubic");
     v1::PlanResult {
         header: Some(wmra_proto::header_in(
@@ -107,7 +108,7 @@ fn valid_plan(a: &v1::Admission) -> v1::PlanResult {
         goal_id: a.goal.as_ref().map_or(0, |g| g.id),
         step: a.step,
         outcome: Some(v1::plan_result::Outcome::Trajectory(trajectory_to_proto(
-            &tr, &qf,
+            &tr, &qf, 4,
         ))),
         info: None,
     }
@@ -126,7 +127,7 @@ fn spawn_dynamics(s: &zenoh::Session, topics: &Topics, sig: Shutdown) -> Task {
     let cfg = wmra_dynamics::Config {
         topics: topics.clone(),
         instance: "main".into(),
-        model: Model::default(),
+        model: Chain::default(),
         params: wmra_dynamics::Params::default(),
     };
     let (s, sig) = (s.clone(), sig.signal());
@@ -142,7 +143,7 @@ fn spawn_plant(
     let cfg = wmra_plant::Config {
         topics: topics.clone(),
         instance: "main".into(),
-        model: Model::default(),
+        model: Chain::default(),
         params,
     };
     let (s, sig) = (s.clone(), sig.signal());
@@ -447,7 +448,7 @@ async fn a_restarted_dynamics_service_reloads_the_history_and_answers_identicall
         let cfg = wmra_planner::Config {
             topics: topics.clone(),
             instance: "default".into(),
-            model: Model::default(),
+            model: Chain::default(),
             params: Default::default(),
         };
         let (sess, sig) = (s[1].clone(), shutdown.signal());

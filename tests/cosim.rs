@@ -7,7 +7,8 @@ use std::time::Duration;
 
 use common::{assert_bit_identical, read_record, scratch, Mesh};
 use wmra::embedded::{self, RunOptions};
-use wmra_model::integrator::State;
+use wmra_model::chain::integrator::ChainState;
+use wmra_model::chain::Chain;
 use wmra_model::{kinematics, Model, Vector3, Vector4};
 use wmra_proto::v1;
 
@@ -62,6 +63,7 @@ async fn in_process_run_reaches_the_goal_and_every_step_is_one_rk4_step() {
     let lines = read_record(&record);
     let params = wmra_plant::Params::default();
     let model = Model::default();
+    let chain = Chain::straight(model.clone());
     assert_eq!(
         lines.len() as u64,
         report.outcome.last_step + 1,
@@ -75,21 +77,21 @@ async fn in_process_run_reaches_the_goal_and_every_step_is_one_rk4_step() {
         "at rest: {:?}",
         last.qd
     );
-    let tool = kinematics::tool_position(&model, &Vector4::from(last.q));
+    let tool = kinematics::tool_position(&model, &Vector4::from_column_slice(&last.q));
     assert!((tool - Vector3::from(GOAL)).norm() < 1e-3, "tool {tool:?}");
 
     // Each recorded step is exactly one plant step (RK4) of the model under the recorded torque.
     for (k, w) in lines.windows(2).enumerate() {
         assert_eq!(w[0].step, k as u64, "steps are contiguous");
         assert_eq!(w[0].t.to_bits(), (k as f64 * params.dt).to_bits());
-        let s = State {
-            q: Vector4::from(w[0].q),
-            qd: Vector4::from(w[0].qd),
+        let s = ChainState {
+            q: w[0].q.to_vector5(),
+            qd: w[0].qd.to_vector5(),
         };
         let next =
-            wmra_plant::step_once(&model, &params, &s, &Vector4::from(w[0].tau)).expect("step");
-        assert_eq!(next.q, Vector4::from(w[1].q), "q at step {}", k + 1);
-        assert_eq!(next.qd, Vector4::from(w[1].qd), "qd at step {}", k + 1);
+            wmra_plant::step_once(&chain, &params, &s, &w[0].tau.to_vector5()).expect("step");
+        assert_eq!(next.q, w[1].q.to_vector5(), "q at step {}", k + 1);
+        assert_eq!(next.qd, w[1].qd.to_vector5(), "qd at step {}", k + 1);
     }
 }
 

@@ -40,8 +40,7 @@ fn options(c: &Case, record: &Path) -> RunOptions {
     o.timeout = Duration::from_secs(240);
     if let ["--natural-frequency", w] = c.dynamics {
         let g = wmra_dynamics::Gains::critically_damped(w.parse().expect("a number"));
-        o.dynamics.kp = g.kp.into();
-        o.dynamics.kd = g.kd.into();
+        o.dynamics.set_gains(&g, o.model.dof());
     }
     o
 }

@@ -267,7 +267,7 @@ async fn the_torque_planner_runs_a_goal_end_to_end() {
     let last = lines.last().expect("lines");
     let tool = wmra_model::kinematics::tool_position(
         &wmra_model::Model::default(),
-        &wmra_model::Vector4::from(last.q),
+        &wmra_model::Vector4::from_column_slice(&last.q),
     );
     let err = (tool - wmra_model::Vector3::from(goal)).norm();
     assert!(err < 1e-3, "final tool error {err} m");

@@ -253,7 +253,8 @@ async fn the_python_line_planner_moves_the_tool_along_a_straight_line() {
     // The record: every tool position on the line from the start to the goal.
     let lines = read_record(&record);
     let model = Model::default();
-    let tool = |q: [f64; 4]| kinematics::tool_position(&model, &Vector4::from(q));
+    let tool =
+        |q: wmra_bridge::Joints| kinematics::tool_position(&model, &Vector4::from_column_slice(&q));
     let start = tool(lines[0].q);
     let goal_p = Vector3::from(GOAL);
     let off_line = lines

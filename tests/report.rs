@@ -73,11 +73,13 @@ fn peaks(tau: impl Iterator<Item = Vector4<f64>>) -> [f64; 4] {
 
 /// Peak |tau| of inverse dynamics along the paper's cubic from `q0` to `qf`, sampled at k dt.
 fn cubic_peaks(model: &Model, q0: Vector4<f64>, qf: Vector4<f64>, duration: f64) -> [f64; 4] {
-    let traj = Trajectory::cubic(0.0, q0, qf, duration).expect("cubic");
+    let v5 = |q: Vector4<f64>| wmra_model::Vector5::new(q[0], q[1], q[2], q[3], 0.0);
+    let traj = Trajectory::cubic(0.0, v5(q0), v5(qf), duration).expect("cubic");
     let n = (duration / DT).round() as usize;
+    let v4 = |q: &wmra_model::Vector5<f64>| Vector4::new(q[0], q[1], q[2], q[3]);
     peaks((0..=n).map(|k| {
         let s = traj.sample(k as f64 * DT);
-        inverse_dynamics(model, &s.q, &s.qd, &s.qdd)
+        inverse_dynamics(model, &v4(&s.q), &v4(&s.qd), &v4(&s.qdd))
     }))
 }
 
@@ -255,10 +257,10 @@ fn report_writes_every_file_and_the_models_numbers() {
     assert_peaks(
         "paper commanded",
         sim.commanded.peak_abs,
-        peaks(lines.iter().map(|l| Vector4::from(l.tau))),
+        peaks(lines.iter().map(|l| Vector4::from_column_slice(&l.tau))),
     );
     let last = lines.last().expect("lines");
-    let tool = wmra_model::kinematics::tool_position(&model, &Vector4::from(last.q));
+    let tool = wmra_model::kinematics::tool_position(&model, &Vector4::from_column_slice(&last.q));
     assert!(
         (tool - Vector3::from(POS2)).norm() < 1e-4,
         "ends at Pos2: {tool:?}"
@@ -278,7 +280,7 @@ fn report_writes_every_file_and_the_models_numbers() {
             .expect("limits run simulated")
             .commanded
             .peak_abs,
-        peaks(lim.iter().map(|l| Vector4::from(l.tau))),
+        peaks(lim.iter().map(|l| Vector4::from_column_slice(&l.tau))),
     );
     for l in &lim {
         for (i, r) in model.limits().position.iter().enumerate() {
@@ -292,7 +294,7 @@ fn report_writes_every_file_and_the_models_numbers() {
             );
         }
     }
-    let end = Vector4::from(lim.last().expect("lines").q);
+    let end = Vector4::from_column_slice(&lim.last().expect("lines").q);
     let tool = wmra_model::kinematics::tool_position(&model, &end);
     assert!(
         (tool - Vector3::from(POS2)).norm() < 1e-4,

@@ -7,6 +7,7 @@ use std::time::Duration;
 use tokio::task::JoinHandle;
 use wmra::embedded::{loopback_mesh, Shutdown};
 use wmra_bus::{Node, Sub};
+use wmra_model::chain::Chain;
 use wmra_model::{dynamics, Model, Vector4};
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
@@ -46,7 +47,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         let cfg = wmra_planner::Config {
             topics: topics.clone(),
             instance: "default".into(),
-            model: model.clone(),
+            model: Chain::straight(model.clone()),
             params: Default::default(),
         };
         let (sess, sig) = (s[0].clone(), shutdown.signal());
@@ -56,7 +57,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         let cfg = wmra_dynamics::Config {
             topics: topics.clone(),
             instance: "main".into(),
-            model: model.clone(),
+            model: Chain::straight(model.clone()),
             params: Default::default(),
         };
         let (sess, sig) = (s[1].clone(), shutdown.signal());
@@ -66,7 +67,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         let cfg = wmra_bridge::Config {
             topics: topics.clone(),
             instance: "main".into(),
-            model: model.clone(),
+            model: Chain::straight(model.clone()),
             params: Default::default(),
             record: None,
             rerun: wmra_bridge::RerunSink::None,
@@ -102,7 +103,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         let cfg = wmra_plant::Config {
             topics: topics.clone(),
             instance: "main".into(),
-            model: model.clone(),
+            model: Chain::straight(model.clone()),
             params: wmra_plant::Params::default(),
         };
         let (sess, sig) = (s[3].clone(), shutdown.signal());
@@ -294,12 +295,12 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
         peer_timeout: 0.3,
         ..Default::default()
     };
-    let q0 = Vector4::from(params.initial_q);
+    let q0 = Vector4::from_column_slice(&params.initial_q(&Chain::default()).as_slice()[..4]);
     let plant = {
         let cfg = wmra_plant::Config {
             topics: topics.clone(),
             instance: "main".into(),
-            model: model.clone(),
+            model: Chain::straight(model.clone()),
             params,
         };
         let (sess, sig) = (s[0].clone(), shutdown.signal());

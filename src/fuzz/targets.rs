@@ -5,8 +5,9 @@
 //! target has valid seeds and a check that returns true when the input was accepted.
 
 use wmra_bus::ServiceParams;
+use wmra_model::chain::Chain;
 use wmra_model::trajectory::{Trajectory, ViaKind};
-use wmra_model::{Model, Vector4};
+use wmra_model::{Model, Vector5};
 use wmra_proto::check::to_vec3;
 use wmra_proto::topics::Topics;
 use wmra_proto::{v1, valid};
@@ -68,6 +69,7 @@ fn goal_seed() -> v1::Goal {
             track_policy: v1::TrackPolicy::Fixed as i32,
             track_position: Some(0.2),
             path: v1::PathKind::Quintic as i32,
+            rail_position: None,
         }),
         start_time: Some(0.01),
         via: vec![to_vec3([0.18, 0.10, 0.28])],
@@ -76,13 +78,13 @@ fn goal_seed() -> v1::Goal {
 
 fn trajectory_seed() -> v1::Trajectory {
     let pts = [
-        Vector4::new(0.1, 0.2, 0.5, 0.0),
-        Vector4::new(0.6, 0.4, 0.9, 0.1),
-        Vector4::new(1.2, 0.3, 1.4, 0.3),
+        Vector5::new(0.1, 0.2, 0.5, 0.0, 0.0),
+        Vector5::new(0.6, 0.4, 0.9, 0.1, 0.0),
+        Vector5::new(1.2, 0.3, 1.4, 0.3, 0.0),
     ];
     let tr = Trajectory::via_points(0.25, &pts, &[0.7, 1.1], ViaKind::Quintic)
         .unwrap_or_else(|_| Trajectory { segments: vec![] });
-    wmra_proto::codec::trajectory_to_proto(&tr, &pts[2])
+    wmra_proto::codec::trajectory_to_proto(&tr, &pts[2], 4)
 }
 
 fn state_seed(step: u64) -> v1::JointState {
@@ -118,8 +120,9 @@ fn enc<T: prost::Message>(m: &T) -> Vec<u8> {
     wmra_proto::encode(m)
 }
 
-fn proto_targets(model: &Model, topics: &Topics) -> Vec<Target> {
+fn proto_targets(model: &Chain, topics: &Topics) -> Vec<Target> {
     let mut out = Vec::new();
+    let dof = model.dof();
 
     // Goal: the plant's checks and admission (each accepted goal on a fresh clock, so that
     // the seed's id is never refused as already used).
@@ -164,7 +167,7 @@ fn proto_targets(model: &Model, topics: &Topics) -> Vec<Target> {
             let Ok(a) = wmra_proto::decode::<v1::Admission>(b) else {
                 return false;
             };
-            let Ok(v) = valid::admission(&a) else {
+            let Ok(v) = valid::admission(&a, dof) else {
                 return false;
             };
             let start = wmra_planner::Start {
@@ -193,11 +196,11 @@ fn proto_targets(model: &Model, topics: &Topics) -> Vec<Target> {
         name: "plan_result",
         kind: Kind::Proto,
         seeds: vec![enc(&plan), enc(&rejected)],
-        check: Box::new(|b| {
+        check: Box::new(move |b| {
             let Ok(r) = wmra_proto::decode::<v1::PlanResult>(b) else {
                 return false;
             };
-            match valid::plan_result(&r) {
+            match valid::plan_result(&r, dof) {
                 Ok(v) => {
                     if let valid::PlanOutcome::Accepted { trajectory, .. } = v.outcome {
                         sample_through(&trajectory);
@@ -212,11 +215,11 @@ fn proto_targets(model: &Model, topics: &Topics) -> Vec<Target> {
         name: "trajectory",
         kind: Kind::Proto,
         seeds: vec![enc(&trajectory_seed())],
-        check: Box::new(|b| {
+        check: Box::new(move |b| {
             let Ok(t) = <v1::Trajectory as prost::Message>::decode(b) else {
                 return false;
             };
-            match wmra_proto::codec::trajectory_from_proto(&t) {
+            match wmra_proto::codec::trajectory_from_proto(&t, dof) {
                 Ok(tr) => {
                     sample_through(&tr);
                     true
@@ -247,7 +250,7 @@ fn proto_targets(model: &Model, topics: &Topics) -> Vec<Target> {
             let Ok(s) = wmra_proto::decode::<v1::JointState>(b) else {
                 return false;
             };
-            if valid::joint_state(&s).is_err() {
+            if valid::joint_state(&s, dof).is_err() {
                 return false;
             }
             accepted += 1;
@@ -284,7 +287,7 @@ fn proto_targets(model: &Model, topics: &Topics) -> Vec<Target> {
             let Ok(c) = wmra_proto::decode::<v1::TorqueCommand>(b) else {
                 return false;
             };
-            let ok = valid::torque_command(&c).is_ok();
+            let ok = valid::torque_command(&c, dof).is_ok();
             let _ = clock.check_torque(&c);
             ok
         }),
@@ -376,7 +379,7 @@ fn text(b: &[u8]) -> std::borrow::Cow<'_, str> {
     String::from_utf8_lossy(b)
 }
 
-fn params_target<P>(name: &'static str, model: &Model) -> Target
+fn params_target<P>(name: &'static str, model: &Chain) -> Target
 where
     P: ServiceParams + serde::Serialize + 'static,
 {
@@ -390,7 +393,7 @@ where
     }
 }
 
-fn text_targets(model: &Model) -> Vec<Target> {
+fn text_targets(model: &Chain) -> Vec<Target> {
     let mut out = vec![
         params_target::<wmra_planner::Params>("params_planner", model),
         params_target::<wmra_dynamics::Params>("params_dynamics", model),
@@ -400,8 +403,11 @@ fn text_targets(model: &Model) -> Vec<Target> {
     out.push(Target {
         name: "model_file",
         kind: Kind::Toml,
-        seeds: vec![model.to_toml().into_bytes()],
-        check: Box::new(|b| Model::from_toml_str(&text(b)).is_ok()),
+        seeds: vec![
+            model.model().to_toml().into_bytes(),
+            include_bytes!("../../examples/models/around-chair-rail.toml").to_vec(),
+        ],
+        check: Box::new(|b| Chain::from_toml_str(&text(b)).is_ok()),
     });
     // Model paths in a sweep file resolve against a folder with nothing in it.
     let dir = std::env::temp_dir().join("wmra-fuzz-empty");
@@ -430,7 +436,7 @@ fn text_targets(model: &Model) -> Vec<Target> {
         .map(|s| s.as_bytes().to_vec())
         .collect(),
         check: Box::new(move |b| {
-            crate::model_cmd::answer(&m, &text(b))
+            crate::model_cmd::answer(m.model(), &text(b))
                 .get("error")
                 .is_none()
         }),
@@ -441,7 +447,8 @@ fn text_targets(model: &Model) -> Vec<Target> {
 /// Every target, in a fixed order.
 pub fn all(model: &Model) -> anyhow::Result<Vec<Target>> {
     let topics = Topics::new("fuzz")?;
-    let mut v = proto_targets(model, &topics);
-    v.extend(text_targets(model));
+    let chain = Chain::straight(model.clone());
+    let mut v = proto_targets(&chain, &topics);
+    v.extend(text_targets(&chain));
     Ok(v)
 }

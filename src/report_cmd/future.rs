@@ -5,7 +5,7 @@
 use anyhow::Context as _;
 use wmra_model::chain::workspace::{reach_visit, reaches_mouth, BaseSet, Chair};
 use wmra_model::chain::{Chain, ChainConfig, RailConfig};
-use wmra_model::model::{LimitsConfig, ModelConfig};
+use wmra_model::model::ModelConfig;
 use wmra_model::track::Track;
 use wmra_model::{Model, Range, Vector3};
 use wmra_report::{Future, ReachRow};
@@ -28,7 +28,8 @@ pub(super) fn chair_chain(model: &Model, rail: bool) -> anyhow::Result<Chain> {
         }),
     })
     .context("the track round the chair")?;
-    c.with_model(model).context("the report's model on the track round the chair")
+    c.with_model(model)
+        .context("the report's model on the track round the chair")
 }
 
 /// The workspace table and clouds (no run yet: [`Future::corner`] is `None`).
@@ -43,10 +44,28 @@ pub(super) fn workspace(model: &Model, cell: f64) -> anyhow::Result<Future> {
     let wide = Model::new(wide).context("theta2 widened to [-90, 90] deg")?;
     let wide_railed = chair_chain(&wide, true)?;
     let rows = [
-        ("fixed", "fixed base (s = 0)", &straight, BaseSet::Fixed(0.0), true),
-        ("straight", "straight track (the paper's, 0.54 m)", &straight, BaseSet::Chain, true),
+        (
+            "fixed",
+            "fixed base (s = 0)",
+            &straight,
+            BaseSet::Fixed(0.0),
+            true,
+        ),
+        (
+            "straight",
+            "straight track (the paper's, 0.54 m)",
+            &straight,
+            BaseSet::Chain,
+            true,
+        ),
         ("round", "round the chair", &round, BaseSet::Chain, true),
-        ("round_rail", "round the chair + rail", &railed, BaseSet::Chain, true),
+        (
+            "round_rail",
+            "round the chair + rail",
+            &railed,
+            BaseSet::Chain,
+            true,
+        ),
         (
             "round_rail_theta2",
             "round the chair + rail, θ2 in [-90°, 90°]",

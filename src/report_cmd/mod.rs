@@ -99,7 +99,10 @@ impl ReportArgs {
             bail!("--cell {}: must be in [0.001, 0.1] metres", self.cell);
         }
         if !(self.chain_cell.is_finite() && (5e-3..=0.1).contains(&self.chain_cell)) {
-            bail!("--chain-cell {}: must be in [0.005, 0.1] metres", self.chain_cell);
+            bail!(
+                "--chain-cell {}: must be in [0.005, 0.1] metres",
+                self.chain_cell
+            );
         }
         Ok(())
     }

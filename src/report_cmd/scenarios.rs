@@ -3,8 +3,8 @@
 //! track-vs-fixed-base comparison, each with the inverse dynamics along its plan.
 
 use anyhow::{anyhow, bail, Context};
-use wmra_model::ik::{self, IkOptions, TrackPolicy};
 use wmra_model::chain::Chain;
+use wmra_model::ik::{self, IkOptions, TrackPolicy};
 use wmra_model::{dynamics, kinematics, Model, Vector3, Vector4, Vector5, Y_B};
 use wmra_proto::v1;
 use wmra_report::{Comparison, PointCheck, Trace};
@@ -224,7 +224,8 @@ pub(super) fn planned_trace(
         let (q, qd, qdd) = (v4(&s.q), v4(&s.qd), v4(&s.qdd));
         tr.t.push(t);
         tr.q.push(q);
-        tr.tau.push(dynamics::inverse_dynamics(model, &q, &qd, &qdd));
+        tr.tau
+            .push(dynamics::inverse_dynamics(model, &q, &qd, &qdd));
         tr.tool.push(fk(model, &q));
     }
     tr

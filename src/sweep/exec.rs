@@ -88,6 +88,7 @@ pub fn options(spec: &RunSpec) -> Result<RunOptions, String> {
             Some(PathName::Quintic) => v1::PathKind::Quintic,
             Some(PathName::Cubic) | None => v1::PathKind::Cubic,
         } as i32,
+        rail_position: None,
     };
     let base = spec.model.clone().unwrap_or_default();
     o.model = match l.payload {
