@@ -127,7 +127,7 @@ pub(super) fn workspace(model: &Model, cell: f64) -> anyhow::Result<Future> {
 /// The goal of the run round the corner: in front of the seat, left of its centre line, 15 cm
 /// above the armrests; from the plant's start on the right armrest's rear end the carriage
 /// must ride the armrest and the whole front-right arc to reach it.
-pub(super) const CORNER_GOAL: [f64; 3] = [-0.35, 0.80, 0.15];
+pub(super) const CORNER_GOAL: [f64; 3] = [-0.45, 0.80, 0.15];
 /// Its duration, s.
 pub(super) const CORNER_SECONDS: f64 = 3.0;
 
