@@ -39,6 +39,7 @@ fn run_report(out: &Path) {
         .args(["--compare-duration", &COMPARE_DURATION.to_string()])
         .args(["--dt", &DT.to_string()])
         .args(["--cell", &CELL.to_string()])
+        .args(["--chain-cell", "0.05"])
         .args(["--timeout", "120"])
         .env("RUST_LOG", "warn")
         .stdout(Stdio::piped())
@@ -152,6 +153,8 @@ fn report_writes_every_file_and_the_models_numbers() {
         "fig12_torques_paper",
         "fig12_torques_limits",
         "compare_arm_torques_track_vs_fixed",
+        "fig13_track_round_chair",
+        "fig13b_rail_reach",
     ];
     let page = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     for stem in figures {
@@ -170,6 +173,38 @@ fn report_writes_every_file_and_the_models_numbers() {
         &std::fs::read_to_string(out.join("numbers.json")).expect("numbers.json"),
     )
     .expect("numbers.json parses");
+
+    // The paper's future work: the volumes grow fixed < straight < round < round + rail, only
+    // the rail reaches the mouth, and the co-simulated run round the corner ends within 1 mm.
+    let fut = numbers.future.as_ref().expect("the future-work section");
+    let vol: Vec<f64> = fut.rows.iter().map(|r| r.volume_m3).collect();
+    let keys: Vec<&str> = fut.rows.iter().map(|r| r.key.as_str()).collect();
+    assert_eq!(
+        keys,
+        [
+            "fixed",
+            "straight",
+            "round",
+            "round_rail",
+            "round_rail_theta2"
+        ]
+    );
+    assert!(vol.windows(2).all(|w| w[0] < w[1]), "volumes {vol:?}");
+    let mouth: Vec<bool> = fut.rows.iter().map(|r| r.reaches_mouth).collect();
+    assert_eq!(
+        mouth,
+        [false, false, false, true, true],
+        "the mouth needs the rail"
+    );
+    let corner = fut.corner_final_error_m.expect("the corner run");
+    assert!(corner < 1e-3, "corner run final error {corner} m");
+    let [s0, s1] = fut.corner_s.expect("the corner run's s");
+    assert!(
+        s0 == 0.0 && s1 > 0.54 + 0.05 * std::f64::consts::PI,
+        "s {s0} -> {s1}"
+    );
+    assert!(page.contains("A run round the front-right corner"));
+    assert!(out.join("run_corner.jsonl").exists());
 
     let model = Model::default();
     let free = model.without_limits();

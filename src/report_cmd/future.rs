@@ -198,6 +198,10 @@ pub(super) async fn corner_run(
     let s0 = start.q[wmra_model::chain::S];
     let s1 = report.outcome.final_state.q[wmra_model::chain::S];
     Ok(wmra_report::CornerRun {
+        command: format!(
+            "wmra run --model {MODEL_FILE} --goal={},{},{} --duration {CORNER_SECONDS}",
+            CORNER_GOAL[0], CORNER_GOAL[1], CORNER_GOAL[2]
+        ),
         goal: Vector3::from(CORNER_GOAL),
         s: [s0, s1],
         t,

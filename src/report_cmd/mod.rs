@@ -343,6 +343,24 @@ pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
                 .unwrap_or_default()
         );
     }
+    if let Some(f) = &n.future {
+        let vols: Vec<String> = f
+            .rows
+            .iter()
+            .map(|r| format!("{} {:.4}", r.key, r.volume_m3))
+            .collect();
+        println!(
+            "round the chair ({} mm cubes), m^3: {}",
+            f.cell_m * 1e3,
+            vols.join(", ")
+        );
+        if let (Some(e), Some([s0, s1])) = (f.corner_final_error_m, f.corner_s) {
+            println!(
+                "run round the front-right corner: s {s0:.3} -> {s1:.3} m, final tool error {:.3} mm",
+                e * 1e3
+            );
+        }
+    }
     if let Some(c) = &n.comparison {
         println!(
             "arm torques, track moving / fixed base: peak ratio {:.3}; carriage motion adds at most {:.2} % of the peak",

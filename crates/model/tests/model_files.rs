@@ -35,6 +35,14 @@ fn limits_off_and_margins_on_the_chain() {
     use wmra_model::Model;
     let today = Chain::default().without_limits();
     assert_eq!(today, Chain::straight(Model::default().without_limits()));
+    let m = [0.01, 0.02, 0.03, 0.004, 0.005];
+    assert_eq!(
+        Chain::default().with_position_margin(&m),
+        Model::default()
+            .with_position_margin(&[0.01, 0.02, 0.03, 0.004])
+            .map(Chain::straight),
+        "today's margins on the straight track"
+    );
     let rail = Chain::from_file(&file("around-chair-rail.toml")).expect("around-chair-rail.toml");
     let free = rail.without_limits();
     let (a, b) = (rail.position_limits(), free.position_limits());

@@ -301,6 +301,8 @@ pub struct ReachRow {
 /// The co-simulated run round the chair's front corner.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CornerRun {
+    /// The command line that reproduces it.
+    pub command: String,
     /// The goal, frame 0, m.
     pub goal: Vector3<f64>,
     /// Arc length at the start and at the end, m.

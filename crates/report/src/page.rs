@@ -548,17 +548,14 @@ fn future_section(
         Some(c) => {
             let _ = writeln!(
                 out,
-                "**A run round the front-right corner** (`wmra run --model {} --goal {:.3},{:.3},{:.3}`, \
-                 all four services over Zenoh): the carriage moves from s = {:.3} m on the right \
+                "**A run round the front-right corner** (`{}`, all four services over Zenoh): the \
+                 carriage moves from s = {:.3} m on the right \
                  armrest round the corner arc (s in [0.540, 0.697] m) to s = {:.3} m; the tool \
-                 ends {:.3} mm from the goal.{}\n",
-                f.model_file,
-                c.goal.x,
-                c.goal.y,
-                c.goal.z,
+                 ends {:.2} µm from the goal.{}\n",
+                c.command,
                 c.s[0],
                 c.s[1],
-                c.final_error_m * 1e3,
+                c.final_error_m * 1e6,
                 c.record_file
                     .as_ref()
                     .map(|r| format!(" Record: `{r}`."))

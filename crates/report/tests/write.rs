@@ -56,6 +56,8 @@ fn future() -> Future {
             ),
         ],
         corner: Some(CornerRun {
+            command: "wmra run --model examples/models/around-chair.toml --goal=-0.2,0.8,0.2"
+                .to_string(),
             goal: *tool.last().expect("points"),
             s: [0.3, 0.8],
             t,

@@ -7,7 +7,6 @@
 //! Modules:
 //! - [`mod@plan`]: the pure planning function (IK with the goal's track policy, timing within the
 //!   velocity limits, the paper's cubic, the cubic from a moving state, quintic, via points).
-//! - [`margin`]: the chain with its position ranges shrunk by the planner's margins.
 //! - [`timing`]: torque-limited time scaling (inverse dynamics of the chain along the path).
 //! - [`service`]: the message-driven planner state ([`Planner`]) and [`run`], its bus wiring.
 //! - [`history`]: the plan history on disk (`history_dir`).
@@ -27,7 +26,6 @@ use wmra_model::chain::{Chain, S, Z_B};
 use wmra_model::trajectory::SLOTS;
 
 pub mod history;
-pub mod margin;
 pub mod plan;
 pub mod service;
 pub mod timing;

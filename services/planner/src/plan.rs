@@ -46,7 +46,6 @@ use wmra_model::{Vector3, Vector5};
 use wmra_proto::check;
 use wmra_proto::v1;
 
-use crate::margin::{on_chain, with_margin};
 use crate::timing::{peak_effort_ratio, scale_to_effort};
 use crate::{Params, Timing};
 
@@ -273,7 +272,7 @@ pub fn plan(
     // then never rides an end stop at a target), else within the limits themselves.
     let mut warns = Vec::new();
     let margin_chain = if limits {
-        with_margin(chain, &params.margins())
+        chain.with_position_margin(&params.margins())
     } else {
         None
     };
@@ -298,11 +297,9 @@ pub fn plan(
             Policy::Fixed(s, z_b) => ChainPolicy::Fixed { s, z_b },
             Policy::Manipulability => ChainPolicy::Manipulability,
         };
-        let kept = margin_chain.as_ref().and_then(|m| {
-            ik::solve(m, &p, &base, limits)
-                .ok()
-                .map(|q| on_chain(chain, &p, q, limits))
-        });
+        let kept = margin_chain
+            .as_ref()
+            .and_then(|m| ik::solve(m, &p, &base, limits).ok());
         let mut q = match kept {
             Some(q) => q,
             None => {

@@ -88,8 +88,8 @@ pub(super) fn track_round_chair(f: &Future, budget: usize) -> Plot {
         });
         paths.push(PathLine {
             label: Some(format!(
-                "simulated tool path (final error {:.2} mm)",
-                c.final_error_m * 1e3
+                "simulated tool path (final error {:.2} µm)",
+                c.final_error_m * 1e6
             )),
             pts: thin_curve(&c.simulated_tool),
             color: RUN,
