@@ -216,7 +216,7 @@ fn writes_every_file_with_the_traces_numbers() {
     assert!(page.contains("](fig13b_rail_reach.png)"));
     assert!(page.contains("The floor is not reached"), "floor verdict");
     assert!(
-        page.contains("the tool ends 0.200 mm from the goal"),
+        page.contains("the tool ends 200.00 µm from the goal"),
         "corner run"
     );
     let fnum = n.future.as_ref().expect("future numbers");
