@@ -152,6 +152,8 @@ struct Finishing {
     deadline: Instant,
     /// Every line is written: stop at this instant.
     linger_until: Option<Instant>,
+    /// The plant's history was asked once for what is still missing at `deadline`.
+    fetched: bool,
 }
 
 /// The receive loop's state.
@@ -663,6 +665,21 @@ pub async fn run(
                 break (None, false, false, format!("subscription to {key} closed"))
             }
             Incoming::FinishTimeout => {
+                // Before giving up on a step, ask the plant's history once: it holds every
+                // state and the torque it held (e.g. the last step's command, when its
+                // TorqueCommand to us was lost).
+                if let Some(f) = finishing
+                    .as_mut()
+                    .filter(|f| f.linger_until.is_none() && !f.fetched)
+                {
+                    f.fetched = true;
+                    f.deadline = Instant::now() + finish_timeout;
+                    let from = b.recorder.next_step().unwrap_or(0);
+                    if let Err(e) = b.fetch_history(from).await {
+                        fatal = Some(format!("{e:#}"));
+                    }
+                    continue;
+                }
                 if let Some(f) = finishing.take_if(|f| f.linger_until.is_none()) {
                     tracing::warn!(
                         "run finished at step {} but steps are still incomplete {} s (finish_timeout) after the last one received",
@@ -704,12 +721,16 @@ pub async fn run(
                 b.recorder
                     .set_realtime(c.mode == v1::ClockMode::Realtime as i32);
                 if c.phase == v1::ClockPhase::Finished as i32 && finishing.is_none() {
+                    let through = c.step;
+                    b.feed(|r, done| r.on_finished(through, &mut |x| done(x)))
+                        .await?;
                     finishing = Some(Finishing {
                         step: c.step,
                         success: c.success,
                         reason: c.reason.clone(),
                         deadline: Instant::now() + finish_timeout,
                         linger_until: None,
+                        fetched: false,
                     });
                 }
                 if let Some(w) = &b.worker {

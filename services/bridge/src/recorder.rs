@@ -505,6 +505,18 @@ impl<W: Write> Recorder<W> {
         self.flush()
     }
 
+    /// The run FINISHED at step `through`: no state follows it, so its torque is the command
+    /// heard (or the one the plant's history says it held). Writes what is complete now, and
+    /// skips nothing.
+    pub fn on_finished(
+        &mut self,
+        through: u64,
+        done: &mut impl FnMut(&StepRecord),
+    ) -> io::Result<()> {
+        self.final_through = Some(self.final_through.map_or(through, |t| t.max(through)));
+        self.drain(done)
+    }
+
     /// Write every step that can be written, skipping gaps (shutdown), and flush.
     pub fn finish_all(&mut self, done: &mut impl FnMut(&StepRecord)) -> io::Result<()> {
         match self.states.keys().next_back().copied() {
