@@ -73,35 +73,19 @@ fn processes(
     common::assert_exits_ok(&mut bridge, Duration::from_secs(60), dir);
 }
 
-/// Round the front-right corner: from the right armrest's rear end (s = 0) to a goal in front
-/// of the seat, left of its centre line; the carriage rides the armrest and the whole corner
-/// arc (s in [0.54, 0.54 + 0.05 pi]) onto the front bar.
-#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
-async fn a_run_round_the_front_corner_reaches_its_goal_within_a_millimetre() {
-    let dir = scratch("chain-corner");
-    let goal = [-0.45, 0.80, 0.15];
-    let (fused, bus, procs) = (
-        dir.join("corner-fused.jsonl"),
-        dir.join("corner-bus.jsonl"),
-        dir.join("corner-procs.jsonl"),
-    );
-    let f = wmra::fused::run(&options(
-        "around-chair.toml",
-        goal,
-        Some(3.0),
-        &fused,
-        "t-corner-f",
-    ))
-    .expect("fused run");
+/// The run of `goal` on `model` fused, embedded and as processes: it reaches the goal within
+/// 1 mm and the three records are byte-identical. Returns the embedded run's record.
+async fn three_ways(name: &str, model: &str, goal: [f64; 3], duration: Option<f64>) -> PathBuf {
+    let dir = scratch(&format!("chain-{name}"));
+    let rec = |how: &str| dir.join(format!("{name}-{how}.jsonl"));
+    let (fused, bus, procs) = (rec("fused"), rec("bus"), rec("procs"));
+    let run = |how: &str| format!("t-{name}-{how}");
+    let f =
+        wmra::fused::run(&options(model, goal, duration, &fused, &run("f"))).expect("fused run");
+    assert!(f.outcome.success, "{}", f.outcome.reason);
     let e = tokio::time::timeout(
         Duration::from_secs(240),
-        embedded::run(options(
-            "around-chair.toml",
-            goal,
-            Some(3.0),
-            &bus,
-            "t-corner-e",
-        )),
+        embedded::run(options(model, goal, duration, &bus, &run("e"))),
     )
     .await
     .expect("in time")
@@ -113,20 +97,27 @@ async fn a_run_round_the_front_corner_reaches_its_goal_within_a_millimetre() {
         bytes(&fused) == bytes(&bus),
         "fused and embedded records differ"
     );
-    processes(
-        "t-corner-p",
-        &model_file("around-chair.toml"),
-        goal,
-        &["--duration", "3"],
-        &dir,
-        &procs,
-    );
+    let d = duration.map(|d| d.to_string());
+    let extra: Vec<&str> = match &d {
+        Some(d) => vec!["--duration", d.as_str()],
+        None => Vec::new(),
+    };
+    processes(&run("p"), &model_file(model), goal, &extra, &dir, &procs);
     assert!(
         bytes(&fused) == bytes(&procs),
         "fused and multi-process records differ (logs in {})",
         dir.display()
     );
+    bus
+}
 
+/// Round the front-right corner: from the right armrest's rear end (s = 0) to a goal in front
+/// of the seat, left of its centre line; the carriage rides the armrest and the whole corner
+/// arc (s in [0.54, 0.54 + 0.05 pi]) onto the front bar.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_run_round_the_front_corner_reaches_its_goal_within_a_millimetre() {
+    let goal = [-0.45, 0.80, 0.15];
+    let bus = three_ways("corner", "around-chair.toml", goal, Some(3.0)).await;
     let chain = Chain::from_file(&model_file("around-chair.toml")).expect("model");
     let lines = read_record(&bus);
     assert!(
@@ -160,60 +151,13 @@ async fn a_run_round_the_front_corner_reaches_its_goal_within_a_millimetre() {
 /// The rail lifts the base to bring the tool to the user's mouth: 5 DOF through all services.
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_rail_brings_the_tool_to_the_mouth() {
-    let dir = scratch("chain-mouth");
-    let mouth = [-0.25, 0.15, 0.45];
-    let (fused, bus, procs) = (
-        dir.join("mouth-fused.jsonl"),
-        dir.join("mouth-bus.jsonl"),
-        dir.join("mouth-procs.jsonl"),
-    );
-    let f = wmra::fused::run(&options(
-        "around-chair-rail.toml",
-        mouth,
-        None,
-        &fused,
-        "t-mouth-f",
-    ))
-    .expect("fused run");
-    assert!(f.outcome.success, "{}", f.outcome.reason);
-    let e = tokio::time::timeout(
-        Duration::from_secs(240),
-        embedded::run(options(
-            "around-chair-rail.toml",
-            mouth,
-            None,
-            &bus,
-            "t-mouth-e",
-        )),
-    )
-    .await
-    .expect("in time")
-    .expect("embedded run");
-    assert!(e.tool_error < 1e-3, "tool error {} m", e.tool_error);
-    assert!(
-        bytes(&fused) == bytes(&bus),
-        "fused and embedded records differ"
-    );
-    processes(
-        "t-mouth-p",
-        &model_file("around-chair-rail.toml"),
-        mouth,
-        &[],
-        &dir,
-        &procs,
-    );
-    assert!(
-        bytes(&fused) == bytes(&procs),
-        "fused and multi-process records differ (logs in {})",
-        dir.display()
-    );
+    let bus = three_ways("mouth", "around-chair-rail.toml", [-0.25, 0.15, 0.45], None).await;
     let lines = read_record(&bus);
     assert!(
         lines.iter().all(|l| l.dof() == 5),
         "5 entries per joint vector"
     );
-    let first = lines.first().expect("lines");
-    let last = lines.last().expect("lines");
+    let (first, last) = (&lines[0], lines.last().expect("lines"));
     assert!(
         last.q[4] - first.q[4] > 0.1,
         "the rail lifted the base: z_b {} -> {}",
