@@ -164,7 +164,7 @@ pub enum BenchWhat {
 pub enum TrackPolicyArg {
     /// Keep y_b if the goal is reachable there, else the nearest y_b that reaches it.
     Nearest,
-    /// Hold y_b at --track.
+    /// Hold y_b (s) at --track and z_b at --rail.
     Fixed,
     /// The reachable y_b with the largest manipulability.
     Manipulability,
