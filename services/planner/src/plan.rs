@@ -224,17 +224,34 @@ pub fn plan(
     check::finite("JointState.t", start.t).map_err(Rejection::invalid)?;
     let opts = goal.options.unwrap_or_default();
     let limits = !opts.ignore_limits;
+    if let (None, Some(z)) = (chain.rail(), opts.rail_position) {
+        return Err(Rejection::new(
+            codes::INVALID_GOAL,
+            format!(
+                "Goal.options.rail_position: is {z} m, but the model has no rail ({dof} DOF \
+                 [{}]): only a 5-DOF model takes a z_b",
+                names.join(", ")
+            ),
+        ));
+    }
     let policy = match v1::TrackPolicy::try_from(opts.track_policy) {
         Ok(v1::TrackPolicy::Nearest) => Policy::Nearest,
-        Ok(v1::TrackPolicy::Fixed) => match opts.track_position {
-            Some(y) => Policy::Fixed(y, opts.rail_position.unwrap_or(start.q[Z_B])),
-            None => {
+        Ok(v1::TrackPolicy::Fixed) => match (opts.track_position, opts.rail_position) {
+            (Some(y), z) => Policy::Fixed(y, z.unwrap_or(start.q[Z_B])),
+            // With the rail, a fixed rail position alone keeps the carriage where it is.
+            (None, Some(z)) if chain.rail().is_some() => Policy::Fixed(start.q[S], z),
+            (None, _) => {
                 return Err(Rejection::new(
                     codes::INVALID_GOAL,
                     format!(
                         "Goal.options.track_position is missing: TRACK_POLICY_FIXED requires it \
-                         ({} in m)",
-                        names[S]
+                         ({} in m{})",
+                        names[S],
+                        if chain.rail().is_some() {
+                            "; or give rail_position alone to keep s where it is"
+                        } else {
+                            ""
+                        }
                     ),
                 ))
             }
@@ -257,16 +274,6 @@ pub fn plan(
             )))
         }
     };
-    if let (None, Some(z)) = (chain.rail(), opts.rail_position) {
-        return Err(Rejection::new(
-            codes::INVALID_GOAL,
-            format!(
-                "Goal.options.rail_position: is {z} m, but the model has no rail ({dof} DOF \
-                 [{}]): only a 5-DOF model takes a z_b",
-                names.join(", ")
-            ),
-        ));
-    }
 
     // 1. IK at every point, in order: first with the limits shrunk by the margins (the arm
     // then never rides an end stop at a target), else within the limits themselves.

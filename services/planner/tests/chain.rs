@@ -315,6 +315,26 @@ fn the_fixed_policy_holds_the_rail_position() {
     let e = plan(&c, &Params::default(), &fixed(Some(0.25)), &start).expect_err("theta2");
     assert_eq!(e.code, codes::JOINT_LIMIT, "{e}");
     assert!(e.reason.contains("theta2"), "{e}");
+    // A rail position alone (`wmra run --rail Z`) keeps the carriage where it is.
+    let mut at = start;
+    at.q[S] = 0.15;
+    let alone = with_options(
+        goal(MOUTH),
+        v1::GoalOptions {
+            track_policy: v1::TrackPolicy::Fixed as i32,
+            rail_position: Some(0.2),
+            ..Default::default()
+        },
+    );
+    let p = plan(&c, &Params::default(), &alone, &at).expect("plans");
+    assert_eq!((p.target_q[S], p.target_q[Z_B]), (0.15, 0.2));
+    // Without either: refused, saying what to give.
+    let mut neither = alone.clone();
+    if let Some(o) = neither.options.as_mut() {
+        o.rail_position = None;
+    }
+    let e = plan(&c, &Params::default(), &neither, &at).expect_err("no position");
+    assert!(e.reason.contains("rail_position alone"), "{e}");
 }
 
 #[test]
