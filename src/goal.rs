@@ -18,6 +18,9 @@ use wmra_proto::v1;
 pub const ADMISSION_WAIT: Duration = Duration::from_secs(10);
 /// How long to wait for a plant to be reachable.
 pub const PLANT_WAIT: Duration = Duration::from_secs(30);
+/// The pause before sending to a plant whose token appeared only while we waited (its session's
+/// declarations of our subscriptions are still in flight).
+pub const FRESH_PLANT_SETTLE: Duration = Duration::from_millis(300);
 
 /// What became of a goal.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,6 +63,8 @@ async fn send_on(
     let publ = node.publisher(topics.goal()).await?;
     // The plant admits goals: make sure one is there to hear this one.
     let mut plant = Liveness::watch(session, topics.alive_any(service::PLANT)).await?;
+    plant.poll();
+    let was_alive = plant.any();
     if !plant.wait_any(PLANT_WAIT).await? {
         bail!(
             "no plant is alive on run {:?}: no liveliness token {} within {} s",
@@ -67,6 +72,11 @@ async fn send_on(
             topics.alive_any(service::PLANT),
             PLANT_WAIT.as_secs()
         );
+    }
+    if !was_alive {
+        // The plant has only just come up: give its session a moment to learn (from the router
+        // or its peers) that we subscribe to its Events, or its goal_admitted may go nowhere.
+        tokio::time::sleep(FRESH_PLANT_SETTLE).await;
     }
     let mut goal = goal;
     goal.header = Some(node.header());
