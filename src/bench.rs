@@ -94,19 +94,57 @@ pub fn run(model: &Model, budget: Duration) -> ModelBench {
 }
 
 /// `wmra bench lockstep`: lockstep steps per second with planner, dynamics and plant in three
-/// processes, next to the raw Zenoh round-trip rate of the same payload in the same run.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+/// processes, next to the raw Zenoh round-trip rate of the same payload between two other
+/// processes of the same run, measured in alternating rounds so that both see the same machine.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct LockstepBench {
-    /// Plant steps in the measured run.
+    /// The setting measured: link, Zenoh config file, Zenoh runtimes.
+    pub setting: String,
+    /// Plant steps in the measured windows, all rounds.
     pub steps: u64,
-    /// Lockstep steps per wall second (state → torque → integrate).
+    /// Median over the rounds of the lockstep steps per wall second (state → torque →
+    /// integrate).
     pub lockstep_steps_per_s: f64,
-    /// Raw ping/pong round trips per second between two processes, JointState-sized payload.
+    /// Median over the rounds of the raw ping/pong round trips per second, JointState-sized
+    /// payload.
     pub zenoh_roundtrips_per_s: f64,
     /// Payload of the round-trip probe, bytes.
     pub payload_bytes: usize,
+    /// Median over the rounds of `lockstep / raw` (each round's pair measured back to back).
+    pub ratio: f64,
+    /// Each round: its lockstep window and the raw probe just before it.
+    pub rounds: Vec<LockstepRound>,
+}
+
+/// One round of [`LockstepBench`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LockstepRound {
+    /// Plant steps in the lockstep window.
+    pub steps: u64,
+    /// Lockstep steps per wall second in the window.
+    pub lockstep_steps_per_s: f64,
+    /// Raw round trips per second just before the window.
+    pub zenoh_roundtrips_per_s: f64,
     /// `lockstep_steps_per_s / zenoh_roundtrips_per_s`.
     pub ratio: f64,
+}
+
+/// How the lockstep benchmark runs: `rounds` times a raw probe of `roundtrips` round trips,
+/// then `window` of lockstep between a RESUME and a PAUSE of the plant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LockstepPlan {
+    /// Rounds (each a probe and a lockstep window).
+    pub rounds: u32,
+    /// Wall time of each lockstep window.
+    pub window: std::time::Duration,
+    /// Raw round trips timed in each round.
+    pub roundtrips: u64,
+    /// How the processes reach each other.
+    pub link: crate::procs::Link,
+    /// A Zenoh config every process loads.
+    pub config: Option<std::path::PathBuf>,
+    /// Zenoh's runtimes in every process (this one's is laid out by `main`).
+    pub zenoh_runtime: wmra_bus::ZenohRuntime,
 }
 
 /// A JointState as the plant publishes it mid-run (for the probe's payload size).
@@ -175,123 +213,192 @@ pub async fn pong(zenoh: &wmra_bus::ZenohArgs) -> anyhow::Result<()> {
 /// How long a killed benchmark process may take to exit.
 const STOP_WITHIN: std::time::Duration = std::time::Duration::from_secs(10);
 
-/// Run the lockstep benchmark with `exe` (the wmra binary) for a motion of `sim_seconds`.
-pub async fn lockstep(
-    exe: &std::path::Path,
-    sim_seconds: f64,
-    roundtrips: u64,
-    link: crate::procs::Link,
-    config: Option<std::path::PathBuf>,
-) -> anyhow::Result<LockstepBench> {
-    use anyhow::Context;
+/// How long the benchmark waits for a process to start or for the plant to answer a command.
+const ANSWER_WITHIN: std::time::Duration = std::time::Duration::from_secs(30);
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// Run the lockstep benchmark with `exe` (the wmra binary).
+pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Result<LockstepBench> {
     use wmra_proto::v1;
     let mut mesh = crate::procs::Mesh::new(exe, "bench", 5)?;
     mesh.rust_log = "warn".into();
-    mesh.link = link;
-    mesh.config = config;
+    mesh.link = plan.link;
+    mesh.config = plan.config.clone();
+    mesh.zenoh_runtime = plan.zenoh_runtime;
     let topics = mesh.args(3).topics()?;
     let session = mesh.args(3).open().await?;
     let clock = wmra_bus::subscribe::<v1::ClockStatus>(&session, topics.clock()).await?;
+    let pongs = session
+        .declare_subscriber(topics.bench_pong())
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let b = wmra_bus::Node::join(&session, topics.clone(), "cli", "bench").await?;
     let node = b.announce().await?;
     let goal_pub = node.publisher(topics.goal()).await?;
+    let control = node.publisher(topics.control()).await?;
+    let ping = session
+        .declare_publisher(topics.bench_ping())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut procs = vec![
         mesh.spawn(0, &["planner"], &[], None)?,
         mesh.spawn(1, &["dynamics"], &[], None)?,
-        mesh.spawn(
-            2,
-            &["plant"],
-            &["--start", "on-goal", "--stop-at-rest"],
-            None,
-        )?,
+        mesh.spawn(2, &["plant"], &["--start", "on-goal"], None)?,
+        mesh.spawn(4, &["bench", "pong"], &[], None)?,
     ];
+    let payload = wmra_proto::encode(&typical_state());
     let run = async {
-        for who in ["planner", "dynamics", "plant"] {
-            let mut l = wmra_bus::Liveness::watch(&session, topics.alive_any(who)).await?;
-            if !l.wait_any(std::time::Duration::from_secs(30)).await? {
-                anyhow::bail!("{who} did not start");
+        for (who, key) in [
+            ("planner", topics.alive_any("planner")),
+            ("dynamics", topics.alive_any("dynamics")),
+            ("plant", topics.alive_any("plant")),
+            ("the echo process", topics.alive("cli", "pong")),
+        ] {
+            let mut l = wmra_bus::Liveness::watch(&session, key.clone()).await?;
+            if !l.wait_any(ANSWER_WITHIN).await? {
+                anyhow::bail!(
+                    "{who} did not start: no liveliness token on {key} within {} s",
+                    ANSWER_WITHIN.as_secs()
+                );
             }
         }
         tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+        // The status the plant publishes next in `phase` (its step, and when it was heard).
+        let status = |phase: v1::ClockPhase, after: &'static str| {
+            let node = &node;
+            let clock = &clock;
+            async move {
+                let wait = async {
+                    loop {
+                        let c = node.recv(clock).await?;
+                        if c.phase == phase as i32 {
+                            return anyhow::Ok((std::time::Instant::now(), c.step));
+                        }
+                        if c.phase == v1::ClockPhase::Finished as i32 {
+                            anyhow::bail!("the plant finished the run ({}) while the benchmark waited for {phase:?} after {after}", c.reason);
+                        }
+                    }
+                };
+                tokio::time::timeout(ANSWER_WITHIN, wait).await.map_err(|_| {
+                    anyhow::anyhow!(
+                        "no {phase:?} status on {} within {} s after {after}",
+                        node.topics().clock(),
+                        ANSWER_WITHIN.as_secs()
+                    )
+                })?
+            }
+        };
+        let command = |c: v1::ControlCommand| {
+            let msg = v1::ClockControl {
+                header: Some(node.header()),
+                command: c as i32,
+            };
+            let control = &control;
+            async move { control.put(&msg).await }
+        };
         goal_pub
             .put(&v1::Goal {
                 header: Some(node.header()),
                 id: 1,
                 target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
-                duration: Some(sim_seconds),
+                duration: Some(2.0),
                 start_time: Some(0.0),
                 ..Default::default()
             })
             .await?;
-        let mut t_start = None;
-        let finished = tokio::time::timeout(std::time::Duration::from_secs(600), async {
-            loop {
-                let c = node.recv(&clock).await?;
-                if c.phase == v1::ClockPhase::Running as i32 && t_start.is_none() {
-                    t_start = Some((std::time::Instant::now(), c.step));
-                }
-                if c.phase == v1::ClockPhase::Finished as i32 {
-                    return anyhow::Ok((std::time::Instant::now(), c));
-                }
+        status(v1::ClockPhase::Running, "the goal").await?;
+        // Warm up the lockstep, then hold it while the probe runs.
+        tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+        command(v1::ControlCommand::Pause).await?;
+        status(v1::ClockPhase::Paused, "PAUSE").await?;
+        for _ in 0..200 {
+            round_trip(&ping, &pongs, &payload).await?;
+        }
+        let mut rounds = Vec::new();
+        for _ in 0..plan.rounds {
+            let started = std::time::Instant::now();
+            for _ in 0..plan.roundtrips {
+                round_trip(&ping, &pongs, &payload).await?;
             }
-        })
-        .await
-        .context("the lockstep run did not finish within 600 s")??;
-        let (t0, s0) = t_start.context("no RUNNING status seen")?;
-        let steps = finished.1.step - s0;
-        anyhow::Ok((
-            steps,
-            steps as f64 / finished.0.duration_since(t0).as_secs_f64(),
-        ))
+            let raw = plan.roundtrips as f64 / started.elapsed().as_secs_f64();
+            command(v1::ControlCommand::Resume).await?;
+            let (t0, s0) = status(v1::ClockPhase::Running, "RESUME").await?;
+            tokio::time::sleep(plan.window).await;
+            command(v1::ControlCommand::Pause).await?;
+            let (t1, s1) = status(v1::ClockPhase::Paused, "PAUSE").await?;
+            let steps = s1.saturating_sub(s0);
+            let lockstep = steps as f64 / t1.duration_since(t0).as_secs_f64();
+            rounds.push(LockstepRound {
+                steps,
+                lockstep_steps_per_s: lockstep,
+                zenoh_roundtrips_per_s: raw,
+                ratio: lockstep / raw,
+            });
+        }
+        command(v1::ControlCommand::Stop).await?;
+        command(v1::ControlCommand::Resume).await?;
+        anyhow::Ok(rounds)
     }
     .await;
-    let (steps, lockstep_steps_per_s) = stop_all(&mut procs, run).await?;
-
-    // Raw round trips of the same payload between this process and an echo process.
-    let payload = wmra_proto::encode(&typical_state());
-    let mut echo = [mesh.spawn(4, &["bench", "pong"], &[], None)?];
-    let probe = async {
-        let mut l = wmra_bus::Liveness::watch(&session, topics.alive("cli", "pong")).await?;
-        if !l.wait_any(std::time::Duration::from_secs(30)).await? {
-            anyhow::bail!("the echo process did not start");
-        }
-        let pongs = session
-            .declare_subscriber(topics.bench_pong())
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let ping = session
-            .declare_publisher(topics.bench_ping())
-            .congestion_control(zenoh::qos::CongestionControl::Block)
-            .express(true)
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
-        let warmup = 1000;
-        let mut started = std::time::Instant::now();
-        for i in 0..(warmup + roundtrips) {
-            if i == warmup {
-                started = std::time::Instant::now();
-            }
-            ping.put(payload.clone())
-                .await
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-            tokio::time::timeout(std::time::Duration::from_secs(10), pongs.recv_async())
-                .await
-                .context("pong timed out")?
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-        }
-        anyhow::Ok(roundtrips as f64 / started.elapsed().as_secs_f64())
-    }
-    .await;
-    let zenoh_roundtrips_per_s = stop_all(&mut echo, probe).await?;
+    let rounds = stop_all(&mut procs, run).await?;
     let _ = session.close().await;
+    let of = |f: fn(&LockstepRound) -> f64| median(&rounds.iter().map(f).collect::<Vec<_>>());
+    let setting = format!(
+        "{} link, {}, {} Zenoh runtime{}",
+        match plan.link {
+            crate::procs::Link::Tcp => "tcp",
+            crate::procs::Link::Unix => "unix",
+        },
+        plan.config
+            .as_ref()
+            .map_or("no config file".to_string(), |c| c.display().to_string()),
+        match plan.zenoh_runtime {
+            wmra_bus::ZenohRuntime::Zenoh => "zenoh's own",
+            wmra_bus::ZenohRuntime::Single => "single",
+        },
+        if cfg!(feature = "shm") {
+            ", built with Zenoh's shared memory"
+        } else {
+            ""
+        }
+    );
     Ok(LockstepBench {
-        steps,
-        lockstep_steps_per_s,
-        zenoh_roundtrips_per_s,
+        setting,
+        steps: rounds.iter().map(|r| r.steps).sum(),
+        lockstep_steps_per_s: of(|r| r.lockstep_steps_per_s),
+        zenoh_roundtrips_per_s: of(|r| r.zenoh_roundtrips_per_s),
         payload_bytes: payload.len(),
-        ratio: lockstep_steps_per_s / zenoh_roundtrips_per_s,
+        ratio: of(|r| r.ratio),
+        rounds,
     })
+}
+
+/// One raw round trip: `payload` out on `bench/ping`, its echo back on `bench/pong`.
+async fn round_trip(
+    ping: &zenoh::pubsub::Publisher<'_>,
+    pongs: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    payload: &[u8],
+) -> anyhow::Result<()> {
+    use anyhow::Context;
+    ping.put(payload.to_vec())
+        .await
+        .map_err(|e| anyhow::anyhow!("put on {}: {e}", ping.key_expr()))?;
+    tokio::time::timeout(std::time::Duration::from_secs(10), pongs.recv_async())
+        .await
+        .with_context(|| format!("no echo on {} within 10 s", pongs.key_expr()))?
+        .map_err(|e| anyhow::anyhow!("{}: {e}", pongs.key_expr()))?;
+    Ok(())
 }
 
 /// Stop every process (each within [`STOP_WITHIN`], without blocking the runtime), then return

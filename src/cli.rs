@@ -24,6 +24,11 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// Zenoh's runtimes in this process (and the processes it starts): `single` folds them
+    /// into one runtime with one worker thread, the same-host setting for services in
+    /// separate processes (BENCHMARKS.md). A `ZENOH_RUNTIME` already set wins.
+    #[arg(long, global = true, value_enum, default_value_t = wmra_bus::ZenohRuntime::Zenoh)]
+    pub zenoh_runtime: wmra_bus::ZenohRuntime,
 }
 
 /// Subcommands.
@@ -121,13 +126,18 @@ pub enum BenchWhat {
         seconds: f64,
     },
     /// Lockstep steps/s with planner, dynamics and plant as three processes, next to the raw
-    /// Zenoh round-trip rate of the same payload, as one JSON object.
+    /// Zenoh round-trip rate of the same payload between two other processes of the run,
+    /// measured in alternating rounds (a probe, then a lockstep window between a RESUME and a
+    /// PAUSE of the plant), as one JSON object: the medians, the median ratio, each round.
     Lockstep {
-        /// Sim seconds of the measured motion (1 kHz control: 1000 steps per second).
-        #[arg(long, default_value_t = 20.0)]
-        sim_seconds: f64,
-        /// Raw round trips to time.
-        #[arg(long, default_value_t = 20_000)]
+        /// Rounds, each a raw probe then a lockstep window.
+        #[arg(long, default_value_t = 5)]
+        rounds: u32,
+        /// Wall seconds of each lockstep window.
+        #[arg(long, default_value_t = 2.0)]
+        window: f64,
+        /// Raw round trips timed in each round.
+        #[arg(long, default_value_t = 5_000)]
         roundtrips: u64,
         /// How the processes reach each other.
         #[arg(long, value_enum, default_value_t = crate::procs::Link::Tcp)]
@@ -454,6 +464,7 @@ impl RunArgs {
 
 /// Run a parsed command line. Returns the process exit code.
 pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
+    let zenoh_runtime = cli.zenoh_runtime;
     match cli.command {
         Command::Run(args) => {
             let opts = args.options()?;
@@ -585,20 +596,32 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         Command::Bench {
             what:
                 BenchWhat::Lockstep {
-                    sim_seconds,
+                    rounds,
+                    window,
                     roundtrips,
                     link,
                     config,
                 },
         } => {
-            if !(sim_seconds.is_finite() && sim_seconds > 0.0 && sim_seconds <= 3600.0) {
-                bail!("--sim-seconds {sim_seconds}: must be in (0, 3600]");
+            if !(1..=1000).contains(&rounds) {
+                bail!("--rounds {rounds}: must be in 1..=1000");
             }
-            if roundtrips == 0 {
-                bail!("--roundtrips 0: must be >= 1");
+            if !(window.is_finite() && (0.1..=600.0).contains(&window)) {
+                bail!("--window {window}: must be in [0.1, 600] s");
+            }
+            if !(1..=10_000_000).contains(&roundtrips) {
+                bail!("--roundtrips {roundtrips}: must be in 1..=10000000");
             }
             let exe = std::env::current_exe().context("locating the wmra executable")?;
-            let r = crate::bench::lockstep(&exe, sim_seconds, roundtrips, link, config).await?;
+            let plan = crate::bench::LockstepPlan {
+                rounds,
+                window: Duration::from_secs_f64(window),
+                roundtrips,
+                link,
+                config,
+                zenoh_runtime,
+            };
+            let r = crate::bench::lockstep(&exe, &plan).await?;
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }

@@ -60,9 +60,18 @@ pub fn joints(field: &str, v: &[f64], dof: usize) -> Result<Vector5<f64>, FieldE
     }
     let mut out = Vector5::zeros();
     for (i, x) in v.iter().enumerate() {
-        out[i] = finite(&format!("{field}[{i}]"), *x)?;
+        // The field's name is only formatted for a refusal: this runs on every message of
+        // the control path.
+        if !x.is_finite() {
+            return Err(not_finite(&format!("{field}[{i}]"), *x));
+        }
+        out[i] = *x;
     }
     Ok(out)
+}
+
+fn not_finite(field: &str, x: f64) -> FieldError {
+    FieldError::new(field, format!("is {x}, must be finite"))
 }
 
 /// A finite number.
@@ -70,18 +79,19 @@ pub fn finite(field: &str, x: f64) -> Result<f64, FieldError> {
     if x.is_finite() {
         Ok(x)
     } else {
-        Err(FieldError::new(field, format!("is {x}, must be finite")))
+        Err(not_finite(field, x))
     }
 }
 
 /// A present, finite 3-vector.
 pub fn vec3(field: &str, v: Option<&v1::Vec3>) -> Result<[f64; 3], FieldError> {
     let v = v.ok_or_else(|| FieldError::new(field, "is missing"))?;
-    Ok([
-        finite(&format!("{field}.x"), v.x)?,
-        finite(&format!("{field}.y"), v.y)?,
-        finite(&format!("{field}.z"), v.z)?,
-    ])
+    for (axis, x) in [("x", v.x), ("y", v.y), ("z", v.z)] {
+        if !x.is_finite() {
+            return Err(not_finite(&format!("{field}.{axis}"), x));
+        }
+    }
+    Ok([v.x, v.y, v.z])
 }
 
 /// A 3-vector message.

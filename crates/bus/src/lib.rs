@@ -11,11 +11,14 @@
 //! - [`free_local_ports`]: loopback ports for the embedded single-process run and for tests.
 //! - [`kit`]: the service kit — one params trait and error, one set of service flags, one
 //!   `serve` main, one refusal Event.
+//! - [`runtime`]: the layout of Zenoh's own runtimes in a process ([`ZenohRuntime`]).
 
 mod events;
 pub mod kit;
+pub mod runtime;
 
 pub use kit::{refused, serve, ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
+pub use runtime::ZenohRuntime;
 
 use std::collections::BTreeSet;
 use std::marker::PhantomData;
@@ -545,17 +548,16 @@ pub struct Pub {
 impl Pub {
     /// Encode and publish.
     pub async fn put<T: prost::Message>(&self, msg: &T) -> Result<(), BusError> {
-        self.inner
-            .put(wmra_proto::encode(msg))
-            .await
-            .map_err(zerr(format!("put on {}", self.inner.key_expr())))
+        self.put_bytes(wmra_proto::encode(msg)).await
     }
     /// Publish raw bytes (tests feed garbage with this).
     pub async fn put_bytes(&self, bytes: Vec<u8>) -> Result<(), BusError> {
+        // The context is formatted only on failure: this runs for every message of the
+        // control path.
         self.inner
             .put(bytes)
             .await
-            .map_err(zerr(format!("put on {}", self.inner.key_expr())))
+            .map_err(|e| zerr(format!("put on {}", self.inner.key_expr()))(e))
     }
 }
 
