@@ -143,8 +143,6 @@ pub struct LockstepPlan {
     pub link: crate::procs::Link,
     /// A Zenoh config every process loads.
     pub config: Option<std::path::PathBuf>,
-    /// Zenoh's runtimes in every process (this one's is laid out by `main`).
-    pub zenoh_runtime: wmra_bus::ZenohRuntime,
 }
 
 /// A JointState as the plant publishes it mid-run (for the probe's payload size).
@@ -233,7 +231,6 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
     mesh.rust_log = "warn".into();
     mesh.link = plan.link;
     mesh.config = plan.config.clone();
-    mesh.zenoh_runtime = plan.zenoh_runtime;
     let topics = mesh.args(3).topics()?;
     let session = mesh.args(3).open().await?;
     let clock = wmra_bus::subscribe::<v1::ClockStatus>(&session, topics.clock()).await?;
@@ -355,7 +352,7 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
     let _ = session.close().await;
     let of = |f: fn(&LockstepRound) -> f64| median(&rounds.iter().map(f).collect::<Vec<_>>());
     let setting = format!(
-        "{} link, {}, {} Zenoh runtime{}",
+        "{} link, {}{}",
         match plan.link {
             crate::procs::Link::Tcp => "tcp",
             crate::procs::Link::Unix => "unix",
@@ -363,10 +360,6 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
         plan.config
             .as_ref()
             .map_or("no config file".to_string(), |c| c.display().to_string()),
-        match plan.zenoh_runtime {
-            wmra_bus::ZenohRuntime::Zenoh => "zenoh's own",
-            wmra_bus::ZenohRuntime::Single => "single",
-        },
         if cfg!(feature = "shm") {
             ", built with Zenoh's shared memory"
         } else {

@@ -24,11 +24,6 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
-    /// Zenoh's runtimes in this process (and the processes it starts): `single` folds them
-    /// into one runtime with one worker thread, the same-host setting for services in
-    /// separate processes (BENCHMARKS.md). A `ZENOH_RUNTIME` already set wins.
-    #[arg(long, global = true, value_enum, default_value_t = wmra_bus::ZenohRuntime::Zenoh)]
-    pub zenoh_runtime: wmra_bus::ZenohRuntime,
 }
 
 /// Subcommands.
@@ -464,7 +459,6 @@ impl RunArgs {
 
 /// Run a parsed command line. Returns the process exit code.
 pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
-    let zenoh_runtime = cli.zenoh_runtime;
     match cli.command {
         Command::Run(args) => {
             let opts = args.options()?;
@@ -619,7 +613,6 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 roundtrips,
                 link,
                 config,
-                zenoh_runtime,
             };
             let r = crate::bench::lockstep(&exe, &plan).await?;
             println!("{}", serde_json::to_string(&r)?);

@@ -118,8 +118,6 @@ pub struct Mesh {
     pub link: Link,
     /// A Zenoh config file every member loads (e.g. deploy/same-host.json5).
     pub config: Option<PathBuf>,
-    /// Zenoh's runtimes in each `wmra` child (`--zenoh-runtime`).
-    pub zenoh_runtime: wmra_bus::ZenohRuntime,
 }
 
 impl Mesh {
@@ -132,7 +130,6 @@ impl Mesh {
             rust_log: "info,zenoh=warn".into(),
             link: Link::Tcp,
             config: None,
-            zenoh_runtime: wmra_bus::ZenohRuntime::Zenoh,
         })
     }
     /// The endpoint member i listens on.
@@ -215,14 +212,9 @@ impl Mesh {
             }
             None => (Stdio::null(), Stdio::null()),
         };
-        let runtime: &[&str] = match self.zenoh_runtime {
-            wmra_bus::ZenohRuntime::Zenoh => &[],
-            wmra_bus::ZenohRuntime::Single => &["--zenoh-runtime", "single"],
-        };
         let child = Command::new(&self.exe)
             .args(subcommand)
             .args(flags)
-            .args(runtime)
             .args(extra)
             .env("RUST_LOG", &self.rust_log)
             .stdin(Stdio::null())

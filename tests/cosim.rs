@@ -191,24 +191,6 @@ async fn processes_match_the_reference(name: &str, mesh: Mesh) {
     let (dir, reference) = reference(name).await;
     let record = dir.join(format!("{name}.jsonl"));
     let mut services = start_services(&mesh, &dir, &record);
-    // The Zenoh runtimes each service process runs (thread names `rx-0`, `app-0`, ...: with
-    // `--zenoh-runtime single` only the app runtime's).
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    for s in &services {
-        let zenoh = zenoh_threads(s.child.id());
-        match mesh.0.zenoh_runtime {
-            wmra_bus::ZenohRuntime::Single => assert!(
-                !zenoh.is_empty() && zenoh.iter().all(|t| t.starts_with("app-")),
-                "{}: Zenoh threads {zenoh:?}, expected only app-* (one runtime)",
-                s.name
-            ),
-            wmra_bus::ZenohRuntime::Zenoh => assert!(
-                zenoh.iter().any(|t| t.starts_with("rx-")),
-                "{}: Zenoh threads {zenoh:?}, expected Zenoh's own (rx-*)",
-                s.name
-            ),
-        }
-    }
     let mut goal = send_goal(&mesh, &dir);
     let status = goal
         .wait_timeout(Duration::from_secs(240))
@@ -220,31 +202,12 @@ async fn processes_match_the_reference(name: &str, mesh: Mesh) {
     assert_bit_identical(&reference, &read_record(&record));
 }
 
-/// The names of the threads of Zenoh's runtimes in process `pid` (`rx-0`, `app-0`, ...).
-fn zenoh_threads(pid: u32) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/task"))
-        .expect("the process's threads")
-        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("comm")).ok())
-        .map(|n| n.trim().to_string())
-        .filter(|n| {
-            ["app-", "rx-", "tx-", "acc-", "net-"]
-                .iter()
-                .any(|p| n.starts_with(p))
-        })
-        .collect();
-    names.sort();
-    names
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_same_host_setting_over_unix_sockets_gives_a_bit_identical_record() {
-    // The documented same-host setting, whole: unix sockets, deploy/same-host.json5 (low
-    // latency, QoS off) and `--zenoh-runtime single` in every service process.
     let mut mesh = Mesh::new("t-same-host", 5);
     mesh.0.link = wmra::procs::Link::Unix;
     mesh.0.config =
         Some(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/same-host.json5"));
-    mesh.0.zenoh_runtime = wmra_bus::ZenohRuntime::Single;
     processes_match_the_reference("same-host", mesh).await;
 }
 

@@ -176,3 +176,45 @@ fn soak_short_form_with_a_goal_storm_one_line_per_step() {
 fn read_lines(p: &Path) -> u64 {
     common::read_record(p).len() as u64
 }
+
+/// `wmra bench lockstep`'s short form over the same-host setting: every round is measured (a
+/// raw probe, then a lockstep window between a RESUME and a PAUSE of the plant) and the bench
+/// ends on its own. No rate is asserted: the figures are BENCHMARKS.md's.
+#[test]
+fn bench_lockstep_measures_every_round() {
+    let dir = common::scratch("bench-lockstep");
+    let out = dir.join("bench.json");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_wmra"))
+        .args(["bench", "lockstep", "--rounds", "2", "--window", "0.3"])
+        .args(["--roundtrips", "200", "--link", "unix", "--config"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/same-host.json5"))
+        .stdout(std::fs::File::create(&out).expect("bench.json"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn wmra bench lockstep");
+    let mut p = wmra::procs::Proc {
+        name: "bench lockstep".into(),
+        child,
+    };
+    let status = p
+        .wait_timeout(Duration::from_secs(180))
+        .expect("wmra bench lockstep ends within 180 s");
+    assert!(status.success(), "wmra bench lockstep: {status}");
+    let text = std::fs::read_to_string(&out).expect("read bench.json");
+    let r: serde_json::Value = serde_json::from_str(text.trim()).expect("one JSON object");
+    let rounds = r["rounds"].as_array().expect("rounds");
+    assert_eq!(rounds.len(), 2, "{r}");
+    for round in rounds {
+        assert!(round["steps"].as_u64().expect("steps") > 0, "{round}");
+        for k in ["lockstep_steps_per_s", "zenoh_roundtrips_per_s", "ratio"] {
+            let v = round[k].as_f64().expect(k);
+            assert!(v.is_finite() && v > 0.0, "{k} = {v} in {round}");
+        }
+    }
+    assert_eq!(
+        r["steps"].as_u64(),
+        Some(rounds.iter().filter_map(|x| x["steps"].as_u64()).sum()),
+        "{r}"
+    );
+    println!("bench lockstep short form: {r}");
+}

@@ -11,14 +11,11 @@
 //! - [`free_local_ports`]: loopback ports for the embedded single-process run and for tests.
 //! - [`kit`]: the service kit — one params trait and error, one set of service flags, one
 //!   `serve` main, one refusal Event.
-//! - [`runtime`]: the layout of Zenoh's own runtimes in a process ([`ZenohRuntime`]).
 
 mod events;
 pub mod kit;
-pub mod runtime;
 
 pub use kit::{refused, serve, ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
-pub use runtime::ZenohRuntime;
 
 use std::collections::BTreeSet;
 use std::marker::PhantomData;
