@@ -98,7 +98,8 @@ pub fn run(model: &Model, budget: Duration) -> ModelBench {
 /// processes of the same run, measured in alternating rounds so that both see the same machine.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct LockstepBench {
-    /// The setting measured: link, Zenoh config file, Zenoh runtimes.
+    /// The setting measured: link, Zenoh config file, and whether Zenoh's shared memory is
+    /// built in.
     pub setting: String,
     /// Plant steps in the measured windows, all rounds.
     pub steps: u64,
@@ -189,12 +190,7 @@ pub async fn pong(zenoh: &wmra_bus::ZenohArgs) -> anyhow::Result<()> {
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let _node = b.announce().await?;
-    let publ = session
-        .declare_publisher(topics.bench_pong())
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .express(true)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let publ = probe_publisher(&session, topics.bench_pong()).await?;
     tokio::select! {
         _ = wmra_bus::shutdown_signal() => {}
         r = async {
@@ -208,20 +204,31 @@ pub async fn pong(zenoh: &wmra_bus::ZenohArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A publisher of the raw probe (either end): reliable, blocking on congestion, express, at
+/// Zenoh's default priority.
+async fn probe_publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .await
+        .map_err(|e| anyhow::anyhow!("declare publisher {key}: {e}"))
+}
+
 /// How long a killed benchmark process may take to exit.
 const STOP_WITHIN: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// How long the benchmark waits for a process to start or for the plant to answer a command.
 const ANSWER_WITHIN: std::time::Duration = std::time::Duration::from_secs(30);
 
+/// The median of `v` (the upper one of an even count; NaN when empty).
 fn median(v: &[f64]) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// Run the lockstep benchmark with `exe` (the wmra binary).
@@ -242,12 +249,7 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
     let node = b.announce().await?;
     let goal_pub = node.publisher(topics.goal()).await?;
     let control = node.publisher(topics.control()).await?;
-    let ping = session
-        .declare_publisher(topics.bench_ping())
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .express(true)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let ping = probe_publisher(&session, topics.bench_ping()).await?;
     let mut procs = vec![
         mesh.spawn(0, &["planner"], &[], None)?,
         mesh.spawn(1, &["dynamics"], &[], None)?,
@@ -271,39 +273,8 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
             }
         }
         tokio::time::sleep(std::time::Duration::from_millis(300)).await;
-        // The status the plant publishes next in `phase` (its step, and when it was heard).
-        let status = |phase: v1::ClockPhase, after: &'static str| {
-            let node = &node;
-            let clock = &clock;
-            async move {
-                let wait = async {
-                    loop {
-                        let c = node.recv(clock).await?;
-                        if c.phase == phase as i32 {
-                            return anyhow::Ok((std::time::Instant::now(), c.step));
-                        }
-                        if c.phase == v1::ClockPhase::Finished as i32 {
-                            anyhow::bail!("the plant finished the run ({}) while the benchmark waited for {phase:?} after {after}", c.reason);
-                        }
-                    }
-                };
-                tokio::time::timeout(ANSWER_WITHIN, wait).await.map_err(|_| {
-                    anyhow::anyhow!(
-                        "no {phase:?} status on {} within {} s after {after}",
-                        node.topics().clock(),
-                        ANSWER_WITHIN.as_secs()
-                    )
-                })?
-            }
-        };
-        let command = |c: v1::ControlCommand| {
-            let msg = v1::ClockControl {
-                header: Some(node.header()),
-                command: c as i32,
-            };
-            let control = &control;
-            async move { control.put(&msg).await }
-        };
+        let status = |phase, after| next_status(&node, &clock, phase, after);
+        let command = |c| send_command(&node, &control, c);
         goal_pub
             .put(&v1::Goal {
                 header: Some(node.header()),
@@ -343,8 +314,6 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
                 ratio: lockstep / raw,
             });
         }
-        command(v1::ControlCommand::Stop).await?;
-        command(v1::ControlCommand::Resume).await?;
         anyhow::Ok(rounds)
     }
     .await;
@@ -353,10 +322,8 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
     let of = |f: fn(&LockstepRound) -> f64| median(&rounds.iter().map(f).collect::<Vec<_>>());
     let setting = format!(
         "{} link, {}{}",
-        match plan.link {
-            crate::procs::Link::Tcp => "tcp",
-            crate::procs::Link::Unix => "unix",
-        },
+        clap::ValueEnum::to_possible_value(&plan.link)
+            .map_or_else(|| format!("{:?}", plan.link), |v| v.get_name().to_string()),
         plan.config
             .as_ref()
             .map_or("no config file".to_string(), |c| c.display().to_string()),
@@ -375,6 +342,53 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
         ratio: of(|r| r.ratio),
         rounds,
     })
+}
+
+/// The plant's next clock status in `phase` (when it was heard, and its step), within
+/// [`ANSWER_WITHIN`]; an error when the run finishes first. `after` names what was sent.
+async fn next_status(
+    node: &wmra_bus::Node,
+    clock: &wmra_bus::Sub<wmra_proto::v1::ClockStatus>,
+    phase: wmra_proto::v1::ClockPhase,
+    after: &'static str,
+) -> anyhow::Result<(std::time::Instant, u64)> {
+    use wmra_proto::v1::ClockPhase;
+    let wait = async {
+        loop {
+            let c = node.recv(clock).await?;
+            if c.phase == phase as i32 {
+                return anyhow::Ok((std::time::Instant::now(), c.step));
+            }
+            if c.phase == ClockPhase::Finished as i32 {
+                anyhow::bail!(
+                    "the plant finished the run ({}) while the benchmark waited for {phase:?} after {after}",
+                    c.reason
+                );
+            }
+        }
+    };
+    tokio::time::timeout(ANSWER_WITHIN, wait)
+        .await
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "no {phase:?} status on {} within {} s after {after}",
+                node.topics().clock(),
+                ANSWER_WITHIN.as_secs()
+            )
+        })?
+}
+
+/// Send the plant a clock command.
+async fn send_command(
+    node: &wmra_bus::Node,
+    control: &wmra_bus::Pub,
+    command: wmra_proto::v1::ControlCommand,
+) -> anyhow::Result<()> {
+    let msg = wmra_proto::v1::ClockControl {
+        header: Some(node.header()),
+        command: command as i32,
+    };
+    Ok(control.put(&msg).await?)
 }
 
 /// One raw round trip: `payload` out on `bench/ping`, its echo back on `bench/pong`.
@@ -446,14 +460,10 @@ pub fn fused(sim_seconds: f64, runs: u32) -> anyhow::Result<FusedBench> {
     }
     let bytes = std::fs::metadata(&record).map(|m| m.len()).unwrap_or(0);
     let _ = std::fs::remove_dir_all(&dir);
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     Ok(FusedBench {
         steps,
-        steps_per_s: median(&mut plain),
-        steps_per_s_recording: median(&mut recording),
+        steps_per_s: median(&plain),
+        steps_per_s_recording: median(&recording),
         record_bytes: bytes,
     })
 }

@@ -60,38 +60,34 @@ pub fn joints(field: &str, v: &[f64], dof: usize) -> Result<Vector5<f64>, FieldE
     }
     let mut out = Vector5::zeros();
     for (i, x) in v.iter().enumerate() {
-        // The field's name is only formatted for a refusal: this runs on every message of
-        // the control path.
-        if !x.is_finite() {
-            return Err(not_finite(&format!("{field}[{i}]"), *x));
-        }
-        out[i] = *x;
+        out[i] = finite_at(|| format!("{field}[{i}]"), *x)?;
     }
     Ok(out)
 }
 
-fn not_finite(field: &str, x: f64) -> FieldError {
-    FieldError::new(field, format!("is {x}, must be finite"))
-}
-
 /// A finite number.
 pub fn finite(field: &str, x: f64) -> Result<f64, FieldError> {
+    finite_at(|| field.to_string(), x)
+}
+
+/// A finite number, the field's name built only for a refusal (these checks run on every
+/// message of the control path).
+fn finite_at(field: impl FnOnce() -> String, x: f64) -> Result<f64, FieldError> {
     if x.is_finite() {
         Ok(x)
     } else {
-        Err(not_finite(field, x))
+        Err(FieldError::new(field(), format!("is {x}, must be finite")))
     }
 }
 
 /// A present, finite 3-vector.
 pub fn vec3(field: &str, v: Option<&v1::Vec3>) -> Result<[f64; 3], FieldError> {
     let v = v.ok_or_else(|| FieldError::new(field, "is missing"))?;
-    for (axis, x) in [("x", v.x), ("y", v.y), ("z", v.z)] {
-        if !x.is_finite() {
-            return Err(not_finite(&format!("{field}.{axis}"), x));
-        }
-    }
-    Ok([v.x, v.y, v.z])
+    Ok([
+        finite_at(|| format!("{field}.x"), v.x)?,
+        finite_at(|| format!("{field}.y"), v.y)?,
+        finite_at(|| format!("{field}.z"), v.z)?,
+    ])
 }
 
 /// A 3-vector message.

@@ -38,7 +38,7 @@ pub(crate) async fn declare(
         .priority(EVENT_PRIORITY)
         .express(true)
         .await
-        .map_err(zerr(format!("declare publisher {key}")))
+        .map_err(zerr(|| format!("declare publisher {key}")))
 }
 
 /// The refusals of one code since the last one published.

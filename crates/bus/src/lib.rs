@@ -59,10 +59,11 @@ pub enum BusError {
     },
 }
 
-fn zerr(context: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BusError {
-    let context = context.into();
+/// A Zenoh error with its context, which is built only when there is an error (`put` runs on
+/// every message of the control path).
+fn zerr(context: impl FnOnce() -> String) -> impl FnOnce(zenoh::Error) -> BusError {
     move |e| BusError::Zenoh {
-        context,
+        context: context(),
         message: e.to_string(),
     }
 }
@@ -412,7 +413,7 @@ impl NodeBuilder {
             .liveliness()
             .declare_token(self.alive_key.clone())
             .await
-            .map_err(zerr(format!("liveliness token {}", self.alive_key)))?;
+            .map_err(zerr(|| format!("liveliness token {}", self.alive_key)))?;
         let events = Arc::new(events::Events::new(
             self.events,
             self.service,
@@ -443,7 +444,7 @@ async fn declare_pub(session: &Session, key: String) -> Result<Publisher<'static
         .priority(CONTROL_PRIORITY)
         .express(true)
         .await
-        .map_err(zerr(format!("declare publisher {key}")))
+        .map_err(zerr(|| format!("declare publisher {key}")))
 }
 
 /// Declare a typed subscriber on any session.
@@ -452,7 +453,7 @@ pub async fn subscribe<T: Headed>(session: &Session, key: String) -> Result<Sub<
         .declare_subscriber(key.clone())
         .with(zenoh::handlers::FifoChannel::new(SUB_CAPACITY))
         .await
-        .map_err(zerr(format!("declare subscriber {key}")))?;
+        .map_err(zerr(|| format!("declare subscriber {key}")))?;
     Ok(Sub {
         inner,
         key,
@@ -549,12 +550,10 @@ impl Pub {
     }
     /// Publish raw bytes (tests feed garbage with this).
     pub async fn put_bytes(&self, bytes: Vec<u8>) -> Result<(), BusError> {
-        // The context is formatted only on failure: this runs for every message of the
-        // control path.
         self.inner
             .put(bytes)
             .await
-            .map_err(|e| zerr(format!("put on {}", self.inner.key_expr()))(e))
+            .map_err(zerr(|| format!("put on {}", self.inner.key_expr())))
     }
 }
 
@@ -638,7 +637,7 @@ pub async fn query_all<T: Headed>(
         .consolidation(ConsolidationMode::None)
         .timeout(timeout)
         .await
-        .map_err(zerr(format!("query {selector}")))?;
+        .map_err(zerr(|| format!("query {selector}")))?;
     let deadline = tokio::time::Instant::now() + timeout;
     let mut out = Answers {
         ok: Vec::new(),
@@ -687,7 +686,7 @@ impl Liveness {
             .declare_subscriber(selector.clone())
             .history(true)
             .await
-            .map_err(zerr(format!("liveliness subscriber {selector}")))?;
+            .map_err(zerr(|| format!("liveliness subscriber {selector}")))?;
         Ok(Self {
             sub,
             alive: BTreeSet::new(),
