@@ -439,7 +439,6 @@ impl<W: Write> Recorder<W> {
         if self.next.is_some_and(|n| k < n) {
             return Ok(());
         }
-        self.refused.remove(&k);
         self.applied.entry(k).or_insert(tau);
         self.drain(done)
     }
@@ -454,7 +453,21 @@ impl<W: Write> Recorder<W> {
                 .into_iter()
                 .chain(self.others.get(&k).into_iter().flatten())
                 .find(|c| c.tau.same_bits(applied));
-            return Some(heard.copied().unwrap_or(TorqueRec {
+            if let Some(c) = heard {
+                return Some(*c);
+            }
+            // The plant's state `k + 1` may overtake the command it answered (they come from
+            // two services): wait for the command's telemetry parts until it cannot come any
+            // more — it was refused, a later command (same publisher, in order) or state
+            // `k + 2` arrived, or the run is finished.
+            let not_coming = self.refused.contains(&k)
+                || self.torques.range(k + 1..).next().is_some()
+                || self.states.contains_key(&(k + 2))
+                || self.final_through.is_some_and(|t| k <= t);
+            if !not_coming {
+                return None;
+            }
+            return Some(TorqueRec {
                 step: k,
                 tau: *applied,
                 feedforward: None,
@@ -462,7 +475,7 @@ impl<W: Write> Recorder<W> {
                 q_ref: None,
                 qd_ref: None,
                 goal_id: 0,
-            }));
+            });
         }
         let plant_silent =
             self.states.contains_key(&(k + 1)) || self.final_through.is_some_and(|t| k <= t);
@@ -580,6 +593,7 @@ impl<W: Write> Recorder<W> {
             self.torques.remove(&next);
             self.others.remove(&next);
             self.applied.remove(&next);
+            self.refused.remove(&next);
             self.complete(StepRecord { state, torque }, done)?;
             next += 1;
             self.next = Some(next);

@@ -54,6 +54,61 @@ fn the_plants_applied_torque_fills_a_command_that_never_came() {
 }
 
 #[test]
+fn a_state_that_overtakes_the_command_it_answered_waits_for_its_parts() {
+    let mut rec = Recorder::new(Some(Vec::new()), 1000);
+    let mut parts = Vec::new();
+    let mut done = |r: &StepRecord| parts.push((r.state.step, r.torque.q_ref));
+    let with_parts = |k: u64| {
+        let mut t = torque(k);
+        t.q_ref = Some([k as f64, 0.5, 0.25, 0.125].into());
+        t
+    };
+    rec.on_state(state(0), &mut done).expect("io");
+    // State 1 (with the torque the plant applied over step 0) overtakes command 0.
+    rec.on_applied(0, torque(0).tau, &mut done).expect("io");
+    rec.on_state(state(1), &mut done).expect("io");
+    assert_eq!(rec.steps_written(), 0, "line 0 waits for command 0's parts");
+    rec.on_torque(with_parts(0), &mut done).expect("io");
+    assert_eq!(rec.steps_written(), 1);
+    // Command 1 never reaches the bridge: state 3 says it is not coming.
+    rec.on_applied(1, torque(1).tau, &mut done).expect("io");
+    rec.on_state(state(2), &mut done).expect("io");
+    assert_eq!(rec.steps_written(), 1, "line 1 still waits");
+    rec.on_applied(2, torque(2).tau, &mut done).expect("io");
+    rec.on_state(state(3), &mut done).expect("io");
+    assert_eq!(
+        rec.steps_written(),
+        2,
+        "state 3 ends the wait for command 1"
+    );
+    // Command 2 is refused (invalid): nothing to wait for once the plant's word is in.
+    rec.on_refused(3, &mut done).expect("io");
+    rec.on_applied(3, [0.0; 4].into(), &mut done).expect("io");
+    rec.on_torque(with_parts(2), &mut done).expect("io");
+    rec.on_state(state(4), &mut done).expect("io");
+    assert_eq!(
+        rec.steps_written(),
+        4,
+        "line 3 is the plant's hold, written at once"
+    );
+    rec.on_torque(with_parts(4), &mut done).expect("io");
+    rec.finish(4, &mut done).expect("io");
+    assert!(rec.take_notices().is_empty(), "no conflict, no gap");
+    assert_eq!(
+        parts,
+        vec![
+            (0, with_parts(0).q_ref),
+            (1, None),
+            (2, with_parts(2).q_ref),
+            (3, None),
+            (4, with_parts(4).q_ref),
+        ]
+    );
+    let got = lines(rec);
+    assert_eq!(got[3].tau, [0.0; 4]);
+}
+
+#[test]
 fn pairs_out_of_order_and_ignores_duplicates() {
     let mut rec = Recorder::new(Some(Vec::new()), 1000);
     let mut seen = Vec::new();
