@@ -307,6 +307,10 @@ pub struct RunArgs {
     /// step (kills and pauses need separate processes: `wmra chaos`).
     #[arg(long, value_name = "FILE.toml", conflicts_with = "fused")]
     pub faults: Option<PathBuf>,
+    /// How the services reach one another: one shared Zenoh session (no socket between them),
+    /// or a session each, peers on loopback tcp. The record is the same byte for byte.
+    #[arg(long, value_enum, default_value_t, conflicts_with = "fused")]
+    pub sessions: crate::embedded::Sessions,
 }
 
 /// `wmra goal`.
@@ -390,6 +394,7 @@ impl RunArgs {
             o.plant.checkpoint_dir = Some(d.clone());
             o.plant.resume = true;
         }
+        o.sessions = self.sessions;
         if let Some(path) = &self.faults {
             let script = wmra_plant::faults::FaultScript::load(path)?;
             if let Some(f) = script.faults.iter().find(|f| {

@@ -1,9 +1,12 @@
-//! `wmra run`: all four services in one process, each with its own Zenoh session in peer mode
-//! over loopback (explicit endpoints, multicast scouting off), moving the arm from the home
-//! pose to one goal and back to rest.
+//! `wmra run`: all four services in one process over Zenoh, moving the arm from the home pose
+//! to one goal and back to rest. By default they share one Zenoh session (a peer on a loopback
+//! port, multicast scouting off): every message is still encoded, put, delivered and checked,
+//! but from publisher to subscriber without a socket. `--sessions mesh` gives each its own
+//! session, peers on loopback tcp (explicit endpoints), the network path of separate processes.
+//! The records are byte-identical.
 //!
 //! The services are exactly the ones that run as separate processes; only the wiring (ports,
-//! shutdown) lives here. The plant itself waits for the bridge's token on its own session (as
+//! sessions, runtimes, shutdown) lives here. The plant itself waits for the bridge's token on its own session (as
 //! `wmra plant --wait-for bridge` does), so the record holds every step from 0; a record that
 //! does not is an error. When the run fails early, the services already started are shut down
 //! and their tasks ended ([`Services`], a drop guard).
@@ -54,6 +57,19 @@ pub struct RunOptions {
     /// Driver-side faults of a `--faults` script (corrupt payloads, by step); the plant's own
     /// are in `plant.faults`.
     pub faults: Vec<wmra_plant::faults::Fault>,
+    /// One Zenoh session for all services, or one each on a loopback mesh.
+    pub sessions: Sessions,
+}
+
+/// How the services of an embedded run reach one another over Zenoh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Sessions {
+    /// One session shared by all services: Zenoh hands each sample to the local subscribers
+    /// directly (still encoded, still checked), no socket in between. Several times faster.
+    #[default]
+    Shared,
+    /// A session per service, peers on loopback tcp (the network path of a multi-process run).
+    Mesh,
 }
 
 impl RunOptions {
@@ -74,6 +90,7 @@ impl RunOptions {
             run_id: "embedded".to_string(),
             timeout: Duration::from_secs(600),
             faults: Vec::new(),
+            sessions: Sessions::default(),
         }
     }
 }
@@ -97,15 +114,72 @@ pub struct RunReport {
 
 type ServiceTask = tokio::task::JoinHandle<anyhow::Result<()>>;
 
+/// The runtime of the plant and the dynamics service (see [`Services`]).
+pub const CONTROL: &str = "control";
+/// The planner's runtime.
+pub const PLANNER: &str = "planner";
+/// The bridge's runtime.
+pub const BRIDGE: &str = "bridge";
+
 /// The services of one run: fired and aborted when dropped (a run that fails early leaves
 /// nothing behind).
+///
+/// On a shared session the services run on Tokio runtimes of their own, one worker thread each: the plant and the
+/// dynamics service together on [`CONTROL`] (the lockstep hands a step from one to the other
+/// without a thread switch), the planner and the bridge each on its own. There Zenoh delivers a sample to the local subscribers' queues in the publisher's thread, and a
+/// full queue holds that thread until the subscriber drains it. So a subscriber that may fall
+/// behind (the bridge, writing the record and the Rerun stream) must not share a worker with a
+/// publisher it listens to, or its task could wait behind the blocked publisher (Tokio does not
+/// steal a worker's LIFO slot) and the run would hang; apart, a full queue holds only its
+/// publisher, as a congested link does between processes. The plant and the dynamics service
+/// cannot fill each other's queue: in lockstep one message is in flight, and a real-time plant
+/// yields at its step timer at least every Tokio budget (128 polls), far below the queue depth
+/// (4096).
 #[derive(Debug, Default)]
 pub struct Services {
     shutdown: Shutdown,
     tasks: Vec<(&'static str, ServiceTask)>,
+    runtimes: Vec<(&'static str, tokio::runtime::Runtime)>,
+    /// Whether [`Services::spawn`] starts the runtimes (a shared session), or spawns on the
+    /// caller's (a mesh: Zenoh's own threads deliver, a full queue holds one of them).
+    own_runtimes: bool,
 }
 
 impl Services {
+    /// No services yet; `own_runtimes` as [`Services::spawn`] says.
+    pub fn new(own_runtimes: bool) -> Self {
+        Self {
+            shutdown: Shutdown::new(),
+            tasks: Vec::new(),
+            runtimes: Vec::new(),
+            own_runtimes,
+        }
+    }
+
+    /// Run `fut` on the runtime named `runtime` (started at its first use, one worker
+    /// thread), or on the caller's runtime without `own_runtimes`.
+    pub fn spawn<T: Send + 'static>(
+        &mut self,
+        runtime: &'static str,
+        fut: impl Future<Output = T> + Send + 'static,
+    ) -> anyhow::Result<tokio::task::JoinHandle<T>> {
+        if !self.own_runtimes {
+            return Ok(tokio::spawn(fut));
+        }
+        if let Some((_, rt)) = self.runtimes.iter().find(|(name, _)| *name == runtime) {
+            return Ok(rt.spawn(fut));
+        }
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name(format!("wmra-{runtime}"))
+            .enable_all()
+            .build()
+            .with_context(|| format!("starting the {runtime} runtime"))?;
+        let h = rt.spawn(fut);
+        self.runtimes.push((runtime, rt));
+        Ok(h)
+    }
+
     /// Stop them: fire the shutdown and wait (at most `timeout` each) for the tasks.
     pub async fn stop(mut self, timeout: Duration) -> anyhow::Result<()> {
         self.shutdown.fire();
@@ -127,6 +201,10 @@ impl Drop for Services {
         self.shutdown.fire();
         for (_, t) in &self.tasks {
             t.abort();
+        }
+        // Dropping a runtime blocks, which an async context forbids: let its thread go.
+        for (_, rt) in std::mem::take(&mut self.runtimes) {
+            rt.shutdown_background();
         }
     }
 }
@@ -202,6 +280,15 @@ async fn open_mesh(run: &str, n: usize) -> anyhow::Result<Vec<zenoh::Session>> {
     Ok(sessions)
 }
 
+/// The one session of a shared run: a peer listening on a free loopback port (so that a tool
+/// may still connect to it), multicast scouting off.
+async fn one_session(run: &str) -> anyhow::Result<zenoh::Session> {
+    loopback_mesh(run, 1)
+        .await?
+        .pop()
+        .context("opening the run's session")
+}
+
 async fn wait_alive(session: &zenoh::Session, key: String, what: &str) -> anyhow::Result<()> {
     let mut live = Liveness::watch(session, key.clone()).await?;
     if !live.wait_any(Duration::from_secs(30)).await? {
@@ -213,6 +300,12 @@ async fn wait_alive(session: &zenoh::Session, key: String, what: &str) -> anyhow
 /// Run all services in this process and move to the goal.
 pub async fn run(opts: RunOptions) -> anyhow::Result<RunReport> {
     let topics = Topics::new(&opts.run_id).map_err(|e| anyhow::anyhow!("--run: {e}"))?;
+    if opts.sessions == Sessions::Shared {
+        let s = one_session(&opts.run_id).await?;
+        let result = run_on(&opts, &topics, [&s, &s, &s, &s, &s]).await;
+        let _ = s.close().await;
+        return result;
+    }
     let sessions = loopback_mesh(&opts.run_id, 5).await?;
     let [plant_s, dyn_s, plan_s, bridge_s, cli_s]: [zenoh::Session; 5] = sessions
         .try_into()
@@ -234,7 +327,7 @@ async fn run_on(
     topics: &Topics,
     [plant_s, dyn_s, plan_s, bridge_s, cli_s]: [&zenoh::Session; 5],
 ) -> anyhow::Result<RunReport> {
-    let mut services = Services::default();
+    let mut services = Services::new(opts.sessions == Sessions::Shared);
 
     // The client side: a node to publish the goal.
     let cli = Node::join(cli_s, topics.clone(), service::CLI, "run")
@@ -252,10 +345,11 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = plan_s.clone();
-        services.tasks.push((
-            "planner",
-            tokio::spawn(async move { wmra_planner::run(&s, cfg, sig).await }),
-        ));
+        let h = services.spawn(
+            PLANNER,
+            async move { wmra_planner::run(&s, cfg, sig).await },
+        )?;
+        services.tasks.push(("planner", h));
     }
     {
         let cfg = wmra_dynamics::Config {
@@ -266,10 +360,11 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = dyn_s.clone();
-        services.tasks.push((
-            "dynamics",
-            tokio::spawn(async move { wmra_dynamics::run(&s, cfg, sig).await }),
-        ));
+        let h = services.spawn(
+            CONTROL,
+            async move { wmra_dynamics::run(&s, cfg, sig).await },
+        )?;
+        services.tasks.push(("dynamics", h));
     }
     let bridge = {
         let rec = wmra_bridge::open_rerun_async(&opts.rerun, "wmra").await?;
@@ -283,9 +378,9 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = bridge_s.clone();
-        AbortOnDrop::new(tokio::spawn(async move {
+        AbortOnDrop::new(services.spawn(BRIDGE, async move {
             wmra_bridge::run(&s, cfg, rec, sig).await
-        }))
+        })?)
     };
     wait_alive(
         cli_s,
@@ -324,9 +419,9 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = plant_s.clone();
-        AbortOnDrop::new(tokio::spawn(
-            async move { wmra_plant::run(&s, cfg, sig).await },
-        ))
+        AbortOnDrop::new(
+            services.spawn(CONTROL, async move { wmra_plant::run(&s, cfg, sig).await })?,
+        )
     };
     wait_alive(cli_s, topics.alive_any(service::PLANT), "the plant").await?;
 

@@ -172,6 +172,20 @@ async fn fused_records_are_byte_identical_to_the_bus() {
             c.name
         );
         if c.processes {
+            // The embedded run on a session per service (a loopback mesh) too.
+            let mesh = dir.join(format!("{}-mesh.jsonl", c.name));
+            let mut o = options(c, &mesh);
+            o.sessions = embedded::Sessions::Mesh;
+            let m = tokio::time::timeout(Duration::from_secs(240), embedded::run(o))
+                .await
+                .expect("in time")
+                .expect("embedded run on a mesh");
+            assert_eq!(f.outcome.reason, m.outcome.reason, "{}", c.name);
+            assert!(
+                fb == bytes(&mesh),
+                "{}: the shared-session and mesh records differ",
+                c.name
+            );
             let procs = dir.join(format!("{}-procs.jsonl", c.name));
             processes(c, &dir, &procs);
             assert!(
@@ -191,7 +205,7 @@ async fn fused_records_are_byte_identical_to_the_bus() {
                 "failed"
             },
             if c.processes {
-                " to embedded and processes"
+                " to embedded (shared session and mesh) and processes"
             } else {
                 " to embedded"
             }
