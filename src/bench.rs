@@ -95,11 +95,13 @@ pub fn run(model: &Model, budget: Duration) -> ModelBench {
 
 /// `wmra bench lockstep`: lockstep steps per second with planner, dynamics and plant in three
 /// processes, next to the raw Zenoh round-trip rate of the same payload between two other
-/// processes of the same run, measured in alternating rounds so that both see the same machine.
+/// processes of the same run, measured in alternating rounds so that both see the same machine;
+/// with `--against-default`, next to the same three processes in the default setting too (tcp,
+/// no config file), whose window follows each round's.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct LockstepBench {
-    /// The setting measured: link, Zenoh config file, and whether Zenoh's shared memory is
-    /// built in.
+    /// The setting measured: link, Zenoh config file, worker threads, and whether Zenoh's
+    /// shared memory is built in.
     pub setting: String,
     /// Plant steps in the measured windows, all rounds.
     pub steps: u64,
@@ -113,6 +115,11 @@ pub struct LockstepBench {
     pub payload_bytes: usize,
     /// Median over the rounds of `lockstep / raw` (each round's pair measured back to back).
     pub ratio: f64,
+    /// With `--against-default`: the median of the default setting's lockstep steps/s.
+    pub default_steps_per_s: Option<f64>,
+    /// With `--against-default`: the median over the rounds of `lockstep / default` (each
+    /// round's pair measured back to back).
+    pub speedup: Option<f64>,
     /// Each round: its lockstep window and the raw probe just before it.
     pub rounds: Vec<LockstepRound>,
 }
@@ -128,10 +135,13 @@ pub struct LockstepRound {
     pub zenoh_roundtrips_per_s: f64,
     /// `lockstep_steps_per_s / zenoh_roundtrips_per_s`.
     pub ratio: f64,
+    /// The default setting's lockstep steps/s in the window just after (`--against-default`).
+    pub default_steps_per_s: Option<f64>,
 }
 
 /// How the lockstep benchmark runs: `rounds` times a raw probe of `roundtrips` round trips,
-/// then `window` of lockstep between a RESUME and a PAUSE of the plant.
+/// then `window` of lockstep between a RESUME and a PAUSE of the plant (then, `against_default`,
+/// a window of the default setting's processes).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LockstepPlan {
     /// Rounds (each a probe and a lockstep window).
@@ -144,6 +154,10 @@ pub struct LockstepPlan {
     pub link: crate::procs::Link,
     /// A Zenoh config every process loads.
     pub config: Option<std::path::PathBuf>,
+    /// `--worker-threads` of every process (this one's too, set by the caller).
+    pub worker_threads: Option<u16>,
+    /// Measure the default setting's processes in the same rounds.
+    pub against_default: bool,
 }
 
 /// A JointState as the plant publishes it mid-run (for the probe's payload size).
@@ -231,40 +245,72 @@ fn median(v: &[f64]) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
-/// Run the lockstep benchmark with `exe` (the wmra binary).
-pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Result<LockstepBench> {
-    use wmra_proto::v1;
-    let mut mesh = crate::procs::Mesh::new(exe, "bench", 5)?;
-    mesh.rust_log = "warn".into();
-    mesh.link = plan.link;
-    mesh.config = plan.config.clone();
-    let topics = mesh.args(3).topics()?;
-    let session = mesh.args(3).open().await?;
-    let clock = wmra_bus::subscribe::<v1::ClockStatus>(&session, topics.clock()).await?;
-    let pongs = session
-        .declare_subscriber(topics.bench_pong())
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let b = wmra_bus::Node::join(&session, topics.clone(), "cli", "bench").await?;
-    let node = b.announce().await?;
-    let goal_pub = node.publisher(topics.goal()).await?;
-    let control = node.publisher(topics.control()).await?;
-    let ping = probe_publisher(&session, topics.bench_ping()).await?;
-    let mut procs = vec![
-        mesh.spawn(0, &["planner"], &[], None)?,
-        mesh.spawn(1, &["dynamics"], &[], None)?,
-        mesh.spawn(2, &["plant"], &["--start", "on-goal"], None)?,
-        mesh.spawn(4, &["bench", "pong"], &[], None)?,
-    ];
-    let payload = wmra_proto::encode(&typical_state());
-    let run = async {
+/// One setting's processes of the lockstep benchmark (planner, dynamics, plant, echo) and this
+/// process's session on their mesh.
+struct Rig {
+    procs: Vec<crate::procs::Proc>,
+    session: zenoh::Session,
+    node: wmra_bus::Node,
+    clock: wmra_bus::Sub<wmra_proto::v1::ClockStatus>,
+    control: wmra_bus::Pub,
+    ping: zenoh::pubsub::Publisher<'static>,
+    pongs: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+}
+
+impl Rig {
+    /// Start the processes of `mesh` (run id `run`), move them into a lockstep run and pause it.
+    async fn start(mesh: &crate::procs::Mesh) -> anyhow::Result<Self> {
+        use wmra_proto::v1;
+        let topics = mesh.args(3).topics()?;
+        let session = mesh.args(3).open().await?;
+        let clock = wmra_bus::subscribe::<v1::ClockStatus>(&session, topics.clock()).await?;
+        let pongs = session
+            .declare_subscriber(topics.bench_pong())
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let b = wmra_bus::Node::join(&session, topics.clone(), "cli", "bench").await?;
+        let node = b.announce().await?;
+        let control = node.publisher(topics.control()).await?;
+        let ping = probe_publisher(&session, topics.bench_ping()).await?;
+        let mut rig = Self {
+            procs: Vec::new(),
+            session,
+            node,
+            clock,
+            control,
+            ping,
+            pongs,
+        };
+        for (i, cmd) in [
+            (0, &["planner"][..]),
+            (1, &["dynamics"][..]),
+            (2, &["plant", "--start", "on-goal"][..]),
+            (4, &["bench", "pong"][..]),
+        ] {
+            match mesh.spawn(i, cmd, &[], None) {
+                Ok(p) => rig.procs.push(p),
+                Err(e) => {
+                    let e =
+                        anyhow::Error::new(e).context(format!("starting `wmra {}`", cmd.join(" ")));
+                    return rig.stop(Err(e)).await;
+                }
+            }
+        }
+        match rig.warm_up(&topics).await {
+            Ok(()) => Ok(rig),
+            Err(e) => rig.stop(Err(e)).await,
+        }
+    }
+
+    async fn warm_up(&self, topics: &wmra_proto::topics::Topics) -> anyhow::Result<()> {
+        use wmra_proto::v1;
         for (who, key) in [
             ("planner", topics.alive_any("planner")),
             ("dynamics", topics.alive_any("dynamics")),
             ("plant", topics.alive_any("plant")),
             ("the echo process", topics.alive("cli", "pong")),
         ] {
-            let mut l = wmra_bus::Liveness::watch(&session, key.clone()).await?;
+            let mut l = wmra_bus::Liveness::watch(&self.session, key.clone()).await?;
             if !l.wait_any(ANSWER_WITHIN).await? {
                 anyhow::bail!(
                     "{who} did not start: no liveliness token on {key} within {} s",
@@ -273,11 +319,10 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
             }
         }
         tokio::time::sleep(std::time::Duration::from_millis(300)).await;
-        let status = |phase, after| next_status(&node, &clock, phase, after);
-        let command = |c| send_command(&node, &control, c);
+        let goal_pub = self.node.publisher(topics.goal()).await?;
         goal_pub
             .put(&v1::Goal {
-                header: Some(node.header()),
+                header: Some(self.node.header()),
                 id: 1,
                 target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
                 duration: Some(2.0),
@@ -285,61 +330,127 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
                 ..Default::default()
             })
             .await?;
-        status(v1::ClockPhase::Running, "the goal").await?;
-        // Warm up the lockstep, then hold it while the probe runs.
+        self.status(v1::ClockPhase::Running, "the goal").await?;
+        // Warm up the lockstep, then hold it; warm up the probe too.
         tokio::time::sleep(std::time::Duration::from_millis(500)).await;
-        command(v1::ControlCommand::Pause).await?;
-        status(v1::ClockPhase::Paused, "PAUSE").await?;
+        send_command(&self.node, &self.control, v1::ControlCommand::Pause).await?;
+        self.status(v1::ClockPhase::Paused, "PAUSE").await?;
+        let payload = wmra_proto::encode(&typical_state());
         for _ in 0..200 {
-            round_trip(&ping, &pongs, &payload).await?;
+            round_trip(&self.ping, &self.pongs, &payload).await?;
         }
+        Ok(())
+    }
+
+    fn status(
+        &self,
+        phase: wmra_proto::v1::ClockPhase,
+        after: &'static str,
+    ) -> impl std::future::Future<Output = anyhow::Result<(std::time::Instant, u64)>> + '_ {
+        next_status(&self.node, &self.clock, phase, after)
+    }
+
+    /// `n` raw round trips of `payload`: round trips per second.
+    async fn probe(&self, n: u64, payload: &[u8]) -> anyhow::Result<f64> {
+        let started = std::time::Instant::now();
+        for _ in 0..n {
+            round_trip(&self.ping, &self.pongs, payload).await?;
+        }
+        Ok(n as f64 / started.elapsed().as_secs_f64())
+    }
+
+    /// Lockstep for `window` between a RESUME and a PAUSE: (steps, steps per second).
+    async fn window(&self, window: std::time::Duration) -> anyhow::Result<(u64, f64)> {
+        use wmra_proto::v1::{ClockPhase, ControlCommand};
+        send_command(&self.node, &self.control, ControlCommand::Resume).await?;
+        let (t0, s0) = self.status(ClockPhase::Running, "RESUME").await?;
+        tokio::time::sleep(window).await;
+        send_command(&self.node, &self.control, ControlCommand::Pause).await?;
+        let (t1, s1) = self.status(ClockPhase::Paused, "PAUSE").await?;
+        let steps = s1.saturating_sub(s0);
+        Ok((steps, steps as f64 / t1.duration_since(t0).as_secs_f64()))
+    }
+
+    /// Stop the processes and close the session, then return `result` (its error first).
+    async fn stop<T>(mut self, result: anyhow::Result<T>) -> anyhow::Result<T> {
+        let r = stop_all(&mut self.procs, result).await;
+        let _ = self.session.close().await;
+        r
+    }
+}
+
+/// Run the lockstep benchmark with `exe` (the wmra binary).
+pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Result<LockstepBench> {
+    let mut mesh = crate::procs::Mesh::new(exe, "bench", 5)?;
+    mesh.rust_log = "warn".into();
+    mesh.link = plan.link;
+    mesh.config = plan.config.clone();
+    mesh.worker_threads = plan.worker_threads;
+    let rig = Rig::start(&mesh).await?;
+    let default = if plan.against_default {
+        let mut d = crate::procs::Mesh::new(exe, "bench-default", 5)?;
+        d.rust_log = "warn".into();
+        match Rig::start(&d).await {
+            Ok(r) => Some(r),
+            Err(e) => return rig.stop(Err(e)).await,
+        }
+    } else {
+        None
+    };
+    let payload = wmra_proto::encode(&typical_state());
+    let run = async {
         let mut rounds = Vec::new();
         for _ in 0..plan.rounds {
-            let started = std::time::Instant::now();
-            for _ in 0..plan.roundtrips {
-                round_trip(&ping, &pongs, &payload).await?;
-            }
-            let raw = plan.roundtrips as f64 / started.elapsed().as_secs_f64();
-            command(v1::ControlCommand::Resume).await?;
-            let (t0, s0) = status(v1::ClockPhase::Running, "RESUME").await?;
-            tokio::time::sleep(plan.window).await;
-            command(v1::ControlCommand::Pause).await?;
-            let (t1, s1) = status(v1::ClockPhase::Paused, "PAUSE").await?;
-            let steps = s1.saturating_sub(s0);
-            let lockstep = steps as f64 / t1.duration_since(t0).as_secs_f64();
+            let raw = rig.probe(plan.roundtrips, &payload).await?;
+            let (steps, lockstep) = rig.window(plan.window).await?;
+            let default_steps_per_s = match &default {
+                Some(d) => Some(d.window(plan.window).await?.1),
+                None => None,
+            };
             rounds.push(LockstepRound {
                 steps,
                 lockstep_steps_per_s: lockstep,
                 zenoh_roundtrips_per_s: raw,
                 ratio: lockstep / raw,
+                default_steps_per_s,
             });
         }
         anyhow::Ok(rounds)
     }
     .await;
-    let rounds = stop_all(&mut procs, run).await?;
-    let _ = session.close().await;
-    let of = |f: fn(&LockstepRound) -> f64| median(&rounds.iter().map(f).collect::<Vec<_>>());
+    let run = match default {
+        Some(d) => d.stop(run).await,
+        None => run,
+    };
+    let rounds = rig.stop(run).await?;
+    let of = |f: &dyn Fn(&LockstepRound) -> f64| median(&rounds.iter().map(f).collect::<Vec<_>>());
     let setting = format!(
-        "{} link, {}{}",
+        "{} link, {}{}{}",
         clap::ValueEnum::to_possible_value(&plan.link)
             .map_or_else(|| format!("{:?}", plan.link), |v| v.get_name().to_string()),
         plan.config
             .as_ref()
             .map_or("no config file".to_string(), |c| c.display().to_string()),
+        plan.worker_threads
+            .map_or(String::new(), |n| format!(", --worker-threads {n}")),
         if cfg!(feature = "shm") {
             ", built with Zenoh's shared memory"
         } else {
             ""
         }
     );
+    let with_default = plan.against_default;
     Ok(LockstepBench {
         setting,
         steps: rounds.iter().map(|r| r.steps).sum(),
-        lockstep_steps_per_s: of(|r| r.lockstep_steps_per_s),
-        zenoh_roundtrips_per_s: of(|r| r.zenoh_roundtrips_per_s),
+        lockstep_steps_per_s: of(&|r| r.lockstep_steps_per_s),
+        zenoh_roundtrips_per_s: of(&|r| r.zenoh_roundtrips_per_s),
         payload_bytes: payload.len(),
-        ratio: of(|r| r.ratio),
+        ratio: of(&|r| r.ratio),
+        default_steps_per_s: with_default
+            .then(|| of(&|r| r.default_steps_per_s.unwrap_or(f64::NAN))),
+        speedup: with_default
+            .then(|| of(&|r| r.lockstep_steps_per_s / r.default_steps_per_s.unwrap_or(f64::NAN))),
         rounds,
     })
 }

@@ -24,6 +24,11 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// Worker threads of this process's Tokio runtime (default: one per core). 1 suits a
+    /// service process of the same-host setting (deploy/same-host.json5): a service is one
+    /// task loop, and one worker spares a thread hand-off per message.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=256))]
+    pub worker_threads: Option<u16>,
 }
 
 /// Subcommands.
@@ -140,6 +145,11 @@ pub enum BenchWhat {
         /// A Zenoh config every process loads (e.g. deploy/same-host.json5: low latency).
         #[arg(long, value_name = "FILE.json5")]
         config: Option<PathBuf>,
+        /// Also start the three processes in the default setting (tcp, no config file, default
+        /// worker threads) and time a window of theirs right after each round's: `speedup` is
+        /// the median of the pairs' ratios.
+        #[arg(long)]
+        against_default: bool,
     },
     /// Fused lockstep steps/s (`wmra run --fused`), without and with the JSONL record, as one
     /// JSON object.
@@ -600,6 +610,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                     roundtrips,
                     link,
                     config,
+                    against_default,
                 },
         } => {
             if !(1..=1000).contains(&rounds) {
@@ -618,6 +629,8 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 roundtrips,
                 link,
                 config,
+                worker_threads: cli.worker_threads,
+                against_default,
             };
             let r = crate::bench::lockstep(&exe, &plan).await?;
             println!("{}", serde_json::to_string(&r)?);

@@ -1,12 +1,22 @@
-//! The `wmra` binary: parse the command line, start tracing, dispatch.
+//! The `wmra` binary: parse the command line, start tracing and the Tokio runtime, dispatch.
 
 use clap::Parser;
 
-#[tokio::main]
-async fn main() -> std::process::ExitCode {
+fn main() -> std::process::ExitCode {
     wmra_bus::init_tracing();
     let cli = wmra::cli::Cli::parse();
-    match wmra::cli::dispatch(cli).await {
+    let mut rt = tokio::runtime::Builder::new_multi_thread();
+    if let Some(n) = cli.worker_threads {
+        rt.worker_threads(usize::from(n));
+    }
+    let rt = match rt.enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: starting the Tokio runtime: {e}");
+            return std::process::ExitCode::from(2);
+        }
+    };
+    match rt.block_on(wmra::cli::dispatch(cli)) {
         Ok(0) => std::process::ExitCode::SUCCESS,
         Ok(code) => std::process::ExitCode::from(u8::try_from(code).unwrap_or(1)),
         Err(e) => {

@@ -118,6 +118,8 @@ pub struct Mesh {
     pub link: Link,
     /// A Zenoh config file every member loads (e.g. deploy/same-host.json5).
     pub config: Option<PathBuf>,
+    /// `--worker-threads` of every member.
+    pub worker_threads: Option<u16>,
 }
 
 impl Mesh {
@@ -130,6 +132,7 @@ impl Mesh {
             rust_log: "info,zenoh=warn".into(),
             link: Link::Tcp,
             config: None,
+            worker_threads: None,
         })
     }
     /// The endpoint member i listens on.
@@ -212,9 +215,13 @@ impl Mesh {
             }
             None => (Stdio::null(), Stdio::null()),
         };
+        let workers = self
+            .worker_threads
+            .map(|n| ["--worker-threads".to_string(), n.to_string()]);
         let child = Command::new(&self.exe)
             .args(subcommand)
             .args(flags)
+            .args(workers.iter().flatten())
             .args(extra)
             .env("RUST_LOG", &self.rust_log)
             .stdin(Stdio::null())

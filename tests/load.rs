@@ -188,6 +188,7 @@ fn bench_lockstep_measures_every_round() {
         .args(["bench", "lockstep", "--rounds", "2", "--window", "0.3"])
         .args(["--roundtrips", "200", "--link", "unix", "--config"])
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/same-host.json5"))
+        .args(["--worker-threads", "1", "--against-default"])
         .stdout(std::fs::File::create(&out).expect("bench.json"))
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -206,11 +207,26 @@ fn bench_lockstep_measures_every_round() {
     assert_eq!(rounds.len(), 2, "{r}");
     for round in rounds {
         assert!(round["steps"].as_u64().expect("steps") > 0, "{round}");
-        for k in ["lockstep_steps_per_s", "zenoh_roundtrips_per_s", "ratio"] {
+        for k in [
+            "lockstep_steps_per_s",
+            "zenoh_roundtrips_per_s",
+            "ratio",
+            "default_steps_per_s",
+        ] {
             let v = round[k].as_f64().expect(k);
             assert!(v.is_finite() && v > 0.0, "{k} = {v} in {round}");
         }
     }
+    for k in ["default_steps_per_s", "speedup"] {
+        let v = r[k].as_f64().expect(k);
+        assert!(v.is_finite() && v > 0.0, "{k} = {v} in {r}");
+    }
+    assert!(
+        r["setting"]
+            .as_str()
+            .is_some_and(|s| s.contains("--worker-threads 1")),
+        "{r}"
+    );
     assert_eq!(
         r["steps"].as_u64(),
         Some(rounds.iter().filter_map(|x| x["steps"].as_u64()).sum()),
