@@ -188,15 +188,12 @@ pub fn run_with(
             break (false, format!("goal 1 was rejected: {reason} ({code})"));
         }
         let done = end.is_some_and(|e| t + 1e-12 >= e);
-        let vmax = state.qd.amax();
-        if done && vmax <= plant.rest_velocity {
-            break (
-                true,
-                format!(
-                    "goal 1 reached: at rest at step {k} (t = {t:.6} s, max |qd| = {vmax:.3e} <= rest_velocity = {})",
-                    plant.rest_velocity
-                ),
-            );
+        if done {
+            let v =
+                wmra_plant::clock::at_rest(&plant, &plant_model, &state, 1, Some(opts.goal), k, t);
+            if let Some(verdict) = v {
+                break verdict;
+            }
         }
         if k >= plant.max_steps {
             break (false, format!("max_steps = {} reached", plant.max_steps));

@@ -24,6 +24,47 @@ pub struct Admission {
     pub late_by: Option<f64>,
 }
 
+/// The end of a run once the path of the latest goal (`id`, tool `target` in frame 0) has ended:
+/// `None` while the arm moves (some |qd_i| above `rest_velocity`); at rest, reached when the
+/// tool is within `goal_tolerance` of the target, else missed (`success=false`). The plant and
+/// the fused run decide by this one function.
+pub fn at_rest(
+    params: &Params,
+    model: &Chain,
+    state: &ChainState,
+    id: u64,
+    target: Option<[f64; 3]>,
+    step: u64,
+    t: f64,
+) -> Option<(bool, String)> {
+    let vmax = state.qd.amax();
+    if vmax > params.rest_velocity {
+        return None;
+    }
+    let rest = format!(
+        "at rest at step {step} (t = {t:.6} s, max |qd| = {vmax:.3e} <= rest_velocity = {})",
+        params.rest_velocity
+    );
+    let Some(p) = target else {
+        return Some((true, format!("goal {id} reached: {rest}")));
+    };
+    let d = (model.tool_position(&state.q) - wmra_model::Vector3::from(p)).norm();
+    Some(if d <= params.goal_tolerance {
+        (
+            true,
+            format!("goal {id} reached: {rest}, the tool {d:.3e} m from its target"),
+        )
+    } else {
+        (
+            false,
+            format!(
+                "goal {id} missed: {rest}, but the tool {d:.3e} m from its target > goal_tolerance = {} m",
+                params.goal_tolerance
+            ),
+        )
+    })
+}
+
 /// What the plant does with a received torque command.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TorqueVerdict {
@@ -321,19 +362,23 @@ impl Clock {
         if let Some((code, reason)) = &self.status.rejected {
             return Some((false, format!("goal {id} was rejected: {reason} ({code})")));
         }
-        let vmax = self.state.qd.amax();
-        if self.status.reference_done && vmax <= self.params.rest_velocity {
-            let t = self.t();
-            Some((
-                true,
-                format!(
-                    "goal {id} reached: at rest at step {} (t = {t:.6} s, max |qd| = {vmax:.3e} <= rest_velocity = {})",
-                    self.step, self.params.rest_velocity
-                ),
-            ))
-        } else {
-            None
+        if !self.status.reference_done {
+            return None;
         }
+        let target = self
+            .goal_msgs
+            .get(&id)
+            .and_then(|(g, _)| g.target.as_ref())
+            .map(|v| [v.x, v.y, v.z]);
+        at_rest(
+            &self.params,
+            &self.model,
+            &self.state,
+            id,
+            target,
+            self.step,
+            self.t(),
+        )
     }
 
     /// The safe hold at the current state: gravity compensation plus a brake that decelerates
@@ -691,7 +736,11 @@ mod tests {
     #[test]
     fn the_end_of_run_comes_from_the_torque_stream() {
         let mut c = clock();
-        c.admit(&goal(1, Some(0.0))).expect("admitted");
+        // A goal at the tool's home position: reached once its path is over and at rest.
+        let home = c.model.tool_position(&c.state.q);
+        let mut g = goal(1, Some(0.0));
+        g.target = Some(check::to_vec3([home.x, home.y, home.z + 0.9e-3]));
+        c.admit(&g).expect("admitted");
         assert_eq!(c.finished(), None);
         // The dynamics service has not heard of goal 1 yet.
         let t = torque(&c, 0, false, None);
@@ -703,7 +752,31 @@ mod tests {
         let t = torque(&c, 1, true, None);
         c.check_torque(&t);
         let (ok, why) = c.finished().expect("over and at rest");
-        assert!(ok, "{why}");
+        assert!(
+            ok && why.contains("reached") && why.contains("9.000e-4 m"),
+            "{why}"
+        );
+
+        // At rest 0.31 m from its target: missed, never reached.
+        let mut c = clock();
+        c.admit(&goal(1, Some(0.0))).expect("admitted");
+        let t = torque(&c, 1, true, None);
+        c.check_torque(&t);
+        let (ok, why) = c.finished().expect("over and at rest");
+        assert!(
+            !ok && why.contains("goal 1 missed") && why.contains("goal_tolerance = 0.001 m"),
+            "{why}"
+        );
+        // Within a wider tolerance it is reached.
+        let wide = Params {
+            goal_tolerance: 0.5,
+            ..Params::default()
+        };
+        let mut c = Clock::new(Chain::default(), wide, 5);
+        c.admit(&goal(1, Some(0.0))).expect("admitted");
+        let t = torque(&c, 1, true, None);
+        c.check_torque(&t);
+        assert!(matches!(c.finished(), Some((true, _))));
 
         let mut c = clock();
         c.admit(&goal(1, Some(0.0))).expect("admitted");

@@ -59,6 +59,9 @@ pub struct Params {
     pub stop_at_rest: bool,
     /// At rest: every |qd_i| at most this (rad/s, m/s). > 0.
     pub rest_velocity: f64,
+    /// At rest, a goal is reached when the tool is at most this far from its target (m);
+    /// farther, the run ends with `success=false`, the goal missed. (0, 1].
+    pub goal_tolerance: f64,
     /// Safety bound on the number of steps of a run. >= 1.
     pub max_steps: u64,
     /// Wall seconds without a torque before the state is re-sent. (0, 3600].
@@ -127,6 +130,7 @@ impl Default for Params {
             initial_qd: None,
             stop_at_rest: false,
             rest_velocity: 1e-4,
+            goal_tolerance: 1e-3,
             max_steps: 10_000_000,
             peer_timeout: 1.0,
             startup_timeout: 30.0,
@@ -191,6 +195,7 @@ impl ServiceParams for Params {
             }
         }
         in_range("rest_velocity", self.rest_velocity, 0.0, 1e3)?;
+        in_range("goal_tolerance", self.goal_tolerance, 0.0, 1.0)?;
         if self.max_steps == 0 {
             return Err(bad("max_steps", 0, ">= 1"));
         }
@@ -377,6 +382,20 @@ mod tests {
             .validate(&m)
             .expect_err("zero substeps");
         assert!(e.to_string().contains("1..=1000"), "{e}");
+        for bad in [
+            "goal_tolerance = 0.0",
+            "goal_tolerance = 2.0",
+            "goal_tolerance = nan",
+        ] {
+            let e = Params::parse(bad)
+                .expect("parses")
+                .validate(&m)
+                .expect_err(bad);
+            assert!(
+                e.to_string().contains("goal_tolerance") && e.to_string().contains("(0, 1]"),
+                "{e}"
+            );
+        }
         assert!(
             Params::parse("dtt = 1").is_err(),
             "unknown keys are refused"
