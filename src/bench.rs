@@ -320,17 +320,38 @@ impl Rig {
         }
         tokio::time::sleep(std::time::Duration::from_millis(300)).await;
         let goal_pub = self.node.publisher(topics.goal()).await?;
-        goal_pub
-            .put(&v1::Goal {
-                header: Some(self.node.header()),
-                id: 1,
-                target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
-                duration: Some(2.0),
-                start_time: Some(0.0),
-                ..Default::default()
-            })
-            .await?;
-        self.status(v1::ClockPhase::Running, "the goal").await?;
+        let goal = v1::Goal {
+            header: Some(self.node.header()),
+            id: 1,
+            target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
+            duration: Some(2.0),
+            start_time: Some(0.0),
+            ..Default::default()
+        };
+        // This peer may see the plant's token (through another peer) before its own link to
+        // the plant is up, and a goal put then reaches nobody: put it again until the plant
+        // runs (the same goal id again is refused by the plant, harmlessly).
+        let deadline = std::time::Instant::now() + ANSWER_WITHIN;
+        loop {
+            goal_pub.put(&goal).await?;
+            let again = std::time::Duration::from_secs(2);
+            match tokio::time::timeout(again, self.status(v1::ClockPhase::Running, "the goal"))
+                .await
+            {
+                Ok(r) => {
+                    r?;
+                    break;
+                }
+                Err(_) if std::time::Instant::now() < deadline => {
+                    tracing::warn!("no RUNNING status 2 s after the goal: putting it again");
+                }
+                Err(_) => anyhow::bail!(
+                    "the plant did not start the run: no RUNNING status on {} within {} s of the goal",
+                    self.node.topics().clock(),
+                    ANSWER_WITHIN.as_secs()
+                ),
+            }
+        }
         // Warm up the lockstep, then hold it; warm up the probe too.
         tokio::time::sleep(std::time::Duration::from_millis(500)).await;
         send_command(&self.node, &self.control, v1::ControlCommand::Pause).await?;

@@ -24,9 +24,9 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
-    /// Worker threads of this process's Tokio runtime (default: one per core). 1 suits a
-    /// service process of the same-host setting (deploy/same-host.json5): a service is one
-    /// task loop, and one worker spares a thread hand-off per message.
+    /// Worker threads of this process's Tokio runtime (default: one per core). A service is
+    /// one task loop: 1 keeps a service process to one worker (measured no faster or slower
+    /// than two on one host, BENCHMARKS.md).
     #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..=256))]
     pub worker_threads: Option<u16>,
 }
