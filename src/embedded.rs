@@ -6,7 +6,7 @@
 //! The records are byte-identical.
 //!
 //! The services are exactly the ones that run as separate processes; only the wiring (ports,
-//! sessions, runtimes, shutdown) lives here. The plant itself waits for the bridge's token on its own session (as
+//! sessions, runtimes, shutdown) lives here. The plant itself waits for the bridge's token (as
 //! `wmra plant --wait-for bridge` does), so the record holds every step from 0; a record that
 //! does not is an error. When the run fails early, the services already started are shut down
 //! and their tasks ended ([`Services`], a drop guard).
@@ -124,17 +124,18 @@ pub const BRIDGE: &str = "bridge";
 /// The services of one run: fired and aborted when dropped (a run that fails early leaves
 /// nothing behind).
 ///
-/// On a shared session the services run on Tokio runtimes of their own, one worker thread each: the plant and the
-/// dynamics service together on [`CONTROL`] (the lockstep hands a step from one to the other
-/// without a thread switch), the planner and the bridge each on its own. There Zenoh delivers a sample to the local subscribers' queues in the publisher's thread, and a
-/// full queue holds that thread until the subscriber drains it. So a subscriber that may fall
-/// behind (the bridge, writing the record and the Rerun stream) must not share a worker with a
-/// publisher it listens to, or its task could wait behind the blocked publisher (Tokio does not
-/// steal a worker's LIFO slot) and the run would hang; apart, a full queue holds only its
-/// publisher, as a congested link does between processes. The plant and the dynamics service
-/// cannot fill each other's queue: in lockstep one message is in flight, and a real-time plant
-/// yields at its step timer at least every Tokio budget (128 polls), far below the queue depth
-/// (4096).
+/// On a shared session the services run on Tokio runtimes of their own, one worker thread
+/// each: the plant and the dynamics service together on [`CONTROL`] (the lockstep hands a step
+/// from one to the other without a thread switch), the planner and the bridge each on its own.
+/// There Zenoh delivers a sample to the local subscribers' queues in the publisher's thread,
+/// and a full queue holds that thread until the subscriber drains it. So a subscriber that may
+/// fall behind (the bridge, writing the record and the Rerun stream) must not share a worker
+/// with a publisher it listens to, or its task could wait behind the blocked publisher (Tokio
+/// does not steal a worker's LIFO slot) and the run would hang; apart, a full queue holds only
+/// its publisher, as a congested link does between processes. The plant and the dynamics
+/// service cannot fill each other's queue: in lockstep one message is in flight, and a
+/// real-time plant yields at its step timer at least every Tokio budget (128 polls), far below
+/// the queue depth (4096).
 #[derive(Debug, Default)]
 pub struct Services {
     shutdown: Shutdown,
