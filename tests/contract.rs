@@ -219,6 +219,13 @@ async fn a_plan_that_breaks_the_contract_ends_its_goal_naming_the_field() {
     };
     assert!(!finished.success);
     assert!(finished.reason.contains("at most 6"), "{}", finished.reason);
+    // FINISHED carries the torque the plant accepted for its last step (for a recorder that
+    // missed that command).
+    assert!(
+        finished.final_tau.len() == 4 && finished.final_tau.iter().all(|x| x.is_finite()),
+        "{:?}",
+        finished.final_tau
+    );
     assert_eq!(
         finished.reason.matches("was refused").count(),
         1,

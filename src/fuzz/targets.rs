@@ -322,6 +322,7 @@ fn proto_targets(model: &Chain, topics: &Topics) -> Vec<Target> {
         reason: "at rest".into(),
         missed_deadlines: 1,
         success: true,
+        final_tau: vec![0.011, -1.52, 0.33, 9.81],
     };
     out.push(Target {
         name: "clock_status",

@@ -91,6 +91,7 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
             reason: "rate test".into(),
             missed_deadlines: 0,
             success: true,
+            final_tau: Vec::new(),
         })
         .await?;
     let summary = bridge.await??;
@@ -237,6 +238,7 @@ async fn lockstep(label: &str, steps: u64, bridge: Option<bool>) -> anyhow::Resu
             reason: "rate test".into(),
             missed_deadlines: 0,
             success: true,
+            final_tau: Vec::new(),
         })
         .await?;
     let _ = echo.await;

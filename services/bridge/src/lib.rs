@@ -722,6 +722,22 @@ pub async fn run(
                     .set_realtime(c.mode == v1::ClockMode::Realtime as i32);
                 if c.phase == v1::ClockPhase::Finished as i32 && finishing.is_none() {
                     let through = c.step;
+                    // The last step's torque as the plant accepted it: the record is complete
+                    // even when that TorqueCommand never reached this bridge.
+                    if !c.final_tau.is_empty() {
+                        match wmra_proto::check::joints(
+                            "ClockStatus.final_tau",
+                            &c.final_tau,
+                            b.dof,
+                        ) {
+                            Ok(v) => {
+                                let tau = Joints::new(&v, b.dof);
+                                b.feed(|r, done| r.on_applied(through, tau, &mut |x| done(x)))
+                                    .await?;
+                            }
+                            Err(e) => b.refuse(subs.clock.key(), e, "invalid_field").await,
+                        }
+                    }
                     b.feed(|r, done| r.on_finished(through, &mut |x| done(x)))
                         .await?;
                     finishing = Some(Finishing {

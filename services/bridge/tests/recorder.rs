@@ -105,3 +105,36 @@ async fn late_join_and_shutdown_flush() {
         .collect();
     assert_eq!(steps, vec![4, 5, 6, 7]);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_finished_status_completes_a_last_step_whose_command_was_lost() {
+    let mut rig = Rig::new("bridge-final").await;
+    let tmp_path = TempFile::new("final.jsonl");
+    let path = tmp_path.path();
+    let params = Params {
+        finish_timeout: 0.3,
+        history_timeout: 0.2,
+        ..Params::default()
+    };
+    let cfg = rig.config(params, Some(path.clone()));
+    let h = rig.start(cfg, None).await;
+    for k in 0..=3 {
+        rig.put_state(&state(&rig, k)).await;
+        if k < 3 {
+            rig.put_torque(&torque(&rig, k)).await;
+        }
+    }
+    // TorqueCommand 3 never reaches the bridge (the plant got it and ended the run, and the
+    // plant is gone before a history query): FINISHED says what the plant accepted.
+    rig.finished_with(3, 0.003, torque(&rig, 3).tau).await;
+    let summary = within("bridge run", h).await.expect("join").expect("run");
+    assert!(summary.finished && summary.success, "{summary:?}");
+    assert_eq!(summary.steps_written, 4, "{summary:?}");
+    assert_eq!(summary.steps_missing, 0, "{summary:?}");
+    assert_eq!(summary.incomplete, None, "{summary:?}");
+    assert_eq!(summary.refused, 0, "{summary:?}");
+    let text = std::fs::read_to_string(&path).expect("read");
+    let want: Vec<String> = (0..=3).map(expected_line).collect();
+    let got: Vec<&str> = text.lines().collect();
+    assert_eq!(got, want);
+}

@@ -57,6 +57,12 @@ impl History {
         }
     }
 
+    /// The torque accepted for step `k`, if it is held (empty entries mean none yet).
+    pub fn torque_of(&self, k: u64) -> Option<Vec<f64>> {
+        let tau = &self.steps[self.position(k)?].tau;
+        (!tau.is_empty()).then(|| tau.clone())
+    }
+
     /// The run is over.
     pub fn on_finished(&mut self, status: v1::ClockStatus) {
         self.finished = Some(status);

@@ -143,6 +143,11 @@ impl Io {
             reason: reason.to_string(),
             missed_deadlines: clock.missed_deadlines(),
             success,
+            final_tau: if phase == v1::ClockPhase::Finished {
+                self.history.torque_of(clock.step()).unwrap_or_default()
+            } else {
+                Vec::new()
+            },
         };
         if phase == v1::ClockPhase::Finished {
             self.history.on_finished(msg.clone());

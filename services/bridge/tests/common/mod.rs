@@ -169,6 +169,11 @@ impl Rig {
         self.torque.put(c).await.expect("put torque");
     }
     pub async fn finished(&self, step: u64, t: f64) {
+        self.finished_with(step, t, Vec::new()).await;
+    }
+
+    /// FINISHED at `step`, carrying the last step's torque `final_tau`.
+    pub async fn finished_with(&self, step: u64, t: f64, final_tau: Vec<f64>) {
         let c = v1::ClockStatus {
             header: Some(self.plant.header()),
             mode: v1::ClockMode::Lockstep as i32,
@@ -178,6 +183,7 @@ impl Rig {
             reason: "goal reached, at rest".into(),
             missed_deadlines: 0,
             success: true,
+            final_tau,
         };
         self.clock.put(&c).await.expect("put clock");
     }
