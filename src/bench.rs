@@ -258,7 +258,7 @@ struct Rig {
 }
 
 impl Rig {
-    /// Start the processes of `mesh` (run id `run`), move them into a lockstep run and pause it.
+    /// Start the processes of `mesh`, move them into a lockstep run and pause it.
     async fn start(mesh: &crate::procs::Mesh) -> anyhow::Result<Self> {
         use wmra_proto::v1;
         let topics = mesh.args(3).topics()?;
@@ -318,40 +318,17 @@ impl Rig {
                 );
             }
         }
-        tokio::time::sleep(std::time::Duration::from_millis(300)).await;
-        let goal_pub = self.node.publisher(topics.goal()).await?;
+        tokio::time::sleep(crate::goal::FRESH_PLANT_SETTLE).await;
         let goal = v1::Goal {
-            header: Some(self.node.header()),
             id: 1,
             target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
             duration: Some(2.0),
             start_time: Some(0.0),
             ..Default::default()
         };
-        // This peer may see the plant's token (through another peer) before its own link to
-        // the plant is up, and a goal put then reaches nobody: put it again until the plant
-        // runs (the same goal id again is refused by the plant, harmlessly).
-        let deadline = std::time::Instant::now() + ANSWER_WITHIN;
-        loop {
-            goal_pub.put(&goal).await?;
-            let again = std::time::Duration::from_secs(2);
-            match tokio::time::timeout(again, self.status(v1::ClockPhase::Running, "the goal"))
-                .await
-            {
-                Ok(r) => {
-                    r?;
-                    break;
-                }
-                Err(_) if std::time::Instant::now() < deadline => {
-                    tracing::warn!("no RUNNING status 2 s after the goal: putting it again");
-                }
-                Err(_) => anyhow::bail!(
-                    "the plant did not start the run: no RUNNING status on {} within {} s of the goal",
-                    self.node.topics().clock(),
-                    ANSWER_WITHIN.as_secs()
-                ),
-            }
-        }
+        // As `wmra goal` does: the plant's goal_admitted (or its reason), each wait bounded.
+        crate::goal::send_on(&self.session, topics, goal, None).await?;
+        self.status(v1::ClockPhase::Running, "the goal").await?;
         // Warm up the lockstep, then hold it; warm up the probe too.
         tokio::time::sleep(std::time::Duration::from_millis(500)).await;
         send_command(&self.node, &self.control, v1::ControlCommand::Pause).await?;
@@ -400,18 +377,23 @@ impl Rig {
     }
 }
 
+/// The five members of one setting's benchmark run `run` (planner, dynamics, plant, this
+/// process, echo) in the default setting, logging warnings only.
+fn bench_mesh(exe: &std::path::Path, run: &str) -> std::io::Result<crate::procs::Mesh> {
+    let mut mesh = crate::procs::Mesh::new(exe, run, 5)?;
+    mesh.rust_log = "warn".into();
+    Ok(mesh)
+}
+
 /// Run the lockstep benchmark with `exe` (the wmra binary).
 pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Result<LockstepBench> {
-    let mut mesh = crate::procs::Mesh::new(exe, "bench", 5)?;
-    mesh.rust_log = "warn".into();
+    let mut mesh = bench_mesh(exe, "bench")?;
     mesh.link = plan.link;
     mesh.config = plan.config.clone();
     mesh.worker_threads = plan.worker_threads;
     let rig = Rig::start(&mesh).await?;
     let default = if plan.against_default {
-        let mut d = crate::procs::Mesh::new(exe, "bench-default", 5)?;
-        d.rust_log = "warn".into();
-        match Rig::start(&d).await {
+        match Rig::start(&bench_mesh(exe, "bench-default")?).await {
             Ok(r) => Some(r),
             Err(e) => return rig.stop(Err(e)).await,
         }
@@ -460,7 +442,12 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
             ""
         }
     );
-    let with_default = plan.against_default;
+    // Every round has the default's window, or none has.
+    let defaults: Option<Vec<f64>> = rounds.iter().map(|r| r.default_steps_per_s).collect();
+    let speedups: Option<Vec<f64>> = rounds
+        .iter()
+        .map(|r| r.default_steps_per_s.map(|d| r.lockstep_steps_per_s / d))
+        .collect();
     Ok(LockstepBench {
         setting,
         steps: rounds.iter().map(|r| r.steps).sum(),
@@ -468,10 +455,8 @@ pub async fn lockstep(exe: &std::path::Path, plan: &LockstepPlan) -> anyhow::Res
         zenoh_roundtrips_per_s: of(&|r| r.zenoh_roundtrips_per_s),
         payload_bytes: payload.len(),
         ratio: of(&|r| r.ratio),
-        default_steps_per_s: with_default
-            .then(|| of(&|r| r.default_steps_per_s.unwrap_or(f64::NAN))),
-        speedup: with_default
-            .then(|| of(&|r| r.lockstep_steps_per_s / r.default_steps_per_s.unwrap_or(f64::NAN))),
+        default_steps_per_s: defaults.as_deref().map(median),
+        speedup: speedups.as_deref().map(median),
         rounds,
     })
 }

@@ -131,13 +131,13 @@ pub enum BenchWhat {
     /// PAUSE of the plant), as one JSON object: the medians, the median ratio, each round.
     Lockstep {
         /// Rounds, each a raw probe then a lockstep window.
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
         rounds: u32,
         /// Wall seconds of each lockstep window.
         #[arg(long, default_value_t = 2.0)]
         window: f64,
         /// Raw round trips timed in each round.
-        #[arg(long, default_value_t = 5_000)]
+        #[arg(long, default_value_t = 5_000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
         roundtrips: u64,
         /// How the processes reach each other.
         #[arg(long, value_enum, default_value_t = crate::procs::Link::Tcp)]
@@ -613,14 +613,8 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                     against_default,
                 },
         } => {
-            if !(1..=1000).contains(&rounds) {
-                bail!("--rounds {rounds}: must be in 1..=1000");
-            }
             if !(window.is_finite() && (0.1..=600.0).contains(&window)) {
                 bail!("--window {window}: must be in [0.1, 600] s");
-            }
-            if !(1..=10_000_000).contains(&roundtrips) {
-                bail!("--roundtrips {roundtrips}: must be in 1..=10000000");
             }
             let exe = std::env::current_exe().context("locating the wmra executable")?;
             let plan = crate::bench::LockstepPlan {

@@ -189,8 +189,7 @@ pub fn run_with(
         }
         let done = end.is_some_and(|e| t + 1e-12 >= e);
         if done {
-            let v =
-                wmra_plant::clock::at_rest(&plant, &plant_model, &state, 1, Some(opts.goal), k, t);
+            let v = wmra_plant::clock::at_rest(&plant, &plant_model, &state, 1, opts.goal, k, t);
             if let Some(verdict) = v {
                 break verdict;
             }

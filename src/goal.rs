@@ -49,7 +49,8 @@ pub async fn send(
     result
 }
 
-async fn send_on(
+/// As [`send`], on an open `session` of the run `topics`.
+pub async fn send_on(
     session: &zenoh::Session,
     topics: &wmra_proto::topics::Topics,
     goal: v1::Goal,

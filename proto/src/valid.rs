@@ -472,6 +472,7 @@ pub fn state_history(h: &v1::StateHistory, dof: usize) -> Result<HistoryView, Fi
                 format!("is {}, must be FINISHED (3)", f.phase),
             ));
         }
+        final_tau(f, dof).map_err(|e| FieldError::new("StateHistory.finished", e.to_string()))?;
     }
     Ok(HistoryView {
         epoch,
@@ -481,10 +482,47 @@ pub fn state_history(h: &v1::StateHistory, dof: usize) -> Result<HistoryView, Fi
     })
 }
 
+/// The last step's torque of a ClockStatus (`final_tau`): empty, or `dof` finite entries in
+/// a FINISHED status.
+pub fn final_tau(c: &v1::ClockStatus, dof: usize) -> Result<Option<Vector5<f64>>, FieldError> {
+    if !c.final_tau.is_empty() && c.phase != v1::ClockPhase::Finished as i32 {
+        return Err(FieldError::new(
+            "ClockStatus.final_tau",
+            format!(
+                "has {} entries, must be empty outside FINISHED",
+                c.final_tau.len()
+            ),
+        ));
+    }
+    opt_joints("ClockStatus.final_tau", &c.final_tau, dof)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::check::to_vec3;
+
+    #[test]
+    fn final_tau_is_empty_or_the_dof_count_of_finite_entries_in_finished() {
+        let mut c = v1::ClockStatus {
+            phase: v1::ClockPhase::Finished as i32,
+            final_tau: vec![1.0, 2.0, 3.0, 4.0],
+            ..Default::default()
+        };
+        assert!(final_tau(&c, 4).expect("valid").is_some());
+        assert_eq!(
+            final_tau(&v1::ClockStatus::default(), 4).expect("empty"),
+            None
+        );
+        for (bad, dof) in [(vec![1.0; 3], 4), (vec![f64::NAN; 4], 4), (vec![1.0; 4], 5)] {
+            c.final_tau = bad;
+            let e = final_tau(&c, dof).expect_err("refused");
+            assert!(e.to_string().contains("ClockStatus.final_tau"), "{e}");
+        }
+        c.final_tau = vec![1.0; 4];
+        c.phase = v1::ClockPhase::Running as i32;
+        assert!(final_tau(&c, 4).is_err(), "only FINISHED carries it");
+    }
 
     fn state() -> v1::JointState {
         v1::JointState {

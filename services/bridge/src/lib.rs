@@ -724,19 +724,14 @@ pub async fn run(
                     let through = c.step;
                     // The last step's torque as the plant accepted it: the record is complete
                     // even when that TorqueCommand never reached this bridge.
-                    if !c.final_tau.is_empty() {
-                        match wmra_proto::check::joints(
-                            "ClockStatus.final_tau",
-                            &c.final_tau,
-                            b.dof,
-                        ) {
-                            Ok(v) => {
-                                let tau = Joints::new(&v, b.dof);
-                                b.feed(|r, done| r.on_applied(through, tau, &mut |x| done(x)))
-                                    .await?;
-                            }
-                            Err(e) => b.refuse(subs.clock.key(), e, "invalid_field").await,
+                    match valid::final_tau(&c, b.dof) {
+                        Ok(Some(v)) => {
+                            let tau = Joints::new(&v, b.dof);
+                            b.feed(|r, done| r.on_applied(through, tau, &mut |x| done(x)))
+                                .await?;
                         }
+                        Ok(None) => {}
+                        Err(e) => b.refuse(subs.clock.key(), e, "invalid_field").await,
                     }
                     b.feed(|r, done| r.on_finished(through, &mut |x| done(x)))
                         .await?;

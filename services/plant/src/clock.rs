@@ -33,7 +33,7 @@ pub fn at_rest(
     model: &Chain,
     state: &ChainState,
     id: u64,
-    target: Option<[f64; 3]>,
+    target: [f64; 3],
     step: u64,
     t: f64,
 ) -> Option<(bool, String)> {
@@ -45,10 +45,7 @@ pub fn at_rest(
         "at rest at step {step} (t = {t:.6} s, max |qd| = {vmax:.3e} <= rest_velocity = {})",
         params.rest_velocity
     );
-    let Some(p) = target else {
-        return Some((true, format!("goal {id} reached: {rest}")));
-    };
-    let d = (model.tool_position(&state.q) - wmra_model::Vector3::from(p)).norm();
+    let d = (model.tool_position(&state.q) - wmra_model::Vector3::from(target)).norm();
     Some(if d <= params.goal_tolerance {
         (
             true,
@@ -365,11 +362,14 @@ impl Clock {
         if !self.status.reference_done {
             return None;
         }
-        let target = self
-            .goal_msgs
-            .get(&id)
-            .and_then(|(g, _)| g.target.as_ref())
-            .map(|v| [v.x, v.y, v.z]);
+        // Every admitted goal is kept with its (checked) target, restored ones too.
+        let Some(v) = self.goal_msgs.get(&id).and_then(|(g, _)| g.target.as_ref()) else {
+            return Some((
+                false,
+                format!("goal {id}: its target is not known to the plant"),
+            ));
+        };
+        let target = [v.x, v.y, v.z];
         at_rest(
             &self.params,
             &self.model,
