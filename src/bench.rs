@@ -6,8 +6,9 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng};
-use wmra_model::integrator::{rk4_step, State};
-use wmra_model::{dynamics, Model, Vector4, NDOF};
+use wmra_model::chain::integrator::{rk4_step, ChainState};
+use wmra_model::chain::{dynamics, Chain};
+use wmra_model::Vector5;
 
 /// ns per call of each kernel.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -20,20 +21,21 @@ pub struct ModelBench {
     pub rk4_step_ns: f64,
 }
 
-/// Random in-limit states (seeded: the same every run).
-pub fn random_states(
-    model: &Model,
-    n: usize,
-    seed: u64,
-) -> Vec<(Vector4<f64>, Vector4<f64>, Vector4<f64>)> {
+/// A state `(q, qd, u)` of a chain; slot 4 is zero without a rail.
+pub type RandomState = (Vector5<f64>, Vector5<f64>, Vector5<f64>);
+
+/// Random in-limit states of the model's DOF (seeded: the same every run; per state the
+/// positions, then the rates, then the inputs, each in joint order).
+pub fn random_states(model: &Chain, n: usize, seed: u64) -> Vec<RandomState> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let lim = model.limits().position;
+    let lim = model.position_limits();
+    let dof = model.dof();
     (0..n)
         .map(|_| {
-            let mut q = Vector4::zeros();
-            let mut qd = Vector4::zeros();
-            let mut u = Vector4::zeros();
-            for i in 0..NDOF {
+            let mut q = Vector5::zeros();
+            let mut qd = Vector5::zeros();
+            let mut u = Vector5::zeros();
+            for i in 0..dof {
                 q[i] = rng.random_range(lim[i].min..=lim[i].max);
                 qd[i] = rng.random_range(-1.0..=1.0);
                 u[i] = rng.random_range(-1.0..=1.0);
@@ -60,7 +62,7 @@ fn time_per_call(budget: Duration, mut f: impl FnMut(usize)) -> f64 {
 }
 
 /// Measure, spending about `budget` on each kernel.
-pub fn run(model: &Model, budget: Duration) -> ModelBench {
+pub fn run(model: &Chain, budget: Duration) -> ModelBench {
     let states = random_states(model, 1024, 7);
     let n = states.len();
     let inverse_dynamics_ns = time_per_call(budget, |i| {
@@ -83,7 +85,7 @@ pub fn run(model: &Model, budget: Duration) -> ModelBench {
     });
     let rk4_step_ns = time_per_call(budget, |i| {
         let (q, qd, tau) = &states[i % n];
-        let s = State { q: *q, qd: *qd };
+        let s = ChainState { q: *q, qd: *qd };
         let _ = black_box(rk4_step(model, black_box(&s), black_box(tau), 1e-3));
     });
     ModelBench {

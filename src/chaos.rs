@@ -76,16 +76,7 @@ fn member(service: &str) -> anyhow::Result<usize> {
 }
 
 fn topic_key(topics: &Topics, topic: &str) -> anyhow::Result<String> {
-    Ok(match topic {
-        "state" => topics.state(),
-        "torque" => topics.torque(),
-        "plan" => topics.plan(),
-        "goal" => topics.goal(),
-        "event" => topics.event(),
-        "clock" => topics.clock(),
-        "admission/default" => topics.admission("default"),
-        other => bail!("no topic {other:?}"),
-    })
+    Ok(topics.named(topic)?)
 }
 
 fn signal(p: &Proc, sig: &str) -> anyhow::Result<()> {
@@ -215,6 +206,9 @@ async fn drive(
     let mut todo: std::collections::VecDeque<Fault> = script.driver_side().into();
     let mut injected = Vec::new();
     let mut seen = 0u64;
+    // Paused services and when they resume: a pause never blocks this loop (the plant does not
+    // wait for a paused bridge, and a fault due meanwhile is still injected at its step).
+    let mut paused = Paused::default();
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(args.timeout);
     let finished = loop {
         while todo.front().is_some_and(|f| f.step <= seen) {
@@ -222,7 +216,7 @@ async fn drive(
             let mut ev = EventSpec::warn("fault_injected", f.describe());
             ev.step = Some(f.step);
             node.event(ev).await;
-            inject(&f, &mut svc, mesh, topics, &node, dir).await?;
+            inject(&f, &mut svc, &mut paused, mesh, topics, &node, dir).await?;
             injected.push(f);
         }
         tokio::select! {
@@ -230,6 +224,9 @@ async fn drive(
                 "the chaos run did not finish within --timeout {} s (last step seen {seen}); logs in {}",
                 args.timeout, dir.display()
             ),
+            _ = tokio::time::sleep_until(paused.next()), if !paused.0.is_empty() => {
+                paused.resume_due(&svc)?;
+            }
             s = states.recv_raw() => {
                 if let Ok(s) = s? {
                     seen = seen.max(s.step);
@@ -254,6 +251,7 @@ async fn drive(
             }
         }
     };
+    paused.resume_all(&svc)?;
     // The bridge and the plant end by themselves once the record is complete.
     for i in [2, 3] {
         let p = &mut svc.procs[i];
@@ -282,9 +280,52 @@ async fn drive(
     ))
 }
 
+/// Paused services: `(when it resumes, index in Services)`.
+#[derive(Default)]
+struct Paused(Vec<(tokio::time::Instant, usize)>);
+
+impl Paused {
+    /// The earliest resume time (only polled when some service is paused).
+    fn next(&self) -> tokio::time::Instant {
+        self.0
+            .iter()
+            .map(|(t, _)| *t)
+            .min()
+            .unwrap_or_else(tokio::time::Instant::now)
+    }
+
+    /// SIGCONT every service whose pause is over.
+    fn resume_due(&mut self, svc: &Services) -> anyhow::Result<()> {
+        let now = tokio::time::Instant::now();
+        let (due, rest): (Vec<_>, Vec<_>) = self.0.drain(..).partition(|(t, _)| *t <= now);
+        self.0 = rest;
+        for (_, i) in due {
+            signal(&svc.procs[i], "-CONT")?;
+        }
+        Ok(())
+    }
+
+    /// SIGCONT service `i` now if it is paused (before it is killed or at the end).
+    fn resume(&mut self, svc: &Services, i: usize) -> anyhow::Result<()> {
+        if self.0.iter().any(|(_, j)| *j == i) {
+            self.0.retain(|(_, j)| *j != i);
+            signal(&svc.procs[i], "-CONT")?;
+        }
+        Ok(())
+    }
+
+    fn resume_all(&mut self, svc: &Services) -> anyhow::Result<()> {
+        for (_, i) in std::mem::take(&mut self.0) {
+            signal(&svc.procs[i], "-CONT")?;
+        }
+        Ok(())
+    }
+}
+
 async fn inject(
     f: &Fault,
     svc: &mut Services,
+    paused: &mut Paused,
     mesh: &Mesh,
     topics: &Topics,
     node: &Node,
@@ -297,6 +338,8 @@ async fn inject(
         }
         Kind::Kill { service, down_ms } => {
             let i = member(service)?;
+            // A paused process is resumed first: it then stops as any other.
+            paused.resume(svc, i)?;
             svc.procs[i].stop(Duration::from_secs(10)).await?;
             tokio::time::sleep(Duration::from_millis(*down_ms)).await;
             let (name, extra) = &svc.lines[i];
@@ -307,9 +350,12 @@ async fn inject(
         }
         Kind::Pause { service, ms } => {
             let i = member(service)?;
+            paused.resume(svc, i)?;
             signal(&svc.procs[i], "-STOP")?;
-            tokio::time::sleep(Duration::from_millis(*ms)).await;
-            signal(&svc.procs[i], "-CONT")?;
+            paused.0.push((
+                tokio::time::Instant::now() + Duration::from_millis(*ms),
+                i,
+            ));
         }
         // The plant's own.
         Kind::DropState | Kind::DropTorque | Kind::DelayState(_) | Kind::DelayTorque(_) => {}

@@ -49,10 +49,12 @@ pub enum Command {
     Dynamics(wmra_dynamics::Args),
     /// The bridge service (JSON-lines recorder, Rerun).
     Bridge(wmra_bridge::Args),
-    /// Answer JSON lines on stdin (fk, ik, inverse_dynamics, forward_dynamics), one per line.
+    /// Answer JSON lines on stdin (info, fk, ik, inverse_dynamics, forward_dynamics), one per
+    /// line, with the model's DOF count of joint entries.
     Model(ModelArgs),
-    /// Print the URDF of the model.
-    Urdf(ModelArgs),
+    /// Print the URDF of the model (a straight track and a rail are prismatic joints; a track
+    /// with arcs needs --track S).
+    Urdf(UrdfArgs),
     /// Compare two records bit for bit: exit 0 when identical, else the first step and field
     /// that differ, both values, and how many steps differ (exit 1).
     Diff(crate::diff_cmd::DiffArgs),
@@ -111,6 +113,18 @@ pub enum PkiWhat {
         #[arg(long)]
         force: bool,
     },
+}
+
+/// `wmra urdf`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct UrdfArgs {
+    /// Model selection.
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Export the chain with its carriage fixed at this arc length of the track, metres (the
+    /// only URDF of a track with arcs; any track takes it).
+    #[arg(long, value_name = "S")]
+    pub track: Option<f64>,
 }
 
 /// `wmra bench ...`.
@@ -234,8 +248,11 @@ impl GoalOptionArgs {
         }
 
         if let Some(d) = self.duration {
-            if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
-                bail!("--duration {d}: must be in (0, 3600] seconds");
+            if !wmra_proto::check::goal_duration_ok(d) {
+                bail!(
+                    "--duration {d}: must be in (0, {}] seconds",
+                    wmra_proto::check::MAX_GOAL_DURATION
+                );
             }
         }
         Ok(v1::GoalOptions {
@@ -587,8 +604,8 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             Ok(code)
         }
         Command::Urdf(args) => {
-            let model = args.load()?;
-            print!("{}", wmra_model::urdf::to_urdf(&model));
+            let model = args.model.load()?;
+            print!("{}", wmra_model::urdf::to_urdf(&model, args.track)?);
             Ok(0)
         }
         Command::Bench {

@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
-use tokio::sync::watch;
+use tokio::sync::{mpsc, watch};
 use wmra_bus::{free_local_ports, tcp_local, EventSpec, Liveness, Node, ZenohArgs};
 use wmra_model::chain::Chain;
 use wmra_model::Vector3;
@@ -35,7 +35,7 @@ pub struct RunOptions {
     /// Goal options (limits, track policy, path kind). With `ignore_limits` the plant runs
     /// without end stops too ([`Chain::without_limits`]).
     pub goal_options: v1::GoalOptions,
-    /// The model: today's arm on its straight track, or the chain of a model file with a
+    /// The model: the paper's arm on its straight track, or the chain of a model file with a
     /// `[track]` and a `[rail]` (`--model`).
     pub model: Chain,
     /// Plant parameters (`start` and `stop_at_rest` are set by the run).
@@ -136,10 +136,13 @@ pub const BRIDGE: &str = "bridge";
 /// service cannot fill each other's queue: in lockstep one message is in flight, and a
 /// real-time plant yields at its step timer at least every Tokio budget (128 polls), far below
 /// the queue depth (4096).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Services {
     shutdown: Shutdown,
     tasks: Vec<(&'static str, ServiceTask)>,
+    /// Each watched service's error as it ends with one ([`Services::spawn_watched`]).
+    failed_tx: mpsc::UnboundedSender<(&'static str, String)>,
+    failed_rx: mpsc::UnboundedReceiver<(&'static str, String)>,
     runtimes: Vec<(&'static str, tokio::runtime::Runtime)>,
     /// Whether [`Services::spawn`] starts the runtimes (a shared session), or spawns on the
     /// caller's (a mesh: Zenoh's own threads deliver, a full queue holds one of them).
@@ -149,9 +152,12 @@ pub struct Services {
 impl Services {
     /// No services yet; `own_runtimes` as [`Services::spawn`] says.
     pub fn new(own_runtimes: bool) -> Self {
+        let (failed_tx, failed_rx) = mpsc::unbounded_channel();
         Self {
             shutdown: Shutdown::new(),
             tasks: Vec::new(),
+            failed_tx,
+            failed_rx,
             runtimes: Vec::new(),
             own_runtimes,
         }
@@ -179,6 +185,36 @@ impl Services {
         let h = rt.spawn(fut);
         self.runtimes.push((runtime, rt));
         Ok(h)
+    }
+
+    /// [`Services::spawn`] of the service `name`, whose error (if it ends with one) also
+    /// reaches [`Services::unless_failed`] at once.
+    pub fn spawn_watched<T: Send + 'static>(
+        &mut self,
+        name: &'static str,
+        runtime: &'static str,
+        fut: impl Future<Output = anyhow::Result<T>> + Send + 'static,
+    ) -> anyhow::Result<tokio::task::JoinHandle<anyhow::Result<T>>> {
+        let tx = self.failed_tx.clone();
+        self.spawn(runtime, async move {
+            let r = fut.await;
+            if let Err(e) = &r {
+                let _ = tx.send((name, format!("{e:#}")));
+            }
+            r
+        })
+    }
+
+    /// `fut`, or the first watched service's error if one ends with an error before `fut`
+    /// is ready: a run whose service has failed stops at once with that service's own error.
+    pub async fn unless_failed<T>(
+        &mut self,
+        fut: impl Future<Output = anyhow::Result<T>>,
+    ) -> anyhow::Result<T> {
+        tokio::select! {
+            r = fut => r,
+            Some((name, e)) = self.failed_rx.recv() => Err(anyhow::anyhow!("the {name} failed: {e}")),
+        }
     }
 
     /// Stop them: fire the shutdown and wait (at most `timeout` each) for the tasks.
@@ -346,10 +382,9 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = plan_s.clone();
-        let h = services.spawn(
-            PLANNER,
-            async move { wmra_planner::run(&s, cfg, sig).await },
-        )?;
+        let h = services.spawn_watched("planner", PLANNER, async move {
+            wmra_planner::run(&s, cfg, sig).await
+        })?;
         services.tasks.push(("planner", h));
     }
     {
@@ -361,10 +396,9 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = dyn_s.clone();
-        let h = services.spawn(
-            CONTROL,
-            async move { wmra_dynamics::run(&s, cfg, sig).await },
-        )?;
+        let h = services.spawn_watched("dynamics service", CONTROL, async move {
+            wmra_dynamics::run(&s, cfg, sig).await
+        })?;
         services.tasks.push(("dynamics", h));
     }
     let bridge = {
@@ -379,22 +413,24 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = bridge_s.clone();
-        AbortOnDrop::new(services.spawn(BRIDGE, async move {
+        AbortOnDrop::new(services.spawn_watched("bridge", BRIDGE, async move {
             wmra_bridge::run(&s, cfg, rec, sig).await
         })?)
     };
-    wait_alive(
-        cli_s,
-        topics.alive(service::PLANNER, "default"),
-        "the planner",
-    )
-    .await?;
-    wait_alive(
-        cli_s,
-        topics.alive_any(service::DYNAMICS),
-        "the dynamics service",
-    )
-    .await?;
+    services
+        .unless_failed(wait_alive(
+            cli_s,
+            topics.alive(service::PLANNER, "default"),
+            "the planner",
+        ))
+        .await?;
+    services
+        .unless_failed(wait_alive(
+            cli_s,
+            topics.alive_any(service::DYNAMICS),
+            "the dynamics service",
+        ))
+        .await?;
 
     let mut plant_params = opts.plant.clone();
     plant_params.start = wmra_plant::StartParam::OnGoal;
@@ -420,11 +456,17 @@ async fn run_on(
         };
         let sig = services.shutdown.signal();
         let s = plant_s.clone();
-        AbortOnDrop::new(
-            services.spawn(CONTROL, async move { wmra_plant::run(&s, cfg, sig).await })?,
-        )
+        AbortOnDrop::new(services.spawn_watched("plant", CONTROL, async move {
+            wmra_plant::run(&s, cfg, sig).await
+        })?)
     };
-    wait_alive(cli_s, topics.alive_any(service::PLANT), "the plant").await?;
+    services
+        .unless_failed(wait_alive(
+            cli_s,
+            topics.alive_any(service::PLANT),
+            "the plant",
+        ))
+        .await?;
 
     let corrupter = if opts.faults.is_empty() {
         None
@@ -433,15 +475,7 @@ async fn run_on(
         let mut pubs = Vec::new();
         for f in &opts.faults {
             if let wmra_plant::faults::Kind::Corrupt { topic, bytes } = &f.kind {
-                let key = match topic.as_str() {
-                    "state" => topics.state(),
-                    "torque" => topics.torque(),
-                    "plan" => topics.plan(),
-                    "goal" => topics.goal(),
-                    "event" => topics.event(),
-                    "clock" => topics.clock(),
-                    _ => topics.admission("default"),
-                };
+                let key = topics.named(topic)?;
                 pubs.push((f.clone(), cli.publisher(key).await?, bytes.clone()));
             }
         }
@@ -475,8 +509,13 @@ async fn run_on(
     goal_pub.put(&goal).await?;
     let started = Instant::now();
 
-    let outcome = match tokio::time::timeout(opts.timeout, plant.join()).await {
-        Ok(joined) => joined.context("plant task")??,
+    let outcome = match tokio::time::timeout(
+        opts.timeout,
+        services.unless_failed(async { plant.join().await.context("plant task")? }),
+    )
+    .await
+    {
+        Ok(joined) => joined?,
         Err(_) => {
             cli.event(EventSpec::error(
                 "run_timeout",

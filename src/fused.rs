@@ -1,21 +1,21 @@
-//! `wmra run --fused`: the lockstep co-simulation without the bus. The same pure cores the
-//! services run — the planner's `plan`, the trajectory codec, the dynamics service's active
-//! trajectory and `computed_torque`, the plant's torque check, safe hold, end-of-run test and
-//! RK4 `step_once` — driven by one loop in the lockstep protocol's order (ARCHITECTURE.md):
-//! admission at step 0, then for each step k: the command for state k, the plant's verdict on
-//! it, line k of the record, the end-of-run test, the step to k+1. Its record is byte-identical
-//! to `wmra run`'s and to a multi-process run's for the same options (`tests/fused.rs`), at
-//! about a million steps per second.
+//! `wmra run --fused`: the lockstep co-simulation without the bus: the services' own I/O-free
+//! cores — the plant's [`Clock`], the planner's [`Planner`], the dynamics service's
+//! [`Controller`] — joined by direct calls in the lockstep protocol's order
+//! (ARCHITECTURE.md): the goal admitted at step 0, then for each step k: the admissions of
+//! step k to the planner, state k and the plans to the dynamics service, its command to the
+//! plant, the plant's verdict on it, line k of the record, the plant's end-of-step test, the
+//! step to k+1. No rule of a service is restated here: each decision is the call of the core
+//! that owns it. Its record is byte-identical to `wmra run`'s and to a multi-process run's for
+//! the same options (`tests/fused.rs`).
 
 use std::io::Write;
 
 use wmra_bridge::{Joints, Line};
-use wmra_dynamics::{computed_torque, Gains, Reference};
-use wmra_model::chain::integrator::ChainState;
-use wmra_model::chain::Chain;
-use wmra_model::trajectory::Trajectory;
-use wmra_model::{Vector3, Vector5};
-use wmra_proto::codec::{trajectory_from_proto, trajectory_to_proto};
+use wmra_dynamics::Controller;
+use wmra_model::Vector3;
+use wmra_planner::Planner;
+use wmra_plant::{Clock, StepEnd, TorqueVerdict};
+use wmra_proto::topics::{service, Topics};
 use wmra_proto::v1;
 
 use crate::embedded::{RunOptions, RunReport};
@@ -27,13 +27,14 @@ pub enum FusedError {
     /// A parameter or the goal is out of bounds.
     #[error("{0}")]
     Invalid(String),
-    /// The controller produced a non-finite command (the bus run would stall on it).
-    #[error("step {step}: the dynamics service would publish no command: {field} is not finite")]
-    NonFinite {
+    /// The dynamics service answered a state with no command (e.g. a non-finite torque: the
+    /// bus run would stall on it); its Event says why.
+    #[error("step {step}: the dynamics service published no command: {why}")]
+    NoCommand {
         /// Step.
         step: u64,
-        /// What was not finite.
-        field: &'static str,
+        /// The dynamics service's Event, or what it did instead.
+        why: String,
     },
     /// The integrator failed.
     #[error("integration failed at step {step}: {message}")]
@@ -81,6 +82,10 @@ pub fn run_to(opts: &RunOptions, out: Option<&mut dyn Write>) -> Result<RunRepor
     run_with(opts, out, None).map(|o| o.report)
 }
 
+/// The plant's epoch in a fused run (the bus run's is the wall clock's: it never reaches the
+/// record).
+const EPOCH: u64 = 1;
+
 /// [`run_to`], also handing every recorded line to `observe` (in step order).
 pub fn run_with(
     opts: &RunOptions,
@@ -89,7 +94,10 @@ pub fn run_with(
 ) -> Result<FusedOutput, FusedError> {
     use wmra_bus::ServiceParams as _;
     let started = std::time::Instant::now();
+    let invalid = |e: &dyn std::fmt::Display| FusedError::Invalid(e.to_string());
     let model = &opts.model;
+    let topics = Topics::new(&opts.run_id).map_err(|e| invalid(&format!("--run: {e}")))?;
+    // As the embedded run starts the plant (`embedded::run_on`).
     let plant_model = if opts.goal_options.ignore_limits {
         model.without_limits()
     } else {
@@ -98,79 +106,93 @@ pub fn run_with(
     let mut plant = opts.plant.clone();
     plant.start = wmra_plant::StartParam::OnGoal;
     plant.stop_at_rest = true;
-    plant
-        .validate(&plant_model)
-        .map_err(|e| FusedError::Invalid(e.to_string()))?;
-    opts.planner
-        .validate(model)
-        .map_err(|e| FusedError::Invalid(e.to_string()))?;
-    opts.dynamics
-        .validate(model)
-        .map_err(|e| FusedError::Invalid(e.to_string()))?;
-    let goal = run_goal(opts);
-    // The plant's check of the goal's fields (it would refuse it, and the run never start).
-    wmra_proto::valid::goal(&goal).map_err(|e| FusedError::Invalid(e.to_string()))?;
-    let dt = plant.dt;
-    let gains = opts.dynamics.gains();
+    plant.validate(&plant_model).map_err(|e| invalid(&e))?;
+    opts.planner.validate(model).map_err(|e| invalid(&e))?;
+    opts.dynamics.validate(model).map_err(|e| invalid(&e))?;
     let dof = model.dof();
-    let mut state = plant.initial_state(&plant_model);
-
-    // Step 0 admits the goal: the planner answers from state 0, the dynamics service decodes
-    // the trajectory from its wire form.
-    let start = wmra_planner::Start {
-        t: 0.0,
-        q: state.q,
-        qd: state.qd,
-    };
-    let planned = wmra_planner::plan(model, &opts.planner, &goal, &start);
-    // The rejection as the torque stream carries it: (code, reason).
-    let (trajectory, rejection): (Option<Trajectory>, Option<(String, String)>) = match planned {
-        Ok(p) => {
-            let wire = trajectory_to_proto(&p.trajectory, &p.target_q, dof);
-            match trajectory_from_proto(&wire, dof) {
-                Ok(tr) => (Some(tr), None),
-                Err(e) => (
-                    None,
-                    Some((
-                        "plan_refused".to_string(),
-                        format!(
-                            "the PlanResult from planner \"default\" for goal 1 (step 0) was refused: {e}"
-                        ),
-                    )),
-                ),
-            }
-        }
-        Err(r) => (None, Some((r.code.to_string(), r.reason))),
-    };
-    let end = trajectory.as_ref().map(Trajectory::end_time);
+    let mut clock = Clock::new(plant_model, plant, EPOCH);
+    let mut planner = Planner::new(wmra_planner::Config {
+        topics: topics.clone(),
+        instance: wmra_planner::DEFAULT_PLANNER.to_string(),
+        model: model.clone(),
+        params: opts.planner.clone(),
+    });
+    let mut controller = Controller::new(wmra_dynamics::Config {
+        topics,
+        instance: "main".to_string(),
+        model: model.clone(),
+        params: opts.dynamics.clone(),
+    });
+    let header = wmra_proto::header_in(&format!("{}/main", service::PLANT), EPOCH);
+    // The plant's admission of the goal (it refuses a goal that breaks a field rule).
+    clock.admit(&run_goal(opts)).map_err(|e| invalid(&e))?;
 
     let mut line = Vec::with_capacity(256);
-    let effort = plant_model.effort_limits();
-    let bound: [f64; 5] = std::array::from_fn(|i| plant.torque_bound_factor * effort[i]);
     let mut written = 0u64;
-    let mut k = 0u64;
+    let mut plans = Vec::new();
+    let mut motion_end = None;
     let (success, reason) = loop {
-        let t = k as f64 * dt;
-        // The dynamics service's command for state k.
-        let reference = match &trajectory {
-            Some(tr) => Reference::from(tr.sample(t)),
-            None => Reference::hold(state.q),
+        let k = clock.step();
+        // The admissions of step k go to the planner, its results to the dynamics service
+        // with state k.
+        for (_, a) in clock.admission_messages(&header) {
+            for o in planner.on_admission(&a) {
+                if let wmra_planner::service::Output::Publish(r)
+                | wmra_planner::service::Output::Repeat(r) = o
+                {
+                    plans.push(r);
+                }
+            }
+        }
+        let state = clock.state_message(header.clone());
+        let mut outputs = controller.on_state(&state);
+        for r in plans.drain(..) {
+            outputs.extend(controller.on_plan(&r));
+        }
+        let mut cmd = None;
+        let mut said = Vec::new();
+        for o in outputs {
+            match o {
+                wmra_dynamics::controller::Output::Publish(c) => cmd = Some(c),
+                wmra_dynamics::controller::Output::Event(e) => said.push(e.message.to_string()),
+            }
+        }
+        let Some(cmd) = cmd else {
+            return Err(FusedError::NoCommand {
+                step: k,
+                why: if said.is_empty() {
+                    "nothing (it waits for a plan)".to_string()
+                } else {
+                    said.join("; ")
+                },
+            });
         };
-        let torque = command(model, &gains, &state, &reference)
-            .map_err(|field| FusedError::NonFinite { step: k, field })?;
-        // The plant's verdict: an absurd command gets the safe hold.
-        let applied = if (0..dof).all(|i| torque[i].abs() <= bound[i]) {
-            torque
-        } else {
-            wmra_plant::clock::hold_torque(&plant_model, plant.hold_deceleration, &state)
+        if motion_end.is_none() {
+            // The end of the trajectory the dynamics service follows.
+            motion_end = cmd.reference_end_t;
+        }
+        // The plant's verdict: a refused command gets the safe hold.
+        let applied = match clock.check_torque(&cmd) {
+            TorqueVerdict::Accept(tau) => tau,
+            TorqueVerdict::Refuse(_, hold) => hold,
+            TorqueVerdict::Ignore => {
+                return Err(FusedError::NoCommand {
+                    step: k,
+                    why: format!("its command for step {} was not for this step", cmd.step),
+                })
+            }
         };
         if out.is_some() || observe.is_some() {
+            let s = clock.state();
             let l = Line {
                 step: k,
-                t,
-                q: Joints::new(&state.q, dof),
-                qd: Joints::new(&state.qd, dof),
-                tau: Joints::new(&torque, dof),
+                t: clock.t(),
+                q: Joints::new(&s.q, dof),
+                qd: Joints::new(&s.qd, dof),
+                tau: Joints::from_slice(&cmd.tau).ok_or_else(|| FusedError::NoCommand {
+                    step: k,
+                    why: format!("its command has {} torques", cmd.tau.len()),
+                })?,
             };
             if let Some(w) = out.as_mut() {
                 line.clear();
@@ -183,39 +205,34 @@ pub fn run_with(
             }
         }
         written += 1;
-        // The end-of-run test on the torque stream's goal status.
-        if let Some((code, reason)) = &rejection {
-            break (false, format!("goal 1 was rejected: {reason} ({code})"));
+        if let Some(end) = clock.end_of_step() {
+            debug_assert!(!matches!(end, StepEnd::Stopped), "no STOP in a fused run");
+            break end.verdict();
         }
-        let done = end.is_some_and(|e| t + 1e-12 >= e);
-        if done {
-            let v = wmra_plant::clock::at_rest(&plant, &plant_model, &state, 1, opts.goal, k, t);
-            if let Some(verdict) = v {
-                break verdict;
-            }
-        }
-        if k >= plant.max_steps {
-            break (false, format!("max_steps = {} reached", plant.max_steps));
-        }
-        state = wmra_plant::step_once(&plant_model, &plant, &state, &applied).map_err(|e| {
-            FusedError::Integration {
+        clock
+            .advance(&applied)
+            .map_err(|e| FusedError::Integration {
                 step: k,
                 message: e.to_string(),
-            }
-        })?;
-        k += 1;
+            })?;
     };
     if let Some(w) = out.as_mut() {
         w.flush()?;
     }
+    let state = *clock.state();
     let tool = model.tool_position(&state.q);
     let tool_error = (tool - Vector3::from(opts.goal)).norm();
+    let rejection = if success {
+        None
+    } else {
+        clock.rejection_of_latest()
+    };
     let report = RunReport {
         outcome: wmra_plant::Outcome {
-            last_step: k,
-            t: k as f64 * dt,
+            last_step: clock.step(),
+            t: clock.t(),
             success,
-            reason: reason.clone(),
+            reason,
             missed_deadlines: 0,
             final_state: state,
             rejection: rejection.clone(),
@@ -226,10 +243,7 @@ pub fn run_with(
         recorded_steps: written,
         rejection: rejection.map(|(code, reason)| format!("{reason} ({code})")),
     };
-    Ok(FusedOutput {
-        report,
-        motion_end: end,
-    })
+    Ok(FusedOutput { report, motion_end })
 }
 
 /// Run `opts` fused, writing `opts.record` when set.
@@ -249,26 +263,4 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<RunReport> {
         }
         None => Ok(run_to(opts, None)?),
     }
-}
-
-/// The dynamics service's command (`computed_torque`), or the field that is not finite.
-fn command(
-    model: &Chain,
-    gains: &Gains,
-    s: &ChainState,
-    reference: &Reference,
-) -> Result<Vector5<f64>, &'static str> {
-    let t = computed_torque(model, gains, &s.q, &s.qd, reference);
-    if let Some((field, _, _)) = t.first_non_finite() {
-        return Err(field);
-    }
-    if reference
-        .q
-        .iter()
-        .chain(reference.qd.iter())
-        .any(|x| !x.is_finite())
-    {
-        return Err("the reference");
-    }
-    Ok(t.tau)
 }

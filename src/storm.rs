@@ -1,5 +1,5 @@
 //! A storm client: while a run goes on, publish random bytes and wrong-but-valid messages on a
-//! run's keys at a set rate — the load of issue 14 ("refusals never stall the run"). Every
+//! run's keys at a set rate — the load under which refusals never stall the run. Every
 //! message it sends is one the run must refuse or ignore: random bytes, a wrong schema, NaN
 //! targets and states, goals with id 0 or a duration out of bounds or naming no live planner,
 //! bogus plans, states and admissions of a stale epoch, torques for stale or future steps or
@@ -8,7 +8,7 @@
 //! own epoch at the run's current step (nothing on the bus can tell such a message from the
 //! real one).
 //!
-//! [`Kinds`] picks the keys: everything ([`Kinds::All`], the issue's storm), goals only
+//! [`Kinds`] picks the keys: everything ([`Kinds::All`], the full storm), goals only
 //! ([`Kinds::Goals`]: 1000 goals/s in the soak), torques only ([`Kinds::Torques`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -1,4 +1,4 @@
-//! The paper's future work co-simulated (issue 12): the track round the chair (4 DOF, curved)
+//! The paper's future work co-simulated: the track round the chair (4 DOF, curved)
 //! and the vertical rail (5 DOF) run through all four services, in one process over Zenoh
 //! (`wmra run`), fused, and as separate processes, each taking the model from its file; the
 //! records are byte-identical across the three and the goals are reached within 1 mm. Two

@@ -1,4 +1,4 @@
-//! Load (issue 14 item 6): 8 runs with distinct run ids at once on one Zenoh router, every
+//! Load: 8 runs with distinct run ids at once on one Zenoh router, every
 //! service its own process, each record identical (`wmra diff`) to the same run alone; and
 //! the soak's short form (`wmra bench soak`, the long form is 10^6 steps: BENCHMARKS.md) with a
 //! goal storm beside it: one line per step, memory and rates reported, refusals counted.

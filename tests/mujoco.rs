@@ -23,8 +23,17 @@ fn v4(v: &Value) -> Vector4<f64> {
 fn check(name: &str, model: &Model) {
     let dir = common::scratch(&format!("mujoco-{name}"));
     let urdf = dir.join("wmra.urdf");
-    std::fs::write(&urdf, wmra_model::urdf::to_urdf(model)).expect("write");
-    let states = wmra::bench::random_states(model, 200, 11);
+    let chain = wmra_model::chain::Chain::straight(model.clone());
+    std::fs::write(
+        &urdf,
+        wmra_model::urdf::to_urdf(&chain, None).expect("the straight track has a URDF"),
+    )
+    .expect("write");
+    let four = |v: &wmra_model::Vector5<f64>| Vector4::new(v[0], v[1], v[2], v[3]);
+    let states: Vec<_> = wmra::bench::random_states(&chain, 200, 11)
+        .iter()
+        .map(|(q, qd, u)| (four(q), four(qd), four(u)))
+        .collect();
     let spec = json!({
         "urdf": urdf,
         "states": states.iter().map(|(q, qd, tau)| json!({

@@ -1,10 +1,10 @@
-//! Refusals never stall the run (issue 14 item 7), and the load of item 6, over one Zenoh
+//! Refusals never stall the run (ARCHITECTURE.md, item 8), over one Zenoh
 //! router with every service its own process: a client publishing random bytes and
 //! wrong-but-valid messages on every key of the run at a high rate (`wmra::storm`) while a
 //! goal is sent and the run goes on; the goal is admitted, the run finishes, the record is
 //! identical (`wmra diff`) to a quiet run's, and the refusals are counted in the Events.
 //! Also the goal storm (1000 goals/s) and the torque storm (wrong steps, duplicates, other
-//! runs' epochs) of item 6.
+//! runs' epochs).
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! What a user sees in the real Rerun viewer (issue 13): `wmra run --save` records the paper's
+//! What a user sees in the real Rerun viewer: `wmra run --save` records the paper's
 //! style of motion, `tools/viewer_check.py` renders it with the viewer of `rerun-sdk==0.36.3`
 //! (headless, software Vulkan in CI) at the last step, with the recording's own default
 //! blueprint, and measures the screenshots: the arm's pixels must survive in the full scene
@@ -21,7 +21,7 @@ use std::process::Command;
 
 use common::wmra;
 
-/// The goal of the issue's run.
+/// The goal of the checked run.
 const GOAL: &str = "0.251,0.645,0.175";
 
 fn repo() -> PathBuf {

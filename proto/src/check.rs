@@ -99,6 +99,15 @@ pub fn to_vec3(v: [f64; 3]) -> v1::Vec3 {
     }
 }
 
+/// The longest goal duration, s: a goal's motion lasts `(0, MAX_GOAL_DURATION]`.
+pub const MAX_GOAL_DURATION: f64 = 3600.0;
+
+/// Whether `d` is a goal duration a Goal may carry: finite and in `(0, MAX_GOAL_DURATION]`
+/// (the one bound of `Goal.duration`, `wmra run --duration` and a sweep's `duration`).
+pub fn goal_duration_ok(d: f64) -> bool {
+    d.is_finite() && d > 0.0 && d <= MAX_GOAL_DURATION
+}
+
 /// Check a goal's own fields (not its reachability, which is the planner's job).
 pub fn goal(g: &v1::Goal) -> Result<[f64; 3], FieldError> {
     if g.id == 0 {
@@ -107,10 +116,10 @@ pub fn goal(g: &v1::Goal) -> Result<[f64; 3], FieldError> {
     let target = vec3("Goal.target", g.target.as_ref())?;
     if let Some(d) = g.duration {
         let d = finite("Goal.duration", d)?;
-        if !(d > 0.0 && d <= 3600.0) {
+        if !goal_duration_ok(d) {
             return Err(FieldError::new(
                 "Goal.duration",
-                format!("is {d} s, must be in (0, 3600]"),
+                format!("is {d} s, must be in (0, {MAX_GOAL_DURATION}]"),
             ));
         }
     }

@@ -67,6 +67,26 @@ pub fn is_wildcard(key: &str) -> bool {
     key.contains('*')
 }
 
+/// The run's topics a user may name (a fault script's `corrupt` target, a storm's key), in
+/// the table's order: each maps to one key of [`Topics::named`].
+pub const NAMED: [&str; 7] = [
+    "state",
+    "torque",
+    "plan",
+    "goal",
+    "event",
+    "clock",
+    "admission/default",
+];
+
+/// A topic name that is not in [`NAMED`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("no topic {name:?}: one of {NAMED:?}")]
+pub struct UnknownTopic {
+    /// The name given.
+    pub name: String,
+}
+
 /// All key expressions of one run.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Topics {
@@ -84,6 +104,23 @@ impl Topics {
     /// The run id.
     pub fn run(&self) -> &str {
         &self.run
+    }
+    /// The key of the topic named `name` (one of [`NAMED`]).
+    pub fn named(&self, name: &str) -> Result<String, UnknownTopic> {
+        Ok(match name {
+            "state" => self.state(),
+            "torque" => self.torque(),
+            "plan" => self.plan(),
+            "goal" => self.goal(),
+            "event" => self.event(),
+            "clock" => self.clock(),
+            "admission/default" => self.admission("default"),
+            other => {
+                return Err(UnknownTopic {
+                    name: other.to_string(),
+                })
+            }
+        })
     }
     fn key(&self, topic: &str) -> String {
         format!("wmra/{}/{}", self.run, topic)

@@ -37,9 +37,13 @@ def require(module: str, what: str, hint: str):
 
 def wmra_bin(what: str) -> str:
     """The `wmra` binary: $WMRA_BIN (the Rust test sets it), else the cargo build in
-    $CARGO_TARGET_DIR or target/, else `wmra` on PATH."""
+    $CARGO_TARGET_DIR or target/ (or ~/.cache/wmra-target, .ci/run's default), else `wmra` on
+    PATH."""
     target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
-    for c in (os.environ.get("WMRA_BIN"), target / "debug" / "wmra", shutil.which("wmra")):
+    # .ci/run's default build directory when none is set.
+    cache = Path.home() / ".cache" / "wmra-target"
+    for c in (os.environ.get("WMRA_BIN"), target / "debug" / "wmra", cache / "debug" / "wmra",
+              shutil.which("wmra")):
         if c and Path(c).is_file():
             return str(c)
     missing(what, "no wmra binary (WMRA_BIN unset, none in the cargo target dir or on PATH)",

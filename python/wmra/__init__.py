@@ -6,7 +6,9 @@
   the bus and keeps the contract (headers, epochs, repeats, the history queryable, the
   liveliness token, clean shutdown).
 - :mod:`wmra.trajectory`: segments from numpy coefficients (cubic Hermite pieces).
-- :mod:`wmra.arm`: the default arm's forward and closed-form inverse kinematics.
+- :mod:`wmra.arm`: the arm's forward and closed-form inverse kinematics: the default model's
+  constants and functions, and :class:`wmra.arm.Arm` for any model file (the track round the
+  chair, the vertical rail: 4 or 5 DOF).
 - :mod:`wmra.topics`: the key expressions.
 
 The contract end to end is docs/planners.md.

@@ -437,7 +437,7 @@ fn text_targets(model: &Chain) -> Vec<Target> {
         .map(|s| s.as_bytes().to_vec())
         .collect(),
         check: Box::new(move |b| {
-            crate::model_cmd::answer(m.model(), &text(b))
+            crate::model_cmd::answer(&m, &text(b))
                 .get("error")
                 .is_none()
         }),

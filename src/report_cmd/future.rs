@@ -32,8 +32,9 @@ pub(super) fn chair_chain(model: &Model, rail: bool) -> anyhow::Result<Chain> {
         .context("the report's model on the track round the chair")
 }
 
-/// The workspace table and clouds (no run yet: [`Future::corner`] is `None`).
-pub(super) fn workspace(model: &Model, cell: f64) -> anyhow::Result<Future> {
+/// The workspace table and clouds (no run yet: [`Future::corner`] is `None`); `own`: the
+/// report's model file when it has a track of its own, an extra row (no cloud).
+pub(super) fn workspace(model: &Model, own: Option<&Chain>, cell: f64) -> anyhow::Result<Future> {
     let chair = Chair::default();
     let straight = Chain::straight(model.clone());
     let round = chair_chain(model, false)?;
@@ -43,7 +44,7 @@ pub(super) fn workspace(model: &Model, cell: f64) -> anyhow::Result<Future> {
     wide.limits.position[1] = Range::new(-90f64.to_radians(), 90f64.to_radians());
     let wide = Model::new(wide).context("theta2 widened to [-90, 90] deg")?;
     let wide_railed = chair_chain(&wide, true)?;
-    let rows = [
+    let mut rows = vec![
         (
             "fixed",
             "fixed base (s = 0)",
@@ -74,6 +75,15 @@ pub(super) fn workspace(model: &Model, cell: f64) -> anyhow::Result<Future> {
             false,
         ),
     ];
+    if let Some(c) = own {
+        rows.push((
+            "model_file",
+            "the model file's own track (and rail)",
+            c,
+            BaseSet::Chain,
+            false,
+        ));
+    }
     let mut out_rows = Vec::new();
     let mut clouds = Vec::new();
     for (key, name, chain, base, keep) in rows {

@@ -166,9 +166,16 @@ fn progress_bar() -> ProgressBar {
 /// Write the report.
 pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
     args.validate()?;
-    let model = args.model.load()?;
+    // The paper's sections (Fig. 4-12) are of the file's arm on the paper's straight track;
+    // a file with a `[track]` (and a `[rail]`) adds its own row to the Fig. 13 section.
+    let chain = args.model.load()?;
+    let model = chain.model().clone();
     let model_source = match &args.model.config {
-        Some(p) => format!("`{}`", p.display()),
+        Some(p) if chain.is_straight() => format!("`{}`", p.display()),
+        Some(p) => format!(
+            "`{}` (its arm; Fig. 4-12 put it on the paper's straight track, its own track is a row of the Fig. 13 table)",
+            p.display()
+        ),
         None => "default (Table 2 geometry and limits, our inertial estimates)".to_string(),
     };
     let out = args.out.clone();
@@ -248,7 +255,8 @@ pub async fn run(args: &ReportArgs) -> anyhow::Result<()> {
     let future = {
         let m = model.clone();
         let cell = args.chain_cell;
-        tokio::task::spawn_blocking(move || future::workspace(&m, cell))
+        let own = (!chain.is_straight()).then(|| chain.clone());
+        tokio::task::spawn_blocking(move || future::workspace(&m, own.as_ref(), cell))
             .await
             .context("chain workspace task")?
     };

@@ -20,7 +20,7 @@ pub(super) fn v4(q: &Vector5<f64>) -> Vector4<f64> {
     Vector4::new(q[0], q[1], q[2], q[3])
 }
 
-/// Today's joint vector in the services' five slots (z_b = 0).
+/// A 4-DOF joint vector in the services' five slots (z_b = 0).
 pub(super) fn v5(q: &Vector4<f64>) -> Vector5<f64> {
     Vector5::new(q[0], q[1], q[2], q[3], 0.0)
 }

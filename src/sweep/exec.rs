@@ -5,7 +5,7 @@ use std::io::Write;
 use std::time::Instant;
 
 use wmra_bridge::Line;
-use wmra_model::{Model, RigidBody, NDOF};
+use wmra_model::{Model, RigidBody};
 use wmra_proto::v1;
 
 use super::spec::{PathName, PolicyName, RunSpec};
@@ -28,10 +28,10 @@ pub struct Row {
     /// From the end of the planned motion to the first step from which the arm stays at
     /// rest to the end of the run, s (None: no motion, or not at rest at the end).
     pub settle: Option<f64>,
-    /// Largest |tau_i| recorded, per coordinate (N·m, N·m, N·m, N).
-    pub peak_tau: Option<[f64; NDOF]>,
+    /// Largest |tau_i| recorded, per coordinate of the run's model (N·m, N·m, N·m, N(, N)).
+    pub peak_tau: Option<Vec<f64>>,
     /// The same as a fraction of the model's effort limits.
-    pub peak_fraction: Option<[f64; NDOF]>,
+    pub peak_fraction: Option<Vec<f64>>,
     /// Σ over integrated steps of Σ_i |tau_i · qd_i| · dt, J.
     pub energy: Option<f64>,
     /// Duration of the planned motion, s (None: no plan).
@@ -67,13 +67,15 @@ pub fn options(spec: &RunSpec) -> Result<RunOptions, String> {
     let mut o = RunOptions::new(goal);
     o.duration = l.duration;
     o.via = l.via.clone().unwrap_or_default();
-    let policy = match (l.track_policy, l.track_position) {
+    let policy = match (l.track_policy, l.track_position.or(l.rail_position)) {
         (Some(PolicyName::Fixed), _) | (None, Some(_)) => v1::TrackPolicy::Fixed,
         (Some(PolicyName::Nearest), _) | (None, None) => v1::TrackPolicy::Nearest,
         (Some(PolicyName::Manipulability), _) => v1::TrackPolicy::Manipulability,
     };
-    if policy == v1::TrackPolicy::Fixed && l.track_position.is_none() {
-        return Err("track_policy = \"fixed\" needs track_position (m)".into());
+    if policy == v1::TrackPolicy::Fixed && l.track_position.is_none() && l.rail_position.is_none() {
+        return Err(
+            "track_policy = \"fixed\" needs track_position (m) or rail_position (m)".into(),
+        );
     }
     o.goal_options = v1::GoalOptions {
         ignore_limits: l.ignore_limits.unwrap_or(false),
@@ -88,7 +90,11 @@ pub fn options(spec: &RunSpec) -> Result<RunOptions, String> {
             Some(PathName::Quintic) => v1::PathKind::Quintic,
             Some(PathName::Cubic) | None => v1::PathKind::Cubic,
         } as i32,
-        rail_position: None,
+        rail_position: if policy == v1::TrackPolicy::Fixed {
+            l.rail_position
+        } else {
+            None
+        },
     };
     let base = spec.model.clone().unwrap_or_default();
     o.model = match l.payload {
@@ -136,7 +142,7 @@ pub fn with_payload(model: &Model, kg: f64) -> Result<Model, wmra_model::ModelEr
 struct Meter {
     dt: f64,
     rest: f64,
-    peak: [f64; NDOF],
+    peak: Vec<f64>,
     energy: f64,
     /// The last line's power, added once the step after it is integrated.
     pending: f64,
@@ -146,11 +152,11 @@ struct Meter {
 }
 
 impl Meter {
-    fn new(dt: f64, rest: f64) -> Self {
+    fn new(dt: f64, rest: f64, dof: usize) -> Self {
         Self {
             dt,
             rest,
-            peak: [0.0; NDOF],
+            peak: vec![0.0; dof],
             energy: 0.0,
             pending: 0.0,
             lines: 0,
@@ -161,7 +167,7 @@ impl Meter {
         self.energy += self.pending;
         let mut power = 0.0;
         let mut vmax: f64 = 0.0;
-        for i in 0..NDOF {
+        for i in 0..self.peak.len().min(l.dof()) {
             self.peak[i] = self.peak[i].max(l.tau[i].abs());
             power += (l.tau[i] * l.qd[i]).abs();
             vmax = vmax.max(l.qd[i].abs());
@@ -199,8 +205,8 @@ pub fn run_options(
     record: Option<&mut dyn Write>,
     started: Instant,
 ) -> std::io::Result<Row> {
-    let effort = opts.model.model().limits().effort;
-    let mut meter = Meter::new(opts.plant.dt, opts.plant.rest_velocity);
+    let effort = opts.model.effort_limits();
+    let mut meter = Meter::new(opts.plant.dt, opts.plant.rest_velocity, opts.model.dof());
     let mut observe = |l: &Line| meter.observe(l);
     let out = fused::run_with(opts, record, Some(&mut observe));
     let mut row = match out {
@@ -230,8 +236,8 @@ pub fn run_options(
         Err(e) => Row::failed(index, e.to_string(), 0.0),
     };
     if meter.lines > 0 {
+        row.peak_fraction = Some(meter.peak.iter().zip(effort).map(|(p, e)| p / e).collect());
         row.peak_tau = Some(meter.peak);
-        row.peak_fraction = Some(std::array::from_fn(|i| meter.peak[i] / effort[i]));
         row.energy = Some(meter.energy);
         if row.steps.is_none() {
             row.steps = Some(meter.lines - 1);

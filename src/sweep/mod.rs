@@ -29,7 +29,8 @@
 //! | `via` | list of tool via points [x, y, z], m (≤ 64) | `--via` (repeated) |
 //! | `path` | `"cubic"` or `"quintic"` | `--path` |
 //! | `track_policy` | `"nearest"`, `"fixed"`, `"manipulability"`; omitted: `fixed` when `track_position` is set, else `nearest` | `--track-policy` |
-//! | `track_position` | y_b of the `fixed` policy, m (ignored by the others) | `--track` |
+//! | `track_position` | y_b (or s on a `[track]`) of the `fixed` policy, m (ignored by the others) | `--track` |
+//! | `rail_position` | z_b on a model with a `[rail]`, m (omitted: the planner's choice) | `--rail` |
 //! | `ignore_limits` | solve and simulate without limits | `--ignore-limits` |
 //! | `timing` | `"velocity"` or `"torque"` (goals without a duration) | `--planner-params` `timing` |
 //! | `natural_frequency` | critically damped gains w, (0, 10⁴] rad/s: kp = w², kd = 2w | `--dynamics-params` `kp`, `kd` |
@@ -69,7 +70,8 @@
 //!   goal), `settle_s` (from the end of the planned motion to the first step from which every
 //!   |qd_i| ≤ the plant's `rest_velocity` up to the end of the run; empty when there is no plan
 //!   or the arm is not at rest at the end), `peak_tau_theta{1,2,3}_nm`, `peak_f_y_b_n` (largest
-//!   recorded |tau_i|, the command), `energy_j` (Σ over integrated steps k of
+//!   recorded |tau_i|, the command; the fourth is the force along the track, y_b or s), and
+//!   `peak_f_z_b_n` (the rail's force) when a run's model has a `[rail]`, `energy_j` (Σ over integrated steps k of
 //!   Σ_i |tau_i qd_i| dt: the work of the four actuators, counted positive whether they drive
 //!   or brake), `motion_s` (planned motion duration), `wall_ms` (this run's wall time).
 //! - `summary.png`: final error (log), peak |tau| over the effort limit, settle time, against

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use wmra_model::{JOINT_NAMES, NDOF};
+
 use wmra_report::font::FAMILY;
 
 use super::exec::Row;
@@ -42,19 +42,35 @@ fn opt(v: Option<f64>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
 }
 
-/// The header line.
-pub fn header(swept: &[&str]) -> String {
+/// The column of the rail's peak force, after `peak_f_y_b_n`, when a run has a 5-DOF model.
+pub const RAIL_MEASURE: &str = "peak_f_z_b_n";
+
+/// The measurement columns for a sweep whose largest model has `dof` coordinates.
+fn measures(dof: usize) -> Vec<&'static str> {
+    let mut m = MEASURES.to_vec();
+    if dof > 4 {
+        let at = m
+            .iter()
+            .position(|c| *c == "peak_f_y_b_n")
+            .map_or(m.len(), |i| i + 1);
+        m.insert(at, RAIL_MEASURE);
+    }
+    m
+}
+
+/// The header line; `dof`: the largest DOF count of the sweep's models (4 or 5).
+pub fn header(swept: &[&str], dof: usize) -> String {
     let mut cols = vec!["index".to_string()];
     for k in swept {
         cols.extend(Layer::column_names(k));
     }
-    cols.extend(MEASURES.iter().map(|m| m.to_string()));
+    cols.extend(measures(dof).iter().map(|m| m.to_string()));
     cols.join(",")
 }
 
 /// One row: the run's value of each swept key (merged over `[base]`), then its measurements.
 /// The reason is always quoted.
-pub fn line(spec: &RunSpec, swept: &[&str], r: &Row) -> String {
+pub fn line(spec: &RunSpec, swept: &[&str], r: &Row, dof: usize) -> String {
     let mut cells = vec![r.index.to_string()];
     for k in swept {
         cells.extend(spec.layer.cells(k).iter().map(|c| field(c)));
@@ -64,8 +80,8 @@ pub fn line(spec: &RunSpec, swept: &[&str], r: &Row) -> String {
     cells.push(r.steps.map(|s| s.to_string()).unwrap_or_default());
     cells.push(opt(r.final_error));
     cells.push(opt(r.settle));
-    for i in 0..NDOF {
-        cells.push(opt(r.peak_tau.map(|p| p[i])));
+    for i in 0..dof.max(4) {
+        cells.push(opt(r.peak_tau.as_ref().and_then(|p| p.get(i).copied())));
     }
     cells.push(opt(r.energy));
     cells.push(opt(r.motion));
@@ -80,18 +96,36 @@ pub fn write_csv(
     swept: &[&str],
     rows: &[Row],
 ) -> std::io::Result<()> {
-    writeln!(w, "{}", header(swept))?;
+    let dof = dof_of(runs);
+    writeln!(w, "{}", header(swept, dof))?;
     for (spec, r) in runs.iter().zip(rows) {
-        writeln!(w, "{}", line(spec, swept, r))?;
+        writeln!(w, "{}", line(spec, swept, r, dof))?;
     }
     w.flush()
 }
 
-const JOINT: [RGBColor; 4] = [
+/// The largest DOF count of the runs' models (the default model: 4).
+pub fn dof_of(runs: &[RunSpec]) -> usize {
+    runs.iter()
+        .map(|r| r.model.as_ref().map_or(4, |m| m.dof()))
+        .max()
+        .unwrap_or(4)
+}
+
+const JOINT: [RGBColor; 5] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+];
+/// The legend names of the coordinates (the rail's z_b after the model's four).
+const JOINT_LABELS: [&str; 5] = [
+    wmra_model::JOINT_NAMES[0],
+    wmra_model::JOINT_NAMES[1],
+    wmra_model::JOINT_NAMES[2],
+    wmra_model::JOINT_NAMES[3],
+    "z_b",
 ];
 const OK: RGBColor = RGBColor(31, 119, 180);
 const FAILED: RGBColor = RGBColor(214, 39, 40);
@@ -170,8 +204,8 @@ pub fn write_figure(path: &Path, title: &str, rows: &[Row]) -> Res {
     // Peak |tau| / effort limit.
     let (_, hi) = bounds(
         rows.iter()
-            .filter_map(|r| r.peak_fraction)
-            .flat_map(|p| p.into_iter()),
+            .filter_map(|r| r.peak_fraction.as_ref())
+            .flat_map(|p| p.iter().copied()),
         (0.0, 1.0),
     );
     // Scaled to the data; the limit (1) drawn when it is in range.
@@ -200,13 +234,20 @@ pub fn write_figure(path: &Path, title: &str, rows: &[Row]) -> Res {
             .label("limit")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREY));
         }
-        for (i, color) in JOINT.iter().enumerate() {
+        let dof = rows
+            .iter()
+            .filter_map(|r| r.peak_fraction.as_ref().map(Vec::len))
+            .max()
+            .unwrap_or(4);
+        for (i, color) in JOINT.iter().enumerate().take(dof) {
             let color = *color;
             c.draw_series(rows.iter().filter_map(|r| {
                 r.peak_fraction
-                    .map(|p| Circle::new((r.index as f64, p[i]), 3, color.filled()))
+                    .as_ref()
+                    .and_then(|p| p.get(i))
+                    .map(|p| Circle::new((r.index as f64, *p), 3, color.filled()))
             }))?
-            .label(JOINT_NAMES[i])
+            .label(JOINT_LABELS[i])
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
         }
         legend(&mut c)?;

@@ -175,8 +175,10 @@ keys! {
     path: PathName,
     /// How y_b is chosen (omitted: `fixed` when `track_position` is set, else `nearest`).
     track_policy: PolicyName,
-    /// y_b for the `fixed` policy, m.
+    /// y_b (or s round the chair) for the `fixed` policy, m.
     track_position: f64,
+    /// z_b of a model with a `[rail]`, m (omitted: the planner's choice).
+    rail_position: f64,
     /// Solve and simulate without joint and track limits.
     ignore_limits: bool,
     /// Timing of a goal without a duration.
@@ -329,17 +331,6 @@ impl Sweep {
                 path: p.display().to_string(),
                 message: e.to_string(),
             })?;
-            if m.dof() != 4 {
-                return Err(SpecError::Model {
-                    run,
-                    source_: src.to_string(),
-                    path: p.display().to_string(),
-                    message: format!(
-                        "has {} DOF (a [rail]): a sweep runs 4-DOF models (the straight track or a [track]); run a 5-DOF model with `wmra run --model`",
-                        m.dof()
-                    ),
-                });
-            }
             models.insert(p.clone(), m);
             Ok(())
         };
@@ -480,7 +471,7 @@ fn check_values(l: &Layer) -> Result<(), Bad> {
         }
     }
     if let Some(d) = l.duration {
-        if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
+        if !wmra_proto::check::goal_duration_ok(d) {
             return Err(bad("duration", d, "in (0, 3600] s"));
         }
     }
@@ -499,6 +490,11 @@ fn check_values(l: &Layer) -> Result<(), Bad> {
     if let Some(y) = l.track_position {
         if !(y.is_finite() && y.abs() <= 100.0) {
             return Err(bad("track_position", y, "finite and within ±100 m"));
+        }
+    }
+    if let Some(z) = l.rail_position {
+        if !(z.is_finite() && z.abs() <= 100.0) {
+            return Err(bad("rail_position", z, "finite and within ±100 m"));
         }
     }
     if let Some(w) = l.natural_frequency {

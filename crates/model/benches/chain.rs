@@ -1,5 +1,5 @@
 //! Criterion benches of the chain's kernels (track round the chair, with and without the rail;
-//! today's straight track through the same API) on seeded random in-limit states.
+//! the straight 4-DOF track through the same API) on seeded random in-limit states.
 //!
 //! `cargo bench -p wmra-model --bench chain`
 

@@ -1,4 +1,4 @@
-//! The workspace figures of the issue: reachable volume with a fixed base, on today's straight
+//! The workspace figures of the chain: reachable volume with a fixed base, on the straight
 //! track, on the track round the chair, and round the chair with the rail; the floor's
 //! reachable area and the user's mouth (chair frame: `docs/model.md`).
 //!

@@ -18,8 +18,9 @@
 //!   "path in the Z direction"), `q = [theta1, theta2, theta3, s(, z_b)]`: FK, Jacobian, IK with
 //!   the redundancy over `(s, z_b)` ([`chain::ik`]), dynamics ([`chain::dynamics`], checked by
 //!   the independent Newton-Euler [`chain::rnea`]), RK4 and end stops ([`chain::integrator`]),
-//!   reachable volumes and the reach of the floor and the mouth ([`chain::workspace`]). Today's
-//!   straight track without a rail is the special case and runs today's code bit for bit.
+//!   reachable volumes and the reach of the floor and the mouth ([`chain::workspace`]). The
+//!   straight track without a rail is the special case and runs the straight-track closed forms
+//!   bit for bit.
 
 pub mod chain;
 pub mod dynamics;

@@ -10,7 +10,7 @@
 //! the direction of travel), i.e. `R_0B = Rz(phi)` with `phi = psi - pi/2`. Why: the carriage
 //! is clamped to the rail, so the turntable turns with it; the joint limits of theta1 (Table 2:
 //! 0..180°, i.e. from x_B through the direction of travel to -x_B) then mean the same thing
-//! relative to the chair everywhere along the path. On today's straight track along +y0,
+//! relative to the chair everywhere along the path. On the straight track along +y0,
 //! `psi = 90°`, `phi = 0` and `0T_B = Dy(s)`, eq. 2 exactly. On a chain run counter-clockwise
 //! round the chair (seen from above) `x_B` points outward, away from the seat, and theta1 = 180°
 //! over the seat.
@@ -198,8 +198,8 @@ pub struct Track {
 }
 
 impl Default for Track {
-    /// Today's straight track: the line through frame 0's origin along +y0 with `s = y_b`,
-    /// unbounded (the model's `limits.track_m` bounds it).
+    /// The straight track (the paper's): the line through frame 0's origin along +y0 with
+    /// `s = y_b`, unbounded (the model's `limits.track_m` bounds it).
     fn default() -> Self {
         Self {
             pieces: vec![Piece::Line {
@@ -371,7 +371,7 @@ impl Track {
         &self.pieces
     }
     /// True for the straight track through the origin along +y0 (`s = y_b`, eq. 2): the chain
-    /// then uses today's closed forms.
+    /// then uses the straight track's closed forms ([`crate::kinematics`], [`crate::dynamics`]).
     pub fn is_straight_y(&self) -> bool {
         self.straight_y
     }

@@ -26,7 +26,9 @@
 //! plain boxes, cylinders and spheres. Numbers are printed in Rust's shortest round-trip form,
 //! so parsing them back gives the model's values bit for bit.
 
-use crate::model::{Model, RigidBody, THETA1, THETA2, THETA3, Y_B};
+use crate::chain::{Chain, S};
+use crate::model::{Range, RigidBody, THETA1, THETA2, THETA3, Y_B};
+use crate::track::Piece;
 use std::fmt::Write as _;
 
 /// Limit used for an unbounded prismatic joint, m (URDF needs numbers).
@@ -102,18 +104,186 @@ fn joint(
     let _ = writeln!(out, "  </joint>");
 }
 
-/// The model as a URDF document (see the module docs for the tree, frames and inertials).
-pub fn to_urdf(m: &Model) -> String {
+/// The track drawn on `chair`: a bar along each line of it (on the straight track along +y0,
+/// along the range of `y_b`, 6 cm past each end; 1 m round the origin when unbounded). Arcs are
+/// not drawn (URDF has no curved primitive).
+fn track_visuals(out: &mut String, c: &Chain) {
+    if c.track().is_straight_y() {
+        let track = c.position_limits()[S];
+        let (mid, len) = if track.min.is_finite() && track.max.is_finite() {
+            (track.mid(), track.span() + 0.12)
+        } else {
+            (0.0, 1.0)
+        };
+        visual(
+            out,
+            [0.0, mid, -0.05],
+            [0.0; 3],
+            &format!("<box size=\"0.04 {len} 0.02\"/>"),
+            "rail",
+        );
+        return;
+    }
+    for p in c.track().pieces() {
+        if let Piece::Line {
+            length,
+            start,
+            cos_phi,
+            sin_phi,
+            ..
+        } = p
+        {
+            // The bar's centre: start + (length / 2) t, t = (-sin phi, cos phi).
+            let h = 0.5 * length;
+            visual(
+                out,
+                [start.x - h * sin_phi, start.y + h * cos_phi, -0.05],
+                [0.0, 0.0, sin_phi.atan2(*cos_phi)],
+                &format!("<box size=\"0.04 {length} 0.02\"/>"),
+                "rail",
+            );
+        }
+    }
+}
+
+/// Why a chain has no URDF of the asked form.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum UrdfError {
+    /// A track with arcs has no URDF joint that follows it.
+    #[error(
+        "the track has {arcs} arc(s): a URDF joint cannot follow a curved track; export the chain with its base fixed at arc length S with --track S (S in [{min}, {max}] m)"
+    )]
+    CurvedTrack {
+        /// Arcs in the track.
+        arcs: usize,
+        /// Lowest `s`, m.
+        min: f64,
+        /// Highest `s`, m.
+        max: f64,
+    },
+    /// The fixed base lies outside the track's range.
+    #[error("--track {value}: must be in [{min}, {max}] m (the range of s)")]
+    TrackOutOfRange {
+        /// The asked arc length, m.
+        value: f64,
+        /// Lowest `s`, m.
+        min: f64,
+        /// Highest `s`, m.
+        max: f64,
+    },
+}
+
+/// How the carriage hangs from `chair`.
+enum Mount {
+    /// A prismatic joint along a straight track: the joint's name, its origin (start point and
+    /// yaw), the range of `s`.
+    Slide {
+        name: &'static str,
+        start: [f64; 2],
+        yaw: f64,
+        range: Range,
+    },
+    /// A fixed joint at one point of the track (`P(s)`, yaw `phi(s)`).
+    Fixed { at: [f64; 2], yaw: f64 },
+}
+
+/// The chain as a URDF document (see the module docs for the tree, frames and inertials).
+///
+/// - The straight track along +y0 without a rail is the table above (joint `y_b`).
+/// - A track of lines only (a G1 chain of lines is one straight line) is a prismatic joint `s`
+///   whose origin is the track's start, turned by the carriage's yaw, axis `0 1 0` (the
+///   tangent `y_B`).
+/// - A track with arcs has no URDF joint: `track = Some(S)` exports the chain with the carriage
+///   fixed at arc length `S` (joint `track_mount`, origin `P(S)`, yaw `phi(S)`); without it the
+///   export is refused ([`UrdfError::CurvedTrack`]). `Some(S)` works on any track.
+/// - A rail is a prismatic joint `z_b` (axis `0 0 1`) from `carriage` to the link `slider`
+///   (the slider's inertial), which carries `theta1`.
+pub fn to_urdf(c: &Chain, track: Option<f64>) -> Result<String, UrdfError> {
+    let lim = c.position_limits()[S];
+    let mount = match track {
+        Some(s) => {
+            if !(s.is_finite() && s >= lim.min && s <= lim.max) {
+                return Err(UrdfError::TrackOutOfRange {
+                    value: s,
+                    min: lim.min,
+                    max: lim.max,
+                });
+            }
+            let t = c.track_point(s);
+            Mount::Fixed {
+                at: [t.p.x, t.p.y],
+                yaw: t.phi(),
+            }
+        }
+        None => {
+            let pieces = c.track().pieces();
+            let arcs = pieces
+                .iter()
+                .filter(|p| matches!(p, Piece::Arc { .. }))
+                .count();
+            if arcs > 0 {
+                return Err(UrdfError::CurvedTrack {
+                    arcs,
+                    min: lim.min,
+                    max: lim.max,
+                });
+            }
+            match pieces.first() {
+                Some(Piece::Line {
+                    start,
+                    cos_phi,
+                    sin_phi,
+                    ..
+                }) if !c.track().is_straight_y() => Mount::Slide {
+                    name: "s",
+                    start: [start.x, start.y],
+                    yaw: sin_phi.atan2(*cos_phi),
+                    range: lim,
+                },
+                _ => Mount::Slide {
+                    name: "y_b",
+                    start: [0.0, 0.0],
+                    yaw: 0.0,
+                    range: lim,
+                },
+            }
+        }
+    };
+    Ok(write(c, &mount))
+}
+
+fn write(c: &Chain, mount: &Mount) -> String {
+    let m = c.model();
     let g = m.geometry();
     let lim = m.limits();
     let b = m.bodies();
     let mut out = String::new();
     let _ = writeln!(out, "<?xml version=\"1.0\"?>");
-    let _ = writeln!(
-        out,
-        "<!-- wmra: 3R arm on a linear track (y_b along y of frame 0), modified DH frames. \
-         Generated by wmra_model::urdf::to_urdf; SI units. -->"
-    );
+    match (mount, c.rail()) {
+        (Mount::Slide { name: "y_b", .. }, None) => {
+            let _ = writeln!(
+                out,
+                "<!-- wmra: 3R arm on a linear track (y_b along y of frame 0), modified DH frames. \
+                 Generated by wmra_model::urdf::to_urdf; SI units. -->"
+            );
+        }
+        _ => {
+            let track = match mount {
+                Mount::Slide { name, .. } => format!("a linear track ({name})"),
+                Mount::Fixed { .. } => "a fixed point of its track".to_string(),
+            };
+            let rail = if c.rail().is_some() {
+                ", a vertical rail (z_b)"
+            } else {
+                ""
+            };
+            let _ = writeln!(
+                out,
+                "<!-- wmra: 3R arm on {track}{rail}, modified DH frames. \
+                 Generated by wmra_model::urdf::to_urdf; SI units. -->"
+            );
+        }
+    }
     let _ = writeln!(out, "<robot name=\"wmra\">");
     for (name, rgba) in [
         ("rail", "0.35 0.35 0.38 1"),
@@ -128,21 +298,8 @@ pub fn to_urdf(m: &Model) -> String {
         );
     }
 
-    let track = lim.position[Y_B];
-    let finite_track = track.min.is_finite() && track.max.is_finite();
-    let (rail_mid, rail_len) = if finite_track {
-        (track.mid(), track.span() + 0.12)
-    } else {
-        (0.0, 1.0)
-    };
     let _ = writeln!(out, "  <link name=\"chair\">");
-    visual(
-        &mut out,
-        [0.0, rail_mid, -0.05],
-        [0.0; 3],
-        &format!("<box size=\"0.04 {rail_len} 0.02\"/>"),
-        "rail",
-    );
+    track_visuals(&mut out, c);
     let _ = writeln!(out, "  </link>");
 
     let angle_limit = |i: usize| {
@@ -157,34 +314,41 @@ pub fn to_urdf(m: &Model) -> String {
             "continuous"
         }
     };
-    let track_range = if finite_track {
-        (track.min, track.max)
-    } else {
-        (
-            if track.min.is_finite() {
-                track.min
-            } else {
-                -UNBOUNDED_TRACK
-            },
-            if track.max.is_finite() {
-                track.max
-            } else {
-                UNBOUNDED_TRACK
-            },
-        )
-    };
+    let bounded = |x: f64| x.clamp(-UNBOUNDED_TRACK, UNBOUNDED_TRACK);
 
-    joint(
-        &mut out,
-        "y_b",
-        "prismatic",
-        "chair",
-        "carriage",
-        [0.0; 3],
-        [0.0; 3],
-        Some([0.0, 1.0, 0.0]),
-        Some((Some(track_range), lim.effort[Y_B], lim.velocity[Y_B])),
-    );
+    match mount {
+        Mount::Slide {
+            name,
+            start,
+            yaw,
+            range,
+        } => joint(
+            &mut out,
+            name,
+            "prismatic",
+            "chair",
+            "carriage",
+            [start[0], start[1], 0.0],
+            [0.0, 0.0, *yaw],
+            Some([0.0, 1.0, 0.0]),
+            Some((
+                Some((bounded(range.min), bounded(range.max))),
+                lim.effort[Y_B],
+                lim.velocity[Y_B],
+            )),
+        ),
+        Mount::Fixed { at, yaw } => joint(
+            &mut out,
+            "track_mount",
+            "fixed",
+            "chair",
+            "carriage",
+            [at[0], at[1], 0.0],
+            [0.0, 0.0, *yaw],
+            None,
+            None,
+        ),
+    }
     let _ = writeln!(out, "  <link name=\"carriage\">");
     inertial(&mut out, &b.carriage);
     visual(
@@ -196,11 +360,43 @@ pub fn to_urdf(m: &Model) -> String {
     );
     let _ = writeln!(out, "  </link>");
 
+    let arm_root = match c.rail() {
+        None => "carriage",
+        Some(rail) => {
+            joint(
+                &mut out,
+                "z_b",
+                "prismatic",
+                "carriage",
+                "slider",
+                [0.0; 3],
+                [0.0; 3],
+                Some([0.0, 0.0, 1.0]),
+                Some((
+                    Some((rail.range.min, rail.range.max)),
+                    rail.effort,
+                    rail.velocity,
+                )),
+            );
+            let _ = writeln!(out, "  <link name=\"slider\">");
+            inertial(&mut out, &rail.slider);
+            visual(
+                &mut out,
+                rail.slider.com,
+                [0.0; 3],
+                "<box size=\"0.08 0.08 0.04\"/>",
+                "rail",
+            );
+            let _ = writeln!(out, "  </link>");
+            "slider"
+        }
+    };
+
     joint(
         &mut out,
         "theta1",
         kind(THETA1),
-        "carriage",
+        arm_root,
         "turntable",
         [0.0, 0.0, g.d1],
         [0.0; 3],
@@ -314,7 +510,7 @@ pub fn to_urdf(m: &Model) -> String {
 mod tests {
     use super::*;
     use crate::kinematics::{frames, tool_transform};
-    use crate::model::{ModelParams, JOINT_NAMES, NDOF};
+    use crate::model::{Model, ModelParams, JOINT_NAMES, NDOF};
     use nalgebra::{Matrix4, Rotation3, Translation3, Unit, Vector3, Vector4};
     use proptest::prelude::*;
     use proptest::test_runner::{Config, RngAlgorithm, RngSeed};
@@ -328,6 +524,10 @@ mod tests {
             failure_persistence: None,
             ..Config::default()
         }
+    }
+
+    fn urdf_of(m: &Model) -> String {
+        to_urdf(&Chain::straight(m.clone()), None).expect("the straight track has a URDF")
     }
 
     fn nums(s: &str) -> Vec<f64> {
@@ -426,7 +626,7 @@ mod tests {
             q in (-3.2..3.2, -3.2..3.2, -3.2..3.2, -1.0..1.0f64).prop_map(|(a, b, c, d)| Vector4::new(a, b, c, d)),
         ) {
             let m = Model::default();
-            let text = to_urdf(&m);
+            let text = urdf_of(&m);
             let (joints, _doc) = parse(&text);
             let qn = by_name(&q);
             let ee = pose(&joints, "end_effector", &qn);
@@ -442,7 +642,7 @@ mod tests {
     #[test]
     fn names_limits_and_inertials_are_the_models() {
         let m = Model::default();
-        let text = to_urdf(&m);
+        let text = urdf_of(&m);
         let (joints, doc) = parse(&text);
         let links: Vec<_> = doc
             .descendants()
@@ -552,7 +752,7 @@ mod tests {
             [0.04, 0.04, 0.04],
         ));
         let m = Model::new(p).expect("valid");
-        let text = to_urdf(&m);
+        let text = urdf_of(&m);
         let (joints, doc) = parse(&text);
         let j = &joints["payload"];
         assert_eq!(
@@ -578,7 +778,7 @@ mod tests {
     #[test]
     fn unbounded_joints_become_continuous() {
         let m = Model::default().without_limits();
-        let text = to_urdf(&m);
+        let text = urdf_of(&m);
         let (joints, _) = parse(&text);
         for child in ["turntable", "upper_arm", "forearm"] {
             assert_eq!(joints[child].kind, "continuous");
@@ -587,5 +787,132 @@ mod tests {
         }
         let (lo, hi, _, _) = joints["carriage"].limit.expect("track");
         assert_eq!((lo, hi), (Some(-UNBOUNDED_TRACK), Some(UNBOUNDED_TRACK)));
+    }
+
+    fn chair_chain(rail: bool) -> Chain {
+        use crate::chain::{ChainConfig, RailConfig};
+        Chain::new(ChainConfig {
+            model: crate::model::ModelConfig::default(),
+            track: Some(crate::track::Track::around_the_chair()),
+            rail: rail.then_some(RailConfig {
+                z_m: [-0.4, 0.3],
+                velocity: None,
+                effort: None,
+                slider: None,
+            }),
+        })
+        .expect("valid chain")
+    }
+
+    /// Joint values by URDF name for chain coordinates (the track's joint is fixed here).
+    fn chain_names(c: &Chain, q: &nalgebra::Vector5<f64>) -> HashMap<&'static str, f64> {
+        let mut m: HashMap<&str, f64> = ["theta1", "theta2", "theta3"]
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (*n, q[i]))
+            .collect();
+        m.insert("s", q[S]);
+        m.insert("y_b", q[S]);
+        if c.rail().is_some() {
+            m.insert("z_b", q[crate::chain::Z_B]);
+        }
+        m
+    }
+
+    proptest! {
+        #![proptest_config(Config { cases: 64, ..config() })]
+
+        #[test]
+        fn a_chain_fixed_at_s_is_the_chains_frames(
+            th in (-3.2..3.2, -3.2..3.2, -3.2..3.2f64),
+            s_frac in 0.0..1.0f64,
+            z in -0.4..0.3f64,
+            rail in proptest::bool::ANY,
+        ) {
+            let c = chair_chain(rail);
+            let s = s_frac * c.track().length();
+            let q = nalgebra::Vector5::new(th.0, th.1, th.2, s, if rail { z } else { 0.0 });
+            let text = to_urdf(&c, Some(s)).expect("a fixed base has a URDF");
+            let (joints, _doc) = parse(&text);
+            let qn = chain_names(&c, &q);
+            let f = c.frames(&q);
+            let links = if rail {
+                ["slider", "turntable", "upper_arm", "forearm", "end_effector"]
+            } else {
+                ["carriage", "turntable", "upper_arm", "forearm", "end_effector"]
+            };
+            for (k, link) in links.iter().enumerate() {
+                let t = pose(&joints, link, &qn);
+                prop_assert!((t - f[k].to_homogeneous()).abs().max() < 1e-12, "{link}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_curved_track_is_refused_without_a_fixed_base() {
+        let c = chair_chain(false);
+        let err = to_urdf(&c, None).expect_err("arcs");
+        let text = err.to_string();
+        assert!(
+            text.contains("2 arc(s)") && text.contains("--track S"),
+            "{text}"
+        );
+        let err = to_urdf(&c, Some(2.0)).expect_err("beyond L");
+        assert!(
+            err.to_string().contains("--track 2: must be in [0, 1.694"),
+            "{err}"
+        );
+        assert!(to_urdf(&c, Some(f64::NAN)).is_err());
+    }
+
+    #[test]
+    fn a_straight_track_elsewhere_and_a_rail_are_prismatic_joints() {
+        use crate::chain::{ChainConfig, RailConfig};
+        use crate::track::{SegmentConfig, TrackConfig};
+        let c = Chain::new(ChainConfig {
+            model: crate::model::ModelConfig::default(),
+            track: Some(TrackConfig {
+                segment: vec![SegmentConfig::Line {
+                    from: [0.1, -0.2],
+                    to: [0.5, 0.1],
+                }],
+            }),
+            rail: Some(RailConfig {
+                z_m: [-0.3, 0.2],
+                velocity: None,
+                effort: Some(70.0),
+                slider: None,
+            }),
+        })
+        .expect("valid");
+        let text = to_urdf(&c, None).expect("a line has a URDF");
+        let (joints, _) = parse(&text);
+        assert_eq!(
+            (
+                joints["carriage"].name.as_str(),
+                joints["carriage"].kind.as_str()
+            ),
+            ("s", "prismatic")
+        );
+        assert_eq!(
+            (
+                joints["slider"].name.as_str(),
+                joints["slider"].kind.as_str()
+            ),
+            ("z_b", "prismatic")
+        );
+        let (lo, hi, effort, _) = joints["slider"].limit.expect("rail limits");
+        assert_eq!((lo, hi, effort), (Some(-0.3), Some(0.2), 70.0));
+        let (lo, hi, _, _) = joints["carriage"].limit.expect("track limits");
+        assert_eq!((lo, hi), (Some(0.0), Some(0.5)));
+        for q in [
+            nalgebra::Vector5::new(0.3, 0.4, 1.0, 0.2, 0.1),
+            nalgebra::Vector5::new(2.0, 1.2, 0.3, 0.45, -0.25),
+        ] {
+            let qn = chain_names(&c, &q);
+            let f = c.frames(&q);
+            let t = pose(&joints, "end_effector", &qn);
+            assert!((t - f[4].to_homogeneous()).abs().max() < 1e-12);
+        }
     }
 }

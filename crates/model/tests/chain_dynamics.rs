@@ -1,7 +1,7 @@
 //! The chain's dynamics (`wmra_model::chain::dynamics`, the arm on a moving base reduced by the
 //! track's map) against the independent Newton-Euler of the same chain
-//! (`wmra_model::chain::rnea`), against mechanics (energy, power), and against today's model on
-//! the straight track.
+//! (`wmra_model::chain::rnea`), against mechanics (energy, power), and against the 4-DOF closed
+//! forms on the straight track.
 
 mod common;
 
@@ -213,9 +213,9 @@ proptest! {
 
     #[test]
     fn straight_track_general_code_equals_todays_model(ms in any::<u64>(), ss in any::<u64>()) {
-        // The general path on a straight track along +y0 that is *not* recognised as today's
-        // (it starts at s = 0 a tiny bit off the origin, then we shift the state back), against
-        // today's closed form, to rounding.
+        // The general path on a straight track along +y0 that is *not* recognised as the 4-DOF
+        // model (it starts at s = 0 a tiny bit off the origin, then we shift the state back),
+        // against the 4-DOF closed form, to rounding.
         let m = random_model(ms, ms.is_multiple_of(2));
         let c = Chain::new(ChainConfig {
             model: ModelConfig::default(),

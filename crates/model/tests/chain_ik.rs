@@ -1,6 +1,6 @@
 //! Kinematics and inverse kinematics of the chain (`wmra_model::chain`, `chain::ik`): round
 //! trips on random in-limit poses of the 5-DOF chain round the chair, the feasible sets
-//! against brute force, the straight track against today's IK, and the workspace figures'
+//! against brute force, the straight track against the 4-DOF IK, and the workspace figures'
 //! ordering.
 
 use nalgebra::{Vector3, Vector4, Vector5};
@@ -166,7 +166,7 @@ proptest! {
         // through the track) two branches tie on their margin and rounding picks one.
         let q4 = Vector4::new(0.1 + u[0] * 2.9, 0.05 + u[1] * 1.45, 0.2 + u[2] * 1.8, u[3] * 0.54);
         let target = kinematics::tool_position(&m, &q4);
-        // Today's chain: the same code path.
+        // The straight chain: the same code path as the 4-DOF IK.
         let today = ik::solve_at(&m, &target, q4[3], true);
         let c = Chain::straight(m.clone());
         let got = solve_at(&c, &target, q4[3], 0.0, true);
@@ -214,7 +214,8 @@ fn workspace_grows_with_the_track_and_the_rail() {
         "volumes at {cell} m cells: fixed {:.4}, straight {:.4}, around the chair {:.4}, + rail {:.4} m^3",
         fixed.volume, along.volume, round.volume, railed.volume
     );
-    // The straight chain's volume is today's `full` map, measured the same way (same cells).
+    // The straight chain's volume is the 4-DOF model's `full` map, measured the same way (same
+    // cells).
     let maps = workspace::maps(
         &Model::default(),
         &workspace::WorkspaceSettings {
@@ -235,7 +236,7 @@ fn workspace_grows_with_the_track_and_the_rail() {
         .expect("fixed");
     assert!(
         (along.volume - full).abs() <= 0.02 * full,
-        "{} vs today's {full}",
+        "{} vs the 4-DOF model's {full}",
         along.volume
     );
     assert!(

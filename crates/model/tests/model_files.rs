@@ -41,7 +41,7 @@ fn limits_off_and_margins_on_the_chain() {
         Model::default()
             .with_position_margin(&[0.01, 0.02, 0.03, 0.004])
             .map(Chain::straight),
-        "today's margins on the straight track"
+        "the 4-DOF model's margins on the straight track"
     );
     let rail = Chain::from_file(&file("around-chair-rail.toml")).expect("around-chair-rail.toml");
     let free = rail.without_limits();

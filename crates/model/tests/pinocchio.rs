@@ -45,7 +45,12 @@ fn check(name: &str, model: &Model, seed: u64) -> [f64; 4] {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("pinocchio-{name}"));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let urdf = dir.join("wmra.urdf");
-    std::fs::write(&urdf, wmra_model::urdf::to_urdf(model)).expect("write URDF");
+    std::fs::write(
+        &urdf,
+        wmra_model::urdf::to_urdf(&wmra_model::chain::Chain::straight(model.clone()), None)
+            .expect("the straight track has a URDF"),
+    )
+    .expect("write URDF");
 
     let mut rng = common::rng(seed);
     let states: Vec<_> = (0..STATES)

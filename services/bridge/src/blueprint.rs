@@ -16,7 +16,7 @@
 //! └────────────────────────────────┴───────────────────┴───────────────────┘
 //! ```
 //!
-//! On another track than today's straight one the track plots name its coordinate `s` (the
+//! On a track other than the straight one the track plots name its coordinate `s` (the
 //! arc length) instead of `y_b`; with the rail they hold `z_b` too (position, rate and the
 //! rail's force F5 beside the track's F4, whose parts are then switched off) and the tracking
 //! error of `z_b`.
@@ -55,7 +55,7 @@ pub struct Layout {
     /// The track position plot's range (m): the track coordinate's range, and with the rail
     /// the union with `z_b`'s.
     pub track: [f32; 2],
-    /// The name of the track coordinate (`chain.joint_names()[3]`): `y_b` on today's
+    /// The name of the track coordinate (`chain.joint_names()[3]`): `y_b` on the
     /// straight track, `s` otherwise.
     pub track_name: &'static str,
     /// The rail's range of `z_b` (m), with a rail.

@@ -1,7 +1,7 @@
 //! [`Joints`]: one joint vector of the recording, the model's DOF count of numbers
 //! (`[theta1, theta2, theta3, y_b or s]`, plus `z_b` with the rail), kept inline so that a
 //! record stays `Copy`. It serialises as a JSON array of exactly its entries, so a 4-DOF line
-//! is byte for byte what the `[f64; 4]` arrays of earlier versions wrote.
+//! is byte for byte what a `[f64; 4]` array serialises to.
 
 use std::fmt;
 use std::ops::{Deref, DerefMut};

@@ -48,7 +48,6 @@ pub mod rerun_sink;
 pub mod scene;
 pub mod telemetry;
 
-use std::collections::HashMap;
 use std::future::Future;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -182,7 +181,6 @@ struct Bridge {
     refused: u64,
     events_received: u64,
     steps_missing: u64,
-    notice_counts: HashMap<&'static str, u64>,
 }
 
 impl Bridge {
@@ -213,24 +211,18 @@ impl Bridge {
             if let Notice::Gap { from, to, .. } = &n {
                 self.steps_missing += to - from + 1;
             }
-            let count = self.notice_counts.entry(n.code()).or_insert(0);
-            *count += 1;
-            if count.is_power_of_two() {
-                let conflict = matches!(
-                    n,
-                    Notice::StateConflict { .. } | Notice::TorqueConflict { .. }
-                );
-                let mut ev = if conflict {
-                    EventSpec::error(n.code(), n.to_string())
-                } else {
-                    EventSpec::warn(n.code(), n.to_string())
-                };
-                if *count > 1 {
-                    ev.message.push_str(&format!(" ({count} such so far)"));
-                }
-                ev.step = Some(n.step());
-                self.node.event(ev).await;
-            }
+            let conflict = matches!(
+                n,
+                Notice::StateConflict { .. } | Notice::TorqueConflict { .. }
+            );
+            let mut ev = if conflict {
+                EventSpec::error(n.code(), n.to_string())
+            } else {
+                EventSpec::warn(n.code(), n.to_string())
+            };
+            ev.step = Some(n.step());
+            // Folded by the bus (one a second per code, the count of the others with it).
+            self.node.event(ev.folded()).await;
         }
         Ok(())
     }
@@ -563,7 +555,6 @@ pub async fn run(
         refused: 0,
         events_received: 0,
         steps_missing: 0,
-        notice_counts: HashMap::new(),
     };
     if b.worker.is_some() {
         // Drawn once the first state says which run this is.

@@ -5,11 +5,11 @@
 
 /// Stable entity paths. Everything 3D lives under `world` (= frame 0, z up, metres).
 pub mod paths {
-    /// Frame 0 of the model: the wheelchair's frame, z up, today's track along +y.
+    /// Frame 0 of the model: the wheelchair's frame, z up, the straight track along +y.
     pub const WORLD: &str = "world";
     /// Frame-0 axes (x red, y green, z blue), static.
     pub const FRAME0: &str = "world/frame0";
-    /// The track, static: on today's straight track a line strip along y from y_b min to
+    /// The track, static: on the straight track a line strip along y from y_b min to
     /// max; on any other track one strip through all its pieces (lines and arcs, sampled) at
     /// the track's height, z = 0.
     pub const TRACK: &str = "world/track";
@@ -54,7 +54,7 @@ pub mod paths {
     /// shows to the right and up.
     pub const PLANES: [(&str, [usize; 2]); 3] = [("xy", [0, 1]), ("xz", [0, 2]), ("yz", [1, 2])];
     /// Joint positions `plots/q/<joint>` (the model's joint names: `theta1`, `theta2`,
-    /// `theta3`, `y_b` on today's straight track, else `s`, and `z_b` with the rail);
+    /// `theta3`, `y_b` on the straight track, else `s`, and `z_b` with the rail);
     /// references `plots/q_ref/<joint>`.
     pub const Q: &str = "plots/q";
     /// Reference positions (TorqueCommand.q_ref).
@@ -73,7 +73,7 @@ pub mod paths {
     pub const ERROR: &str = "plots/error";
     /// Events as text logs, `events/<source service>`; clock changes on `events/clock`.
     pub const EVENTS: &str = "events";
-    /// Names of the torque entries of today's 4-DOF model, in Theta order.
+    /// Names of the torque entries of the 4-DOF model, in Theta order.
     pub const TAU_NAMES: [&str; 4] = ["tau1", "tau2", "tau3", "F4"];
     /// Names of the torque entries with the rail: F5 is the rail's force on `z_b`.
     pub const TAU_NAMES_RAIL: [&str; 5] = ["tau1", "tau2", "tau3", "F4", "F5"];

@@ -2,12 +2,12 @@
 //! a wheelchair made of boxes and cylinders, the link geometry of the arm (in each link's own
 //! frame, moved by the per-step transforms) and the workspace point sets of the model core.
 //!
-//! The track is drawn as it is ([`track_strip`]): today's straight track as the line from the
+//! The track is drawn as it is ([`track_strip`]): the straight track as the line from the
 //! least to the greatest `y_b`; any other track as one strip through every piece of
 //! `chain.track()` (lines by their ends, arcs sampled every few degrees) at its height, z = 0.
 //! With the rail, the rail (a vertical line over `z_b`'s range) and the carriage block hang
 //! under frame C ([`paths::RAIL`], moved per step), and the slider block under frame B
-//! ([`paths::SLIDER`]). The workspace point sets are the model core's maps on today's straight
+//! ([`paths::SLIDER`]). The workspace point sets are the model core's maps on the straight
 //! chain, and a joint-space sample of the chain's tool positions on any other.
 //!
 //! The wheelchair is illustrative — the paper gives no dimensions. Frame 0 sits on the track,
@@ -62,7 +62,7 @@ fn quat(xyzw: [f32; 4]) -> rerun::Quaternion {
 pub const ARC_STEP: f64 = std::f64::consts::PI / 36.0;
 
 /// The track as drawn: points of one line strip at the track's height (z = 0), frame 0. On
-/// today's straight track ([`wmra_model::track::Track::is_straight_y`]), the line from the
+/// the straight track ([`wmra_model::track::Track::is_straight_y`]), the line from the
 /// least to the greatest `y_b`; otherwise every piece of `chain.track()` in order of `s`,
 /// a line by its ends, an arc every [`ARC_STEP`] at most (its ends included), each junction
 /// once.
@@ -330,7 +330,7 @@ fn grid(r: wmra_model::Range, n: usize, fallback: [f64; 2]) -> Vec<f64> {
 /// The tool positions of the chain over a joint-space grid ([`CHAIN_ANGLE_SAMPLES`] per
 /// angle, `s` every [`CHAIN_S_STEP`], [`CHAIN_ZB_SAMPLES`] values of `z_b` with the rail):
 /// where the arm reaches from anywhere on its track and rail (no measure: the model core's
-/// maps are those of today's straight track).
+/// maps are those of the straight track).
 pub fn chain_workspace_points(chain: &Chain) -> Vec<[f32; 3]> {
     let lim = chain.position_limits();
     let pi = std::f64::consts::PI;

@@ -1,6 +1,6 @@
-//! The bridge on the chain (issue 12), with the example model files: the track round the chair
-//! (`examples/models/around-chair.toml`, 4 DOF, `s` the arc length) and the same with the rail
-//! (`around-chair-rail.toml`, 5 DOF, `z_b`). A 5-DOF run over loopback Zenoh records 5-entry
+//! The bridge on the chain (track and rail), with the example model files: the track round the
+//! chair (`examples/models/around-chair.toml`, 4 DOF, `s` the arc length) and the same with the
+//! rail (`around-chair-rail.toml`, 5 DOF, `z_b`). A 5-DOF run over loopback Zenoh records 5-entry
 //! vectors that parse back bit for bit and streams the rail's frames and series to Rerun; the
 //! static scene draws every piece of the track, and the rail only where there is one.
 
@@ -170,7 +170,7 @@ fn the_track_strip_has_every_piece_and_the_rail_only_with_the_rail() {
     assert!(e.contains_key(paths::SLIDER));
     assert!(!e.contains_key(&format!("{}/geometry", paths::FRAMES[0])));
 
-    // Today's straight chain: the line along y over y_b's range, no rail.
+    // The straight chain: the line along y over y_b's range, no rail.
     let straight = Chain::default();
     let e = static_scene(&straight);
     let y = straight.model().limits().position[wmra_model::Y_B];
@@ -195,7 +195,7 @@ fn the_chains_workspace_sample_replaces_the_straight_maps() {
         let z = f64::from(p[2]);
         assert!(z <= g.d1 + 0.3 + r && z >= g.d1 - 0.5 - r, "{p:?}");
     }
-    // Some reach beyond today's straight track (round the front of the seat).
+    // Some reach beyond the straight track (round the front of the seat).
     assert!(pts.iter().any(|p| p[0] < -0.5 - 0.1));
 }
 

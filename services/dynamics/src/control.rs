@@ -17,8 +17,8 @@
 //!
 //! The model is the chain ([`Chain`]): joint vectors are `[theta1, theta2, theta3, s, z_b]`
 //! in a [`Vector5`], slot 4 (the rail `z_b`) used only at 5 DOF. At 4 DOF slot 4 of every
-//! output is 0, whatever the gains' slot 4 holds; on today's straight track the chain's
-//! inverse dynamics is today's closed form, so the numbers are today's bit for bit.
+//! output is 0, whatever the gains' slot 4 holds; on the straight track the chain's
+//! inverse dynamics is the 4-DOF closed form, so the numbers are the 4-DOF law's bit for bit.
 
 use wmra_model::chain::dynamics::inverse_dynamics;
 use wmra_model::chain::{Chain, Z_B};
@@ -179,7 +179,7 @@ mod tests {
 
     #[test]
     fn on_the_straight_chain_the_command_is_today_s_bit_for_bit() {
-        // Today's 4-DOF law, written out on the Model with Vector4, against the chain's.
+        // The 4-DOF law, written out on the Model with Vector4, against the chain's.
         let m = Model::default();
         let c = Chain::default();
         let r = reference();

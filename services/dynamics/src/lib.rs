@@ -249,7 +249,7 @@ mod tests {
         let p = Params::from_toml_str("kd = [1.0, 2.0, 3.0, 4.0, 5.0]\n", &rail).expect("5");
         assert_eq!(p.gains().kd, Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0));
         assert_eq!(p.gains().kp, Vector5::repeat(900.0));
-        // Five on today's 4-DOF model: refused too.
+        // Five on the straight-track 4-DOF model: refused too.
         let e = Params::from_toml_str("kd = [1.0, 2.0, 3.0, 4.0, 5.0]\n", &Chain::default())
             .expect_err("5 entries at 4 DOF");
         assert_eq!(e.field(), Some("kd"));

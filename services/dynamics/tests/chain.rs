@@ -1,4 +1,4 @@
-//! The dynamics service on the extended chain (issue 12), with the example model files: the
+//! The dynamics service on the extended chain (track and rail), with the example model files: the
 //! track round the chair (`around-chair.toml`, 4 DOF `[theta1, theta2, theta3, s]`) and with
 //! the vertical rail (`around-chair-rail.toml`, 5 DOF `[.., s, z_b]`). The closed loop runs
 //! in-process: the chain's RK4 plant step (`plant_step`, 1 ms, the plant's defaults) under the

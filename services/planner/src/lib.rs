@@ -11,7 +11,7 @@
 //! - [`service`]: the message-driven planner state ([`Planner`]) and [`run`], its bus wiring.
 //! - [`history`]: the plan history on disk (`history_dir`).
 //!
-//! The planner holds the model's chain ([`wmra_model::chain::Chain`]): the arm on today's
+//! The planner holds the model's chain ([`wmra_model::chain::Chain`]): the arm on the
 //! straight track (4 DOF, `[theta1, theta2, theta3, y_b]`), on a track of lines and arcs round
 //! the chair (4 DOF, `s` the arc length) or with the vertical rail too (5 DOF, `z_b`). Joint
 //! vectors are `Vector5` (slot 4 is 0 at 4 DOF); the wire carries `chain.dof()` entries.

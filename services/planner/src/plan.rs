@@ -1,6 +1,6 @@
 //! Planning one admitted goal: a pure function of the model's chain, the planner's parameters,
 //! the goal and the state at its admission step. Joint vectors are `Vector5` in `q` order
-//! `[theta1, theta2, theta3, s, z_b]` (`s = y_b` on today's straight track); `dof =
+//! `[theta1, theta2, theta3, s, z_b]` (`s = y_b` on the straight track); `dof =
 //! chain.dof()` of them are used (4, or 5 with the rail; slot 4 is 0 at 4 DOF).
 //!
 //! 1. **IK at every point.** The goal's via points in order, then its target, each solved with
@@ -8,8 +8,8 @@
 //!    track policy is `NEAREST` → [`ChainPolicy::Nearest`] from the previous point's `(s, z_b)`
 //!    (the state's for the first point), `FIXED` → [`ChainPolicy::Fixed`] at
 //!    `options.track_position` (required) and `options.rail_position` (the state's `z_b`
-//!    when absent), `MANIPULABILITY` → [`ChainPolicy::Manipulability`]. On today's straight
-//!    track these are today's `ik::TrackPolicy` values exactly. A `rail_position` on a model
+//!    when absent), `MANIPULABILITY` → [`ChainPolicy::Manipulability`]. On the straight
+//!    track these are the 4-DOF `ik::TrackPolicy` values exactly. A `rail_position` on a model
 //!    without the rail is an invalid goal. Each target is first solved on the chain with its
 //!    ranges shrunk by the margins ([`crate::margin`]), else on the chain itself (with a
 //!    `limit_margin` warning). With the limits off, each angle is taken modulo 2 pi nearest to
@@ -94,7 +94,7 @@ const CHECK_SLACK: f64 = 1e-9;
 pub struct Start {
     /// Sim time of the admission step, s.
     pub t: f64,
-    /// Joint position `[theta1, theta2, theta3, s, z_b]` (rad, m; `s = y_b` on today's
+    /// Joint position `[theta1, theta2, theta3, s, z_b]` (rad, m; `s = y_b` on the
     /// straight track; slot 4 is 0 at 4 DOF).
     pub q: Vector5<f64>,
     /// Joint velocity (rad/s, m/s).

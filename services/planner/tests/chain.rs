@@ -311,7 +311,7 @@ fn the_fixed_policy_holds_the_rail_position() {
     at.q[Z_B] = 0.2;
     let p = plan(&c, &Params::default(), &fixed(None), &at).expect("plans");
     assert_eq!((p.target_q[S], p.target_q[Z_B]), (0.15, 0.2));
-    // Too high there: refused as today, naming the joint.
+    // Too high there: refused as on the straight track, naming the joint.
     let e = plan(&c, &Params::default(), &fixed(Some(0.25)), &start).expect_err("theta2");
     assert_eq!(e.code, codes::JOINT_LIMIT, "{e}");
     assert!(e.reason.contains("theta2"), "{e}");

@@ -14,8 +14,8 @@
 //!
 //! Format: `{"format": 1, ...}`; a file of another format (a newer build's) is refused with
 //! the versions named, never guessed at. The joint lists (`q`, `qd`, `applied`) have the
-//! model's `dof` entries (4, or 5 with the rail), so a checkpoint of today's model is the same
-//! file as before the chain. No I/O here beyond the file itself.
+//! model's `dof` entries (4, or 5 with the rail); a checkpoint of the straight-track 4-DOF model
+//! has four entries each and no `track` or `rail` key. No I/O here beyond the file itself.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -139,10 +139,10 @@ pub struct Checkpoint {
 /// The parameters and model a run's steps depend on, as one string (compared on resume).
 ///
 /// It is JSON: the arm's parameters (`model`), the plant's parameters (the initial state and
-/// end stops as integrated, `dof` entries each) and, on a chain other than today's straight
-/// track, the track's pieces (`track`, when the track is not today's line) and the rail
-/// (`rail`, with one). For today's model the string is the one it was before the chain, so
-/// its checkpoints still resume.
+/// end stops as integrated, `dof` entries each) and, on a chain other than the straight
+/// track, the track's pieces (`track`, when the track is not the straight line along +y0) and
+/// the rail (`rail`, with one). The straight-track 4-DOF model has neither key, so its string
+/// is the arm's and plant's parameters alone and a checkpoint written with them resumes.
 pub fn physics(model: &Chain, params: &Params) -> String {
     #[derive(Serialize)]
     struct Physics {
@@ -159,7 +159,7 @@ pub fn physics(model: &Chain, params: &Params) -> String {
         torque_bound_factor: f64,
         hold_deceleration: f64,
         end_stops: (Vec<f64>, Vec<f64>),
-        /// `Debug` of the track's pieces, unless it is today's straight line.
+        /// `Debug` of the track's pieces, unless it is the straight line along +y0.
         #[serde(skip_serializing_if = "Option::is_none")]
         track: Option<String>,
         /// `Debug` of the rail, when there is one.

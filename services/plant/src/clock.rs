@@ -74,6 +74,29 @@ pub enum TorqueVerdict {
     Refuse(String, Vector5<f64>),
 }
 
+/// Why a run ends after the torque of its current step ([`Clock::end_of_step`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StepEnd {
+    /// A STOP clock command was received: the run ends as asked (a success).
+    Stopped,
+    /// `stop_at_rest` and the latest goal was rejected, or reached and at rest
+    /// ([`Clock::finished`]): `(success, reason)`.
+    Finished(bool, String),
+    /// The step is the last one `max_steps` allows.
+    MaxSteps(String),
+}
+
+impl StepEnd {
+    /// Whether the run succeeded, and why it ended, in words.
+    pub fn verdict(&self) -> (bool, String) {
+        match self {
+            StepEnd::Stopped => (true, "stopped by a STOP command".to_string()),
+            StepEnd::Finished(ok, why) => (*ok, why.clone()),
+            StepEnd::MaxSteps(why) => (false, why.clone()),
+        }
+    }
+}
+
 /// Where the goals stand, as the last accepted TorqueCommand says.
 #[derive(Debug, Clone, PartialEq, Default)]
 struct GoalStatus {
@@ -507,6 +530,28 @@ impl Clock {
         Ok(c)
     }
 
+    /// The end-of-step test, after the current step's torque is known and before it is
+    /// integrated: a STOP command, then (with `stop_at_rest`) [`Clock::finished`], then
+    /// `max_steps`. `None`: integrate and go on.
+    pub fn end_of_step(&self) -> Option<StepEnd> {
+        if self.stop {
+            return Some(StepEnd::Stopped);
+        }
+        if self.params.stop_at_rest {
+            // The torque of this step says where the goals stand: nothing else to wait for.
+            if let Some((success, reason)) = self.finished() {
+                return Some(StepEnd::Finished(success, reason));
+            }
+        }
+        if self.step >= self.params.max_steps {
+            return Some(StepEnd::MaxSteps(format!(
+                "max_steps = {} reached",
+                self.params.max_steps
+            )));
+        }
+        None
+    }
+
     /// Integrate the current step under `tau` (held over the step) and move to the next.
     pub fn advance(&mut self, tau: &Vector5<f64>) -> Result<(), dynamics::DynamicsError> {
         self.state = plant_step(
@@ -525,7 +570,7 @@ impl Clock {
 
 /// The safe hold at state `s` on `chain`: gravity compensation plus a brake that decelerates
 /// every coordinate at `rate` (1/s): tau = G + V − M · rate · qd, slots `0..dof` (slot 4 is 0
-/// at 4 DOF). On today's straight track this is today's 4-DOF arithmetic, bit for bit.
+/// at 4 DOF). On the straight track this is the 4-DOF closed forms' arithmetic, bit for bit.
 pub fn hold_torque(chain: &Chain, rate: f64, s: &ChainState) -> Vector5<f64> {
     if chain.is_straight() {
         let v4 = |v: &Vector5<f64>| Vector4::new(v[0], v[1], v[2], v[3]);

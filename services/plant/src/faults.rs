@@ -56,16 +56,8 @@ fn invalid(field: String, value: impl std::fmt::Display, bound: &str) -> FaultEr
 
 /// The services a kill or pause may name.
 pub const SERVICES: [&str; 4] = ["plant", "planner", "dynamics", "bridge"];
-/// The topics a corrupt payload may go to.
-pub const TOPICS: [&str; 7] = [
-    "state",
-    "torque",
-    "plan",
-    "goal",
-    "event",
-    "clock",
-    "admission/default",
-];
+/// The topics a corrupt payload may go to: the run's named topics.
+pub const TOPICS: [&str; 7] = wmra_proto::topics::NAMED;
 
 /// What a scheduled fault does.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -41,7 +41,7 @@ use wmra_proto::v1;
 
 pub use args::{main, Args};
 pub use checkpoint::{Checkpoint, CheckpointError};
-pub use clock::{Clock, TorqueVerdict};
+pub use clock::{Clock, StepEnd, TorqueVerdict};
 pub use goals::WaitingGoals;
 use io::Io;
 pub use params::{ClockModeParam, Params, StartParam};
@@ -323,19 +323,23 @@ async fn steps(
                 Some(Wait::GaveUp(reason)) => return Ok(ended(clock, false, &reason)),
                 None => {
                     clock.count_missed_deadline();
-                    if clock.missed_deadlines().is_power_of_two() {
-                        io.node
-                            .event(
-                                EventSpec::warn(
-                                    "deadline_missed",
-                                    format!(
-                                        "no torque for step {k} by its deadline: holding the last one ({} missed so far)",
-                                        clock.missed_deadlines()
-                                    ),
-                                )
-                                .at(k, clock.t()),
+                    // The Event is folded by the bus (one a second per code). The ClockStatus
+                    // (which carries the count) goes out at the 1st, 2nd, 4th, ... miss: the
+                    // clock topic has no folding, and one status per miss would flood it.
+                    io.node
+                        .event(
+                            EventSpec::warn(
+                                "deadline_missed",
+                                format!(
+                                    "no torque for step {k} by its deadline: holding the last one ({} missed so far)",
+                                    clock.missed_deadlines()
+                                ),
                             )
-                            .await;
+                            .at(k, clock.t())
+                            .folded(),
+                        )
+                        .await;
+                    if clock.missed_deadlines().is_power_of_two() {
                         io.publish_clock(clock, v1::ClockPhase::Running, "deadline missed", false)
                             .await?;
                     }
@@ -368,21 +372,11 @@ async fn steps(
         }
         io.report_rejection(clock).await;
 
-        if clock.stop_requested() {
-            io.publish_clock(
-                clock,
-                v1::ClockPhase::Finished,
-                "stopped by a STOP command",
-                true,
-            )
-            .await?;
-            return Ok(ended(clock, true, "stopped by a STOP command"));
-        }
-        if cfg.params.stop_at_rest {
-            // The torque of this step says where the goals stand: nothing else to wait for.
-            if let Some((success, reason)) = clock.finished() {
-                io.publish_clock(clock, v1::ClockPhase::Finished, &reason, success)
-                    .await?;
+        if let Some(end) = clock.end_of_step() {
+            let (success, reason) = end.verdict();
+            io.publish_clock(clock, v1::ClockPhase::Finished, &reason, success)
+                .await?;
+            if matches!(end, StepEnd::Finished(..)) {
                 io.node
                     .event(if success {
                         EventSpec::info("run_finished", reason.clone()).at(k, clock.t())
@@ -390,14 +384,8 @@ async fn steps(
                         EventSpec::error("run_failed", reason.clone()).at(k, clock.t())
                     })
                     .await;
-                return Ok(ended(clock, success, &reason));
             }
-        }
-        if k >= cfg.params.max_steps {
-            let reason = format!("max_steps = {} reached", cfg.params.max_steps);
-            io.publish_clock(clock, v1::ClockPhase::Finished, &reason, false)
-                .await?;
-            return Ok(ended(clock, false, &reason));
+            return Ok(ended(clock, success, &reason));
         }
         if let Err(e) = clock.advance(&tau) {
             let reason = format!("integration failed at step {k}: {e}");
@@ -586,10 +574,9 @@ async fn wait_lockstep(
                 deadline = Instant::now() + timeout;
                 if !peer_paused {
                     resent += 1;
-                    if resent == 1 || resent.is_power_of_two() {
-                        io.node.event(EventSpec::warn("torque_timeout",
-                            format!("no torque for step {k} after {:.3} s (peer_timeout): re-sending the state ({resent} time(s))", timeout.as_secs_f64() * f64::from(resent))).at(k, clock.t())).await;
-                    }
+                    // Folded by the bus (one a second per code), as every repeated Event.
+                    io.node.event(EventSpec::warn("torque_timeout",
+                        format!("no torque for step {k} after {:.3} s (peer_timeout): re-sending the state ({resent} time(s))", timeout.as_secs_f64() * f64::from(resent))).at(k, clock.t()).folded()).await;
                     io.publish_state(clock).await?;
                 }
             }

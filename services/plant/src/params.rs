@@ -8,7 +8,7 @@ use wmra_model::{Vector5, NDOF};
 
 /// The documented home pose `[theta1, theta2, theta3, y_b]` = [90°, 45°, 90°, 0 m]: the arm
 /// folded over its turntable, turned to the middle of theta1's range (largest margin to both
-/// limits), the carriage at the start of the track. The default `initial_q` on today's
+/// limits), the carriage at the start of the track. The default `initial_q` on the
 /// straight track; on another chain see [`home`].
 pub const HOME: [f64; NDOF] = [
     std::f64::consts::FRAC_PI_2,
@@ -50,7 +50,7 @@ pub struct Params {
     /// When to start.
     pub start: StartParam,
     /// Initial joint position, q order (rad, rad, rad, m, and m for `z_b` with the rail):
-    /// exactly the model's `dof` entries, each within its limit. Absent: [`home`] (today's
+    /// exactly the model's `dof` entries, each within its limit. Absent: [`home`] (the 4-DOF
     /// [`HOME`] on the straight track).
     pub initial_q: Option<Vec<f64>>,
     /// Initial joint velocity: exactly `dof` finite entries. Absent: at rest.
@@ -84,11 +84,11 @@ pub struct Params {
     /// starts stepping — so that a recorder misses no step. The dynamics service always is.
     pub wait_for: Vec<String>,
     /// End-stop stiffness override, q order, exactly `dof` entries (default:
-    /// `ChainEndStops::default()`: today's `EndStops::default()` for the first four, the
+    /// `ChainEndStops::default()`: the 4-DOF `EndStops::default()` for the first four, the
     /// rail's 5e5 N/m for `z_b`).
     pub end_stop_stiffness: Option<Vec<f64>>,
-    /// End-stop damping override, q order, exactly `dof` entries (default: today's for the
-    /// first four, the rail's 700 N·s/m).
+    /// End-stop damping override, q order, exactly `dof` entries (default: the 4-DOF model's for
+    /// the first four, the rail's 700 N·s/m).
     pub end_stop_damping: Option<Vec<f64>>,
     /// Write a checkpoint into this folder (`<run>.plant.json`) every `checkpoint_every` steps
     /// and at every admission (`wmra plant --checkpoint DIR`).
@@ -296,7 +296,7 @@ fn joints(dof: usize, list: Option<&[f64]>, default: &Vector5<f64>) -> Vector5<f
     out
 }
 
-/// The default initial pose on `chain`. On today's straight track (no rail) it is [`HOME`]
+/// The default initial pose on `chain`. On the straight track (no rail) it is [`HOME`]
 /// as it stands. On any other chain it is HOME's arm angles, with `s` = HOME's `y_b` (0 m)
 /// clamped into the track's range (`limits.track_m`, else `[0, L]`) and, with the rail,
 /// `z_b` = 0 m clamped into the rail's range (`rail.z_m`).
@@ -403,7 +403,7 @@ mod tests {
         assert!(Params::parse("mode = \"fast\"").is_err());
     }
 
-    /// A chain round a corner with the rail, its ranges excluding today's y_b = 0 and z_b = 0.
+    /// A chain round a corner with the rail, its ranges excluding HOME's y_b = 0 and z_b = 0.
     fn offset_rail() -> Chain {
         Chain::from_toml_str(
             r#"
@@ -430,7 +430,7 @@ z_m = [0.1, 0.3]
     fn the_default_start_is_home_clamped_into_the_chains_ranges() {
         let straight = Chain::default();
         let h = Vector5::new(HOME[0], HOME[1], HOME[2], HOME[3], 0.0);
-        assert_eq!(home(&straight), h, "today's HOME on today's track");
+        assert_eq!(home(&straight), h, "HOME on the straight track");
         let c = offset_rail();
         assert_eq!(c.dof(), 5);
         let q = home(&c);
@@ -491,7 +491,7 @@ z_m = [0.1, 0.3]
             (s.stiffness, s.damping),
             ([1.0, 2.0, 3.0, 4.0, 5.0], [0.1, 0.2, 0.3, 0.4, 0.5])
         );
-        // At 4 DOF the four entries are today's, the unused fifth the default.
+        // At 4 DOF the four entries are the ones given, the unused fifth the default.
         let p = Params::parse("end_stop_stiffness = [1.0, 2.0, 3.0, 4.0]").expect("parses");
         p.validate(&four).expect("4 entries at 4 DOF");
         let d = ChainEndStops::default();

@@ -1,7 +1,8 @@
 //! The plant on the 4-DOF chain of `examples/models/around-chair.toml`: the track round the
 //! chair (lines and arcs, `q = [theta1, theta2, theta3, s]`), no rail. Four-entry joint vectors
 //! named with `s`, the tool from the chain's kinematics (off the straight line on the arcs),
-//! the hold, energy under zero torque, and a fingerprint that tells the track from today's.
+//! the hold, energy under zero torque, and a fingerprint that tells the track from the
+//! straight one.
 
 use std::path::{Path, PathBuf};
 
@@ -75,7 +76,7 @@ fn states_carry_four_entries_and_the_tool_on_the_curved_track() {
     let v = valid::joint_state(&msg, 4).expect("a valid 4-DOF JointState");
     let tool = c.tool_position(&v.q);
     assert_eq!(v.tool, Some([tool.x, tool.y, tool.z]));
-    // Not where today's straight track would put it.
+    // Not where the straight track would put it.
     let straight = Chain::default().tool_position(&v.q);
     assert!((tool - straight).norm() > 0.01, "{tool} vs {straight}");
     let tau = clock.hold_torque();
@@ -139,7 +140,7 @@ fn the_fingerprint_tells_the_track_round_the_chair_from_todays() {
         .expect("the same model");
     let e = cp
         .check(path, "r", &checkpoint::physics(&Chain::default(), &p), None)
-        .expect_err("today's straight track")
+        .expect_err("the straight track")
         .to_string();
     assert!(e.contains("physics.track"), "{e}");
     assert!(!checkpoint::physics(&Chain::default(), &p).contains("\"track\""));

@@ -1,9 +1,9 @@
-//! A 4-DOF run of today's model publishes and writes exactly the bytes it did before the plant
-//! moved onto the chain: every Admission, JointState, torque refusal, checkpoint, physics
-//! fingerprint and StateHistory reply of two scripted runs of the clock (default parameters;
-//! a given start, sub-steps and end stops, the track's end stop engaged), hashed. The hashes
-//! were taken from the pre-chain plant (`services/plant/src` of main at 3f59ae8, its `Model`
-//! and `Vector4` clock, with the two edits it needs to build against that main: `validate`
+//! A 4-DOF run of the straight-track model publishes and writes the bytes of the 4-DOF plant:
+//! every Admission, JointState, torque refusal, checkpoint, physics fingerprint and
+//! StateHistory reply of two scripted runs of the clock (default parameters; a given start,
+//! sub-steps and end stops, the track's end stop engaged), hashed and compared with pinned
+//! hashes. The pinned hashes are those of the `Model` and `Vector4` clock
+//! (`services/plant/src` at 3f59ae8, built against the chain's API with two edits: `validate`
 //! taking the kit's `&Chain` and reading `.model()`, and `valid::torque_command(cmd, 4)` read
 //! back into a `Vector4`) running this same script.
 
@@ -28,8 +28,8 @@ fn physics(p: &Params) -> String {
     wmra_plant::checkpoint::physics(&model(), p)
 }
 
-// ---- the script, verbatim as run on the pre-chain plant ----
-// Shared between the old (pre-chain) and the new plant: every byte the plant publishes or
+// ---- the script, verbatim as run on the `Vector4` clock that pinned the hashes ----
+// The same text runs on the `Vector4` clock and on the chain's: every byte the plant publishes or
 // writes over a scripted 4-DOF run of its clock. Needs in scope: `Clock`, `TorqueVerdict`,
 // `Params`, `model()`, `mk_tau([f64; 4])`, `history(cap)`, `physics(&params)`.
 
@@ -164,7 +164,7 @@ fn scenarios() -> Vec<(&'static str, Params, u64)> {
 }
 // ---- end of the script ----
 
-/// `(scenario, bytes, FNV-1a)` of the pre-chain plant.
+/// `(scenario, bytes, FNV-1a)` of the `Vector4` clock: the pinned hashes.
 const BEFORE: [(&str, usize, u64); 2] = [
     ("default", 628_115, 0xf079_7266_44d4_798d),
     ("custom", 503_370, 0x7079_8c31_d42d_a130),
@@ -207,7 +207,7 @@ fn the_script_drives_the_carriage_into_its_end_stop() {
 
 #[test]
 fn a_checkpoint_of_the_pre_chain_plant_resumes() {
-    // Written by the pre-chain plant: the "default" script's checkpoint at step 250.
+    // Written by the `Vector4` clock: the "default" script's checkpoint at step 250.
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/pre-chain.plant.json");
     let text = std::fs::read_to_string(&path).expect("fixture");
@@ -216,7 +216,7 @@ fn a_checkpoint_of_the_pre_chain_plant_resumes() {
         .expect("there");
     let p = Params::default();
     cp.check(&path, "r", &physics(&p), Some(5))
-        .expect("the same physics fingerprint as before the chain");
+        .expect("the physics fingerprint of the `Vector4` clock's checkpoint");
     let c = Clock::resume(model(), p, &cp).expect("resumes");
     assert_eq!(c.step(), 250);
     assert_eq!(

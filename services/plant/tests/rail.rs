@@ -276,7 +276,7 @@ fn a_five_dof_checkpoint_resumes_bit_identically_and_only_on_its_model() {
             &checkpoint::physics(&Chain::default(), &Params::default()),
             None,
         )
-        .expect_err("today's straight track")
+        .expect_err("the straight track")
         .to_string();
     assert!(e.contains("physics.track"), "{e}");
     // And a clock of another DOF count cannot take its joint lists.

@@ -1,14 +1,15 @@
-//! Inverse kinematics of the chain: the closed form at a given `(s, z_b)` (today's
+//! Inverse kinematics of the chain: the closed form at a given `(s, z_b)` (the 4-DOF
 //! [`crate::ik`] in the base frame `0T_B(s, z_b)`), the feasible sets of the redundant
 //! coordinates, and the redundancy resolved by a [`ChainPolicy`].
 //!
 //! # Feasible sets
 //!
 //! - [`feasible_s`] (`z_b` held): the `s` at which the target has an in-limit solution, a union
-//!   of intervals, found as today's track search does: every joint bound and reach radius is
-//!   crossed only at closed-form breakpoints, the pieces between them are tested at their
+//!   of intervals, found as the straight track's search does: every joint bound and reach
+//!   radius is crossed only at closed-form breakpoints, the pieces between them are tested at their
 //!   midpoints, interval ends bisected to [`TRACK_TOLERANCE`] (1e-12 m) on the feasible side.
-//!   On a **line** this *is* today's search ([`crate::ik::feasible_track`]) in the line's frame.
+//!   On a **line** this *is* the straight track's search ([`crate::ik::feasible_track`]) in
+//!   the line's frame.
 //!   On an **arc** of radius `R` round `C` the base's horizontal distance to the target is
 //!   `h² = rho² + R² - 2 rho R cos(gamma)` (`rho` the target's distance from `C`, `gamma` its
 //!   polar angle minus the base's), so a reach radius or a theta3 / theta2 bound (`h² = const`)
@@ -48,7 +49,7 @@ const SAFETY_SAMPLES: usize = 32;
 /// Why a target has no (in-limit) solution on the chain.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ChainIkError {
-    /// Today's reasons (reach, joint limits, track position, no feasible `s`).
+    /// The 4-DOF model's reasons (reach, joint limits, track position, no feasible `s`).
     #[error(transparent)]
     Ik(#[from] IkError),
     /// A requested rail position is off the rail.
@@ -132,7 +133,7 @@ fn joints_at(
     Ok(v5(&q, s, z_b))
 }
 
-/// Solve at a given `(s, z_b)` (`z_b` ignored without a rail): today's [`ik::solve_at`] in
+/// Solve at a given `(s, z_b)` (`z_b` ignored without a rail): the 4-DOF [`ik::solve_at`] in
 /// the base frame. With `limits`, `s` must be on the track and `z_b` on the rail.
 pub fn solve_at(
     c: &Chain,
@@ -193,7 +194,8 @@ fn refine(mut bad: f64, mut good: f64, ok: &impl Fn(f64) -> bool) -> f64 {
 }
 
 /// The feasible sub-intervals of `domain` given the breakpoints in `pts` (points where
-/// feasibility may change): today's walk over points and the open pieces between them.
+/// feasibility may change): the straight track's walk over points and the open pieces between
+/// them.
 fn scan(pts: &mut Vec<f64>, domain: Range, ok: impl Fn(f64) -> bool, out: &mut Vec<Range>) {
     pts.push(domain.min);
     pts.push(domain.max);

@@ -1,6 +1,6 @@
 //! RK4 and the physical end stops for the chain's state `(q, q')`, `q = [theta1, theta2,
 //! theta3, s, z_b]`: [`crate::integrator`] extended to the track's arc length and the rail.
-//! On today's straight track (no rail) these call [`crate::integrator`] and agree with it bit
+//! On the straight track (no rail) these call [`crate::integrator`] and agree with it bit
 //! for bit. Slot 4 stays 0 at 4 DOF.
 
 use super::dynamics::forward_dynamics;
@@ -40,7 +40,7 @@ impl ChainState {
     }
 }
 
-/// Stiffness and damping of the end stops per coordinate, `q` order: today's
+/// Stiffness and damping of the end stops per coordinate, `q` order: the 4-DOF model's
 /// [`EndStops`] for the first four (the track's at both ends of `s`), the rail's last.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChainEndStops {
@@ -51,8 +51,8 @@ pub struct ChainEndStops {
 }
 
 impl Default for ChainEndStops {
-    /// Today's stops; the rail's as the track's (5e5 N/m, 700 N·s/m): the slider carries the
-    /// whole arm (about 1 kg at least), so its fastest stop mode stays below 1000 rad/s.
+    /// The 4-DOF model's stops; the rail's as the track's (5e5 N/m, 700 N·s/m): the slider
+    /// carries the whole arm (about 1 kg at least), so its fastest stop mode stays below 1000 rad/s.
     fn default() -> Self {
         let d = EndStops::default();
         Self {
@@ -133,8 +133,8 @@ pub fn rk4_step(
     rk4(s, dt, |x| forward_dynamics(c, &x.q, &x.qd, tau))
 }
 
-/// End-stop forces at `s` (today's one-sided spring-dampers, [`i4::end_stop_forces`], over
-/// [`Chain::position_limits`]; none on slot 4 at 4 DOF).
+/// End-stop forces at `s` (the 4-DOF model's one-sided spring-dampers,
+/// [`i4::end_stop_forces`], over [`Chain::position_limits`]; none on slot 4 at 4 DOF).
 #[inline]
 pub fn end_stop_forces(c: &Chain, stops: &ChainEndStops, s: &ChainState) -> Vector5<f64> {
     let lim = c.position_limits();

@@ -10,14 +10,14 @@
 //! always stored in a [`Vector5`] (slot 4 unused at 4 DOF, and ignored on input). SI units.
 //!
 //! Frames: the carriage frame C at `P(s)` with yaw `phi(s)` ([`crate::track`]), the arm's base
-//! frame `B = C · Dz(z_b)` (the rail is vertical, along z0), then today's arm, frames 1-4 of
+//! frame `B = C · Dz(z_b)` (the rail is vertical, along z0), then the paper's arm, frames 1-4 of
 //! Table 1 relative to B. So `0T_B(s, z_b) = D(P(s) + z_b z0) Rz(phi(s))` and the tool is
 //! `0T_B · BT_4(theta)`, `BT_4` being eq. 3 at `y_b = 0`. Bodies: `carriage` on C, the rail's
-//! `slider` on B (5 DOF only), then the arm's bodies as today.
+//! `slider` on B (5 DOF only), then the arm's bodies as in the 4-DOF model.
 //!
-//! **Today's model is the special case** of the straight track through the origin along +y0
-//! without a rail ([`Chain::is_straight`]): every function here then calls today's closed
-//! forms ([`crate::kinematics`], [`crate::ik`], [`crate::dynamics`], [`crate::integrator`])
+//! **The straight-track 4-DOF model is the special case** of the straight track through the
+//! origin along +y0 without a rail ([`Chain::is_straight`]): every function here then calls its
+//! closed forms ([`crate::kinematics`], [`crate::ik`], [`crate::dynamics`], [`crate::integrator`])
 //! and returns their results bit for bit. Everything else goes through the general code of
 //! the submodules:
 //!
@@ -44,7 +44,7 @@ use nalgebra::{Isometry3, Matrix3x5, Translation3, UnitQuaternion, Vector3, Vect
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Index of the track's arc length `s` in `q` (the slot of `y_b` in today's Theta).
+/// Index of the track's arc length `s` in `q` (the slot of `y_b` in the 4-DOF Theta).
 pub const S: usize = 3;
 /// Index of the rail coordinate `z_b` in `q` (5 DOF only).
 pub const Z_B: usize = 4;
@@ -82,13 +82,13 @@ pub struct Rail {
     pub slider: RigidBody,
 }
 
-/// A model file with the chain's sections: today's fields ([`ModelConfig`]) plus `[track]`
+/// A model file with the chain's sections: the arm's fields ([`ModelConfig`]) plus `[track]`
 /// and `[rail]`, both optional (see `docs/model.md`).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ChainConfig {
-    /// Everything today's model file holds.
+    /// Everything a model file without `[track]` and `[rail]` holds.
     pub model: ModelConfig,
-    /// `[track]`: the path (absent: today's straight track along +y0, `s = y_b`).
+    /// `[track]`: the path (absent: the straight track along +y0, `s = y_b`).
     pub track: Option<TrackConfig>,
     /// `[rail]`: the vertical rail (absent: 4 DOF).
     pub rail: Option<RailConfig>,
@@ -114,7 +114,7 @@ impl Rider {
     }
 }
 
-/// The chain: today's arm ([`Model`]: geometry, joint limits, bodies, gravity), the track and
+/// The chain: the arm ([`Model`]: geometry, joint limits, bodies, gravity), the track and
 /// the optional rail. Immutable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chain {
@@ -128,7 +128,7 @@ pub struct Chain {
 }
 
 impl Default for Chain {
-    /// Today's default model on today's straight track, no rail.
+    /// The default model on the straight track, no rail.
     fn default() -> Self {
         Self::straight(Model::default())
     }
@@ -143,7 +143,7 @@ fn invalid(field: &str, value: f64, bound: &str) -> ModelError {
 }
 
 impl Chain {
-    /// Today's model on today's straight track (`s = y_b`), no rail: [`Chain::is_straight`].
+    /// The model on the straight track (`s = y_b`), no rail: [`Chain::is_straight`].
     pub fn straight(model: Model) -> Self {
         Self::assemble(model, Track::default(), None)
     }
@@ -218,7 +218,7 @@ impl Chain {
                     return Err(invalid("rail.effort", effort, "> 0"));
                 }
                 let slider = r.slider.unwrap_or_else(default_slider);
-                // Validate the slider as a body with today's rules (a model with it as payload).
+                // Validate the slider by the rules of a body (a model with it as payload).
                 let mut probe = *model.params();
                 probe.bodies.payload = Some(slider);
                 Model::new(probe).map_err(|e| match e {
@@ -244,7 +244,7 @@ impl Chain {
         Ok(Self::assemble(model, track, rail))
     }
 
-    /// Parse a model file's text: today's fields plus `[track]` and `[rail]`.
+    /// Parse a model file's text: the arm's fields plus `[track]` and `[rail]`.
     pub fn from_toml_str(text: &str) -> Result<Self, ModelError> {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))?;
@@ -273,7 +273,7 @@ impl Chain {
         Self::from_toml_str(&text)
     }
 
-    /// Read and parse a model file, or today's built-in model (the straight track, no rail)
+    /// Read and parse a model file, or the built-in model (the straight track, no rail)
     /// when there is none.
     pub fn from_optional_file(path: Option<&Path>) -> Result<Self, ModelError> {
         match path {
@@ -295,8 +295,8 @@ impl Chain {
     }
 
     /// The chain with its position limits off (the paper's own example runs so): the arm's
-    /// joints unbounded. On today's straight track this is [`Model::without_limits`] (`y_b`
-    /// unbounded too, bit for bit today's); on any other track `s` keeps `[0, L]` (the track
+    /// joints unbounded. On the straight track this is [`Model::without_limits`] (`y_b`
+    /// unbounded too, bit for bit); on any other track `s` keeps `[0, L]` (the track
     /// has ends). The rail keeps its range (it has ends too).
     pub fn without_limits(&self) -> Self {
         if self.track.is_straight_y() {
@@ -357,12 +357,13 @@ impl Chain {
             4
         }
     }
-    /// True for today's model: the straight track through the origin along +y0 and no rail.
-    /// Every function of this module then returns today's closed forms bit for bit.
+    /// True for the straight-track 4-DOF model: the straight track through the origin along
+    /// +y0 and no rail. Every function of this module then returns the straight track's closed
+    /// forms bit for bit.
     pub fn is_straight(&self) -> bool {
         self.track.is_straight_y() && self.rail.is_none()
     }
-    /// Names of the coordinates (`y_b` for today's straight track, `s` otherwise).
+    /// Names of the coordinates (`y_b` for the straight track, `s` otherwise).
     pub fn joint_names(&self) -> &'static [&'static str] {
         if self.is_straight() {
             &JOINT_NAMES
@@ -470,6 +471,17 @@ impl Chain {
             t.p.y + t.sin_phi * p.x + t.cos_phi * p.y,
             self.zb(q) + p.z,
         )
+    }
+
+    /// The tool frame 4 in frame 0 as a homogeneous transform (on the straight track:
+    /// [`kinematics::tool_transform`]).
+    pub fn tool_transform(&self, q: &Vector5<f64>) -> nalgebra::Matrix4<f64> {
+        if self.is_straight() {
+            return kinematics::tool_transform(&self.model, &Vector4::new(q[0], q[1], q[2], q[S]));
+        }
+        let arm = Vector4::new(q[0], q[1], q[2], 0.0);
+        self.base_frame(q[S], self.zb(q)).to_homogeneous()
+            * kinematics::tool_transform(&self.model, &arm)
     }
 
     /// The positional Jacobian `d(tool)/dq` (3x5; column 4 is zero without a rail): the arm's
@@ -599,7 +611,7 @@ mod tests {
         );
         assert_eq!(c.effort_limits()[Z_B], 80.0);
         assert_eq!(c.joint_names(), &CHAIN_JOINT_NAMES);
-        // Today's file format alone is today's model on today's track.
+        // A file without `[track]` and `[rail]` is the straight-track 4-DOF model.
         let d = Chain::from_toml_str("[geometry]\nd1 = 0.1\na2 = 0.15\na3 = 0.16\n").expect("ok");
         assert!(d.is_straight());
         assert_eq!(d.joint_names(), &JOINT_NAMES);

@@ -5,17 +5,17 @@
 use wmra_model::Vector5;
 use wmra_proto::v1;
 
-/// A pose inside every limit (of today's model; slot 4 is 0).
+/// A pose inside every limit (of the straight-track 4-DOF model; slot 4 is 0).
 pub fn q0() -> Vector5<f64> {
     Vector5::new(1.0, 0.6, 1.2, 0.2, 0.0)
 }
 
-/// The first four entries of `v`: a joint vector of today's 4-DOF model on the wire.
+/// The first four entries of `v`: a joint vector of the 4-DOF model on the wire.
 pub fn list4(v: &Vector5<f64>) -> Vec<f64> {
     v.iter().take(4).copied().collect()
 }
 
-/// JointState `step` (t = step ms, epoch 0) at `(q, qd)` of today's 4-DOF model, admitting
+/// JointState `step` (t = step ms, epoch 0) at `(q, qd)` of the 4-DOF model, admitting
 /// `admitted` (planner `default`).
 pub fn state(step: u64, q: Vector5<f64>, qd: Vector5<f64>, admitted: Vec<u64>) -> v1::JointState {
     state_dof(step, q, qd, admitted, 4)
