@@ -352,10 +352,9 @@ async fn inject(
             let i = member(service)?;
             paused.resume(svc, i)?;
             signal(&svc.procs[i], "-STOP")?;
-            paused.0.push((
-                tokio::time::Instant::now() + Duration::from_millis(*ms),
-                i,
-            ));
+            paused
+                .0
+                .push((tokio::time::Instant::now() + Duration::from_millis(*ms), i));
         }
         // The plant's own.
         Kind::DropState | Kind::DropTorque | Kind::DelayState(_) | Kind::DelayTorque(_) => {}

@@ -7,8 +7,9 @@ use nalgebra::Vector4;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::hint::black_box;
+use wmra_model::chain::{rnea, Chain};
 use wmra_model::integrator::{plant_step, rk4_step, EndStops, State};
-use wmra_model::{dynamics, rnea, Model};
+use wmra_model::{dynamics, Model, Vector5};
 
 const N: usize = 1024;
 
@@ -107,14 +108,22 @@ fn benches(c: &mut Criterion) {
             )
         })
     });
+    // The independent Newton-Euler (of the straight chain: the same arm and track).
+    let chain = Chain::straight(m.clone());
+    let v5 = |v: &nalgebra::Vector4<f64>| Vector5::new(v[0], v[1], v[2], v[3], 0.0);
+    let (q5, qd5, qdd5): (Vec<_>, Vec<_>, Vec<_>) = (
+        acc.q.iter().map(v5).collect(),
+        acc.qd.iter().map(v5).collect(),
+        acc.v.iter().map(v5).collect(),
+    );
     c.bench_function("rnea_inverse_dynamics", |b| {
         b.iter(|| {
             let i = next();
             rnea::inverse_dynamics(
-                &m,
-                black_box(&acc.q[i]),
-                black_box(&acc.qd[i]),
-                black_box(&acc.v[i]),
+                &chain,
+                black_box(&q5[i]),
+                black_box(&qd5[i]),
+                black_box(&qdd5[i]),
             )
         })
     });

@@ -13,8 +13,8 @@
 //! [`Model::gravity`] is folded into `G`, which is therefore a plain vector of generalised
 //! forces, `G = dU/dTheta`.
 //!
-//! [`crate::rnea`] computes the same quantities by an independent Newton-Euler recursion; the
-//! tests hold the two together.
+//! [`crate::chain::rnea`] computes the same quantities by an independent Newton-Euler recursion
+//! over the bodies (on the straight chain of the same model); the tests hold the two together.
 
 use crate::dynamics_generated as gen;
 use crate::model::{Model, NDOF};

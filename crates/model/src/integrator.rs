@@ -12,7 +12,7 @@
 //! and never pulls). See `docs/dynamics.md`.
 
 use crate::dynamics::{forward_dynamics, DynamicsError};
-use crate::model::{Model, NDOF};
+use crate::model::{Model, Range, NDOF};
 use nalgebra::{SVector, Vector4};
 
 /// Position and velocity of the generalised coordinates `Theta = [theta1, theta2, theta3, y_b]`.
@@ -77,7 +77,7 @@ pub fn rk4_step(m: &Model, s: &State, tau: &Vector4<f64>, dt: f64) -> Result<Sta
     rk4(s, dt, |x| forward_dynamics(m, &x.q, &x.qd, tau))
 }
 
-fn check_dt(dt: f64) -> Result<(), DynamicsError> {
+pub(crate) fn check_dt(dt: f64) -> Result<(), DynamicsError> {
     if dt.is_finite() {
         Ok(())
     } else {
@@ -126,17 +126,46 @@ impl Default for EndStops {
 #[inline]
 pub fn end_stop_forces(m: &Model, stops: &EndStops, s: &State) -> Vector4<f64> {
     let lim = &m.limits().position;
-    let mut f = Vector4::zeros();
-    for i in 0..NDOF {
-        let (q, qd) = (s.q[i], s.qd[i]);
-        let (k, c) = (stops.stiffness[i], stops.damping[i]);
-        if q > lim[i].max {
-            f[i] = -(k * (q - lim[i].max) + c * qd).max(0.0);
-        } else if q < lim[i].min {
-            f[i] = (k * (lim[i].min - q) - c * qd).max(0.0);
-        }
+    Vector4::from_fn(|i, _| {
+        end_stop_force(
+            s.q[i],
+            s.qd[i],
+            lim[i],
+            stops.stiffness[i],
+            stops.damping[i],
+        )
+    })
+}
+
+/// The end-stop force on one coordinate at position `q`, velocity `qd` with limits `lim`,
+/// stiffness `k` and damping `c` ([`end_stop_forces`]); the one rule of every model's stops.
+#[inline]
+pub(crate) fn end_stop_force(q: f64, qd: f64, lim: Range, k: f64, c: f64) -> f64 {
+    if q > lim.max {
+        -(k * (q - lim.max) + c * qd).max(0.0)
+    } else if q < lim.min {
+        (k * (lim.min - q) - c * qd).max(0.0)
+    } else {
+        0.0
     }
-    f
+}
+
+/// `substeps` steps of `step` over `dt / substeps` each (`substeps = 0` is 1), after checking
+/// `dt`: the plant step's time grid for every model.
+pub(crate) fn substepped<S: Copy>(
+    s: &S,
+    dt: f64,
+    substeps: u32,
+    mut step: impl FnMut(&S, f64) -> Result<S, DynamicsError>,
+) -> Result<S, DynamicsError> {
+    check_dt(dt)?;
+    let n = substeps.max(1);
+    let h = dt / f64::from(n);
+    let mut x = *s;
+    for _ in 0..n {
+        x = step(&x, h)?;
+    }
+    Ok(x)
 }
 
 /// The plant's step: `substeps` RK4 steps of `dt / substeps` of the plant ODE (module docs),
@@ -150,14 +179,9 @@ pub fn plant_step(
     dt: f64,
     substeps: u32,
 ) -> Result<State, DynamicsError> {
-    check_dt(dt)?;
-    let n = substeps.max(1);
-    let h = dt / f64::from(n);
-    let mut x = *s;
-    for _ in 0..n {
-        x = rk4(&x, h, |y| {
+    substepped(s, dt, substeps, |x, h| {
+        rk4(x, h, |y| {
             forward_dynamics(m, &y.q, &y.qd, &(tau + end_stop_forces(m, stops, y)))
-        })?;
-    }
-    Ok(x)
+        })
+    })
 }

@@ -8,7 +8,7 @@
 //! - [`ik`]: closed-form inverse kinematics (eq. 4-15, corrected), branches, track redundancy.
 //! - [`trajectory`]: cubic (eq. 16-26), cubic with end velocities, quintic, via points.
 //! - [`dynamics`]: M(Theta), V(Theta, Theta-dot), G(Theta) and inverse/forward dynamics
-//!   (eq. 27-34), in closed form; [`rnea`] is an independent Newton-Euler cross-check.
+//!   (eq. 27-34), in closed form; [`chain::rnea`] is the independent Newton-Euler cross-check.
 //! - [`integrator`]: the RK4 step, the physical end stops.
 //! - [`workspace`]: the paper's workspace maps (Fig. 4-6) with their area and volume.
 //! - [`urdf`]: URDF export of the same model.
@@ -29,7 +29,6 @@ pub mod ik;
 pub mod integrator;
 pub mod kinematics;
 pub mod model;
-pub mod rnea;
 pub mod track;
 pub mod trajectory;
 pub mod urdf;

@@ -14,7 +14,6 @@
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 /// Index of each coordinate in `Theta = [theta1, theta2, theta3, y_b]`.
 pub const THETA1: usize = 0;
@@ -437,31 +436,6 @@ impl Model {
         })
     }
 
-    /// Parse a TOML model file's text (see [`ModelConfig`]).
-    pub fn from_toml_str(text: &str) -> Result<Self, ModelError> {
-        let cfg: ModelConfig =
-            toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))?;
-        Self::new(cfg.into_params())
-    }
-
-    /// Read and parse a TOML model file.
-    pub fn from_file(path: &Path) -> Result<Self, ModelError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        Self::from_toml_str(&text)
-    }
-
-    /// Read a model file, or the default model when there is none (what every `--model` /
-    /// `--config` flag does).
-    pub fn from_optional_file(path: Option<&Path>) -> Result<Self, ModelError> {
-        match path {
-            Some(p) => Self::from_file(p),
-            None => Ok(Self::default()),
-        }
-    }
-
     /// The parameters this model was built from.
     pub fn params(&self) -> &ModelParams {
         &self.params
@@ -677,6 +651,11 @@ fn validate(p: &ModelParams) -> Result<(), ModelError> {
 mod tests {
     use super::*;
 
+    /// A model file's arm, read by the one loader ([`crate::chain::Chain::from_toml_str`]).
+    fn parse(text: &str) -> Result<Model, ModelError> {
+        crate::chain::Chain::from_toml_str(text).map(|c| c.model().clone())
+    }
+
     #[test]
     fn default_model_is_valid() {
         let m = Model::new(ModelParams::default()).expect("default model validates");
@@ -687,7 +666,7 @@ mod tests {
     fn toml_roundtrip_keeps_the_model() {
         let m = Model::default();
         let text = m.to_toml();
-        let back = Model::from_toml_str(&text).expect("roundtrip parses");
+        let back = parse(&text).expect("roundtrip parses");
         for i in 0..NDOF {
             approx::assert_relative_eq!(
                 back.limits().position[i].min,
@@ -702,7 +681,7 @@ mod tests {
     #[test]
     fn negative_mass_names_the_field_and_bound() {
         let text = "[bodies.forearm]\nmass = -0.1\ncom = [0.08, 0.0, 0.0]\ninertia = [1e-5, 2e-4, 2e-4, 0.0, 0.0, 0.0]\n";
-        let err = Model::from_toml_str(text).expect_err("negative mass is refused");
+        let err = parse(text).expect_err("negative mass is refused");
         let msg = err.to_string();
         assert!(msg.contains("bodies.forearm.mass"), "{msg}");
         assert!(msg.contains("> 0"), "{msg}");
@@ -711,14 +690,13 @@ mod tests {
     #[test]
     fn inertia_violating_triangle_inequality_is_refused() {
         let text = "[bodies.upper_arm]\nmass = 0.1\ncom = [0.0, 0.0, 0.0]\ninertia = [1.0, 0.1, 0.1, 0.0, 0.0, 0.0]\n";
-        let err = Model::from_toml_str(text).expect_err("invalid inertia is refused");
+        let err = parse(text).expect_err("invalid inertia is refused");
         assert!(err.to_string().contains("triangle inequality"), "{err}");
     }
 
     #[test]
     fn empty_range_is_refused() {
-        let err =
-            Model::from_toml_str("[limits]\ntheta2_deg = [90.0, 0.0]\n").expect_err("refused");
+        let err = parse("[limits]\ntheta2_deg = [90.0, 0.0]\n").expect_err("refused");
         assert!(
             matches!(err, ModelError::EmptyRange { ref field, .. } if field == "limits.theta2")
         );
@@ -726,8 +704,8 @@ mod tests {
 
     #[test]
     fn unknown_key_is_refused() {
-        let err = Model::from_toml_str("[geometry]\nd1 = 0.1\na2 = 0.15\na3 = 0.16\nd4 = 1.0\n")
-            .expect_err("refused");
+        let err =
+            parse("[geometry]\nd1 = 0.1\na2 = 0.15\na3 = 0.16\nd4 = 1.0\n").expect_err("refused");
         assert!(err.to_string().contains("d4"), "{err}");
     }
 

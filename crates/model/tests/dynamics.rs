@@ -1,5 +1,6 @@
 //! Properties of the closed-form dynamics (`wmra_model::dynamics`), checked against the
-//! independent Newton-Euler formulation (`wmra_model::rnea`) and against mechanics.
+//! independent Newton-Euler formulation (`wmra_model::chain::rnea`, on the straight chain of
+//! the same model) and against mechanics.
 
 mod common;
 
@@ -7,7 +8,52 @@ use common::{random_model, random_state, rel, rng};
 use nalgebra::{Matrix4, Vector4};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
-use wmra_model::{dynamics, rnea, Model};
+use wmra_model::{dynamics, Model};
+
+/// The chain's Newton-Euler on the straight chain of a 4-DOF model, in 4-DOF terms.
+mod rnea {
+    use nalgebra::{Matrix4, Vector4, Vector5};
+    use wmra_model::chain::{rnea, Chain};
+    use wmra_model::dynamics::Energy;
+    use wmra_model::Model;
+
+    fn chain(m: &Model) -> Chain {
+        Chain::straight(m.clone())
+    }
+    fn v5(v: &Vector4<f64>) -> Vector5<f64> {
+        Vector5::new(v[0], v[1], v[2], v[3], 0.0)
+    }
+    fn v4(v: &Vector5<f64>) -> Vector4<f64> {
+        Vector4::new(v[0], v[1], v[2], v[3])
+    }
+    pub fn mass_matrix(m: &Model, q: &Vector4<f64>) -> Matrix4<f64> {
+        rnea::mass_matrix(&chain(m), &v5(q))
+            .fixed_view::<4, 4>(0, 0)
+            .into_owned()
+    }
+    pub fn velocity_terms(m: &Model, q: &Vector4<f64>, qd: &Vector4<f64>) -> Vector4<f64> {
+        v4(&rnea::velocity_terms(&chain(m), &v5(q), &v5(qd)))
+    }
+    pub fn gravity_terms(m: &Model, q: &Vector4<f64>) -> Vector4<f64> {
+        v4(&rnea::gravity_terms(&chain(m), &v5(q)))
+    }
+    pub fn inverse_dynamics(
+        m: &Model,
+        q: &Vector4<f64>,
+        qd: &Vector4<f64>,
+        qdd: &Vector4<f64>,
+    ) -> Vector4<f64> {
+        v4(&rnea::inverse_dynamics(
+            &chain(m),
+            &v5(q),
+            &v5(qd),
+            &v5(qdd),
+        ))
+    }
+    pub fn energy(m: &Model, q: &Vector4<f64>, qd: &Vector4<f64>) -> Energy {
+        rnea::energy(&chain(m), &v5(q), &v5(qd))
+    }
+}
 
 fn config(cases: u32) -> Config {
     Config {

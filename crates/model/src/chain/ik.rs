@@ -177,22 +177,6 @@ pub fn solve_at(
     Ok(joints_at(c, target, s, z, limits)?)
 }
 
-/// Bisect between an infeasible and a feasible position to [`TRACK_TOLERANCE`].
-fn refine(mut bad: f64, mut good: f64, ok: &impl Fn(f64) -> bool) -> f64 {
-    for _ in 0..200 {
-        let mid = 0.5 * (bad + good);
-        if (good - bad).abs() <= TRACK_TOLERANCE || mid == bad || mid == good {
-            break;
-        }
-        if ok(mid) {
-            good = mid;
-        } else {
-            bad = mid;
-        }
-    }
-    good
-}
-
 /// The feasible sub-intervals of `domain` given the breakpoints in `pts` (points where
 /// feasibility may change): the straight track's walk over points and the open pieces between
 /// them.
@@ -206,34 +190,7 @@ fn scan(pts: &mut Vec<f64>, domain: Range, ok: impl Fn(f64) -> bool, out: &mut V
     pts.retain(|y| y.is_finite() && domain.contains(*y, 0.0));
     pts.sort_unstable_by(f64::total_cmp);
     pts.dedup();
-    let p = pts.as_slice();
-    let n = p.len();
-    let mut start: Option<f64> = None;
-    for k in 0..(2 * n).saturating_sub(1) {
-        let i = k / 2;
-        let is_point = k % 2 == 0;
-        let at = if is_point {
-            p[i]
-        } else {
-            0.5 * (p[i] + p[i + 1])
-        };
-        match (ok(at), start) {
-            (true, None) => start = Some(if is_point { at } else { refine(p[i], at, &ok) }),
-            (false, Some(lo)) => {
-                let hi = if is_point {
-                    refine(at, 0.5 * (p[i - 1] + at), &ok)
-                } else {
-                    p[i]
-                };
-                out.push(Range::new(lo, hi));
-                start = None;
-            }
-            _ => {}
-        }
-    }
-    if let (Some(lo), Some(&hi)) = (start, p.last()) {
-        out.push(Range::new(lo, hi));
-    }
+    crate::ik::track::walk(pts, &ok, &ok, |lo, hi| out.push(Range::new(lo, hi)));
 }
 
 /// Horizontal-distance-squared values `h²` at which feasibility can change, for a target at

@@ -105,18 +105,6 @@ pub fn rk4<E>(
     Ok(ChainState { q, qd })
 }
 
-fn check_dt(dt: f64) -> Result<(), DynamicsError> {
-    if dt.is_finite() {
-        Ok(())
-    } else {
-        Err(DynamicsError::NonFinite {
-            field: "dt",
-            index: 0,
-            value: dt,
-        })
-    }
-}
-
 /// One RK4 step of the free dynamics with `tau` held (no end stops).
 #[inline]
 pub fn rk4_step(
@@ -129,7 +117,7 @@ pub fn rk4_step(
         let t = Vector4::new(tau[0], tau[1], tau[2], tau[3]);
         return i4::rk4_step(c.model(), &s.four(), &t, dt).map(|x| ChainState::from_four(&x));
     }
-    check_dt(dt)?;
+    i4::check_dt(dt)?;
     rk4(s, dt, |x| forward_dynamics(c, &x.q, &x.qd, tau))
 }
 
@@ -140,13 +128,13 @@ pub fn end_stop_forces(c: &Chain, stops: &ChainEndStops, s: &ChainState) -> Vect
     let lim = c.position_limits();
     let mut f = Vector5::zeros();
     for i in 0..c.dof() {
-        let (q, qd) = (s.q[i], s.qd[i]);
-        let (k, d) = (stops.stiffness[i], stops.damping[i]);
-        if q > lim[i].max {
-            f[i] = -(k * (q - lim[i].max) + d * qd).max(0.0);
-        } else if q < lim[i].min {
-            f[i] = (k * (lim[i].min - q) - d * qd).max(0.0);
-        }
+        f[i] = i4::end_stop_force(
+            s.q[i],
+            s.qd[i],
+            lim[i],
+            stops.stiffness[i],
+            stops.damping[i],
+        );
     }
     f
 }
@@ -166,18 +154,14 @@ pub fn plant_step(
         return i4::plant_step(c.model(), &stops.four(), &s.four(), &t, dt, substeps)
             .map(|x| ChainState::from_four(&x));
     }
-    check_dt(dt)?;
-    let n = substeps.max(1);
-    let h = dt / f64::from(n);
     let mut x = *s;
     if c.rail().is_none() {
         x.q[Z_B] = 0.0;
         x.qd[Z_B] = 0.0;
     }
-    for _ in 0..n {
-        x = rk4(&x, h, |y| {
+    i4::substepped(&x, dt, substeps, |x, h| {
+        rk4(x, h, |y| {
             forward_dynamics(c, &y.q, &y.qd, &(tau + end_stop_forces(c, stops, y)))
-        })?;
-    }
-    Ok(x)
+        })
+    })
 }

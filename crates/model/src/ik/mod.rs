@@ -74,7 +74,7 @@ mod closed_form;
 mod error;
 mod limits;
 mod policy;
-mod track;
+pub(crate) mod track;
 
 pub(crate) use closed_form::solve_joints;
 pub use closed_form::{branches, solve_at};

@@ -224,6 +224,56 @@ impl Scan {
     }
 }
 
+/// The feasible intervals over the sorted breakpoints `p` (points where feasibility may
+/// change), handed to `push` in order: the atoms p0, (p0, p1), p1, ..., p_last are walked in
+/// order, even atoms the points, odd atoms the open pieces between them (tested at their
+/// midpoints by `eval`); an interval end inside a piece is bisected with `feasible` to
+/// [`TRACK_TOLERANCE`]. The one interval walk of every track search (straight and chain).
+pub(crate) fn walk(
+    p: &[f64],
+    mut eval: impl FnMut(f64) -> bool,
+    feasible: &impl Fn(f64) -> bool,
+    mut push: impl FnMut(f64, f64),
+) {
+    let n = p.len();
+    // `start` is the low end of the interval being built.
+    let mut start: Option<f64> = None;
+    for k in 0..(2 * n).saturating_sub(1) {
+        let i = k / 2;
+        let is_point = k % 2 == 0;
+        let at = if is_point {
+            p[i]
+        } else {
+            0.5 * (p[i] + p[i + 1])
+        };
+        match (eval(at), start) {
+            (true, None) => {
+                // A point opens at itself; a piece after a failed point opens just above it.
+                start = Some(if is_point {
+                    at
+                } else {
+                    refine(p[i], at, feasible)
+                });
+            }
+            (false, Some(lo)) => {
+                // A failed point closes the piece before it just below itself; a failed piece
+                // closes at the point before it.
+                let hi = if is_point {
+                    refine(at, 0.5 * (p[i - 1] + at), feasible)
+                } else {
+                    p[i]
+                };
+                push(lo, hi);
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let (Some(lo), Some(&hi)) = (start, p.last()) {
+        push(lo, hi);
+    }
+}
+
 /// Bisect between an infeasible and a feasible position; returns a feasible one within
 /// [`TRACK_TOLERANCE`] of the boundary.
 fn refine(mut bad: f64, mut good: f64, feasible: &impl Fn(f64) -> bool) -> f64 {
@@ -280,46 +330,7 @@ pub(super) fn scan(
         }
     };
     let feasible = |y: f64| select(m, target, y, limits).is_ok();
-    // Walk the atoms p0, (p0, p1), p1, ..., p_last in order: even atoms are the points, odd
-    // atoms the open pieces between them (tested at their midpoints). `start` is the low end
-    // of the interval being built.
-    let n = p.len();
-    let mut start: Option<f64> = None;
-    for k in 0..(2 * n).saturating_sub(1) {
-        let i = k / 2;
-        let is_point = k % 2 == 0;
-        let at = if is_point {
-            p[i]
-        } else {
-            0.5 * (p[i] + p[i + 1])
-        };
-        let ok = eval(at);
-        match (ok, start) {
-            (true, None) => {
-                // A point opens at itself; a piece after a failed point opens just above it.
-                start = Some(if is_point {
-                    at
-                } else {
-                    refine(p[i], at, &feasible)
-                });
-            }
-            (false, Some(lo)) => {
-                // A failed point closes the piece before it just below itself; a failed piece
-                // closes at the point before it.
-                let hi = if is_point {
-                    refine(at, 0.5 * (p[i - 1] + at), &feasible)
-                } else {
-                    p[i]
-                };
-                s.push(lo, hi);
-                start = None;
-            }
-            _ => {}
-        }
-    }
-    if let (Some(lo), Some(&hi)) = (start, p.last()) {
-        s.push(lo, hi);
-    }
+    walk(p, eval, &feasible, |lo, hi| s.push(lo, hi));
     s.nearest = nearest.get();
     Ok(s)
 }
