@@ -14,7 +14,7 @@ use wmra_bridge::{Joints, Line};
 use wmra_dynamics::Controller;
 use wmra_model::Vector3;
 use wmra_planner::Planner;
-use wmra_plant::{Clock, StepEnd, TorqueVerdict};
+use wmra_plant::{Clock, Input, Output as PlantOutput, Plant};
 use wmra_proto::topics::{service, Topics};
 use wmra_proto::v1;
 
@@ -35,14 +35,6 @@ pub enum FusedError {
         step: u64,
         /// The dynamics service's Event, or what it did instead.
         why: String,
-    },
-    /// The integrator failed.
-    #[error("integration failed at step {step}: {message}")]
-    Integration {
-        /// Step.
-        step: u64,
-        /// The integrator's error.
-        message: String,
     },
     /// Writing the record failed.
     #[error("writing the record: {0}")]
@@ -109,8 +101,8 @@ pub fn run_with(
     plant.validate(&plant_model).map_err(|e| invalid(&e))?;
     opts.planner.validate(model).map_err(|e| invalid(&e))?;
     opts.dynamics.validate(model).map_err(|e| invalid(&e))?;
-    let dof = model.dof();
-    let mut clock = Clock::new(plant_model, plant, EPOCH);
+    let clock = Clock::new(plant_model, plant, EPOCH);
+    let mut plant = Plant::new(clock, topics.clone(), "main", false).without_history();
     let mut planner = Planner::new(wmra_planner::Config {
         topics: topics.clone(),
         instance: wmra_planner::DEFAULT_PLANNER.to_string(),
@@ -118,33 +110,59 @@ pub fn run_with(
         params: opts.planner.clone(),
     });
     let mut controller = Controller::new(wmra_dynamics::Config {
-        topics,
+        topics: topics.clone(),
         instance: "main".to_string(),
         model: model.clone(),
         params: opts.dynamics.clone(),
     });
-    let header = wmra_proto::header_in(&format!("{}/main", service::PLANT), EPOCH);
-    // The plant's admission of the goal (it refuses a goal that breaks a field rule).
-    clock.admit(&run_goal(opts)).map_err(|e| invalid(&e))?;
+    // The fused run has no wall clock to wait on: every input happens at one instant.
+    let now = tokio::time::Instant::now();
+    // The plant's admission of the goal (it refuses a goal that breaks a field rule), its
+    // planner alive.
+    let alive = std::collections::BTreeSet::from([
+        topics.alive(service::PLANNER, wmra_planner::DEFAULT_PLANNER)
+    ]);
+    plant.on(now, Input::Planners(&alive));
+    for o in plant.on(now, Input::Goal(Ok(run_goal(opts)))) {
+        if let PlantOutput::Event(e) = o {
+            if e.code == "goal_refused" {
+                return Err(FusedError::Invalid(e.message));
+            }
+        }
+    }
 
     let mut line = Vec::with_capacity(256);
     let mut written = 0u64;
     let mut plans = Vec::new();
     let mut motion_end = None;
-    let (success, reason) = loop {
-        let k = clock.step();
-        // The admissions of step k go to the planner, its results to the dynamics service
-        // with state k.
-        for (_, a) in clock.admission_messages(&header) {
-            for o in planner.on_admission(&a) {
-                if let wmra_planner::service::Output::Publish(r)
-                | wmra_planner::service::Output::Repeat(r) = o
-                {
-                    plans.push(r);
+    let mut pending = plant.start(now, false);
+    let outcome = 'run: loop {
+        // The plant's outputs in order: the admissions of step k go to the planner, its
+        // results to the dynamics service with state k; the end, when it comes, is last.
+        let mut state = None;
+        for o in pending.drain(..) {
+            match o {
+                PlantOutput::Admission { msg, .. } => {
+                    for o in planner.on_admission(&msg) {
+                        if let wmra_planner::service::Output::Publish(r)
+                        | wmra_planner::service::Output::Repeat(r) = o
+                        {
+                            plans.push(r);
+                        }
+                    }
                 }
+                PlantOutput::State(s) => state = Some(s),
+                PlantOutput::End(outcome) => break 'run *outcome,
+                _ => {}
             }
         }
-        let state = clock.state_message(header.clone());
+        let Some(state) = state else {
+            return Err(FusedError::NoCommand {
+                step: plant.clock().step(),
+                why: "the plant published no state".to_string(),
+            });
+        };
+        let k = state.step;
         let mut outputs = controller.on_state(&state);
         for r in plans.drain(..) {
             outputs.extend(controller.on_plan(&r));
@@ -171,28 +189,19 @@ pub fn run_with(
             // The end of the trajectory the dynamics service follows.
             motion_end = cmd.reference_end_t;
         }
-        // The plant's verdict: a refused command gets the safe hold.
-        let applied = match clock.check_torque(&cmd) {
-            TorqueVerdict::Accept(tau) => tau,
-            TorqueVerdict::Refuse(_, hold) => hold,
-            TorqueVerdict::Ignore => {
-                return Err(FusedError::NoCommand {
-                    step: k,
-                    why: format!("its command for step {} was not for this step", cmd.step),
-                })
-            }
-        };
         if out.is_some() || observe.is_some() {
-            let s = clock.state();
+            let joints = |v: &[f64], what: &str| {
+                Joints::from_slice(v).ok_or_else(|| FusedError::NoCommand {
+                    step: k,
+                    why: format!("{what} has {} entries", v.len()),
+                })
+            };
             let l = Line {
                 step: k,
-                t: clock.t(),
-                q: Joints::new(&s.q, dof),
-                qd: Joints::new(&s.qd, dof),
-                tau: Joints::from_slice(&cmd.tau).ok_or_else(|| FusedError::NoCommand {
-                    step: k,
-                    why: format!("its command has {} torques", cmd.tau.len()),
-                })?,
+                t: state.t,
+                q: joints(&state.q, "the state's q")?,
+                qd: joints(&state.qd, "the state's qd")?,
+                tau: joints(&cmd.tau, "its command")?,
             };
             if let Some(w) = out.as_mut() {
                 line.clear();
@@ -205,38 +214,29 @@ pub fn run_with(
             }
         }
         written += 1;
-        if let Some(end) = clock.end_of_step() {
-            debug_assert!(!matches!(end, StepEnd::Stopped), "no STOP in a fused run");
-            break end.verdict();
+        // The plant's verdict on the command (a refused one gets the safe hold), its
+        // end-of-step test and its step to k+1.
+        pending = plant.on(now, Input::Torque(cmd));
+        if plant.clock().step() == k && !pending.iter().any(|o| matches!(o, PlantOutput::End(_))) {
+            let why = pending
+                .iter()
+                .find_map(|o| match o {
+                    PlantOutput::Event(e) => Some(e.message.clone()),
+                    _ => None,
+                })
+                .unwrap_or_else(|| "the plant did not take it".to_string());
+            return Err(FusedError::NoCommand { step: k, why });
         }
-        clock
-            .advance(&applied)
-            .map_err(|e| FusedError::Integration {
-                step: k,
-                message: e.to_string(),
-            })?;
     };
     if let Some(w) = out.as_mut() {
         w.flush()?;
     }
-    let state = *clock.state();
+    let state = outcome.final_state;
     let tool = model.tool_position(&state.q);
     let tool_error = (tool - Vector3::from(opts.goal)).norm();
-    let rejection = if success {
-        None
-    } else {
-        clock.rejection_of_latest()
-    };
+    let rejection = outcome.rejection.clone();
     let report = RunReport {
-        outcome: wmra_plant::Outcome {
-            last_step: clock.step(),
-            t: clock.t(),
-            success,
-            reason,
-            missed_deadlines: 0,
-            final_state: state,
-            rejection: rejection.clone(),
-        },
+        outcome,
         tool,
         tool_error,
         wall_seconds: started.elapsed().as_secs_f64(),

@@ -7,6 +7,7 @@
 mod common;
 
 use std::time::{Duration, Instant};
+use wmra_testkit::{within, BOUND as T};
 
 use common::{assert_bit_identical, read_record, scratch, Mesh};
 use wmra::embedded::{self, loopback_mesh, RunOptions, Shutdown};
@@ -18,23 +19,13 @@ use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
 
-const T: Duration = Duration::from_secs(30);
 const GOAL: [f64; 3] = [0.20, 0.30, 0.25];
-
-async fn within<F: std::future::Future>(what: &str, f: F) -> F::Output {
-    tokio::time::timeout(T, f)
-        .await
-        .unwrap_or_else(|_| panic!("timed out after {T:?}: {what}"))
-}
 
 fn goal(id: u64, planner: &str) -> v1::Goal {
     v1::Goal {
-        header: Some(wmra_proto::header("cli/test")),
-        id,
-        target: Some(wmra_proto::check::to_vec3(GOAL)),
         duration: Some(0.5),
         planner: planner.to_string(),
-        ..Default::default()
+        ..wmra_testkit::goal("cli/test", id, GOAL)
     }
 }
 
@@ -146,8 +137,7 @@ fn spawn_plant(
         model: Chain::default(),
         params,
     };
-    let (s, sig) = (s.clone(), sig.signal());
-    tokio::spawn(async move { wmra_plant::run(&s, cfg, sig).await })
+    wmra_plant::spawn(s, cfg, sig.signal())
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

@@ -13,6 +13,7 @@ use wmra_model::trajectory::Trajectory;
 use wmra_model::workspace::{self, WorkspaceSettings};
 use wmra_model::{Model, Vector3, Vector4};
 use wmra_report::Numbers;
+use wmra_testkit::scratch;
 
 /// Short runs keep the test within a minute in the dev profile.
 const DURATION: f64 = 1.5;
@@ -23,12 +24,6 @@ const CELL: f64 = 0.01;
 /// The paper's eq. 35-36, in metres.
 const POS1: [f64; 3] = [0.31, 0.0, 0.10];
 const POS2: [f64; 3] = [0.251, 0.645, 0.175];
-
-fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("wmra-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 fn run_report(out: &Path) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_wmra"))

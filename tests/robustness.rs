@@ -106,8 +106,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             model: Chain::straight(model.clone()),
             params: wmra_plant::Params::default(),
         };
-        let (sess, sig) = (s[3].clone(), shutdown.signal());
-        tokio::spawn(async move { wmra_plant::run(&sess, cfg, sig).await })
+        wmra_plant::spawn(&s[3], cfg, shutdown.signal())
     };
     let mut l = wmra_bus::Liveness::watch(&s[4], topics.alive_any("plant"))
         .await
@@ -303,8 +302,7 @@ async fn absurd_torques_are_refused_with_a_safe_hold_and_a_silent_peer_gets_the_
             model: Chain::straight(model.clone()),
             params,
         };
-        let (sess, sig) = (s[0].clone(), shutdown.signal());
-        tokio::spawn(async move { wmra_plant::run(&sess, cfg, sig).await })
+        wmra_plant::spawn(&s[0], cfg, shutdown.signal())
     };
     // Answers carry the state's epoch, as the dynamics service's do.
     let answer = |st: &v1::JointState, tau: Vec<f64>| v1::TorqueCommand {

@@ -3,19 +3,14 @@
 
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 pub use wmra::procs::Proc;
 use wmra_bridge::Line;
 
-/// A fresh scratch folder for one test.
-pub fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("wmra-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
+#[allow(unused_imports)]
+pub use wmra_testkit::scratch;
 
 /// The wmra binary built for these tests.
 pub fn wmra() -> Command {

@@ -8,6 +8,7 @@ mod common;
 use common::q0;
 use common::state;
 use std::time::Duration;
+use wmra_testkit::{within, BOUND as T};
 
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Pub, Sub, ZenohArgs};
 use wmra_dynamics::{Config, Params};
@@ -17,14 +18,7 @@ use wmra_model::Vector5;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
 
-const T: Duration = Duration::from_secs(20);
 const RUN_T: Duration = Duration::from_secs(60);
-
-async fn within<F: std::future::Future>(what: &str, f: F) -> F::Output {
-    tokio::time::timeout(T, f)
-        .await
-        .unwrap_or_else(|_| panic!("timed out: {what}"))
-}
 
 /// The test's own node: subscribers on torque and event, publishers on state and plan.
 struct Client {

@@ -322,12 +322,9 @@ mod tests {
     fn goal(id: u64, planner: &str) -> v1::Goal {
         let p = Chain::default().tool_position(&Vector5::new(1.3, 0.4, 1.0, 0.2, 0.0));
         v1::Goal {
-            header: Some(wmra_proto::header("test")),
-            id,
-            target: Some(to_vec3([p.x, p.y, p.z])),
             planner: planner.to_string(),
             duration: Some(1.0),
-            ..Default::default()
+            ..wmra_testkit::goal("test", id, [p.x, p.y, p.z])
         }
     }
 

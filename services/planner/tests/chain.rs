@@ -32,12 +32,7 @@ fn rail() -> Chain {
 }
 
 fn goal(target: [f64; 3]) -> v1::Goal {
-    v1::Goal {
-        header: Some(wmra_proto::header("test")),
-        id: 1,
-        target: Some(to_vec3(target)),
-        ..Default::default()
-    }
+    wmra_testkit::goal("test", 1, target)
 }
 
 fn with_options(mut g: v1::Goal, o: v1::GoalOptions) -> v1::Goal {

@@ -3,6 +3,7 @@
 //! garbage on `admission/<name>` yields an Event and nothing else.
 
 use std::time::Duration;
+use wmra_testkit::{within, BOUND as T};
 
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Sub, ZenohArgs};
 use wmra_model::chain::Chain;
@@ -11,14 +12,6 @@ use wmra_planner::{Config, Params};
 use wmra_proto::check::to_vec3;
 use wmra_proto::codec::trajectory_from_proto;
 use wmra_proto::v1;
-
-const T: Duration = Duration::from_secs(20);
-
-async fn within<F: std::future::Future>(what: &str, f: F) -> F::Output {
-    tokio::time::timeout(T, f)
-        .await
-        .unwrap_or_else(|_| panic!("timed out: {what}"))
-}
 
 /// The next Event published by `source`.
 async fn event_from(node: &Node, events: &Sub<v1::Event>, source: &str) -> v1::Event {

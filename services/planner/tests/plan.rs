@@ -12,12 +12,7 @@ use wmra_proto::check::to_vec3;
 use wmra_proto::v1;
 
 fn goal(target: [f64; 3]) -> v1::Goal {
-    v1::Goal {
-        header: Some(wmra_proto::header("test")),
-        id: 1,
-        target: Some(to_vec3(target)),
-        ..Default::default()
-    }
+    wmra_testkit::goal("test", 1, target)
 }
 
 fn home() -> Vector5<f64> {

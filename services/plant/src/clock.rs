@@ -597,11 +597,8 @@ mod tests {
     }
     fn goal(id: u64, start: Option<f64>) -> v1::Goal {
         v1::Goal {
-            header: Some(wmra_proto::header("test")),
-            id,
-            target: Some(check::to_vec3([0.2, 0.2, 0.2])),
             start_time: start,
-            ..Default::default()
+            ..wmra_testkit::goal("test", id, [0.2, 0.2, 0.2])
         }
     }
     fn torque(c: &Clock, latest: u64, done: bool, rejected: Option<&str>) -> v1::TorqueCommand {

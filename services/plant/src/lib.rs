@@ -21,6 +21,7 @@
 pub mod args;
 pub mod checkpoint;
 pub mod clock;
+pub mod core;
 pub mod faults;
 pub mod goals;
 pub mod history;
@@ -32,7 +33,7 @@ use std::future::Future;
 use std::time::Duration;
 
 use tokio::time::Instant;
-use wmra_bus::{EventSpec, Liveness, Node, ServiceConfig, ServiceParams};
+use wmra_bus::{Liveness, Node, ServiceConfig, ServiceParams};
 use wmra_model::chain::integrator::{plant_step, ChainState};
 use wmra_model::chain::Chain;
 use wmra_model::Vector5;
@@ -42,6 +43,7 @@ use wmra_proto::v1;
 pub use args::{main, Args};
 pub use checkpoint::{Checkpoint, CheckpointError};
 pub use clock::{Clock, StepEnd, TorqueVerdict};
+pub use core::{Input, Output, Plant};
 pub use goals::WaitingGoals;
 use io::Io;
 pub use params::{ClockModeParam, Params, StartParam};
@@ -70,12 +72,14 @@ pub struct Outcome {
     pub rejection: Option<(String, String)>,
 }
 
-/// What happened while waiting for the torque of the current step.
-enum Wait {
-    Torque(Vector5<f64>),
-    Shutdown,
-    /// No torque within `step_timeout`: the reason.
-    GaveUp(String),
+/// [`run`] as a task of its own on `session` (what an embedded run and the tests do).
+pub fn spawn(
+    session: &zenoh::Session,
+    cfg: Config,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> tokio::task::JoinHandle<anyhow::Result<Outcome>> {
+    let session = session.clone();
+    tokio::spawn(async move { run(&session, cfg, shutdown).await })
 }
 
 /// Run the plant until the run finishes (with `stop_at_rest`), a STOP command, or `shutdown`.
@@ -146,24 +150,19 @@ pub async fn run(
         clock_pub,
         dynamics,
         planners,
-        waiting: WaitingGoals::default(),
-        history: history::History::new(
-            usize::try_from(cfg.params.history_steps).unwrap_or(usize::MAX),
-            cfg.model.dof(),
-        ),
         queryable,
         checkpoint: checkpoint_path,
         waited_for: Vec::new(),
-        faults: faults::PlantFaults::new(&cfg.params.faults),
     };
     tracing::info!(run = topics.run(), epoch, "plant starting");
     let resuming = resumed.is_some();
-    let mut clock =
-        resumed.unwrap_or_else(|| Clock::new(cfg.model.clone(), cfg.params.clone(), epoch));
+    let clock = resumed.unwrap_or_else(|| Clock::new(cfg.model.clone(), cfg.params.clone(), epoch));
+    let checkpointing = io.checkpoint.is_some();
+    let mut plant = Plant::new(clock, topics, &cfg.instance, checkpointing);
     tokio::pin!(shutdown);
-    let out = steps(session, &cfg, &mut io, &mut clock, resuming, &mut shutdown).await;
+    let out = drive(session, &cfg, &mut io, &mut plant, resuming, &mut shutdown).await;
     if out.is_ok() {
-        linger(&mut io, &cfg.params, &mut shutdown).await;
+        linger(&mut io, &plant, &cfg.params, &mut shutdown).await;
     }
     out
 }
@@ -172,6 +171,7 @@ pub async fn run(
 /// answering history queries, at most `history_linger` seconds.
 async fn linger(
     io: &mut Io,
+    plant: &Plant,
     params: &Params,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
 ) {
@@ -207,7 +207,7 @@ async fn linger(
         tokio::select! {
             _ = shutdown.as_mut() => return,
             q = io.queryable.recv_async() => match q {
-                Ok(q) => io.answer_history(q).await,
+                Ok(q) => io.answer_history(plant, q).await,
                 Err(_) => return,
             },
             _ = tokio::time::sleep(Duration::from_millis(50)) => {}
@@ -215,30 +215,30 @@ async fn linger(
     }
 }
 
-/// The run itself: the waits before step 0, then the step loop.
-async fn steps(
+/// Publish a WAITING status saying `what`.
+async fn waiting(io: &mut Io, plant: &mut Plant, what: &str) -> anyhow::Result<()> {
+    let status = plant.clock_status(v1::ClockPhase::Waiting, what, false);
+    io.apply(vec![core::Output::Clock(status)]).await?;
+    Ok(())
+}
+
+/// The run itself: the waits for the peers before step 0, then the core fed from the bus. One
+/// loop serves every phase: biased to the control path (the torque, then operator commands,
+/// then timers and peers); goals last, one payload per turn, so a storm on `goal` can never
+/// hold a torque back.
+async fn drive(
     session: &zenoh::Session,
     cfg: &Config,
     io: &mut Io,
-    clock: &mut Clock,
+    plant: &mut Plant,
     resuming: bool,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
 ) -> anyhow::Result<Outcome> {
-    let topics = cfg.topics.clone();
-    let io = &mut *io;
-    let clock = &mut *clock;
-
-    // Waiting: for a dynamics instance, then (start = on_goal) for the first goal.
-    io.publish_clock(
-        clock,
-        v1::ClockPhase::Waiting,
-        "waiting for dynamics",
-        false,
-    )
-    .await?;
+    let topics = &cfg.topics;
+    waiting(io, plant, "waiting for dynamics").await?;
     let startup = Duration::from_secs_f64(cfg.params.startup_timeout);
     tokio::select! {
-        _ = shutdown.as_mut() => return Ok(ended(clock, false, "shutdown before start")),
+        _ = shutdown.as_mut() => return Ok(plant.outcome(false, "shutdown before start")),
         up = io.dynamics.wait_any(startup) => {
             if !up? {
                 anyhow::bail!(
@@ -252,15 +252,9 @@ async fn steps(
     for name in &cfg.params.wait_for {
         let key = topics.alive_any(name);
         let mut live = Liveness::watch(session, key.clone()).await?;
-        io.publish_clock(
-            clock,
-            v1::ClockPhase::Waiting,
-            &format!("waiting for {name}"),
-            false,
-        )
-        .await?;
+        waiting(io, plant, &format!("waiting for {name}")).await?;
         tokio::select! {
-            _ = shutdown.as_mut() => return Ok(ended(clock, false, "shutdown before start")),
+            _ = shutdown.as_mut() => return Ok(plant.outcome(false, "shutdown before start")),
             up = live.wait_any(startup) => {
                 if !up? {
                     anyhow::bail!(
@@ -272,129 +266,55 @@ async fn steps(
         }
         io.waited_for.push((name.clone(), live));
     }
+    plant.on(Instant::now(), Input::Dynamics(io.dynamics.alive()));
     if cfg.params.start == StartParam::OnGoal {
-        io.publish_clock(
-            clock,
-            v1::ClockPhase::Waiting,
-            "waiting for the first goal",
-            false,
-        )
-        .await?;
-        while !clock.has_goals() {
-            let next = io.waiting.next_deadline();
-            tokio::select! {
-                biased;
-                _ = shutdown.as_mut() => return Ok(ended(clock, false, "shutdown before the first goal")),
-                ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
-                _ = sleep_until(next), if next.is_some() => io.settle_waiting(clock).await,
-                q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
-                g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
-            }
+        waiting(io, plant, "waiting for the first goal").await?;
+    } else {
+        let outs = plant.start(Instant::now(), resuming);
+        if let Some(end) = io.apply(outs).await? {
+            return Ok(end);
         }
     }
-    let started = if resuming {
-        format!("resumed from its checkpoint at step {}", clock.step())
-    } else {
-        "started".to_string()
-    };
-    io.publish_clock(clock, v1::ClockPhase::Running, &started, false)
-        .await?;
-    io.faults.skip_before(clock.step());
-    let every = cfg.params.checkpoint_every;
-
-    let realtime = cfg.params.mode == ClockModeParam::Realtime;
-    let dt = cfg.params.dt;
-    let wall_start = Instant::now();
-    let mut held = clock.hold_torque();
     loop {
-        let k = clock.step();
-        if k.is_multiple_of(every) {
-            io.save_checkpoint(clock).await;
-        }
-        io.publish_state(clock).await?;
-        let tau = if realtime {
-            let deadline = wall_start + Duration::from_secs_f64(dt * (k + 1) as f64);
-            match wait_realtime(io, clock, deadline, shutdown).await? {
-                Some(Wait::Torque(t)) => {
-                    held = t;
-                    t
-                }
-                Some(Wait::Shutdown) => return Ok(ended(clock, false, "shutdown")),
-                Some(Wait::GaveUp(reason)) => return Ok(ended(clock, false, &reason)),
-                None => {
-                    clock.count_missed_deadline();
-                    // The Event is folded by the bus (one a second per code). The ClockStatus
-                    // (which carries the count) goes out at the 1st, 2nd, 4th, ... miss: the
-                    // clock topic has no folding, and one status per miss would flood it.
-                    io.node
-                        .event(
-                            EventSpec::warn(
-                                "deadline_missed",
-                                format!(
-                                    "no torque for step {k} by its deadline: holding the last one ({} missed so far)",
-                                    clock.missed_deadlines()
-                                ),
-                            )
-                            .at(k, clock.t())
-                            .folded(),
-                        )
-                        .await;
-                    if clock.missed_deadlines().is_power_of_two() {
-                        io.publish_clock(clock, v1::ClockPhase::Running, "deadline missed", false)
-                            .await?;
-                    }
-                    held
-                }
+        let next = plant.next_deadline();
+        let running = plant.running();
+        let outs = tokio::select! {
+            biased;
+            _ = shutdown.as_mut() => return Ok(plant.shutdown()),
+            c = io.node.recv(&io.torque), if plant.wants_torque() => plant.on(Instant::now(), Input::Torque(c?)),
+            c = io.node.recv(&io.control), if running => plant.on(Instant::now(), Input::Control(c?)),
+            _ = sleep_until(next), if next.is_some() => plant.on(Instant::now(), Input::Tick),
+            ch = io.planners.changed(), if plant.has_waiting_goals() => {
+                ch?;
+                plant.on(Instant::now(), Input::Planners(io.planners.alive()))
             }
-        } else {
-            match wait_lockstep(io, clock, shutdown).await? {
-                Wait::Torque(t) => t,
-                Wait::Shutdown => return Ok(ended(clock, false, "shutdown")),
-                Wait::GaveUp(reason) => {
-                    io.node
-                        .event(EventSpec::error("run_abandoned", reason.clone()).at(k, clock.t()))
-                        .await;
-                    io.publish_clock(clock, v1::ClockPhase::Finished, &reason, false)
-                        .await?;
-                    return Ok(ended(clock, false, &reason));
+            ch = io.dynamics.changed(), if plant.watches_dynamics() => {
+                ch?;
+                plant.on(Instant::now(), Input::Dynamics(io.dynamics.alive()))
+            }
+            q = io.queryable.recv_async() => {
+                if let Ok(q) = q {
+                    io.answer_history(plant, q).await;
                 }
+                Vec::new()
+            }
+            g = io.goal.recv_raw() => {
+                let g = g?;
+                io.planners.poll();
+                let now = Instant::now();
+                let mut outs = plant.on(now, Input::Planners(io.planners.alive()));
+                outs.extend(plant.on(now, Input::Goal(g)));
+                outs
             }
         };
-        io.history.on_torque(k, &tau);
-        if let Some(f) = io
-            .faults
-            .take(k, |f| matches!(f, faults::Kind::DelayTorque(_)))
-        {
-            if let faults::Kind::DelayTorque(ms) = f.kind {
-                io.fault_event(&f, clock).await;
-                tokio::time::sleep(Duration::from_millis(ms)).await;
-            }
+        if let Some(end) = io.apply(outs).await? {
+            return Ok(end);
         }
-        io.report_rejection(clock).await;
-
-        if let Some(end) = clock.end_of_step() {
-            let (success, reason) = end.verdict();
-            io.publish_clock(clock, v1::ClockPhase::Finished, &reason, success)
-                .await?;
-            if matches!(end, StepEnd::Finished(..)) {
-                io.node
-                    .event(if success {
-                        EventSpec::info("run_finished", reason.clone()).at(k, clock.t())
-                    } else {
-                        EventSpec::error("run_failed", reason.clone()).at(k, clock.t())
-                    })
-                    .await;
+        if !plant.running() && plant.clock().has_goals() {
+            let outs = plant.start(Instant::now(), resuming);
+            if let Some(end) = io.apply(outs).await? {
+                return Ok(end);
             }
-            return Ok(ended(clock, success, &reason));
-        }
-        if let Err(e) = clock.advance(&tau) {
-            let reason = format!("integration failed at step {k}: {e}");
-            io.node
-                .event(EventSpec::error("integration_failed", reason.clone()).at(k, clock.t()))
-                .await;
-            io.publish_clock(clock, v1::ClockPhase::Finished, &reason, false)
-                .await?;
-            return Ok(ended(clock, false, &reason));
         }
     }
 }
@@ -412,207 +332,6 @@ async fn sleep_until(at: Option<Instant>) {
     match at {
         Some(t) => tokio::time::sleep_until(t).await,
         None => std::future::pending().await,
-    }
-}
-
-fn ended(clock: &Clock, success: bool, reason: &str) -> Outcome {
-    Outcome {
-        last_step: clock.step(),
-        t: clock.t(),
-        success,
-        reason: reason.to_string(),
-        missed_deadlines: clock.missed_deadlines(),
-        final_state: *clock.state(),
-        rejection: if success {
-            None
-        } else {
-            clock.rejection_of_latest()
-        },
-    }
-}
-
-/// Take a torque command for the current step (checked; a refused one gives the safe hold).
-async fn accept(io: &Io, clock: &mut Clock, cmd: &v1::TorqueCommand) -> Option<Vector5<f64>> {
-    match clock.check_torque(cmd) {
-        TorqueVerdict::Accept(tau) => Some(tau),
-        TorqueVerdict::Ignore => {
-            // Another step's or another run's: counted (rate-limited), never applied.
-            io.node
-                .event(
-                    EventSpec::info(
-                        "torque_ignored",
-                        format!(
-                            "TorqueCommand for step {} of epoch {} ignored: the plant waits for step {} of epoch {}",
-                            cmd.step,
-                            wmra_proto::epoch_of(cmd),
-                            clock.step(),
-                            io.node.epoch()
-                        ),
-                    )
-                    .folded(),
-                )
-                .await;
-            None
-        }
-        TorqueVerdict::Refuse(reason, hold) => {
-            io.node
-                .event(
-                    EventSpec::error(
-                        "torque_refused",
-                        format!("{reason}; applying the safe hold (gravity compensation + brake) for this step"),
-                    )
-                    .at(clock.step(), clock.t()),
-                )
-                .await;
-            Some(hold)
-        }
-    }
-}
-
-async fn handle_control(io: &mut Io, clock: &mut Clock, c: v1::ClockControl) -> anyhow::Result<()> {
-    match v1::ControlCommand::try_from(c.command) {
-        Ok(v1::ControlCommand::Pause) => {
-            clock.set_user_pause(true);
-            io.publish_clock(
-                clock,
-                v1::ClockPhase::Paused,
-                "paused by a PAUSE command",
-                false,
-            )
-            .await?;
-        }
-        Ok(v1::ControlCommand::Resume) => {
-            clock.set_user_pause(false);
-            io.publish_clock(
-                clock,
-                v1::ClockPhase::Running,
-                "resumed by a RESUME command",
-                false,
-            )
-            .await?;
-        }
-        Ok(v1::ControlCommand::Stop) => clock.request_stop(),
-        _ => {
-            io.node
-                .event(EventSpec::refusal(
-                    "control_refused",
-                    format!(
-                        "ClockControl.command = {} is not one of 1 (pause), 2 (resume), 3 (stop)",
-                        c.command
-                    ),
-                ))
-                .await;
-        }
-    }
-    Ok(())
-}
-
-/// Lockstep: wait for the torque of the current step, pausing while no dynamics is alive,
-/// re-sending the state after `peer_timeout`, and holding while paused by a command.
-async fn wait_lockstep(
-    io: &mut Io,
-    clock: &mut Clock,
-    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
-) -> anyhow::Result<Wait> {
-    let k = clock.step();
-    let timeout = Duration::from_secs_f64(clock.params().peer_timeout);
-    let step_timeout = clock.params().step_timeout;
-    let give_up = Instant::now() + Duration::from_secs_f64(step_timeout);
-    let mut deadline = Instant::now() + timeout;
-    let mut resent = 0u32;
-    let mut peer_paused = false;
-    let mut tau: Option<Vector5<f64>> = None;
-    loop {
-        if let Some(t) = tau {
-            if !clock.user_paused() {
-                return Ok(Wait::Torque(t));
-            }
-        }
-        let next_goal = io.waiting.next_deadline();
-        // Biased: the control path first (the torque, then operator commands, then the
-        // peers and timers); goals last, one payload per turn, so a storm on `goal` can
-        // never hold a torque back.
-        tokio::select! {
-            biased;
-            _ = shutdown.as_mut() => return Ok(Wait::Shutdown),
-            c = io.node.recv(&io.torque), if tau.is_none() => {
-                let c = c?;
-                let ours = c.step == k && wmra_proto::epoch_of(&c) == clock.epoch();
-                let drop = if ours { io.faults.take(k, |f| matches!(f, faults::Kind::DropTorque)) } else { None };
-                match drop {
-                    Some(f) => io.fault_event(&f, clock).await,
-                    None => tau = accept(io, clock, &c).await,
-                }
-            }
-            c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
-            _ = tokio::time::sleep_until(give_up), if tau.is_none() => {
-                let alive: Vec<&String> = io.dynamics.alive().iter().collect();
-                return Ok(Wait::GaveUp(format!(
-                    "no torque for step {k} on {} within step_timeout = {step_timeout} s (dynamics alive: {alive:?}): the run is abandoned",
-                    io.node.topics().torque()
-                )));
-            }
-            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
-            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
-            ch = io.dynamics.changed() => {
-                ch?;
-                if !io.dynamics.any() && !peer_paused && tau.is_none() {
-                    peer_paused = true;
-                    let msg = format!("dynamics went silent (its liveliness token disappeared) while step {k} waited for its torque: sim time paused at t = {:.6} s", clock.t());
-                    io.node.event(EventSpec::warn("peer_lost", msg.clone()).at(k, clock.t())).await;
-                    io.publish_clock(clock, v1::ClockPhase::Paused, &msg, false).await?;
-                } else if io.dynamics.any() && peer_paused {
-                    peer_paused = false;
-                    let msg = format!("dynamics is back: resuming at step {k}");
-                    io.node.event(EventSpec::info("peer_back", msg.clone()).at(k, clock.t())).await;
-                    io.publish_clock(clock, v1::ClockPhase::Running, &msg, false).await?;
-                    io.publish_state(clock).await?;
-                    deadline = Instant::now() + timeout;
-                }
-            }
-            _ = tokio::time::sleep_until(deadline), if tau.is_none() => {
-                deadline = Instant::now() + timeout;
-                if !peer_paused {
-                    resent += 1;
-                    // Folded by the bus (one a second per code), as every repeated Event.
-                    io.node.event(EventSpec::warn("torque_timeout",
-                        format!("no torque for step {k} after {:.3} s (peer_timeout): re-sending the state ({resent} time(s))", timeout.as_secs_f64() * f64::from(resent))).at(k, clock.t()).folded()).await;
-                    io.publish_state(clock).await?;
-                }
-            }
-            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
-            g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
-        }
-    }
-}
-
-/// Realtime: collect the torque of the current step until its wall-clock deadline.
-/// `Ok(None)`: the deadline passed first.
-async fn wait_realtime(
-    io: &mut Io,
-    clock: &mut Clock,
-    deadline: Instant,
-    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
-) -> anyhow::Result<Option<Wait>> {
-    let mut tau: Option<Vector5<f64>> = None;
-    loop {
-        let next_goal = io.waiting.next_deadline();
-        tokio::select! {
-            biased;
-            _ = shutdown.as_mut() => return Ok(Some(Wait::Shutdown)),
-            c = io.node.recv(&io.torque), if tau.is_none() => {
-                let c = c?;
-                tau = accept(io, clock, &c).await;
-            }
-            c = io.node.recv(&io.control) => { let c = c?; handle_control(io, clock, c).await?; }
-            _ = tokio::time::sleep_until(deadline) => {
-                return Ok(tau.map(Wait::Torque));
-            }
-            ch = io.planners.changed(), if !io.waiting.is_empty() => { ch?; io.settle_waiting(clock).await; }
-            _ = sleep_until(next_goal), if next_goal.is_some() => io.settle_waiting(clock).await,
-            q = io.queryable.recv_async() => { if let Ok(q) = q { io.answer_history(q).await; } }
-            g = io.goal.recv_raw() => { let g = g?; io.on_goal_payload(clock, g).await; }
-        }
     }
 }
 

@@ -35,11 +35,8 @@ fn physics(p: &Params) -> String {
 
 fn goal(id: u64, start: Option<f64>) -> v1::Goal {
     v1::Goal {
-        header: Some(wmra_proto::header("client")),
-        id,
-        target: Some(wmra_proto::check::to_vec3([0.2, 0.25, 0.15])),
         start_time: start,
-        ..Default::default()
+        ..wmra_testkit::goal("client", id, [0.2, 0.25, 0.15])
     }
 }
 

@@ -46,8 +46,7 @@ fn spawn_plant(s: &zenoh::Session, params: Params) -> JoinHandle<anyhow::Result<
         model: rail(),
         params,
     };
-    let s = s.clone();
-    tokio::spawn(async move { wmra_plant::run(&s, cfg, std::future::pending()).await })
+    wmra_plant::spawn(s, cfg, std::future::pending())
 }
 
 /// Answer the plant's states with the safe hold until `stop_after`, then send STOP and keep

@@ -41,11 +41,8 @@ fn params_at(q: [f64; 5], qd: [f64; 5]) -> Params {
 
 fn goal(id: u64, start: Option<f64>) -> v1::Goal {
     v1::Goal {
-        header: Some(wmra_proto::header("test")),
-        id,
-        target: Some(wmra_proto::check::to_vec3([0.1, 0.5, 0.2])),
         start_time: start,
-        ..Default::default()
+        ..wmra_testkit::goal("test", id, [0.1, 0.5, 0.2])
     }
 }
 

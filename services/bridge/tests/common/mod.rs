@@ -4,25 +4,15 @@
 
 #![allow(dead_code)]
 
-use std::future::Future;
 use std::path::PathBuf;
 use std::time::Duration;
+pub use wmra_testkit::{within, BOUND as T};
 
 use tokio::task::JoinHandle;
 use wmra_bridge::{Config, Params, RerunSink, Summary};
 use wmra_bus::{free_local_ports, tcp_local, Liveness, Node, Pub, ZenohArgs};
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
-
-pub const T: Duration = Duration::from_secs(20);
-
-/// Await `f` under the test timeout.
-pub async fn within<F: Future>(what: &str, f: F) -> F::Output {
-    match tokio::time::timeout(T, f).await {
-        Ok(v) => v,
-        Err(_) => panic!("timed out: {what}"),
-    }
-}
 
 /// A file path in a fresh temp directory, removed (with the directory) on drop.
 pub struct TempFile {
