@@ -8,8 +8,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use wmra_bus::{ServiceParams, ZenohArgs};
 use wmra_proto::v1;
 
-use crate::args::load_chain;
 pub use crate::args::ModelArgs;
+use crate::args::{load_chain, parse_xyz};
 use crate::embedded::{self, RunOptions};
 pub use crate::workspace_cmd::{MapFormat, WorkspaceArgs};
 
@@ -364,30 +364,6 @@ pub struct GoalArgs {
     /// Zenoh flags.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
-}
-
-/// Parse `X,Y,Z` (metres).
-pub fn parse_xyz(s: &str) -> Result<[f64; 3], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if parts.len() != 3 {
-        return Err(format!(
-            "{s:?}: expected three comma-separated numbers X,Y,Z in metres"
-        ));
-    }
-    let mut out = [0.0; 3];
-    for (i, (o, p)) in out.iter_mut().zip(&parts).enumerate() {
-        let v: f64 = p
-            .parse()
-            .map_err(|_| format!("{s:?}: {} = {p:?} is not a number", ["X", "Y", "Z"][i]))?;
-        if !v.is_finite() || v.abs() > 100.0 {
-            return Err(format!(
-                "{s:?}: {} = {v} must be finite and within ±100 m",
-                ["X", "Y", "Z"][i]
-            ));
-        }
-        *o = v;
-    }
-    Ok(out)
 }
 
 /// A service's parameter file (read by the one service-kit loader), or its defaults; the

@@ -504,7 +504,7 @@ async fn run_on(
             }
         })))
     };
-    let mut goal = crate::fused::run_goal(opts);
+    let mut goal = run_goal(opts);
     goal.header = Some(cli.header());
     goal_pub.put(&goal).await?;
     let started = Instant::now();
@@ -580,5 +580,23 @@ impl<T> Drop for AbortOnDrop<T> {
         if let Some(h) = &self.0 {
             h.abort();
         }
+    }
+}
+
+/// The goal `wmra run` sends: id 1, at step 0, to the default planner.
+pub fn run_goal(opts: &RunOptions) -> v1::Goal {
+    v1::Goal {
+        header: Some(wmra_proto::header("cli/run")),
+        id: 1,
+        target: Some(wmra_proto::check::to_vec3(opts.goal)),
+        duration: opts.duration,
+        planner: String::new(),
+        options: Some(opts.goal_options),
+        start_time: Some(0.0),
+        via: opts
+            .via
+            .iter()
+            .map(|v| wmra_proto::check::to_vec3(*v))
+            .collect(),
     }
 }

@@ -16,9 +16,8 @@ use wmra_model::Vector3;
 use wmra_planner::Planner;
 use wmra_plant::{Clock, Input, Output as PlantOutput, Plant};
 use wmra_proto::topics::{service, Topics};
-use wmra_proto::v1;
 
-use crate::embedded::{RunOptions, RunReport};
+use crate::embedded::{run_goal, RunOptions, RunReport};
 
 /// Why a fused run could not run (a run that ran and failed is a [`RunReport`] with
 /// `outcome.success == false`).
@@ -39,24 +38,6 @@ pub enum FusedError {
     /// Writing the record failed.
     #[error("writing the record: {0}")]
     Io(#[from] std::io::Error),
-}
-
-/// The goal `wmra run` sends: id 1, at step 0, to the default planner.
-pub fn run_goal(opts: &RunOptions) -> v1::Goal {
-    v1::Goal {
-        header: Some(wmra_proto::header("cli/run")),
-        id: 1,
-        target: Some(wmra_proto::check::to_vec3(opts.goal)),
-        duration: opts.duration,
-        planner: String::new(),
-        options: Some(opts.goal_options),
-        start_time: Some(0.0),
-        via: opts
-            .via
-            .iter()
-            .map(|v| wmra_proto::check::to_vec3(*v))
-            .collect(),
-    }
 }
 
 /// A fused run's report, and what a sweep wants besides.

@@ -15,9 +15,9 @@ use wmra_bus::{Liveness, Node, Pub, Sub};
 use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
 use wmra_model::{Model, Vector4, Vector5};
-use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
+use wmra_wire::codec::trajectory_to_proto;
 
 const GOAL: [f64; 3] = [0.20, 0.30, 0.25];
 

@@ -1,7 +1,7 @@
 //! Field checks applied on receipt: every refusal names the field and the bound.
 
 use crate::v1;
-use wmra_model::Vector5;
+use nalgebra::Vector5;
 
 /// A field of a received message is out of bounds.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -5,9 +5,8 @@
 //!   PlanResult, JointState, TorqueCommand, Event, ClockStatus, ClockControl).
 //! - [`topics`]: every key expression, namespaced by a run id. No service writes a key string
 //!   of its own.
-//! - [`valid`]: the validator of each message (what every receiver checks, returning model
-//!   types), the default planner name and [`valid::effective_planner`].
-//! - [`codec`]: the conversion between model trajectories and their wire form.
+//! - [`valid`]: the validator of each message (what every receiver checks, returning plain
+//!   vectors; a PlanResult's trajectory is checked by `wmra-wire`), the default planner name and [`valid::effective_planner`].
 //! - [`check`]: the field checks the validators are made of (vector lengths, finiteness,
 //!   goal bounds), with errors naming the field and the bound.
 //!
@@ -25,7 +24,6 @@ pub mod v1 {
 }
 
 pub mod check;
-pub mod codec;
 pub mod topics;
 pub mod valid;
 

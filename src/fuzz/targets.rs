@@ -84,7 +84,7 @@ fn trajectory_seed() -> v1::Trajectory {
     ];
     let tr = Trajectory::via_points(0.25, &pts, &[0.7, 1.1], ViaKind::Quintic)
         .unwrap_or_else(|_| Trajectory { segments: vec![] });
-    wmra_proto::codec::trajectory_to_proto(&tr, &pts[2], 4)
+    wmra_wire::codec::trajectory_to_proto(&tr, &pts[2], 4)
 }
 
 fn state_seed(step: u64) -> v1::JointState {
@@ -200,9 +200,9 @@ fn proto_targets(model: &Chain, topics: &Topics) -> Vec<Target> {
             let Ok(r) = wmra_proto::decode::<v1::PlanResult>(b) else {
                 return false;
             };
-            match valid::plan_result(&r, dof) {
+            match wmra_wire::plan_result(&r, dof) {
                 Ok(v) => {
-                    if let valid::PlanOutcome::Accepted { trajectory, .. } = v.outcome {
+                    if let wmra_wire::PlanOutcome::Accepted { trajectory, .. } = v.outcome {
                         sample_through(&trajectory);
                     }
                     true
@@ -219,7 +219,7 @@ fn proto_targets(model: &Chain, topics: &Topics) -> Vec<Target> {
             let Ok(t) = <v1::Trajectory as prost::Message>::decode(b) else {
                 return false;
             };
-            match wmra_proto::codec::trajectory_from_proto(&t, dof) {
+            match wmra_wire::codec::trajectory_from_proto(&t, dof) {
                 Ok(tr) => {
                     sample_through(&tr);
                     true

@@ -165,7 +165,7 @@ pub(super) async fn corner_run(
     o.run_id = "report-corner".to_string();
     o.timeout = std::time::Duration::from_secs_f64(args.timeout);
     let start = o.plant.initial_state(&o.model);
-    let goal = crate::fused::run_goal(&o);
+    let goal = crate::embedded::run_goal(&o);
     let plan = wmra_planner::plan(
         &chain,
         &o.planner,

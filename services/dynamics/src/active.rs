@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 
 use wmra_model::trajectory::Trajectory;
-use wmra_proto::valid::{PlanOutcome, PlanView};
+use wmra_wire::{PlanOutcome, PlanView};
 
 /// A plan result as the controller keeps it.
 #[derive(Debug, Clone, PartialEq)]

@@ -284,7 +284,7 @@ impl Controller {
             self.other_epochs.push_back(r.clone());
             return Vec::new();
         }
-        let view = match valid::plan_result(r, self.cfg.model.dof()) {
+        let view = match wmra_wire::plan_result(r, self.cfg.model.dof()) {
             Ok(v) => v,
             Err(e) => {
                 let planner = r

@@ -17,9 +17,9 @@ use wmra_model::chain::integrator::{plant_step, ChainEndStops, ChainState};
 use wmra_model::chain::{Chain, S, Z_B};
 use wmra_model::trajectory::Trajectory;
 use wmra_model::Vector5;
-use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
+use wmra_wire::codec::trajectory_to_proto;
 
 /// The plant's default step, s.
 const DT: f64 = 1e-3;

@@ -10,9 +10,9 @@ use wmra_dynamics::{Config, Params};
 use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
 use wmra_model::Vector5;
-use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
+use wmra_wire::codec::trajectory_to_proto;
 
 fn controller() -> Controller {
     Controller::new(Config {

@@ -190,7 +190,7 @@ async fn plan_result_and_state_give_a_torque_command() {
             goal_id: 5,
             step: 10,
             outcome: Some(v1::plan_result::Outcome::Trajectory(
-                wmra_proto::codec::trajectory_to_proto(&tr, &qf, 4),
+                wmra_wire::codec::trajectory_to_proto(&tr, &qf, 4),
             )),
             info: None,
         };

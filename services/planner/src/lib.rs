@@ -8,6 +8,7 @@
 //! - [`mod@plan`]: the pure planning function (IK with the goal's track policy, timing within the
 //!   velocity limits, the paper's cubic, the cubic from a moving state, quintic, via points).
 //! - [`timing`]: torque-limited time scaling (inverse dynamics of the chain along the path).
+//! - [`sample`]: the sampled peak speed and excursion of a trajectory (what both check).
 //! - [`service`]: the message-driven planner state ([`Planner`]) and [`run`], its bus wiring.
 //! - [`history`]: the plan history on disk (`history_dir`).
 //!
@@ -16,7 +17,7 @@
 //! the chair (4 DOF, `s` the arc length) or with the vertical rail too (5 DOF, `z_b`). Joint
 //! vectors are `Vector5` (slot 4 is 0 at 4 DOF); the wire carries `chain.dof()` entries.
 //!
-//! The wire form of trajectories and the validity of messages are `wmra_proto::codec` and
+//! The wire form of trajectories and the validity of messages are `wmra_wire::codec` and
 //! `wmra_proto::valid`. This file holds the service's parameters ([`Params`], a TOML file),
 //! its configuration ([`Config`]) and command-line arguments ([`Args`]).
 
@@ -27,6 +28,7 @@ use wmra_model::trajectory::SLOTS;
 
 pub mod history;
 pub mod plan;
+pub mod sample;
 pub mod service;
 pub mod timing;
 

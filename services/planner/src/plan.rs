@@ -41,11 +41,13 @@ use std::f64::consts::TAU;
 use wmra_model::chain::ik::{self, ChainIkError, ChainPolicy};
 use wmra_model::chain::{Chain, S, Z_B};
 use wmra_model::ik::IkError;
-use wmra_model::trajectory::{min_duration, Trajectory, TrajectoryError, ViaKind, SLOTS};
+use wmra_model::trajectory::{min_duration, Trajectory, TrajectoryError, ViaKind};
 use wmra_model::{Vector3, Vector5};
 use wmra_proto::check;
 use wmra_proto::v1;
 
+use crate::sample::excursion;
+pub use crate::sample::{peak_speed, CHECK_SAMPLES};
 use crate::timing::{peak_effort_ratio, scale_to_effort};
 use crate::{Params, Timing};
 
@@ -82,9 +84,6 @@ pub mod warnings {
     /// No solution keeps the planner's margin from the limits: planned within the limits.
     pub const LIMIT_MARGIN: &str = "limit_margin";
 }
-
-/// Samples per segment of the peak-speed and position checks (plus both ends).
-pub const CHECK_SAMPLES: usize = 128;
 
 /// Relative slack of the speed and position checks.
 const CHECK_SLACK: f64 = 1e-9;
@@ -556,41 +555,6 @@ fn build(
         tr.segments[0] = first.segments[0];
     }
     Ok(tr)
-}
-
-/// Local times at which a segment of length `d` is checked.
-fn check_times(d: f64) -> impl Iterator<Item = f64> {
-    (0..=CHECK_SAMPLES).map(move |i| d * i as f64 / CHECK_SAMPLES as f64)
-}
-
-/// Sampled peak speed of every slot of the trajectory (slot 4 is 0 at 4 DOF).
-pub fn peak_speed(tr: &Trajectory) -> [f64; SLOTS] {
-    let mut peak = [0.0_f64; SLOTS];
-    for seg in &tr.segments {
-        for tau in check_times(seg.duration) {
-            let s = seg.sample_local(tau);
-            for (p, v) in peak.iter_mut().zip(s.qd.iter()) {
-                *p = p.max(v.abs());
-            }
-        }
-    }
-    peak
-}
-
-/// Sampled lowest and highest position of the first `dof` coordinates.
-fn excursion(tr: &Trajectory, dof: usize) -> ([f64; SLOTS], [f64; SLOTS]) {
-    let mut lo = [f64::INFINITY; SLOTS];
-    let mut hi = [f64::NEG_INFINITY; SLOTS];
-    for seg in &tr.segments {
-        for tau in check_times(seg.duration) {
-            let s = seg.sample_local(tau);
-            for j in 0..dof {
-                lo[j] = lo[j].min(s.q[j]);
-                hi[j] = hi[j].max(s.q[j]);
-            }
-        }
-    }
-    (lo, hi)
 }
 
 fn effort_unit(j: usize) -> &'static str {

@@ -10,9 +10,9 @@ use std::collections::BTreeMap;
 use std::future::Future;
 
 use wmra_bus::{EventSpec, Node};
-use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::service;
 use wmra_proto::{v1, valid};
+use wmra_wire::codec::trajectory_to_proto;
 
 use crate::plan::{plan, Start};
 use crate::Config;

@@ -63,7 +63,7 @@ pub fn scale_to_effort(
         let d: Vec<f64> = base.iter().map(|b| b * scale).collect();
         let tr = build(&d)?;
         let ratio = peak_effort_ratio(chain, &tr, bound);
-        let speed = crate::plan::peak_speed(&tr);
+        let speed = crate::sample::peak_speed(&tr);
         let ok =
             ratio.iter().all(|r| *r <= 1.0) && (0..dof).all(|j| speed[j] <= vmax[j] * (1.0 + 1e-9));
         Some((tr, ratio, ok))

@@ -11,10 +11,10 @@ use wmra_planner::plan::*;
 use wmra_planner::service::Output;
 use wmra_planner::{Config, Params, Planner, Timing};
 use wmra_proto::check::to_vec3;
-use wmra_proto::codec::trajectory_to_proto;
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
-use wmra_proto::valid::{self, PlanOutcome};
+use wmra_wire::codec::trajectory_to_proto;
+use wmra_wire::PlanOutcome;
 
 fn example(name: &str) -> Chain {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -454,7 +454,7 @@ fn a_five_dof_plan_result_round_trips_bit_exactly() {
         };
         let bytes = wmra_proto::encode(&result);
         let back: v1::PlanResult = wmra_proto::decode(&bytes).expect("decodes");
-        let view = valid::plan_result(&back, 5).expect("valid at 5 DOF");
+        let view = wmra_wire::plan_result(&back, 5).expect("valid at 5 DOF");
         let PlanOutcome::Accepted {
             trajectory,
             target_q,
@@ -467,7 +467,7 @@ fn a_five_dof_plan_result_round_trips_bit_exactly() {
         let want: Vec<u64> = p.target_q.iter().map(|x| x.to_bits()).collect();
         assert_eq!(tq, want);
         // The same result read as 4 DOF is refused, naming the count.
-        let e = valid::plan_result(&back, 4).expect_err("5 polynomials at 4 DOF");
+        let e = wmra_wire::plan_result(&back, 4).expect_err("5 polynomials at 4 DOF");
         assert!(e.to_string().contains("4"), "{e}");
     }
 }
@@ -499,7 +499,7 @@ fn a_five_dof_planner_answers_five_dof_admissions() {
     assert!(t.segments.iter().all(|s| s.joints.len() == 5));
     assert_eq!(t.target_q.len(), 5);
     assert_eq!(r.info.as_ref().map(|i| i.peak_effort_ratio.len()), Some(5));
-    let view = valid::plan_result(r, 5).expect("valid");
+    let view = wmra_wire::plan_result(r, 5).expect("valid");
     let PlanOutcome::Accepted { target_q, .. } = view.outcome else {
         panic!()
     };

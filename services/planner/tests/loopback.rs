@@ -10,8 +10,8 @@ use wmra_model::chain::Chain;
 use wmra_model::Vector5;
 use wmra_planner::{Config, Params};
 use wmra_proto::check::to_vec3;
-use wmra_proto::codec::trajectory_from_proto;
 use wmra_proto::v1;
+use wmra_wire::codec::trajectory_from_proto;
 
 /// The next Event published by `source`.
 async fn event_from(node: &Node, events: &Sub<v1::Event>, source: &str) -> v1::Event {

@@ -19,6 +19,7 @@
 //! - `future.rs`: Fig. 13 (the track round the chair) and the rail's reach.
 //! - `thin.rs`: deterministic thinning of clouds and curves.
 
+mod axes;
 mod future;
 mod motion;
 mod panel;

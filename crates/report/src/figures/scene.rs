@@ -7,7 +7,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use wmra_model::Vector3;
 
-use super::panel::{legend, mesh};
+use super::axes::{legend, mesh};
 use super::{Res, GRID};
 use crate::font::FAMILY;
 

@@ -5,7 +5,7 @@ use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use super::panel::{legend, mesh};
+use super::axes::{legend, mesh};
 use super::thin::{thin_curve, thin_to, MAX_THICK};
 use super::{lighten, Res};
 use crate::data::Trace;

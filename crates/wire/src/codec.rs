@@ -6,10 +6,10 @@
 //! Decoding accepts at most six (missing high-order ones are zero) and refuses anything that
 //! is not a well-formed trajectory, naming the field and the bound.
 
-use crate::check::{self, FieldError};
-use crate::v1;
 use wmra_model::trajectory::{Poly, Segment, Trajectory, SLOTS};
 use wmra_model::Vector5;
+use wmra_proto::check::{self, FieldError};
+use wmra_proto::v1;
 
 /// Most segments a decoded trajectory may have (64 via points + the target, with room to spare).
 pub const MAX_SEGMENTS: usize = 1024;
