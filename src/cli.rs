@@ -10,8 +10,8 @@ use wmra_proto::v1;
 
 pub use crate::args::ModelArgs;
 use crate::args::{load_chain, parse_xyz};
-use crate::embedded::{self, RunOptions};
 pub use crate::workspace_cmd::{MapFormat, WorkspaceArgs};
+use wmra_sim::embedded::{self, RunOptions};
 
 /// Default Rerun viewer address for `--connect`.
 pub const DEFAULT_VIEWER: &str = "rerun+http://127.0.0.1:9876/proxy";
@@ -71,7 +71,7 @@ pub enum Command {
     /// The run of `wmra run` as four processes under a fault script (kills and restarts,
     /// pauses, dropped, delayed and corrupt messages, by sim step, seeded): the record is
     /// the undisturbed run's.
-    Chaos(crate::chaos::ChaosArgs),
+    Chaos(wmra_harness::chaos::ChaosArgs),
     /// Many fused runs from one TOML file (a base, a grid and/or a list of runs) in parallel:
     /// results.csv and summary.png in --out.
     Sweep(crate::sweep::SweepArgs),
@@ -154,8 +154,8 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 5_000, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
         roundtrips: u64,
         /// How the processes reach each other.
-        #[arg(long, value_enum, default_value_t = crate::procs::Link::Tcp)]
-        link: crate::procs::Link,
+        #[arg(long, value_enum, default_value_t = wmra_harness::procs::Link::Tcp)]
+        link: wmra_harness::procs::Link,
         /// A Zenoh config every process loads (e.g. deploy/same-host.json5: low latency).
         #[arg(long, value_name = "FILE.json5")]
         config: Option<PathBuf>,
@@ -178,7 +178,7 @@ pub enum BenchWhat {
     /// A long lockstep run (planner, dynamics, plant, recording bridge as processes): memory
     /// of each process when warm and at the end, steps/s over the first and last tenth, one
     /// record line per step; optionally a storm client beside it. One JSON object.
-    Soak(crate::soak::SoakArgs),
+    Soak(wmra_harness::soak::SoakArgs),
     /// (internal) The echo side of the round-trip probe.
     #[command(hide = true)]
     Pong {
@@ -337,7 +337,7 @@ pub struct RunArgs {
     /// How the services reach one another: one shared Zenoh session (no socket between them),
     /// or a session each, peers on loopback tcp. The record is the same byte for byte.
     #[arg(long, value_enum, default_value_t, conflicts_with = "fused")]
-    pub sessions: crate::embedded::Sessions,
+    pub sessions: wmra_sim::embedded::Sessions,
 }
 
 /// `wmra goal`.
@@ -472,7 +472,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             let opts = args.options()?;
             let goal = opts.goal;
             let report = if args.fused {
-                tokio::task::spawn_blocking(move || crate::fused::run(&opts))
+                tokio::task::spawn_blocking(move || wmra_sim::fused::run(&opts))
                     .await
                     .context("the fused run")??
             } else {
@@ -527,12 +527,12 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 Some(s) => bail!("--wait {s}: must be a positive number of seconds"),
                 None => None,
             };
-            match crate::goal::send(&args.zenoh, goal, wait).await? {
-                crate::goal::GoalOutcome::Admitted { step } => {
+            match wmra_sim::goal::send(&args.zenoh, goal, wait).await? {
+                wmra_sim::goal::GoalOutcome::Admitted { step } => {
                     println!("goal {id} admitted at step {step}");
                     Ok(0)
                 }
-                crate::goal::GoalOutcome::Finished(status) => {
+                wmra_sim::goal::GoalOutcome::Finished(status) => {
                     println!(
                         "run finished at step {} (t = {:.6} s): {}",
                         status.step, status.t, status.reason
@@ -591,7 +591,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 bail!("--seconds {seconds}: must be in (0, 60]");
             }
             let model = model.load()?;
-            let r = crate::bench::run(&model, Duration::from_secs_f64(seconds));
+            let r = wmra_harness::bench::run(&model, Duration::from_secs_f64(seconds));
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }
@@ -610,7 +610,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 bail!("--window {window}: must be in [0.1, 600] s");
             }
             let exe = std::env::current_exe().context("locating the wmra executable")?;
-            let plan = crate::bench::LockstepPlan {
+            let plan = wmra_harness::bench::LockstepPlan {
                 rounds,
                 window: Duration::from_secs_f64(window),
                 roundtrips,
@@ -619,7 +619,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
                 worker_threads: cli.worker_threads,
                 against_default,
             };
-            let r = crate::bench::lockstep(&exe, &plan).await?;
+            let r = wmra_harness::bench::lockstep(&exe, &plan).await?;
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }
@@ -632,7 +632,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             if !(1..=1000).contains(&runs) {
                 bail!("--runs {runs}: must be in 1..=1000");
             }
-            let r = crate::bench::fused(sim_seconds, runs)?;
+            let r = wmra_harness::bench::fused(sim_seconds, runs)?;
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }
@@ -640,14 +640,14 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
             what: BenchWhat::Soak(args),
         } => {
             let exe = std::env::current_exe().context("locating the wmra executable")?;
-            let r = crate::soak::run(&exe, &args).await?;
+            let r = wmra_harness::soak::run(&exe, &args).await?;
             println!("{}", serde_json::to_string(&r)?);
             Ok(0)
         }
         Command::Bench {
             what: BenchWhat::Pong { zenoh },
         } => {
-            crate::bench::pong(&zenoh).await?;
+            wmra_harness::bench::pong(&zenoh).await?;
             Ok(0)
         }
         Command::Workspace(args) => {
@@ -660,7 +660,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         }
         Command::Chaos(args) => {
             let exe = std::env::current_exe().context("locating the wmra executable")?;
-            let r = crate::chaos::run(&args, &exe).await?;
+            let r = wmra_harness::chaos::run(&args, &exe).await?;
             for (step, message) in &r.events {
                 println!("fault_injected step {step}: {message}");
             }

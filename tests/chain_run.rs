@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use common::{read_record, scratch, Mesh};
-use wmra::embedded::{self, RunOptions};
 use wmra_model::chain::{Chain, S};
 use wmra_model::Vector3;
+use wmra_sim::embedded::{self, RunOptions};
 
 fn model_file(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -80,8 +80,8 @@ async fn three_ways(name: &str, model: &str, goal: [f64; 3], duration: Option<f6
     let rec = |how: &str| dir.join(format!("{name}-{how}.jsonl"));
     let (fused, bus, procs) = (rec("fused"), rec("bus"), rec("procs"));
     let run = |how: &str| format!("t-{name}-{how}");
-    let f =
-        wmra::fused::run(&options(model, goal, duration, &fused, &run("f"))).expect("fused run");
+    let f = wmra_sim::fused::run(&options(model, goal, duration, &fused, &run("f")))
+        .expect("fused run");
     assert!(f.outcome.success, "{}", f.outcome.reason);
     let e = tokio::time::timeout(
         Duration::from_secs(240),

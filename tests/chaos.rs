@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use common::scratch;
-use wmra::embedded::{self, RunOptions};
+use wmra_sim::embedded::{self, RunOptions};
 
 fn chaos(dir: &Path, name: &str, params: &Path) -> (String, std::path::PathBuf) {
     let record = dir.join(format!("{name}.jsonl"));

@@ -10,13 +10,13 @@ use std::time::{Duration, Instant};
 use wmra_testkit::{within, BOUND as T};
 
 use common::{assert_bit_identical, read_record, scratch, Mesh};
-use wmra::embedded::{self, loopback_mesh, RunOptions, Shutdown};
 use wmra_bus::{Liveness, Node, Pub, Sub};
 use wmra_model::chain::Chain;
 use wmra_model::trajectory::Trajectory;
 use wmra_model::{Model, Vector4, Vector5};
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
+use wmra_sim::embedded::{self, loopback_mesh, RunOptions, Shutdown};
 use wmra_wire::codec::trajectory_to_proto;
 
 const GOAL: [f64; 3] = [0.20, 0.30, 0.25];

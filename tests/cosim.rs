@@ -6,11 +6,11 @@ mod common;
 use std::time::Duration;
 
 use common::{assert_bit_identical, read_record, scratch, Mesh};
-use wmra::embedded::{self, RunOptions};
 use wmra_model::chain::integrator::ChainState;
 use wmra_model::chain::Chain;
 use wmra_model::{kinematics, Model, Vector3, Vector4};
 use wmra_proto::v1;
+use wmra_sim::embedded::{self, RunOptions};
 
 const GOAL: [f64; 3] = [0.20, 0.30, 0.25];
 const DURATION: f64 = 1.5;
@@ -205,7 +205,7 @@ async fn processes_match_the_reference(name: &str, mesh: Mesh) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_same_host_setting_over_unix_sockets_gives_a_bit_identical_record() {
     let mut mesh = Mesh::new("t-same-host", 5);
-    mesh.0.link = wmra::procs::Link::Unix;
+    mesh.0.link = wmra_harness::procs::Link::Unix;
     mesh.0.config =
         Some(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/same-host.json5"));
     processes_match_the_reference("same-host", mesh).await;

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use common::{scratch, Mesh};
-use wmra::embedded::{self, RunOptions};
+use wmra_sim::embedded::{self, RunOptions};
 
 struct Case {
     name: &'static str,
@@ -156,7 +156,7 @@ async fn fused_records_are_byte_identical_to_the_bus() {
     for c in CASES {
         let fused = dir.join(format!("{}-fused.jsonl", c.name));
         let bus = dir.join(format!("{}-bus.jsonl", c.name));
-        let f = wmra::fused::run(&options(c, &fused)).expect("fused run");
+        let f = wmra_sim::fused::run(&options(c, &fused)).expect("fused run");
         let e = tokio::time::timeout(Duration::from_secs(240), embedded::run(options(c, &bus)))
             .await
             .expect("in time")

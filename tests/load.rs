@@ -8,7 +8,7 @@ mod common;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use wmra::routed::{self, Client, Router};
+use wmra_harness::routed::{self, Client, Router};
 use wmra_proto::topics::Topics;
 
 const GOAL: [f64; 3] = [0.20, 0.30, 0.25];
@@ -193,7 +193,7 @@ fn bench_lockstep_measures_every_round() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("spawn wmra bench lockstep");
-    let mut p = wmra::procs::Proc {
+    let mut p = wmra_harness::procs::Proc {
         name: "bench lockstep".into(),
         child,
     };

@@ -30,7 +30,7 @@ fn check(name: &str, model: &Model) {
     )
     .expect("write");
     let four = |v: &wmra_model::Vector5<f64>| Vector4::new(v[0], v[1], v[2], v[3]);
-    let states: Vec<_> = wmra::bench::random_states(&chain, 200, 11)
+    let states: Vec<_> = wmra_harness::bench::random_states(&chain, 200, 11)
         .iter()
         .map(|(q, qd, u)| (four(q), four(qd), four(u)))
         .collect();

@@ -9,8 +9,8 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use common::{assert_bit_identical, read_record, scratch, Mesh};
-use wmra::embedded::{self, RunOptions};
 use wmra_proto::v1;
+use wmra_sim::embedded::{self, RunOptions};
 
 const T: Duration = Duration::from_secs(60);
 

@@ -12,8 +12,8 @@ use std::time::{Duration, Instant};
 
 use common::{read_record, scratch, Mesh, Proc};
 use rand::{Rng, SeedableRng};
-use wmra::embedded::{self, RunOptions};
 use wmra_proto::v1;
+use wmra_sim::embedded::{self, RunOptions};
 
 const GOAL: [f64; 3] = [0.20, 0.30, 0.25];
 const DURATION: f64 = 1.5;

@@ -5,12 +5,12 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use tokio::task::JoinHandle;
-use wmra::embedded::{loopback_mesh, Shutdown};
 use wmra_bus::{Node, Sub};
 use wmra_model::chain::Chain;
 use wmra_model::{dynamics, Model, Vector4};
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
+use wmra_sim::embedded::{loopback_mesh, Shutdown};
 
 const T: Duration = Duration::from_secs(30);
 

@@ -1,6 +1,6 @@
 //! Refusals never stall the run (ARCHITECTURE.md, item 8), over one Zenoh
 //! router with every service its own process: a client publishing random bytes and
-//! wrong-but-valid messages on every key of the run at a high rate (`wmra::storm`) while a
+//! wrong-but-valid messages on every key of the run at a high rate (`wmra_harness::storm`) while a
 //! goal is sent and the run goes on; the goal is admitted, the run finishes, the record is
 //! identical (`wmra diff`) to a quiet run's, and the refusals are counted in the Events.
 //! Also the goal storm (1000 goals/s) and the torque storm (wrong steps, duplicates, other
@@ -11,8 +11,8 @@ mod common;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use wmra::routed::{self, Client, Router};
-use wmra::storm::{self, Kinds, StormStop};
+use wmra_harness::routed::{self, Client, Router};
+use wmra_harness::storm::{self, Kinds, StormStop};
 use wmra_proto::topics::Topics;
 
 const GOAL: [f64; 3] = [0.20, 0.30, 0.25];

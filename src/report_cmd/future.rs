@@ -149,8 +149,8 @@ pub(super) async fn corner_run(
     args: &super::ReportArgs,
     out: &std::path::Path,
 ) -> anyhow::Result<wmra_report::CornerRun> {
-    use crate::embedded::{self, RunOptions};
     use wmra_bus::ServiceParams as _;
+    use wmra_sim::embedded::{self, RunOptions};
     let chain = chair_chain(model, false)?;
     let record_name = "run_corner.jsonl".to_string();
     let record = out.join(&record_name);
@@ -165,7 +165,7 @@ pub(super) async fn corner_run(
     o.run_id = "report-corner".to_string();
     o.timeout = std::time::Duration::from_secs_f64(args.timeout);
     let start = o.plant.initial_state(&o.model);
-    let goal = crate::embedded::run_goal(&o);
+    let goal = wmra_sim::embedded::run_goal(&o);
     let plan = wmra_planner::plan(
         &chain,
         &o.planner,

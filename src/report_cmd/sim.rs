@@ -11,7 +11,7 @@ use wmra_report::{SimRun, Trace};
 
 use super::scenarios::{fk, Setup};
 use super::{ReportArgs, POS2};
-use crate::embedded::{self, RunOptions};
+use wmra_sim::embedded::{self, RunOptions};
 
 /// Run the co-simulation of a setup and read its record back.
 pub(super) async fn simulate(

@@ -9,8 +9,8 @@ use wmra_model::{Model, RigidBody};
 use wmra_proto::v1;
 
 use super::spec::{PathName, PolicyName, RunSpec};
-use crate::embedded::RunOptions;
-use crate::fused::{self, FusedError};
+use wmra_sim::embedded::RunOptions;
+use wmra_sim::fused::{self, FusedError};
 
 /// The measurements of one run (a row of `results.csv` without its parameters).
 #[derive(Debug, Clone, PartialEq)]

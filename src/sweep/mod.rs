@@ -1,5 +1,5 @@
 //! `wmra sweep FILE.toml [--out DIR] [--jobs N] [--records]`: many closed-loop runs from one
-//! file, each run fused ([`crate::fused`]) and so bit-identical to its own `wmra run`, in
+//! file, each run fused ([`wmra_sim::fused`]) and so bit-identical to its own `wmra run`, in
 //! parallel over the cores (rayon), with a table of results and a summary figure.
 //!
 //! # The file

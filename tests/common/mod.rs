@@ -1,13 +1,13 @@
 //! Shared helpers of the root integration tests: scratch folders, service processes on
-//! loopback (`wmra::procs`), reading and comparing records.
+//! loopback (`wmra_harness::procs`), reading and comparing records.
 
 #![allow(dead_code)]
 
 use std::path::Path;
 use std::process::Command;
 
-pub use wmra::procs::Proc;
 use wmra_bridge::Line;
+pub use wmra_harness::procs::Proc;
 
 #[allow(unused_imports)]
 pub use wmra_testkit::scratch;
@@ -35,11 +35,14 @@ pub fn read_record(path: &Path) -> Vec<Line> {
 }
 
 /// A mesh of `n` members running the test binary.
-pub struct Mesh(pub wmra::procs::Mesh);
+pub struct Mesh(pub wmra_harness::procs::Mesh);
 
 impl Mesh {
     pub fn new(run: &str, n: usize) -> Self {
-        Self(wmra::procs::Mesh::new(Path::new(env!("CARGO_BIN_EXE_wmra")), run, n).expect("ports"))
+        Self(
+            wmra_harness::procs::Mesh::new(Path::new(env!("CARGO_BIN_EXE_wmra")), run, n)
+                .expect("ports"),
+        )
     }
     pub fn args(&self, i: usize) -> wmra_bus::ZenohArgs {
         self.0.args(i)

@@ -70,6 +70,15 @@ fn finished(k: u64) -> Input {
     }))
 }
 
+/// The answers of a history query that every plant answered.
+fn history(ok: Vec<v1::StateHistory>) -> Input {
+    Input::History(Ok(Answers {
+        ok,
+        refused: Vec::new(),
+        complete: true,
+    }))
+}
+
 fn on(c: &mut Core<Vec<u8>>, now: Instant, input: Input) -> Vec<Output> {
     c.on(now, input).expect("writing to memory")
 }
@@ -152,15 +161,7 @@ fn a_state_two_steps_ahead_asks_the_history_once_per_refetch_interval() {
             .collect(),
         finished: None,
     };
-    let out = on(
-        &mut c,
-        t0,
-        Input::History(Ok(Answers {
-            ok: vec![answer],
-            refused: Vec::new(),
-            complete: true,
-        })),
-    );
+    let out = on(&mut c, t0, history(vec![answer]));
     assert!(fetches(&out).is_empty(), "nothing is missing now");
     assert_eq!(c.recorder().next_step(), Some(3));
 }
@@ -179,15 +180,7 @@ fn a_history_that_no_longer_holds_the_next_step_is_fatal() {
         oldest: 4,
         ..Default::default()
     };
-    let out = on(
-        &mut c,
-        t0,
-        Input::History(Ok(Answers {
-            ok: vec![answer],
-            refused: Vec::new(),
-            complete: true,
-        })),
-    );
+    let out = on(&mut c, t0, history(vec![answer]));
     let e = ending(&out).expect("the end");
     let why = e.fatal.as_deref().expect("fatal");
     assert!(
@@ -220,15 +213,7 @@ fn lines_missing_after_finished_get_one_fetch_then_the_end_with_what_is_there() 
     let next = c.recorder().next_step().expect("a line is missing");
     let out = on(&mut c, t1, Input::Tick);
     assert_eq!(fetches(&out), [next], "the history is asked once");
-    on(
-        &mut c,
-        t1,
-        Input::History(Ok(Answers {
-            ok: Vec::new(),
-            refused: Vec::new(),
-            complete: true,
-        })),
-    );
+    on(&mut c, t1, history(Vec::new()));
     let out = on(&mut c, t1 + Duration::from_secs(2), Input::Tick);
     let e = ending(&out).expect("the end");
     assert_eq!(e.through, Some(2));

@@ -27,7 +27,7 @@ pub struct ChaosArgs {
     #[arg(long, value_name = "FILE.jsonl")]
     pub record: PathBuf,
     /// Tool goal X,Y,Z in metres.
-    #[arg(long, value_name = "X,Y,Z", value_parser = crate::args::parse_xyz, default_value = "0.2,0.3,0.25")]
+    #[arg(long, value_name = "X,Y,Z", value_parser = wmra_sim::parse_xyz, default_value = "0.2,0.3,0.25")]
     pub goal: [f64; 3],
     /// Motion duration, seconds (default: the planner's shortest).
     #[arg(long, value_name = "SECONDS")]
@@ -197,9 +197,9 @@ async fn drive(
             );
         }
     }
-    let mut opts = crate::embedded::RunOptions::new(args.goal);
+    let mut opts = wmra_sim::embedded::RunOptions::new(args.goal);
     opts.duration = args.duration;
-    let mut goal = crate::embedded::run_goal(&opts);
+    let mut goal = wmra_sim::embedded::run_goal(&opts);
     goal.header = Some(node.header());
     goal_pub.put(&goal).await?;
 

@@ -320,7 +320,7 @@ impl Rig {
                 );
             }
         }
-        tokio::time::sleep(crate::goal::FRESH_PLANT_SETTLE).await;
+        tokio::time::sleep(wmra_sim::goal::FRESH_PLANT_SETTLE).await;
         let goal = v1::Goal {
             id: 1,
             target: Some(wmra_proto::check::to_vec3([0.20, 0.30, 0.25])),
@@ -329,7 +329,7 @@ impl Rig {
             ..Default::default()
         };
         // As `wmra goal` does: the plant's goal_admitted (or its reason), each wait bounded.
-        crate::goal::send_on(&self.session, topics, goal, None).await?;
+        wmra_sim::goal::send_on(&self.session, topics, goal, None).await?;
         self.status(v1::ClockPhase::Running, "the goal").await?;
         // Warm up the lockstep, then hold it; warm up the probe too.
         tokio::time::sleep(std::time::Duration::from_millis(500)).await;
@@ -563,18 +563,18 @@ pub fn fused(sim_seconds: f64, runs: u32) -> anyhow::Result<FusedBench> {
     let dir = std::env::temp_dir().join(format!("wmra-bench-fused-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
     let record = dir.join("run.jsonl");
-    let mut o = crate::embedded::RunOptions::new([0.20, 0.30, 0.25]);
+    let mut o = wmra_sim::embedded::RunOptions::new([0.20, 0.30, 0.25]);
     o.duration = Some(sim_seconds);
     let mut plain = Vec::new();
     let mut recording = Vec::new();
     let mut steps = 0;
     for _ in 0..runs {
         o.record = None;
-        let r = crate::fused::run(&o)?;
+        let r = wmra_sim::fused::run(&o)?;
         steps = r.recorded_steps;
         plain.push(r.recorded_steps as f64 / r.wall_seconds);
         o.record = Some(record.clone());
-        let r = crate::fused::run(&o)?;
+        let r = wmra_sim::fused::run(&o)?;
         recording.push(r.recorded_steps as f64 / r.wall_seconds);
     }
     let bytes = std::fs::metadata(&record).map(|m| m.len()).unwrap_or(0);
