@@ -160,24 +160,8 @@ fn start_services(
 }
 
 fn send_goal(mesh: &Mesh, dir: &std::path::Path) -> common::Proc {
-    let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
-    let dur = DURATION.to_string();
-    mesh.spawn(
-        4,
-        "goal",
-        &[
-            &goal,
-            "--duration",
-            &dur,
-            "--start-time",
-            "0",
-            "--id",
-            "1",
-            "--wait",
-            "240",
-        ],
-        dir,
-    )
+    let flags = common::goal_flags(GOAL, Some(DURATION));
+    mesh.spawn(4, "goal", &common::strs(&flags), dir)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
@@ -427,24 +411,8 @@ async fn the_readme_chain_where_the_goal_client_knows_only_the_plant_works() {
             "bridge",
         ],
     );
-    let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
-    let dur = DURATION.to_string();
-    let mut g = spawn(
-        4,
-        "goal",
-        &[3],
-        &[
-            &goal,
-            "--duration",
-            &dur,
-            "--start-time",
-            "0",
-            "--id",
-            "1",
-            "--wait",
-            "240",
-        ],
-    );
+    let flags = common::goal_flags(GOAL, Some(DURATION));
+    let mut g = spawn(4, "goal", &[3], &common::strs(&flags));
     let status = g
         .wait_timeout(Duration::from_secs(240))
         .expect("goal client finishes");

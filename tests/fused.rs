@@ -128,16 +128,8 @@ fn processes(c: &Case, dir: &Path, record: &Path) {
     let mut plant_args: Vec<&str> = common::PLANT_ONE_GOAL.to_vec();
     plant_args.extend_from_slice(c.plant);
     let _plant = mesh.spawn(3, "plant", &plant_args, dir);
-    let goal = format!("{},{},{}", c.goal[0], c.goal[1], c.goal[2]);
-    let mut args = vec![
-        goal.as_str(),
-        "--start-time",
-        "0",
-        "--id",
-        "1",
-        "--wait",
-        "240",
-    ];
+    let flags = common::goal_flags(c.goal, None);
+    let mut args = common::strs(&flags);
     args.extend_from_slice(c.flags);
     let mut g = mesh.spawn(4, "goal", &args, dir);
     let _ = g.wait_timeout(Duration::from_secs(240));

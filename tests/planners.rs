@@ -164,22 +164,8 @@ async fn a_restarted_planner_keeps_its_history_and_a_later_dynamics_restart_resu
         .await
         .expect("sub");
     tokio::time::sleep(Duration::from_millis(500)).await;
-    let mut goal = mesh.spawn(
-        4,
-        "goal",
-        &[
-            "0.2,0.3,0.25",
-            "--duration",
-            "1.5",
-            "--start-time",
-            "0",
-            "--id",
-            "1",
-            "--wait",
-            "240",
-        ],
-        &dir,
-    );
+    let flags = common::goal_flags([0.2, 0.3, 0.25], Some(1.5));
+    let mut goal = mesh.spawn(4, "goal", &common::strs(&flags), &dir);
     let wait_step = |min: u64| {
         let states = &states;
         async move {

@@ -137,24 +137,8 @@ async fn trial(
         spawn(&mesh, 2, "bridge", &l.bridge, &dir),
         spawn(&mesh, 3, "plant", &l.plant, &dir),
     ];
-    let goal = format!("{},{},{}", GOAL[0], GOAL[1], GOAL[2]);
-    let dur = DURATION.to_string();
-    let mut client = mesh.spawn(
-        4,
-        "goal",
-        &[
-            &goal,
-            "--duration",
-            &dur,
-            "--start-time",
-            "0",
-            "--id",
-            "1",
-            "--wait",
-            "240",
-        ],
-        &dir,
-    );
+    let flags = common::goal_flags(GOAL, Some(DURATION));
+    let mut client = mesh.spawn(4, "goal", &common::strs(&flags), &dir);
     let seen = wait_for_step(&states, kill_at, Duration::from_secs(120)).await?;
     let (i, args) = match victim {
         "planner" => (0, &l.planner),

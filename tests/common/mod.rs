@@ -12,6 +12,22 @@ pub use wmra_harness::procs::Proc;
 #[allow(unused_imports)]
 pub use wmra_testkit::scratch;
 
+/// The flags of `wmra goal` for goal 1 to `goal` (m), admitted at step 0, with `duration` (s)
+/// when given, waiting at most 240 s for its end.
+pub fn goal_flags(goal: [f64; 3], duration: Option<f64>) -> Vec<String> {
+    let mut f = vec![format!("{},{},{}", goal[0], goal[1], goal[2])];
+    if let Some(d) = duration {
+        f.extend(["--duration".to_string(), d.to_string()]);
+    }
+    f.extend(["--start-time", "0", "--id", "1", "--wait", "240"].map(String::from));
+    f
+}
+
+/// `v` as the `&str` slice a spawn takes.
+pub fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
 /// The wmra binary built for these tests.
 pub fn wmra() -> Command {
     Command::new(env!("CARGO_BIN_EXE_wmra"))
