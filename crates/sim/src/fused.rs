@@ -1,16 +1,20 @@
-//! `wmra run --fused`: the lockstep co-simulation without the bus: the services' own I/O-free
-//! cores — the plant's [`Clock`], the planner's [`Planner`], the dynamics service's
-//! [`Controller`] — joined by direct calls in the lockstep protocol's order
-//! (ARCHITECTURE.md): the goal admitted at step 0, then for each step k: the admissions of
-//! step k to the planner, state k and the plans to the dynamics service, its command to the
-//! plant, the plant's verdict on it, line k of the record, the plant's end-of-step test, the
-//! step to k+1. No rule of a service is restated here: each decision is the call of the core
-//! that owns it. Its record is byte-identical to `wmra run`'s and to a multi-process run's for
-//! the same options (`tests/fused.rs`).
+//! `wmra run --fused`: the lockstep co-simulation without the bus: the four services' own
+//! I/O-free cores — the plant's [`Plant`], the planner's [`Planner`], the dynamics service's
+//! [`Controller`], the bridge's [`BridgeCore`] (when a record is written or lines observed) —
+//! joined by an in-memory hand-over in the lockstep protocol's order (ARCHITECTURE.md): the
+//! goal to the plant, then for each step k the plant's outputs (the admissions of step k to the
+//! planner; state k to the dynamics service, with the plans, and to the bridge), the dynamics
+//! service's command to the bridge and the plant, whose outputs are step k+1's, until its end
+//! (its FINISHED status to the bridge, which closes the record). No rule of a service is
+//! restated here: each decision is the call of the core that owns it. Its record is
+//! byte-identical to `wmra run`'s and to a multi-process run's for the same options
+//! (`tests/fused.rs`).
 
 use std::io::Write;
 
-use wmra_bridge::{Joints, Line};
+use wmra_bridge::core::{Core as BridgeCore, Input as BridgeInput, Output as BridgeOutput};
+use wmra_bridge::telemetry::Msg;
+use wmra_bridge::{Line, Recorder};
 use wmra_dynamics::Controller;
 use wmra_model::Vector3;
 use wmra_planner::Planner;
@@ -35,6 +39,9 @@ pub enum FusedError {
         /// The dynamics service's Event, or what it did instead.
         why: String,
     },
+    /// The record misses a step (the bridge's words).
+    #[error("the record is incomplete: {0}")]
+    Incomplete(String),
     /// Writing the record failed.
     #[error("writing the record: {0}")]
     Io(#[from] std::io::Error),
@@ -112,7 +119,36 @@ pub fn run_with(
         }
     }
 
-    let mut line = Vec::with_capacity(256);
+    // The bridge, when anything is recorded or observed: its recorder pairs each state with
+    // the torque held over it and writes the lines, as on the bus.
+    let observing = observe.is_some();
+    let mut bridge = (out.is_some() || observing).then(|| {
+        // No time passes in a fused run: the bridge's waits never come due.
+        let never = std::time::Duration::from_secs(86_400 * 365);
+        let timing = wmra_bridge::core::Timing {
+            finish_timeout: std::time::Duration::ZERO,
+            linger: std::time::Duration::ZERO,
+            idle: never,
+            refetch: never,
+        };
+        let recorder = Recorder::new(out.take(), opts.bridge.max_pending_steps);
+        BridgeCore::new(
+            topics.clone(),
+            model.dof(),
+            timing,
+            recorder,
+            observing,
+            1,
+            now,
+        )
+    });
+    let mut to_bridge = |b: &mut Option<BridgeCore<&mut dyn Write>>, input: BridgeInput| {
+        let Some(b) = b.as_mut() else {
+            return Ok(());
+        };
+        let outputs = b.on(now, input)?;
+        bridge_outputs(outputs, &mut observe)
+    };
     let mut written = 0u64;
     let mut plans = Vec::new();
     let mut motion_end = None;
@@ -133,6 +169,7 @@ pub fn run_with(
                     }
                 }
                 PlantOutput::State(s) => state = Some(s),
+                PlantOutput::Clock(c) => to_bridge(&mut bridge, BridgeInput::Clock(Ok(c)))?,
                 PlantOutput::End(outcome) => break 'run *outcome,
                 _ => {}
             }
@@ -145,6 +182,9 @@ pub fn run_with(
         };
         let k = state.step;
         let mut outputs = controller.on_state(&state);
+        if bridge.is_some() {
+            to_bridge(&mut bridge, BridgeInput::State(Ok(state.clone())))?;
+        }
         for r in plans.drain(..) {
             outputs.extend(controller.on_plan(&r));
         }
@@ -170,29 +210,8 @@ pub fn run_with(
             // The end of the trajectory the dynamics service follows.
             motion_end = cmd.reference_end_t;
         }
-        if out.is_some() || observe.is_some() {
-            let joints = |v: &[f64], what: &str| {
-                Joints::from_slice(v).ok_or_else(|| FusedError::NoCommand {
-                    step: k,
-                    why: format!("{what} has {} entries", v.len()),
-                })
-            };
-            let l = Line {
-                step: k,
-                t: state.t,
-                q: joints(&state.q, "the state's q")?,
-                qd: joints(&state.qd, "the state's qd")?,
-                tau: joints(&cmd.tau, "its command")?,
-            };
-            if let Some(w) = out.as_mut() {
-                line.clear();
-                serde_json::to_writer(&mut line, &l).map_err(std::io::Error::other)?;
-                line.push(b'\n');
-                w.write_all(&line)?;
-            }
-            if let Some(f) = observe.as_mut() {
-                f(&l);
-            }
+        if bridge.is_some() {
+            to_bridge(&mut bridge, BridgeInput::Torque(Ok(cmd.clone())))?;
         }
         written += 1;
         // The plant's verdict on the command (a refused one gets the safe hold), its
@@ -209,8 +228,27 @@ pub fn run_with(
             return Err(FusedError::NoCommand { step: k, why });
         }
     };
-    if let Some(w) = out.as_mut() {
-        w.flush()?;
+    if let Some(mut b) = bridge {
+        let (outputs, writer) = b.close(Some(outcome.last_step))?;
+        bridge_outputs(outputs, &mut observe)?;
+        if let Some(w) = writer {
+            w.flush()?;
+        }
+        // A record that misses a step is a failure, as the bridge's on the bus.
+        let (first, last) = (
+            b.recorder().first(),
+            b.recorder().last().map(|r| r.state.step),
+        );
+        if let Some(why) = wmra_bridge::completeness(
+            first,
+            last,
+            Some(outcome.last_step),
+            b.counts().steps_missing,
+            false,
+        ) {
+            return Err(FusedError::Incomplete(why));
+        }
+        written = b.recorder().steps_written();
     }
     let state = outcome.final_state;
     let tool = model.tool_position(&state.q);
@@ -225,6 +263,33 @@ pub fn run_with(
         rejection: rejection.map(|(code, reason)| format!("{reason} ({code})")),
     };
     Ok(FusedOutput { report, motion_end })
+}
+
+/// Hand the bridge's completed lines to `observe`; the bridge never asks a fused run's plant
+/// for its history (every state and torque reach it in order).
+fn bridge_outputs(
+    outputs: Vec<BridgeOutput>,
+    observe: &mut Option<&mut dyn FnMut(&Line)>,
+) -> Result<(), FusedError> {
+    for o in outputs {
+        match o {
+            BridgeOutput::Telemetry(Msg::Step(r)) => {
+                if let Some(f) = observe.as_mut() {
+                    f(&r.line());
+                }
+            }
+            BridgeOutput::Fetch { from } => {
+                return Err(FusedError::Incomplete(format!(
+                    "the bridge is missing steps from {from} on"
+                )))
+            }
+            BridgeOutput::Event(e) if e.severity == wmra_proto::v1::Severity::Error => {
+                return Err(FusedError::Incomplete(e.message));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 /// Run `opts` fused, writing `opts.record` when set.
