@@ -1,6 +1,10 @@
 //! `wmra`: the command line of the wheelchair-mounted robotic arm co-simulation.
 //!
-//! - [`cli`]: the argument definitions and the dispatch of every subcommand.
+//! - [`cli`]: the command line and its dispatch to the command modules:
+//! - [`run_cmd`]: `wmra run`, one goal with every service in this process (or `--fused`).
+//! - [`goal_cmd`]: `wmra goal`, a client sending a goal to a running system.
+//! - [`urdf_cmd`]: `wmra urdf`.
+//! - [`bench_cmd`]: `wmra bench ...` (the measurements are `wmra-harness`'s).
 //! - [`args`]: argument pieces several subcommands share (the model selection).
 //! - [`planners_cmd`]: `wmra planners`, the planners alive on a run and what they accept.
 //! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
@@ -18,13 +22,17 @@
 //! `wmra-bridge`; the numeric core is `wmra-model`; see ARCHITECTURE.md.
 
 pub mod args;
+pub mod bench_cmd;
 pub mod cli;
 pub mod diff_cmd;
 pub mod fuzz;
+pub mod goal_cmd;
 pub mod model_cmd;
 pub mod pki;
 pub mod planners_cmd;
 pub mod report_cmd;
 pub mod router_cmd;
+pub mod run_cmd;
 pub mod sweep;
+pub mod urdf_cmd;
 pub mod workspace_cmd;

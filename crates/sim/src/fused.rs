@@ -211,12 +211,13 @@ pub fn run_with(
             motion_end = cmd.reference_end_t;
         }
         if bridge.is_some() {
-            to_bridge(&mut bridge, BridgeInput::Torque(Ok(cmd.clone())))?;
+            to_bridge(&mut bridge, BridgeInput::Torque(Ok((*cmd).clone())))?;
         }
         written += 1;
         // The plant's verdict on the command (a refused one gets the safe hold), its
         // end-of-step test and its step to k+1.
-        pending = plant.on(now, Input::Torque(cmd));
+        pending.clear();
+        plant.on_into(now, Input::Torque(&cmd), &mut pending);
         if plant.clock().step() == k && !pending.iter().any(|o| matches!(o, PlantOutput::End(_))) {
             let why = pending
                 .iter()

@@ -18,6 +18,7 @@
 //!   earlier epoch is stale.
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 
 use wmra_bus::EventSpec;
 use wmra_model::chain::S;
@@ -44,8 +45,9 @@ const MAX_EARLY: usize = 1024;
 /// What the controller wants done after a message.
 #[derive(Debug, Clone)]
 pub enum Output {
-    /// Publish on `torque`.
-    Publish(v1::TorqueCommand),
+    /// Publish on `torque` (shared with the controller, which answers a re-sent state with
+    /// the same command).
+    Publish(Arc<v1::TorqueCommand>),
     /// Publish an Event.
     Event(EventSpec<'static>),
 }
@@ -86,7 +88,7 @@ pub struct Controller {
     /// The newest state that cannot be answered yet.
     pending: Option<StateView>,
     /// The last command published.
-    last: Option<v1::TorqueCommand>,
+    last: Option<Arc<v1::TorqueCommand>>,
     /// Coordinates whose last command exceeded the effort limit (warned once per excursion);
     /// the first `dof` are used.
     over_effort: [bool; 5],
@@ -177,7 +179,7 @@ impl Controller {
 
     /// The last command published.
     pub fn last(&self) -> Option<&v1::TorqueCommand> {
-        self.last.as_ref()
+        self.last.as_deref()
     }
 
     fn seen(&self, step: u64) -> bool {
@@ -392,7 +394,7 @@ impl Controller {
         }
         if let Some(last) = &self.last {
             if s.step == last.step {
-                out.push(Output::Publish(last.clone()));
+                out.push(Output::Publish(Arc::clone(last)));
                 return out;
             }
         }
@@ -560,7 +562,8 @@ impl Controller {
             latest_goal_rejected,
             reference_done,
         };
-        self.last = Some(cmd.clone());
+        let cmd = Arc::new(cmd);
+        self.last = Some(Arc::clone(&cmd));
         out.insert(0, Output::Publish(cmd));
         out
     }

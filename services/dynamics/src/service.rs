@@ -150,7 +150,7 @@ async fn sleep_until(at: Option<tokio::time::Instant>) {
 
 async fn emit(node: &Node, torque: &wmra_bus::Pub, o: Output) -> anyhow::Result<()> {
     match o {
-        Output::Publish(cmd) => torque.put(&cmd).await?,
+        Output::Publish(cmd) => torque.put(cmd.as_ref()).await?,
         Output::Event(ev) => node.event(ev).await,
     }
     Ok(())

@@ -64,7 +64,7 @@ fn controller(chain: Chain) -> Controller {
 fn commands(out: &[Output]) -> Vec<&v1::TorqueCommand> {
     out.iter()
         .filter_map(|o| match o {
-            Output::Publish(c) => Some(c),
+            Output::Publish(c) => Some(c.as_ref()),
             Output::Event(_) => None,
         })
         .collect()

@@ -44,7 +44,7 @@ fn plan_result(goal: u64, step: u64) -> v1::PlanResult {
 fn commands(out: &[Output]) -> Vec<&v1::TorqueCommand> {
     out.iter()
         .filter_map(|o| match o {
-            Output::Publish(c) => Some(c),
+            Output::Publish(c) => Some(c.as_ref()),
             Output::Event(_) => None,
         })
         .collect()

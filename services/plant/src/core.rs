@@ -28,7 +28,7 @@ pub enum Input<'a> {
     /// A payload on `goal` (decoded, or why not).
     Goal(Result<v1::Goal, wmra_proto::DecodeError>),
     /// A TorqueCommand on `torque`.
-    Torque(v1::TorqueCommand),
+    Torque(&'a v1::TorqueCommand),
     /// A ClockControl on `control`.
     Control(v1::ClockControl),
     /// The planners' liveliness tokens alive now.
@@ -293,12 +293,18 @@ impl Plant {
     /// Take one input at `now`.
     pub fn on(&mut self, now: Instant, input: Input<'_>) -> Vec<Output> {
         let mut out = Vec::new();
+        self.on_into(now, input, &mut out);
+        out
+    }
+
+    /// [`Plant::on`], appending the outputs to `out` (a loop that reuses one buffer).
+    pub fn on_into(&mut self, now: Instant, input: Input<'_>, out: &mut Vec<Output>) {
         self.slept = Duration::ZERO;
         if self.phase == Phase::Ended {
-            return out;
+            return;
         }
         match input {
-            Input::Goal(Ok(goal)) => self.on_goal(now, goal, &mut out),
+            Input::Goal(Ok(goal)) => self.on_goal(now, goal, out),
             Input::Goal(Err(e)) => out.push(Output::Event(wmra_bus::refused(
                 &self.topics.goal(),
                 &e,
@@ -308,20 +314,19 @@ impl Plant {
                 if self.planners != *alive {
                     self.planners = alive.clone();
                 }
-                self.settle_waiting(now, &mut out);
+                self.settle_waiting(now, out);
             }
             Input::Dynamics(alive) => {
                 if self.dynamics != *alive {
                     self.dynamics = alive.clone();
                 }
-                self.on_dynamics(now, &mut out);
+                self.on_dynamics(now, out);
             }
-            Input::Torque(cmd) => self.on_torque(&cmd, &mut out),
-            Input::Control(c) => self.on_control(c, &mut out),
-            Input::Tick => self.on_tick(now, &mut out),
+            Input::Torque(cmd) => self.on_torque(cmd, out),
+            Input::Control(c) => self.on_control(c, out),
+            Input::Tick => self.on_tick(now, out),
         }
-        self.maybe_step(now, &mut out);
-        out
+        self.maybe_step(now, out);
     }
 
     /// A goal from a client: refused at once when its fields are invalid, admitted when its

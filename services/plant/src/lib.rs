@@ -281,7 +281,7 @@ async fn drive(
         let outs = tokio::select! {
             biased;
             _ = shutdown.as_mut() => return Ok(plant.shutdown()),
-            c = io.node.recv(&io.torque), if plant.wants_torque() => plant.on(Instant::now(), Input::Torque(c?)),
+            c = io.node.recv(&io.torque), if plant.wants_torque() => plant.on(Instant::now(), Input::Torque(&c?)),
             c = io.node.recv(&io.control), if running => plant.on(Instant::now(), Input::Control(c?)),
             _ = sleep_until(next), if next.is_some() => plant.on(Instant::now(), Input::Tick),
             ch = io.planners.changed(), if plant.has_waiting_goals() => {

@@ -113,13 +113,13 @@ fn start_publishes_running_then_the_admission_and_state_0() {
 fn a_torque_for_the_step_advances_one_for_another_step_is_ignored_an_absurd_one_gets_the_hold() {
     let t0 = Instant::now();
     let (mut p, _, _) = started(params(), t0);
-    let out = p.on(t0, Input::Torque(cmd(5, [0.0; 4])));
+    let out = p.on(t0, Input::Torque(&cmd(5, [0.0; 4])));
     assert_eq!(codes(&out), ["torque_ignored"]);
     assert!(states(&out).is_empty());
     assert_eq!(p.clock().step(), 0);
 
     let hold = p.clock().hold_torque();
-    let out = p.on(t0, Input::Torque(cmd(0, [1e9, 0.0, 0.0, 0.0])));
+    let out = p.on(t0, Input::Torque(&cmd(0, [1e9, 0.0, 0.0, 0.0])));
     assert_eq!(codes(&out), ["torque_refused"]);
     assert_eq!(states(&out), [1]);
     let applied = match out.iter().find(|o| matches!(o, Output::State(_))) {
@@ -128,7 +128,7 @@ fn a_torque_for_the_step_advances_one_for_another_step_is_ignored_an_absurd_one_
     };
     assert_eq!(applied, hold.iter().take(4).copied().collect::<Vec<_>>());
 
-    let out = p.on(t0, Input::Torque(cmd(1, [0.0, 0.1, 0.0, 0.0])));
+    let out = p.on(t0, Input::Torque(&cmd(1, [0.0, 0.1, 0.0, 0.0])));
     assert!(codes(&out).is_empty());
     assert_eq!(states(&out), [2]);
 }
@@ -145,7 +145,7 @@ fn pause_holds_an_accepted_torque_until_resume() {
         phases(&p.on(t0, Input::Control(pause))),
         [v1::ClockPhase::Paused]
     );
-    let out = p.on(t0, Input::Torque(cmd(0, [0.0; 4])));
+    let out = p.on(t0, Input::Torque(&cmd(0, [0.0; 4])));
     assert!(states(&out).is_empty(), "paused: no step");
     assert!(!p.wants_torque(), "the torque is kept");
     let resume = v1::ClockControl {
@@ -265,7 +265,7 @@ fn realtime_steps_at_each_deadline_holding_the_last_torque_when_one_is_missed() 
     );
     let dt = Duration::from_secs_f64(p.clock().params().dt);
     assert_eq!(p.next_deadline(), Some(t0 + dt));
-    let out = p.on(t0, Input::Torque(cmd(0, [0.0, 0.1, 0.0, 0.0])));
+    let out = p.on(t0, Input::Torque(&cmd(0, [0.0, 0.1, 0.0, 0.0])));
     assert!(
         states(&out).is_empty(),
         "realtime steps at the deadline, not on the torque"
@@ -301,26 +301,26 @@ fn injected_faults_drop_and_delay_as_scheduled_and_say_so() {
         },
         t0,
     );
-    let out = p.on(t0, Input::Torque(cmd(0, [0.0; 4])));
+    let out = p.on(t0, Input::Torque(&cmd(0, [0.0; 4])));
     assert_eq!(codes(&out), ["fault_injected"]);
     assert!(states(&out).is_empty(), "state 1 dropped");
     // The re-send brings it.
     let out = p.on(t0 + Duration::from_millis(500), Input::Tick);
     assert_eq!(states(&out), [1]);
-    let out = p.on(t0, Input::Torque(cmd(1, [0.0; 4])));
+    let out = p.on(t0, Input::Torque(&cmd(1, [0.0; 4])));
     assert_eq!(codes(&out), ["fault_injected"]);
     assert!(out
         .iter()
         .any(|o| matches!(o, Output::Sleep(d) if *d == Duration::from_millis(30))));
     assert_eq!(states(&out), [2]);
-    let out = p.on(t0, Input::Torque(cmd(2, [0.0; 4])));
+    let out = p.on(t0, Input::Torque(&cmd(2, [0.0; 4])));
     assert_eq!(
         codes(&out),
         ["fault_injected"],
         "the first command of step 2 is dropped"
     );
     assert!(p.wants_torque());
-    assert_eq!(states(&p.on(t0, Input::Torque(cmd(2, [0.0; 4])))), [3]);
+    assert_eq!(states(&p.on(t0, Input::Torque(&cmd(2, [0.0; 4])))), [3]);
 }
 
 #[test]
@@ -332,7 +332,7 @@ fn a_stop_ends_the_run_after_the_torque_of_the_step_and_shutdown_names_the_phase
         ..Default::default()
     };
     assert!(p.on(t0, Input::Control(stop)).is_empty());
-    let out = p.on(t0, Input::Torque(cmd(0, [0.0; 4])));
+    let out = p.on(t0, Input::Torque(&cmd(0, [0.0; 4])));
     assert_eq!(phases(&out), [v1::ClockPhase::Finished]);
     let o = end(&out).expect("ended");
     assert!(
