@@ -45,7 +45,7 @@ pub fn trajectory_to_proto(
                     .collect(),
             })
             .collect(),
-        target_q: target_q.iter().take(dof).copied().collect(),
+        target_q: target_q.as_slice()[..dof].to_vec(),
     }
 }
 

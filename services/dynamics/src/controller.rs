@@ -547,7 +547,7 @@ impl Controller {
                     (id, rejected, done)
                 }
             };
-        let list = |v: &Vector5<f64>| v.iter().take(dof).copied().collect::<Vec<f64>>();
+        let list = |v: &Vector5<f64>| v.as_slice()[..dof].to_vec();
         let cmd = v1::TorqueCommand {
             header: Some(wmra_proto::header_in(&self.source, s.epoch)),
             step: s.step,

@@ -255,7 +255,7 @@ impl Clock {
         let dof = self.dof();
         msg.applied_tau = self
             .applied
-            .map(|t| t.iter().take(dof).copied().collect())
+            .map(|t| t.as_slice()[..dof].to_vec())
             .unwrap_or_default();
         msg.latest_goal = self.latest_goal().map(|id| v1::AdmittedGoal {
             goal_id: id,
@@ -333,8 +333,8 @@ impl Clock {
                         header: Some(header.clone()),
                         step: self.step,
                         t: self.t(),
-                        q: self.state.q.iter().take(dof).copied().collect(),
-                        qd: self.state.qd.iter().take(dof).copied().collect(),
+                        q: self.state.q.as_slice()[..dof].to_vec(),
+                        qd: self.state.qd.as_slice()[..dof].to_vec(),
                         goal: Some(goal.clone()),
                     },
                 )

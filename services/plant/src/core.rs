@@ -116,6 +116,9 @@ pub struct Plant {
     held: Vector5<f64>,
     /// Delays asked for within the current input (deadlines count from after them).
     slept: Duration,
+    /// `peer_timeout` and `step_timeout` as durations.
+    peer_timeout: Duration,
+    step_timeout: Duration,
 }
 
 impl Plant {
@@ -131,7 +134,11 @@ impl Plant {
         let header =
             wmra_proto::header_in(&format!("{}/{instance}", service::PLANT), clock.epoch());
         let held = clock.hold_torque();
+        let peer_timeout = Duration::from_secs_f64(params.peer_timeout);
+        let step_timeout = Duration::from_secs_f64(params.step_timeout);
         Self {
+            peer_timeout,
+            step_timeout,
             clock,
             topics,
             header,
@@ -445,7 +452,7 @@ impl Plant {
     }
 
     fn peer_timeout(&self) -> Duration {
-        Duration::from_secs_f64(self.clock.params().peer_timeout)
+        self.peer_timeout
     }
 
     /// A torque command while the current step waits for one: an injected drop, ignored

@@ -53,7 +53,7 @@ impl History {
     /// `dof` entries.
     pub fn on_torque(&mut self, k: u64, tau: &Vector5<f64>) {
         if let Some(pos) = self.position(k) {
-            self.steps[pos].tau = tau.iter().take(self.dof).copied().collect();
+            self.steps[pos].tau = tau.as_slice()[..self.dof].to_vec();
         }
     }
 
