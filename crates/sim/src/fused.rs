@@ -182,12 +182,11 @@ pub fn run_with(
         };
         let k = state.step;
         let mut outputs = controller.on_state(&state);
-        if bridge.is_some() {
-            to_bridge(&mut bridge, BridgeInput::State(Ok(state.clone())))?;
-        }
         for r in plans.drain(..) {
             outputs.extend(controller.on_plan(&r));
         }
+        // The state goes to the bridge too (as on the bus, where both subscribe to it).
+        to_bridge(&mut bridge, BridgeInput::State(Ok(state)))?;
         let mut cmd = None;
         let mut said = Vec::new();
         for o in outputs {

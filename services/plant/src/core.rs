@@ -703,7 +703,7 @@ impl Plant {
             self.wall_start.unwrap_or(now) + Duration::from_secs_f64(dt * (k + 1) as f64);
         self.phase = Phase::Stepping(Step {
             tau: None,
-            give_up: from + Duration::from_secs_f64(self.clock.params().step_timeout),
+            give_up: from + self.step_timeout,
             resend: from + self.peer_timeout(),
             resent: 0,
             peer_paused: false,
