@@ -80,6 +80,47 @@ pub struct StateView {
     pub latest: Option<(u64, String, u64)>,
 }
 
+/// The first `dof` entries of `v` (a message's joint vector).
+fn entries(v: &Vector5<f64>, dof: usize) -> Vec<f64> {
+    v.as_slice()[..dof.min(5)].to_vec()
+}
+
+impl StateView {
+    /// The JointState that says this (`dof` entries per joint vector): what
+    /// [`joint_state`] reads back to an equal view, bit for bit.
+    pub fn to_message(&self, header: v1::Header, dof: usize) -> v1::JointState {
+        v1::JointState {
+            header: Some(header),
+            step: self.step,
+            t: self.t,
+            q: entries(&self.q, dof),
+            qd: entries(&self.qd, dof),
+            tool: self.tool.map(check::to_vec3),
+            admitted_goals: self
+                .admitted
+                .iter()
+                .map(|(goal_id, planner)| v1::AdmittedGoal {
+                    goal_id: *goal_id,
+                    planner: planner.clone(),
+                    step: self.step,
+                })
+                .collect(),
+            applied_tau: self
+                .applied_tau
+                .map(|v| entries(&v, dof))
+                .unwrap_or_default(),
+            latest_goal: self
+                .latest
+                .as_ref()
+                .map(|(goal_id, planner, step)| v1::AdmittedGoal {
+                    goal_id: *goal_id,
+                    planner: planner.clone(),
+                    step: *step,
+                }),
+        }
+    }
+}
+
 fn time(field: &str, t: f64) -> Result<f64, FieldError> {
     let t = check::finite(field, t)?;
     if t < 0.0 {
@@ -269,6 +310,33 @@ pub struct TorqueView {
     pub latest_goal_rejected: Option<(String, String)>,
     /// The latest goal's trajectory has ended at `step`.
     pub reference_done: bool,
+}
+
+impl TorqueView {
+    /// The TorqueCommand that says this (`dof` entries per joint vector): what
+    /// [`torque_command`] reads back to an equal view, bit for bit.
+    pub fn to_message(&self, header: v1::Header, dof: usize) -> v1::TorqueCommand {
+        let opt = |v: &Option<Vector5<f64>>| v.map(|v| entries(&v, dof)).unwrap_or_default();
+        v1::TorqueCommand {
+            header: Some(header),
+            step: self.step,
+            tau: entries(&self.tau, dof),
+            feedforward: opt(&self.feedforward),
+            feedback: opt(&self.feedback),
+            q_ref: opt(&self.q_ref),
+            qd_ref: opt(&self.qd_ref),
+            goal_id: self.goal_id,
+            reference_end_t: self.reference_end_t,
+            latest_goal_id: self.latest_goal_id,
+            latest_goal_rejected: self.latest_goal_rejected.as_ref().map(|(code, reason)| {
+                v1::Rejection {
+                    code: code.clone(),
+                    reason: reason.clone(),
+                }
+            }),
+            reference_done: self.reference_done,
+        }
+    }
 }
 
 /// Check a TorqueCommand: `tau` `dof` finite entries; `feedforward`, `feedback`, `q_ref`,
@@ -495,6 +563,51 @@ mod tests {
             admission(&a, 4).expect_err("bad").field,
             "Admission.goal.planner"
         );
+    }
+
+    #[test]
+    fn views_say_what_their_messages_say() {
+        let h = crate::header_in("plant/main", 4);
+        let state = v1::JointState {
+            header: Some(h.clone()),
+            step: 7,
+            t: 0.007,
+            q: vec![0.1, -0.2, 0.3, 0.04],
+            qd: vec![1e-3, 2e-3, -3e-3, 4e-3],
+            tool: Some(check::to_vec3([0.2, 0.3, 0.25])),
+            admitted_goals: vec![v1::AdmittedGoal {
+                goal_id: 3,
+                planner: "default".into(),
+                step: 7,
+            }],
+            applied_tau: vec![0.5, 0.6, 0.7, 0.8],
+            latest_goal: Some(v1::AdmittedGoal {
+                goal_id: 3,
+                planner: "default".into(),
+                step: 7,
+            }),
+        };
+        let v = joint_state(&state, 4).expect("valid");
+        assert_eq!(v.to_message(h.clone(), 4), state);
+        let cmd = v1::TorqueCommand {
+            header: Some(h.clone()),
+            step: 7,
+            tau: vec![1.0, 2.0, 3.0, 4.0, 5.0],
+            feedforward: vec![0.1; 5],
+            feedback: Vec::new(),
+            q_ref: vec![0.2; 5],
+            qd_ref: vec![0.3; 5],
+            goal_id: 3,
+            reference_end_t: Some(2.0),
+            latest_goal_id: 3,
+            latest_goal_rejected: Some(v1::Rejection {
+                code: "x".into(),
+                reason: "y".into(),
+            }),
+            reference_done: true,
+        };
+        let v = torque_command(&cmd, 5).expect("valid");
+        assert_eq!(v.to_message(h, 5), cmd);
     }
 
     #[test]

@@ -181,12 +181,12 @@ pub fn run_with(
             });
         };
         let k = state.step;
-        let mut outputs = controller.on_state(&state);
+        let mut outputs = controller.on_state_view(&state);
         for r in plans.drain(..) {
             outputs.extend(controller.on_plan(&r));
         }
         // The state goes to the bridge too (as on the bus, where both subscribe to it).
-        to_bridge(&mut bridge, BridgeInput::State(Ok(state)))?;
+        to_bridge(&mut bridge, BridgeInput::StateView(state))?;
         let mut cmd = None;
         let mut said = Vec::new();
         for o in outputs {
@@ -210,13 +210,13 @@ pub fn run_with(
             motion_end = cmd.reference_end_t;
         }
         if bridge.is_some() {
-            to_bridge(&mut bridge, BridgeInput::Torque(Ok((*cmd).clone())))?;
+            to_bridge(&mut bridge, BridgeInput::TorqueView(cmd.clone()))?;
         }
         written += 1;
         // The plant's verdict on the command (a refused one gets the safe hold), its
         // end-of-step test and its step to k+1.
         pending.clear();
-        plant.on_into(now, Input::Torque(&cmd), &mut pending);
+        plant.on_into(now, Input::Command(&cmd), &mut pending);
         if plant.clock().step() == k && !pending.iter().any(|o| matches!(o, PlantOutput::End(_))) {
             let why = pending
                 .iter()

@@ -32,6 +32,10 @@ pub enum Input {
     State(Result<v1::JointState, DecodeError>),
     /// A payload on `torque`.
     Torque(Result<v1::TorqueCommand, DecodeError>),
+    /// A state already read as the contract's view (an in-process plant's).
+    StateView(valid::StateView),
+    /// A torque command already read as the contract's view (an in-process controller's).
+    TorqueView(valid::TorqueView),
     /// A payload on `plan`.
     Plan(Result<v1::PlanResult, DecodeError>),
     /// A payload on `admission/*`.
@@ -235,6 +239,18 @@ impl<W: Write> Core<W> {
             Input::Torque(Ok(c)) => {
                 self.idle_at = now + self.timing.idle;
                 self.on_torque(c, &mut out)?;
+                self.extend(now);
+            }
+            Input::StateView(v) => {
+                self.idle_at = now + self.timing.idle;
+                self.on_state_view(v, &mut out)?;
+                self.extend(now);
+            }
+            Input::TorqueView(v) => {
+                self.idle_at = now + self.timing.idle;
+                if self.epoch.is_none() || self.ours(v.epoch) {
+                    self.on_torque_view(v, &mut out)?;
+                }
                 self.extend(now);
             }
             Input::Plan(Ok(p)) => {
@@ -489,6 +505,11 @@ impl<W: Write> Core<W> {
                 return Ok(());
             }
         };
+        self.on_state_view(v, out)
+    }
+
+    fn on_state_view(&mut self, v: valid::StateView, out: &mut Vec<Output>) -> std::io::Result<()> {
+        let dof = self.dof;
         if !self.ours(v.epoch) {
             return Ok(());
         }
@@ -509,7 +530,7 @@ impl<W: Write> Core<W> {
         self.times.push(rec.step, rec.t);
         self.max_state = Some(self.max_state.map_or(rec.step, |m| m.max(rec.step)));
         // What the plant held over the previous step fills a command that never came.
-        if let (Some(k), Some(tau)) = (s.step.checked_sub(1), v.applied_tau) {
+        if let (Some(k), Some(tau)) = (v.step.checked_sub(1), v.applied_tau) {
             let tau = Joints::new(&tau, dof);
             self.feed(out, |r, done| r.on_applied(k, tau, &mut |x| done(x)))?;
         }
@@ -536,6 +557,15 @@ impl<W: Write> Core<W> {
                 return self.feed(out, |r, done| r.on_refused(k, &mut |x| done(x)));
             }
         };
+        self.on_torque_view(v, out)
+    }
+
+    fn on_torque_view(
+        &mut self,
+        v: valid::TorqueView,
+        out: &mut Vec<Output>,
+    ) -> std::io::Result<()> {
+        let dof = self.dof;
         let a = |x: Option<wmra_model::Vector5<f64>>| x.map(|v| Joints::new(&v, dof));
         let rec = TorqueRec {
             step: v.step,

@@ -18,14 +18,13 @@
 //!   earlier epoch is stale.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::sync::Arc;
 
 use wmra_bus::EventSpec;
 use wmra_model::chain::S;
 use wmra_model::Vector5;
 use wmra_proto::topics::service;
 use wmra_proto::v1;
-use wmra_proto::valid::{self, StateView};
+use wmra_proto::valid::{self, StateView, TorqueView};
 
 use crate::active::{active_plan, latest_goal, KnownPlan};
 use crate::control::{computed_torque, Reference};
@@ -43,11 +42,12 @@ pub mod codes {
 const MAX_EARLY: usize = 1024;
 
 /// What the controller wants done after a message.
+// A command per step: kept inline (a box would cost an allocation per step).
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Output {
-    /// Publish on `torque` (shared with the controller, which answers a re-sent state with
-    /// the same command).
-    Publish(Arc<v1::TorqueCommand>),
+    /// Publish this command on `torque` (the message: [`Controller::message`]).
+    Publish(TorqueView),
     /// Publish an Event.
     Event(EventSpec<'static>),
 }
@@ -88,7 +88,7 @@ pub struct Controller {
     /// The newest state that cannot be answered yet.
     pending: Option<StateView>,
     /// The last command published.
-    last: Option<Arc<v1::TorqueCommand>>,
+    last: Option<TorqueView>,
     /// Coordinates whose last command exceeded the effort limit (warned once per excursion);
     /// the first `dof` are used.
     over_effort: [bool; 5],
@@ -178,8 +178,17 @@ impl Controller {
     }
 
     /// The last command published.
-    pub fn last(&self) -> Option<&v1::TorqueCommand> {
-        self.last.as_deref()
+    pub fn last(&self) -> Option<&TorqueView> {
+        self.last.as_ref()
+    }
+
+    /// The TorqueCommand that carries `cmd` on the bus (this controller's source, the
+    /// command's epoch, the model's DOF count of entries).
+    pub fn message(&self, cmd: &TorqueView) -> v1::TorqueCommand {
+        cmd.to_message(
+            wmra_proto::header_in(&self.source, cmd.epoch),
+            self.cfg.model.dof(),
+        )
     }
 
     fn seen(&self, step: u64) -> bool {
@@ -374,18 +383,20 @@ impl Controller {
 
     /// A received JointState.
     pub fn on_state(&mut self, msg: &v1::JointState) -> Vec<Output> {
-        let s = match valid::joint_state(msg, self.cfg.model.dof()) {
-            Ok(s) => s,
-            Err(e) => {
-                return vec![Output::Event(
-                    EventSpec::refusal(
-                        "invalid_state",
-                        format!("refused JointState {}: {e}", msg.step),
-                    )
-                    .at(msg.step, msg.t),
-                )]
-            }
-        };
+        match valid::joint_state(msg, self.cfg.model.dof()) {
+            Ok(s) => self.on_state_view(&s),
+            Err(e) => vec![Output::Event(
+                EventSpec::refusal(
+                    "invalid_state",
+                    format!("refused JointState {}: {e}", msg.step),
+                )
+                .at(msg.step, msg.t),
+            )],
+        }
+    }
+
+    /// A state already read as the contract's view (an in-process plant's).
+    pub fn on_state_view(&mut self, s: &StateView) -> Vec<Output> {
         let mut out = Vec::new();
         match self.epoch {
             Some(e) if s.epoch < e => return out, // a state of an earlier run: stale
@@ -394,7 +405,7 @@ impl Controller {
         }
         if let Some(last) = &self.last {
             if s.step == last.step {
-                out.push(Output::Publish(Arc::clone(last)));
+                out.push(Output::Publish(last.clone()));
                 return out;
             }
         }
@@ -454,7 +465,7 @@ impl Controller {
         self.early_refused.retain(|_, (step, _, _)| *step > s.step);
         if self.blocked(s.step) {
             if self.pending.as_ref().is_none_or(|p| p.step <= s.step) {
-                self.pending = Some(s);
+                self.pending = Some(s.clone());
             }
             return out;
         }
@@ -462,7 +473,7 @@ impl Controller {
             self.pending = None;
         }
         // The Events first (a plan_refused goes out before the command that ends its goal).
-        out.extend(self.answer(&s));
+        out.extend(self.answer(s));
         out
     }
 
@@ -537,33 +548,34 @@ impl Controller {
             match latest_goal(&self.known, s.step) {
                 None => (0, None, false),
                 Some((id, p)) => {
-                    let rejected = p.rejection.as_ref().map(|(code, reason)| v1::Rejection {
-                        code: code.clone(),
-                        reason: reason.clone(),
-                    });
+                    let rejected = p.rejection.clone();
                     let done = rejected.is_none()
                         && id == goal_id
                         && end.is_some_and(|e| s.t + 1e-12 >= e);
                     (id, rejected, done)
                 }
             };
-        let list = |v: &Vector5<f64>| v.as_slice()[..dof].to_vec();
-        let cmd = v1::TorqueCommand {
-            header: Some(wmra_proto::header_in(&self.source, s.epoch)),
+        // The first `dof` entries, zero beyond: the command as the wire carries it.
+        let pad = |v: &Vector5<f64>| {
+            let mut o = Vector5::zeros();
+            o.rows_mut(0, dof).copy_from(&v.rows(0, dof));
+            o
+        };
+        let cmd = TorqueView {
+            epoch: s.epoch,
             step: s.step,
-            tau: list(&torque.tau),
-            feedforward: list(&torque.feedforward),
-            feedback: list(&torque.feedback),
-            q_ref: list(&reference.q),
-            qd_ref: list(&reference.qd),
+            tau: pad(&torque.tau),
+            feedforward: Some(pad(&torque.feedforward)),
+            feedback: Some(pad(&torque.feedback)),
+            q_ref: Some(pad(&reference.q)),
+            qd_ref: Some(pad(&reference.qd)),
             goal_id,
             reference_end_t: end,
             latest_goal_id,
             latest_goal_rejected,
             reference_done,
         };
-        let cmd = Arc::new(cmd);
-        self.last = Some(Arc::clone(&cmd));
+        self.last = Some(cmd.clone());
         out.insert(0, Output::Publish(cmd));
         out
     }

@@ -98,7 +98,7 @@ pub async fn run(
             }
         };
         for o in outputs {
-            emit(&node, &torque, o).await?;
+            emit(&node, &torque, &ctl, o).await?;
         }
         since.retain(|g, _| ctl.awaited().contains_key(g));
         if ctl.awaited().is_empty() {
@@ -148,9 +148,14 @@ async fn sleep_until(at: Option<tokio::time::Instant>) {
     }
 }
 
-async fn emit(node: &Node, torque: &wmra_bus::Pub, o: Output) -> anyhow::Result<()> {
+async fn emit(
+    node: &Node,
+    torque: &wmra_bus::Pub,
+    ctl: &Controller,
+    o: Output,
+) -> anyhow::Result<()> {
     match o {
-        Output::Publish(cmd) => torque.put(cmd.as_ref()).await?,
+        Output::Publish(cmd) => torque.put(&ctl.message(&cmd)).await?,
         Output::Event(ev) => node.event(ev).await,
     }
     Ok(())

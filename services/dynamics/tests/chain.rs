@@ -61,10 +61,11 @@ fn controller(chain: Chain) -> Controller {
     })
 }
 
-fn commands(out: &[Output]) -> Vec<&v1::TorqueCommand> {
+/// The commands among `out`, as the bus carries them.
+fn commands(ctl: &Controller, out: &[Output]) -> Vec<v1::TorqueCommand> {
     out.iter()
         .filter_map(|o| match o {
-            Output::Publish(c) => Some(c.as_ref()),
+            Output::Publish(c) => Some(ctl.message(c)),
             Output::Event(_) => None,
         })
         .collect()
@@ -206,7 +207,7 @@ fn at_rest_the_command_is_gravity(c: Chain) -> v1::TorqueCommand {
     let mut ctl = controller(c);
     let out = ctl.on_state(&state_dof(0, q, Vector5::zeros(), vec![], dof));
     assert!(events(&out).is_empty(), "{:?}", events(&out));
-    let cmd = commands(&out)[0].clone();
+    let cmd = commands(&ctl, &out).remove(0);
     for v in [
         &cmd.tau,
         &cmd.feedforward,
@@ -262,7 +263,7 @@ fn the_controller_tracks_a_rail_plan_over_the_wire() {
     let s0 = state_dof(0, x.q, x.qd, vec![1], dof);
     assert!(ctl.on_state(&s0).is_empty(), "waits for its plan");
     let out = ctl.on_plan(&plan_result(1, 0, &tr, &qf, dof));
-    let mut cmd = commands(&out)[0].clone();
+    let mut cmd = commands(&ctl, &out).remove(0);
     let mut worst_tracking = 0.0f64;
     for k in 1..=1500u64 {
         assert_eq!(cmd.step, k - 1);
@@ -273,7 +274,7 @@ fn the_controller_tracks_a_rail_plan_over_the_wire() {
         let out = ctl.on_state(&state_dof(k, x.q, x.qd, vec![], dof));
         let warnings = events(&out);
         assert!(warnings.is_empty(), "step {k}: {warnings:?}");
-        cmd = commands(&out)[0].clone();
+        cmd = commands(&ctl, &out).remove(0);
         if k >= 300 {
             let r = vec5(&cmd.q_ref);
             worst_tracking = worst_tracking.max((r - x.q).amax());
@@ -299,7 +300,7 @@ fn messages_of_another_dof_count_are_refused() {
     let q = on_the_corner(5);
     // A 4-entry state on the 5-DOF model.
     let out = ctl.on_state(&state_dof(0, q, Vector5::zeros(), vec![], 4));
-    assert!(commands(&out).is_empty());
+    assert!(commands(&ctl, &out).is_empty());
     let ev = events(&out);
     assert_eq!(ev[0].code, "invalid_state");
     assert!(
@@ -316,7 +317,7 @@ fn messages_of_another_dof_count_are_refused() {
     let tr = Trajectory::cubic(0.0, q, q, 1.0).expect("valid");
     let out = ctl.on_plan(&plan_result(2, 1, &tr, &q, 4));
     assert_eq!(events(&out)[0].code, "plan_refused");
-    let cmd = commands(&out)[0];
+    let cmd = commands(&ctl, &out).remove(0);
     assert_eq!((cmd.goal_id, cmd.latest_goal_id), (0, 2));
     assert_eq!(cmd.tau.len(), 5);
     let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
@@ -335,7 +336,7 @@ fn effort_warnings_name_the_chain_s_coordinates_and_units() {
     ctl.on_plan(&plan_result(1, 0, &tr, &qf, 5));
     let far = q - Vector5::new(0.0, 0.0, 0.0, 0.0, 0.15);
     let out = ctl.on_state(&state_dof(1, far, Vector5::zeros(), vec![], 5));
-    let cmd = commands(&out)[0];
+    let cmd = commands(&ctl, &out).remove(0);
     assert!(cmd.tau[Z_B] > 50.0, "{}", cmd.tau[Z_B]);
     let ev = events(&out);
     let rail_ev = ev
@@ -367,7 +368,7 @@ fn effort_warnings_name_the_chain_s_coordinates_and_units() {
         "{}",
         s_ev.message
     );
-    assert_eq!(commands(&out)[0].tau.len(), 4);
+    assert_eq!(commands(&ctl, &out)[0].tau.len(), 4);
 }
 
 #[test]

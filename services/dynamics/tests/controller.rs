@@ -41,10 +41,13 @@ fn plan_result(goal: u64, step: u64) -> v1::PlanResult {
     }
 }
 
-fn commands(out: &[Output]) -> Vec<&v1::TorqueCommand> {
+/// The commands among `out`, as the bus carries them (4 DOF, from `dynamics/main`).
+fn commands(out: &[Output]) -> Vec<v1::TorqueCommand> {
     out.iter()
         .filter_map(|o| match o {
-            Output::Publish(c) => Some(c.as_ref()),
+            Output::Publish(c) => {
+                Some(c.to_message(wmra_proto::header_in("dynamics/main", c.epoch), 4))
+            }
             Output::Event(_) => None,
         })
         .collect()
@@ -63,7 +66,7 @@ fn events(out: &[Output]) -> Vec<&EventSpec<'static>> {
 fn without_a_plan_it_holds_against_gravity() {
     let mut c = controller();
     let out = c.on_state(&state(0, q0(), vec![]));
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     assert_eq!(cmd.step, 0);
     assert_eq!(cmd.goal_id, 0);
     assert_eq!(cmd.q_ref, list4(&q0()));
@@ -88,7 +91,7 @@ fn a_state_admitting_a_goal_waits_for_its_plan() {
     // An unrelated plan does not release it.
     assert!(commands(&c.on_plan(&plan_result(9, 50))).is_empty());
     let out = c.on_plan(&plan_result(3, 10));
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     assert_eq!((cmd.step, cmd.goal_id), (10, 3));
     assert_eq!(c.pending_step(), None);
     // On the reference at its start: pure feed-forward.
@@ -104,11 +107,9 @@ fn repeated_and_earlier_states_get_the_same_command_again() {
     c.on_plan(&plan_result(1, 0));
     let a = commands(&c.on_state(&state(5, q0(), vec![])))
         .into_iter()
-        .cloned()
         .collect::<Vec<_>>();
     let b = commands(&c.on_state(&state(5, q0(), vec![])))
         .into_iter()
-        .cloned()
         .collect::<Vec<_>>();
     assert_eq!(a, b);
     assert_eq!(a.len(), 1);
@@ -121,8 +122,8 @@ fn repeated_and_earlier_states_get_the_same_command_again() {
     let first4 = commands(&fresh.on_state(&state(4, q0(), vec![])))[0].clone();
     assert_eq!(again4, first4);
     let next = c.on_state(&state(5, q0(), vec![]));
-    assert_eq!(commands(&next)[0], &a[0]);
-    assert_eq!(commands(&c.on_state(&state(6, q0(), vec![])))[0], &c6);
+    assert_eq!(commands(&next)[0], a[0]);
+    assert_eq!(commands(&c.on_state(&state(6, q0(), vec![])))[0], c6);
 }
 
 #[test]
@@ -194,7 +195,7 @@ fn refused_messages_are_events_and_change_nothing() {
         .message
         .contains("PlanResult.trajectory.segments[0].duration"));
     let out = c.on_state(&state(2, q0(), vec![4]));
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     assert_eq!((cmd.step, cmd.goal_id, cmd.latest_goal_id), (2, 0, 4));
     let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
     assert_eq!(rej.code, "plan_refused");
@@ -215,7 +216,7 @@ fn a_plan_that_breaks_the_contract_ends_its_goal() {
         t.segments[0].joints[1].coeffs.push(0.0);
     }
     let out = c.on_plan(&r);
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
     assert!(rej.reason.contains("at most 6"), "{}", rej.reason);
     assert_eq!(events(&out)[0].code, "plan_refused");
@@ -227,7 +228,7 @@ fn a_plan_for_a_goal_not_admitted_ends_the_goals_its_planner_owes() {
     let mut c = controller();
     assert!(c.on_state(&state(0, q0(), vec![1])).is_empty());
     let out = c.on_plan(&plan_result(99, 0));
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
     assert!(
         rej.reason
@@ -244,7 +245,7 @@ fn an_overdue_plan_ends_its_goal_and_a_new_epoch_starts_afresh() {
     assert!(c.on_state(&state(0, q0(), vec![1])).is_empty());
     assert_eq!(c.awaited().len(), 1);
     let out = c.expire(1, 5.0);
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
     assert_eq!(rej.code, "plan_timeout");
     assert!(rej.reason.contains("plan_timeout = 5 s"), "{}", rej.reason);
@@ -255,7 +256,7 @@ fn an_overdue_plan_ends_its_goal_and_a_new_epoch_starts_afresh() {
     let mut r = plan_result(1, 0);
     r.header = Some(wmra_proto::header_in("planner/default", 2));
     let out = c.on_plan(&r);
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     assert_eq!((cmd.step, cmd.goal_id, cmd.latest_goal_id), (0, 1, 1));
     assert_eq!(cmd.header.as_ref().map(|h| h.epoch), Some(2));
     assert!(cmd.latest_goal_rejected.is_none());
@@ -328,6 +329,6 @@ fn a_service_that_joins_after_an_admission_waits_for_the_latest_goal_s_plan() {
     assert!(commands(&c.on_state(&s)).is_empty());
     assert_eq!(c.awaited().get(&3).map(|a| a.step), Some(100));
     let out = c.on_plan(&plan_result(3, 100));
-    let cmd = commands(&out)[0];
+    let cmd = commands(&out).remove(0);
     assert_eq!((cmd.step, cmd.goal_id, cmd.latest_goal_id), (500, 3, 3));
 }

@@ -223,50 +223,45 @@ impl Clock {
         self.stop
     }
 
-    /// The JointState of the current step (marks it published: goals arriving from now on are
-    /// admitted at a later step).
-    pub fn state_message(&mut self, header: v1::Header) -> v1::JointState {
+    /// The state of the current step as the contract's view (marks it published: goals
+    /// arriving from now on are admitted at a later step). Joint vectors hold `dof` entries,
+    /// zero beyond, as [`wmra_proto::valid::joint_state`] reads them.
+    pub fn state_view(&mut self) -> valid::StateView {
         self.published = Some(self.step);
+        let dof = self.dof();
+        let planner_of = |id: &u64| {
+            self.goal_msgs
+                .get(id)
+                .map(|(_, p)| p.clone())
+                .unwrap_or_default()
+        };
         let admitted = self
             .by_step
             .get(&self.step)
-            .map(|ids| {
-                ids.iter()
-                    .map(|id| v1::AdmittedGoal {
-                        goal_id: *id,
-                        planner: self
-                            .goal_msgs
-                            .get(id)
-                            .map(|(_, p)| p.clone())
-                            .unwrap_or_default(),
-                        step: self.step,
-                    })
-                    .collect()
-            })
+            .map(|ids| ids.iter().map(|id| (*id, planner_of(id))).collect())
             .unwrap_or_default();
-        let mut msg = crate::state_message(
-            &self.model,
-            header,
-            self.step,
-            self.t(),
-            &self.state,
-            admitted,
-        );
-        let dof = self.dof();
-        msg.applied_tau = self
-            .applied
-            .map(|t| t.as_slice()[..dof].to_vec())
-            .unwrap_or_default();
-        msg.latest_goal = self.latest_goal().map(|id| v1::AdmittedGoal {
-            goal_id: id,
-            planner: self
-                .goal_msgs
-                .get(&id)
-                .map(|(_, p)| p.clone())
-                .unwrap_or_default(),
-            step: self.goal_step.get(&id).copied().unwrap_or(self.step),
+        let latest = self.latest_goal().map(|id| {
+            let step = self.goal_step.get(&id).copied().unwrap_or(self.step);
+            (id, planner_of(&id), step)
         });
-        msg
+        let tool = self.model.tool_position(&self.state.q);
+        valid::StateView {
+            epoch: self.epoch,
+            step: self.step,
+            t: self.t(),
+            q: padded(&self.state.q, dof),
+            qd: padded(&self.state.qd, dof),
+            tool: Some([tool.x, tool.y, tool.z]),
+            admitted,
+            applied_tau: self.applied.map(|t| padded(&t, dof)),
+            latest,
+        }
+    }
+
+    /// The JointState of the current step ([`Clock::state_view`] as a message).
+    pub fn state_message(&mut self, header: v1::Header) -> v1::JointState {
+        let dof = self.dof();
+        self.state_view().to_message(header, dof)
     }
 
     /// Check a goal's fields and that it is new: `Ok` gives the planner it needs alive.
@@ -417,16 +412,18 @@ impl Clock {
         if cmd.step != self.step || wmra_proto::epoch_of(cmd) != self.epoch {
             return TorqueVerdict::Ignore;
         }
+        match valid::torque_command(cmd, self.dof()) {
+            Ok(v) => self.check_torque_view(&v),
+            Err(e) => TorqueVerdict::Refuse(format!("step {}: {e}", self.step), self.hold_torque()),
+        }
+    }
+
+    /// [`Clock::check_torque`] of a command already read as the contract's view.
+    pub fn check_torque_view(&mut self, view: &valid::TorqueView) -> TorqueVerdict {
+        if view.step != self.step || view.epoch != self.epoch {
+            return TorqueVerdict::Ignore;
+        }
         let dof = self.dof();
-        let view = match valid::torque_command(cmd, dof) {
-            Ok(v) => v,
-            Err(e) => {
-                return TorqueVerdict::Refuse(
-                    format!("step {}: {e}", self.step),
-                    self.hold_torque(),
-                )
-            }
-        };
         let tau = view.tau;
         let effort = self.model.effort_limits();
         let names = self.model.joint_names();
@@ -444,7 +441,7 @@ impl Clock {
         }
         self.status = GoalStatus {
             latest_goal_id: view.latest_goal_id,
-            rejected: view.latest_goal_rejected,
+            rejected: view.latest_goal_rejected.clone(),
             reference_done: view.reference_done,
         };
         TorqueVerdict::Accept(tau)
@@ -566,6 +563,15 @@ impl Clock {
         self.step += 1;
         Ok(())
     }
+}
+
+/// The first `dof` entries of `v`, zero beyond.
+fn padded(v: &Vector5<f64>, dof: usize) -> Vector5<f64> {
+    let mut out = Vector5::zeros();
+    for i in 0..dof.min(5) {
+        out[i] = v[i];
+    }
+    out
 }
 
 /// The safe hold at state `s` on `chain`: gravity compensation plus a brake that decelerates

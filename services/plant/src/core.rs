@@ -12,7 +12,7 @@ use tokio::time::Instant;
 use wmra_bus::EventSpec;
 use wmra_model::Vector5;
 use wmra_proto::topics::{service, Topics};
-use wmra_proto::v1;
+use wmra_proto::{v1, valid};
 
 use crate::checkpoint::Checkpoint;
 use crate::clock::{Clock, StepEnd, TorqueVerdict};
@@ -22,6 +22,13 @@ use crate::history::History;
 use crate::params::ClockModeParam;
 use crate::Outcome;
 
+/// A torque command as it came.
+#[derive(Debug, Clone, Copy)]
+enum Torque<'a> {
+    Wire(&'a v1::TorqueCommand),
+    View(&'a valid::TorqueView),
+}
+
 /// One input of the plant.
 #[derive(Debug)]
 pub enum Input<'a> {
@@ -29,6 +36,8 @@ pub enum Input<'a> {
     Goal(Result<v1::Goal, wmra_proto::DecodeError>),
     /// A TorqueCommand on `torque`.
     Torque(&'a v1::TorqueCommand),
+    /// A torque command already read as the contract's view (an in-process controller's).
+    Command(&'a valid::TorqueView),
     /// A ClockControl on `control`.
     Control(v1::ClockControl),
     /// The planners' liveliness tokens alive now.
@@ -49,8 +58,9 @@ pub enum Output {
         /// The message.
         msg: v1::Admission,
     },
-    /// Publish on `state`.
-    State(v1::JointState),
+    /// Publish on `state` (the message: [`wmra_proto::valid::StateView::to_message`] with
+    /// [`Plant::header`]).
+    State(valid::StateView),
     /// Publish on `clock`.
     Clock(v1::ClockStatus),
     /// Publish an Event.
@@ -329,7 +339,8 @@ impl Plant {
                 }
                 self.on_dynamics(now, out);
             }
-            Input::Torque(cmd) => self.on_torque(cmd, out),
+            Input::Torque(cmd) => self.on_torque(Torque::Wire(cmd), out),
+            Input::Command(v) => self.on_torque(Torque::View(v), out),
             Input::Control(c) => self.on_control(c, out),
             Input::Tick => self.on_tick(now, out),
         }
@@ -457,7 +468,7 @@ impl Plant {
 
     /// A torque command while the current step waits for one: an injected drop, ignored
     /// (another step's or run's), accepted, or refused (the safe hold is applied instead).
-    fn on_torque(&mut self, cmd: &v1::TorqueCommand, out: &mut Vec<Output>) {
+    fn on_torque(&mut self, cmd: Torque<'_>, out: &mut Vec<Output>) {
         let Phase::Stepping(mut s) = self.phase else {
             return;
         };
@@ -465,14 +476,22 @@ impl Plant {
             return;
         }
         let k = self.clock.step();
-        let ours = cmd.step == k && wmra_proto::epoch_of(cmd) == self.clock.epoch();
+        let (step, epoch) = match cmd {
+            Torque::Wire(c) => (c.step, wmra_proto::epoch_of(c)),
+            Torque::View(v) => (v.step, v.epoch),
+        };
+        let ours = step == k && epoch == self.clock.epoch();
         if ours && !self.realtime() {
             if let Some(f) = self.faults.take(k, |f| matches!(f, Kind::DropTorque)) {
                 out.push(self.fault_event(&f));
                 return;
             }
         }
-        match self.clock.check_torque(cmd) {
+        let verdict = match cmd {
+            Torque::Wire(c) => self.clock.check_torque(c),
+            Torque::View(v) => self.clock.check_torque_view(v),
+        };
+        match verdict {
             TorqueVerdict::Accept(tau) => s.tau = Some(tau),
             TorqueVerdict::Ignore => {
                 // Another step's or another run's: counted (rate-limited), never applied.
@@ -480,9 +499,7 @@ impl Plant {
                     EventSpec::info(
                         "torque_ignored",
                         format!(
-                            "TorqueCommand for step {} of epoch {} ignored: the plant waits for step {k} of epoch {}",
-                            cmd.step,
-                            wmra_proto::epoch_of(cmd),
+                            "TorqueCommand for step {step} of epoch {epoch} ignored: the plant waits for step {k} of epoch {}",
                             self.clock.epoch()
                         ),
                     )
@@ -717,9 +734,9 @@ impl Plant {
         for (planner, msg) in self.clock.admission_messages(&self.header) {
             out.push(Output::Admission { planner, msg });
         }
-        let msg = self.clock.state_message(self.header.clone());
+        let msg = self.clock.state_view();
         if let Some(h) = self.history.as_mut() {
-            h.on_state(&msg);
+            h.on_state(&msg.to_message(self.header.clone(), self.clock.dof()));
         }
         let k = msg.step;
         if let Some(f) = self.faults.take(k, |f| matches!(f, Kind::DelayState(_))) {

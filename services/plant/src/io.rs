@@ -35,7 +35,11 @@ pub(crate) struct Io {
 
 impl Io {
     /// Carry out `outputs` in order; `Some` when the run is over.
-    pub(crate) async fn apply(&mut self, outputs: Vec<Output>) -> anyhow::Result<Option<Outcome>> {
+    pub(crate) async fn apply(
+        &mut self,
+        plant: &Plant,
+        outputs: Vec<Output>,
+    ) -> anyhow::Result<Option<Outcome>> {
         for o in outputs {
             match o {
                 Output::Admission { planner, msg } => {
@@ -48,7 +52,10 @@ impl Io {
                         p.put(&msg).await?;
                     }
                 }
-                Output::State(msg) => self.state_pub.put(&msg).await?,
+                Output::State(view) => {
+                    let msg = view.to_message(plant.header().clone(), plant.clock().dof());
+                    self.state_pub.put(&msg).await?
+                }
                 Output::Clock(msg) => self.clock_pub.put(&msg).await?,
                 Output::Event(e) => self.node.event(e).await,
                 Output::Checkpoint { checkpoint, t } => self.save_checkpoint(&checkpoint, t).await,

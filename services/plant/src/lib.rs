@@ -218,7 +218,7 @@ async fn linger(
 /// Publish a WAITING status saying `what`.
 async fn waiting(io: &mut Io, plant: &mut Plant, what: &str) -> anyhow::Result<()> {
     let status = plant.clock_status(v1::ClockPhase::Waiting, what, false);
-    io.apply(vec![core::Output::Clock(status)]).await?;
+    io.apply(plant, vec![core::Output::Clock(status)]).await?;
     Ok(())
 }
 
@@ -271,7 +271,7 @@ async fn drive(
         waiting(io, plant, "waiting for the first goal").await?;
     } else {
         let outs = plant.start(Instant::now(), resuming);
-        if let Some(end) = io.apply(outs).await? {
+        if let Some(end) = io.apply(plant, outs).await? {
             return Ok(end);
         }
     }
@@ -307,12 +307,12 @@ async fn drive(
                 outs
             }
         };
-        if let Some(end) = io.apply(outs).await? {
+        if let Some(end) = io.apply(plant, outs).await? {
             return Ok(end);
         }
         if !plant.running() && plant.clock().has_goals() {
             let outs = plant.start(Instant::now(), resuming);
-            if let Some(end) = io.apply(outs).await? {
+            if let Some(end) = io.apply(plant, outs).await? {
                 return Ok(end);
             }
         }

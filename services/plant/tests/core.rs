@@ -123,10 +123,13 @@ fn a_torque_for_the_step_advances_one_for_another_step_is_ignored_an_absurd_one_
     assert_eq!(codes(&out), ["torque_refused"]);
     assert_eq!(states(&out), [1]);
     let applied = match out.iter().find(|o| matches!(o, Output::State(_))) {
-        Some(Output::State(s)) => s.applied_tau.clone(),
+        Some(Output::State(s)) => s.applied_tau,
         _ => unreachable!(),
     };
-    assert_eq!(applied, hold.iter().take(4).copied().collect::<Vec<_>>());
+    assert_eq!(
+        applied.map(|v| v.as_slice()[..4].to_vec()),
+        Some(hold.as_slice()[..4].to_vec())
+    );
 
     let out = p.on(t0, Input::Torque(&cmd(1, [0.0, 0.1, 0.0, 0.0])));
     assert!(codes(&out).is_empty());
@@ -283,7 +286,10 @@ fn realtime_steps_at_each_deadline_holding_the_last_torque_when_one_is_missed() 
     let Some(Output::State(s)) = out.iter().find(|o| matches!(o, Output::State(_))) else {
         panic!("state 2: {out:?}")
     };
-    assert_eq!(s.applied_tau, [0.0, 0.1, 0.0, 0.0]);
+    assert_eq!(
+        s.applied_tau.map(|v| v.as_slice()[..4].to_vec()),
+        Some(vec![0.0, 0.1, 0.0, 0.0])
+    );
     assert_eq!(p.clock().missed_deadlines(), 1);
 }
 
