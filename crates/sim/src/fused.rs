@@ -153,6 +153,7 @@ pub fn run_with(
     let mut plans = Vec::new();
     let mut motion_end = None;
     let mut pending = plant.start(now, false);
+    let mut outputs = Vec::new();
     let outcome = 'run: loop {
         // The plant's outputs in order: the admissions of step k go to the planner, its
         // results to the dynamics service with state k; the end, when it comes, is last.
@@ -181,7 +182,8 @@ pub fn run_with(
             });
         };
         let k = state.step;
-        let mut outputs = controller.on_state_view(&state);
+        outputs.clear();
+        controller.on_state_view_into(&state, &mut outputs);
         for r in plans.drain(..) {
             outputs.extend(controller.on_plan(&r));
         }
@@ -189,7 +191,7 @@ pub fn run_with(
         to_bridge(&mut bridge, BridgeInput::StateView(state))?;
         let mut cmd = None;
         let mut said = Vec::new();
-        for o in outputs {
+        for o in outputs.drain(..) {
             match o {
                 wmra_dynamics::controller::Output::Publish(c) => cmd = Some(c),
                 wmra_dynamics::controller::Output::Event(e) => said.push(e.message.to_string()),

@@ -207,7 +207,9 @@ impl Controller {
         match self.pending.clone() {
             Some(p) if !self.blocked(p.step) => {
                 self.pending = None;
-                self.answer(&p)
+                let mut out = Vec::new();
+                self.answer(&p, &mut out);
+                out
             }
             _ => Vec::new(),
         }
@@ -398,15 +400,22 @@ impl Controller {
     /// A state already read as the contract's view (an in-process plant's).
     pub fn on_state_view(&mut self, s: &StateView) -> Vec<Output> {
         let mut out = Vec::new();
+        self.on_state_view_into(s, &mut out);
+        out
+    }
+
+    /// [`Controller::on_state_view`], appending the outputs to `out` (a loop that reuses one
+    /// buffer).
+    pub fn on_state_view_into(&mut self, s: &StateView, out: &mut Vec<Output>) {
         match self.epoch {
-            Some(e) if s.epoch < e => return out, // a state of an earlier run: stale
+            Some(e) if s.epoch < e => return, // a state of an earlier run: stale
             Some(e) if s.epoch == e => {}
             _ => out.extend(self.begin_epoch(s.epoch)),
         }
         if let Some(last) = &self.last {
             if s.step == last.step {
                 out.push(Output::Publish(last.clone()));
-                return out;
+                return;
             }
         }
         self.first_seen.get_or_insert(s.step);
@@ -467,14 +476,13 @@ impl Controller {
             if self.pending.as_ref().is_none_or(|p| p.step <= s.step) {
                 self.pending = Some(s.clone());
             }
-            return out;
+            return;
         }
         if self.pending.as_ref().is_some_and(|p| p.step <= s.step) {
             self.pending = None;
         }
         // The Events first (a plan_refused goes out before the command that ends its goal).
-        out.extend(self.answer(s));
-        out
+        self.answer(s, out);
     }
 
     /// True when a goal admitted at or before `step` has no known result.
@@ -482,8 +490,9 @@ impl Controller {
         self.awaited.values().any(|a| a.step <= step)
     }
 
-    /// Compute and record the command for `s`.
-    fn answer(&mut self, s: &StateView) -> Vec<Output> {
+    /// Compute and record the command for `s`, appending it (then its Events) to `out`.
+    fn answer(&mut self, s: &StateView, out: &mut Vec<Output>) {
+        let at = out.len();
         let (goal_id, reference, end) = match active_plan(&self.known, s.step) {
             Some((id, tr)) => (id, Reference::from(tr.sample(s.t)), Some(tr.end_time())),
             None => (0, Reference::hold(s.q), None),
@@ -506,7 +515,7 @@ impl Controller {
                     .map(|i| (n, i, v[i]))
             });
         if let Some((field, i, value)) = torque.first_non_finite().or(bad_ref) {
-            return vec![Output::Event(
+            out.push(Output::Event(
                 EventSpec::error(
                     "nonfinite_torque",
                     format!(
@@ -518,9 +527,9 @@ impl Controller {
                 )
                 .goal(goal_id)
                 .at(s.step, s.t),
-            )];
+            ));
+            return;
         }
-        let mut out = Vec::new();
         let effort = self.cfg.model.effort_limits();
         for j in 0..dof {
             let over = torque.tau[j].abs() > effort[j];
@@ -576,7 +585,7 @@ impl Controller {
             reference_done,
         };
         self.last = Some(cmd.clone());
-        out.insert(0, Output::Publish(cmd));
-        out
+        // The command goes out before its Events.
+        out.insert(at, Output::Publish(cmd));
     }
 }
