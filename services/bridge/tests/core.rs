@@ -60,14 +60,29 @@ fn torque(k: u64) -> Input {
 }
 
 fn finished(k: u64) -> Input {
+    finished_with(k, true, Vec::new())
+}
+
+/// FINISHED at step `k` with `success` and the torque the plant accepted for it.
+fn finished_with(k: u64, success: bool, final_tau: Vec<f64>) -> Input {
     Input::Clock(Ok(v1::ClockStatus {
         header: Some(wmra_proto::header_in("plant/main", EPOCH)),
         phase: v1::ClockPhase::Finished as i32,
         step: k,
-        success: true,
+        success,
         reason: "goal 1 reached".into(),
+        final_tau,
         ..Default::default()
     }))
+}
+
+/// A core that has states 0 and 1 and the torque of step 0.
+fn with_two_states(t0: Instant) -> Core<Vec<u8>> {
+    let mut c = core(t0);
+    on(&mut c, t0, state(0));
+    on(&mut c, t0, torque(0));
+    on(&mut c, t0, state(1));
+    c
 }
 
 /// The answers of a history query that every plant answered.
@@ -192,21 +207,9 @@ fn a_history_that_no_longer_holds_the_next_step_is_fatal() {
 #[test]
 fn lines_missing_after_finished_get_one_fetch_then_the_end_with_what_is_there() {
     let t0 = Instant::now();
-    let mut c = core(t0);
-    on(&mut c, t0, state(0));
-    on(&mut c, t0, torque(0));
-    on(&mut c, t0, state(1));
+    let mut c = with_two_states(t0);
     // Step 1's torque never comes, nor its applied_tau.
-    let out = on(
-        &mut c,
-        t0,
-        Input::Clock(Ok(v1::ClockStatus {
-            header: Some(wmra_proto::header_in("plant/main", EPOCH)),
-            phase: v1::ClockPhase::Finished as i32,
-            step: 2,
-            ..Default::default()
-        })),
-    );
+    let out = on(&mut c, t0, finished_with(2, false, Vec::new()));
     assert!(ending(&out).is_none());
     assert_eq!(c.next_deadline(), Some(t0 + Duration::from_secs(2)));
     let t1 = t0 + Duration::from_secs(2);
@@ -223,22 +226,8 @@ fn lines_missing_after_finished_get_one_fetch_then_the_end_with_what_is_there() 
 #[test]
 fn the_final_tau_of_finished_completes_the_last_line() {
     let t0 = Instant::now();
-    let mut c = core(t0);
-    on(&mut c, t0, state(0));
-    on(&mut c, t0, torque(0));
-    on(&mut c, t0, state(1));
-    let out = on(
-        &mut c,
-        t0,
-        Input::Clock(Ok(v1::ClockStatus {
-            header: Some(wmra_proto::header_in("plant/main", EPOCH)),
-            phase: v1::ClockPhase::Finished as i32,
-            step: 1,
-            success: true,
-            final_tau: vec![9.0, 0.0, 0.0, 0.0],
-            ..Default::default()
-        })),
-    );
+    let mut c = with_two_states(t0);
+    let out = on(&mut c, t0, finished_with(1, true, vec![9.0, 0.0, 0.0, 0.0]));
     assert!(ending(&out).is_none());
     let out = on(&mut c, t0 + Duration::from_millis(100), Input::Tick);
     assert!(ending(&out).is_some());
