@@ -13,7 +13,6 @@
 use std::io::Write;
 
 use wmra_bridge::core::{Core as BridgeCore, Input as BridgeInput, Output as BridgeOutput};
-use wmra_bridge::telemetry::Msg;
 use wmra_bridge::{Line, Recorder};
 use wmra_dynamics::Controller;
 use wmra_model::Vector3;
@@ -142,12 +141,13 @@ pub fn run_with(
             now,
         )
     });
+    let mut from_bridge = Vec::new();
     let mut to_bridge = |b: &mut Option<BridgeCore<&mut dyn Write>>, input: BridgeInput| {
         let Some(b) = b.as_mut() else {
             return Ok(());
         };
-        let outputs = b.on(now, input)?;
-        bridge_outputs(outputs, &mut observe)
+        b.on_into(now, input, &mut from_bridge)?;
+        bridge_outputs(&mut from_bridge, &mut observe)
     };
     let mut written = 0u64;
     let mut plans = Vec::new();
@@ -231,8 +231,8 @@ pub fn run_with(
         }
     };
     if let Some(mut b) = bridge {
-        let (outputs, writer) = b.close(Some(outcome.last_step))?;
-        bridge_outputs(outputs, &mut observe)?;
+        let (mut outputs, writer) = b.close(Some(outcome.last_step))?;
+        bridge_outputs(&mut outputs, &mut observe)?;
         if let Some(w) = writer {
             w.flush()?;
         }
@@ -270,12 +270,12 @@ pub fn run_with(
 /// Hand the bridge's completed lines to `observe`; the bridge never asks a fused run's plant
 /// for its history (every state and torque reach it in order).
 fn bridge_outputs(
-    outputs: Vec<BridgeOutput>,
+    outputs: &mut Vec<BridgeOutput>,
     observe: &mut Option<&mut dyn FnMut(&Line)>,
 ) -> Result<(), FusedError> {
-    for o in outputs {
+    for o in outputs.drain(..) {
         match o {
-            BridgeOutput::Telemetry(Msg::Step(r)) => {
+            BridgeOutput::Step(r) => {
                 if let Some(f) = observe.as_mut() {
                     f(&r.line());
                 }

@@ -55,12 +55,16 @@ pub enum Input {
 }
 
 /// What the bridge does, in order.
+// A completed step per plant step: kept inline (a box would cost an allocation per step).
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum Output {
     /// Publish an Event.
     Event(EventSpec<'static>),
     /// Hand to the Rerun thread.
     Telemetry(Msg),
+    /// A completed step to draw (every `every`-th; the Rerun thread's `Msg::Step`).
+    Step(StepRecord),
     /// Query the plant's `state/history` from this step on and hand the answers back as
     /// [`Input::History`] before anything else.
     Fetch {
@@ -151,6 +155,8 @@ pub struct Core<W: Write> {
     fatal: Option<String>,
     ended: bool,
     counts: Counts,
+    /// Steps the recorder completed within one call (a buffer kept between calls).
+    completed: Vec<StepRecord>,
 }
 
 impl<W: Write> Core<W> {
@@ -184,6 +190,7 @@ impl<W: Write> Core<W> {
             fatal: None,
             ended: false,
             counts: Counts::default(),
+            completed: Vec::new(),
         }
     }
 
@@ -221,41 +228,56 @@ impl<W: Write> Core<W> {
     /// Take one input at `now`. An error: the record could not be written.
     pub fn on(&mut self, now: Instant, input: Input) -> std::io::Result<Vec<Output>> {
         let mut out = Vec::new();
+        self.on_into(now, input, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Core::on`], appending the outputs to `out` (a loop that reuses one buffer).
+    pub fn on_into(
+        &mut self,
+        now: Instant,
+        input: Input,
+        out: &mut Vec<Output>,
+    ) -> std::io::Result<()> {
         if self.ended {
-            return Ok(out);
+            return Ok(());
         }
         match input {
-            Input::Shutdown => return Ok(self.end_now(None, false, false, "shutdown".into())),
+            Input::Shutdown => {
+                out.extend(self.end_now(None, false, false, "shutdown".into()));
+                return Ok(());
+            }
             Input::Closed(key) => {
                 let why = format!("subscription to {key} closed");
-                return Ok(self.end_now(None, false, false, why));
+                out.extend(self.end_now(None, false, false, why));
+                return Ok(());
             }
             Input::State(Ok(s)) => {
                 self.idle_at = now + self.timing.idle;
                 let key = self.topics.state();
-                self.on_state(&key, s, &mut out)?;
+                self.on_state(&key, s, out)?;
                 self.extend(now);
             }
             Input::Torque(Ok(c)) => {
                 self.idle_at = now + self.timing.idle;
-                self.on_torque(c, &mut out)?;
+                self.on_torque(c, out)?;
                 self.extend(now);
             }
             Input::StateView(v) => {
                 self.idle_at = now + self.timing.idle;
-                self.on_state_view(v, &mut out)?;
+                self.on_state_view(v, out)?;
                 self.extend(now);
             }
             Input::TorqueView(v) => {
                 self.idle_at = now + self.timing.idle;
                 if self.epoch.is_none() || self.ours(v.epoch) {
-                    self.on_torque_view(v, &mut out)?;
+                    self.on_torque_view(v, out)?;
                 }
                 self.extend(now);
             }
             Input::Plan(Ok(p)) => {
                 if self.epoch.is_none_or(|e| e == wmra_proto::epoch_of(&p)) {
-                    self.on_plan(p, &mut out);
+                    self.on_plan(p, out);
                 }
             }
             Input::Admission(Ok(a)) => match valid::admission(&a, self.dof) {
@@ -265,29 +287,27 @@ impl<W: Write> Core<W> {
                     }
                 }
                 Ok(_) => self.counts.other_epoch += 1,
-                Err(e) => self.refuse(&self.topics.admission_all(), e, "invalid_field", &mut out),
+                Err(e) => self.refuse(&self.topics.admission_all(), e, "invalid_field", out),
             },
-            Input::Event(Ok(ev)) => self.on_event(ev, &mut out),
-            Input::Clock(Ok(c)) => self.on_clock(now, c, &mut out)?,
-            Input::State(Err(e)) => self.refuse_decode(&self.topics.state(), &e, &mut out),
-            Input::Torque(Err(e)) => self.refuse_decode(&self.topics.torque(), &e, &mut out),
-            Input::Plan(Err(e)) => self.refuse_decode(&self.topics.plan(), &e, &mut out),
-            Input::Admission(Err(e)) => {
-                self.refuse_decode(&self.topics.admission_all(), &e, &mut out)
-            }
-            Input::Event(Err(e)) => self.refuse_decode(&self.topics.event(), &e, &mut out),
-            Input::Clock(Err(e)) => self.refuse_decode(&self.topics.clock(), &e, &mut out),
+            Input::Event(Ok(ev)) => self.on_event(ev, out),
+            Input::Clock(Ok(c)) => self.on_clock(now, c, out)?,
+            Input::State(Err(e)) => self.refuse_decode(&self.topics.state(), &e, out),
+            Input::Torque(Err(e)) => self.refuse_decode(&self.topics.torque(), &e, out),
+            Input::Plan(Err(e)) => self.refuse_decode(&self.topics.plan(), &e, out),
+            Input::Admission(Err(e)) => self.refuse_decode(&self.topics.admission_all(), &e, out),
+            Input::Event(Err(e)) => self.refuse_decode(&self.topics.event(), &e, out),
+            Input::Clock(Err(e)) => self.refuse_decode(&self.topics.clock(), &e, out),
             Input::History(answers) => {
                 self.fetching = false;
                 match answers {
-                    Ok(a) => self.on_history(now, a, &mut out)?,
+                    Ok(a) => self.on_history(now, a, out)?,
                     Err(e) => self.fatal = Some(e),
                 }
             }
-            Input::Tick => self.on_tick(now, &mut out),
+            Input::Tick => self.on_tick(now, out),
         }
-        self.after(now, &mut out);
-        Ok(out)
+        self.after(now, out);
+        Ok(())
     }
 
     /// Write what can be written through `through` (all of it when `None`) and log the last
@@ -429,15 +449,17 @@ impl<W: Write> Core<W> {
         out: &mut Vec<Output>,
         f: impl FnOnce(&mut Recorder<W>, &mut dyn FnMut(&StepRecord)) -> std::io::Result<()>,
     ) -> std::io::Result<()> {
-        let mut completed: Vec<StepRecord> = Vec::new();
+        let mut completed = std::mem::take(&mut self.completed);
         let mut push = |r: &StepRecord| completed.push(*r);
-        f(&mut self.recorder, &mut push)?;
-        for r in completed {
+        let fed = f(&mut self.recorder, &mut push);
+        for r in completed.drain(..) {
             let k = r.state.step;
             if self.last_logged.is_none() || k % self.every == 0 {
                 self.log_step(r, out);
             }
         }
+        self.completed = completed;
+        fed?;
         for n in self.recorder.take_notices() {
             if let Notice::Gap { from, to, .. } = &n {
                 self.counts.steps_missing += to - from + 1;
@@ -461,7 +483,7 @@ impl<W: Write> Core<W> {
     fn log_step(&mut self, r: StepRecord, out: &mut Vec<Output>) {
         self.last_logged = Some(r.state.step);
         if self.telemetry {
-            out.push(Output::Telemetry(Msg::Step(Box::new(r))));
+            out.push(Output::Step(r));
         }
     }
 

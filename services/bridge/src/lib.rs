@@ -347,6 +347,11 @@ impl Io {
                         w.send(m).await;
                     }
                 }
+                Output::Step(r) => {
+                    if let Some(w) = &self.worker {
+                        w.send(telemetry::Msg::Step(Box::new(r))).await;
+                    }
+                }
                 Output::Fetch { from } => {
                     let answers = wmra_bus::query_all::<v1::StateHistory>(
                         &self.session,
