@@ -212,7 +212,7 @@ proptest! {
     }
 
     #[test]
-    fn straight_track_general_code_equals_todays_model(ms in any::<u64>(), ss in any::<u64>()) {
+    fn straight_track_general_code_equals_the_closed_form(ms in any::<u64>(), ss in any::<u64>()) {
         // The general path on a straight track along +y0 that is *not* recognised as the 4-DOF
         // model (it starts at s = 0 a tiny bit off the origin, then we shift the state back),
         // against the 4-DOF closed form, to rounding.
@@ -228,13 +228,13 @@ proptest! {
         let qd = Vector5::new(qd4[0], qd4[1], qd4[2], qd4[3], 0.0);
         let qdd = Vector5::new(qdd4[0], qdd4[1], qdd4[2], qdd4[3], 0.0);
         let t = cd::terms(&c, &q, &qd);
-        let today = dynamics::terms(&m, &q4, &qd4);
+        let closed = dynamics::terms(&m, &q4, &qd4);
         let m4 = t.mass_matrix.fixed_view::<4, 4>(0, 0).into_owned();
-        prop_assert!(rel(&m4, &today.mass_matrix, 1e-300) < 1e-14, "M {:e}", rel(&m4, &today.mass_matrix, 1e-300));
+        prop_assert!(rel(&m4, &closed.mass_matrix, 1e-300) < 1e-14, "M {:e}", rel(&m4, &closed.mass_matrix, 1e-300));
         let v4 = Vector4::new(t.velocity[0], t.velocity[1], t.velocity[2], t.velocity[3]);
-        prop_assert!(rel(&v4, &today.velocity, 1e-300) < 1e-13, "V {:e}", rel(&v4, &today.velocity, 1e-300));
+        prop_assert!(rel(&v4, &closed.velocity, 1e-300) < 1e-13, "V {:e}", rel(&v4, &closed.velocity, 1e-300));
         let g4 = Vector4::new(t.gravity[0], t.gravity[1], t.gravity[2], t.gravity[3]);
-        prop_assert!(rel(&g4, &today.gravity, 1e-300) < 1e-14, "G {:e}", rel(&g4, &today.gravity, 1e-300));
+        prop_assert!(rel(&g4, &closed.gravity, 1e-300) < 1e-14, "G {:e}", rel(&g4, &closed.gravity, 1e-300));
         let tau = cd::inverse_dynamics(&c, &q, &qd, &qdd);
         let tau4 = dynamics::inverse_dynamics(&m, &q4, &qd4, &qdd4);
         let tau_c = Vector4::new(tau[0], tau[1], tau[2], tau[3]);
@@ -242,7 +242,7 @@ proptest! {
     }
 
     #[test]
-    fn straight_track_chain_is_todays_model_bit_for_bit(ms in any::<u64>(), ss in any::<u64>()) {
+    fn straight_track_chain_is_the_closed_form_bit_for_bit(ms in any::<u64>(), ss in any::<u64>()) {
         let m = random_model(ms, ms.is_multiple_of(2));
         for c in [
             Chain::straight(m.clone()),
@@ -258,8 +258,8 @@ proptest! {
             let qd = Vector5::new(qd4[0], qd4[1], qd4[2], qd4[3], 0.0);
             let qdd = Vector5::new(qdd4[0], qdd4[1], qdd4[2], qdd4[3], 0.0);
             let t = cd::terms(&c, &q, &qd);
-            let today = dynamics::terms(&m, &q4, &qd4);
-            prop_assert_eq!(t.mass_matrix.fixed_view::<4, 4>(0, 0).into_owned(), today.mass_matrix);
+            let closed = dynamics::terms(&m, &q4, &qd4);
+            prop_assert_eq!(t.mass_matrix.fixed_view::<4, 4>(0, 0).into_owned(), closed.mass_matrix);
             prop_assert_eq!(cd::inverse_dynamics(&c, &q, &qd, &qdd).fixed_rows::<4>(0).into_owned(),
                 dynamics::inverse_dynamics(&m, &q4, &qd4, &qdd4));
             let tau = dynamics::inverse_dynamics(&m, &q4, &qd4, &qdd4) * 0.1;

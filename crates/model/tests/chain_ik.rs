@@ -160,17 +160,17 @@ proptest! {
     }
 
     #[test]
-    fn straight_track_ik_is_todays(u in unit(), y0 in -0.5..0.5f64) {
+    fn straight_track_ik_is_the_closed_form(u in unit(), y0 in -0.5..0.5f64) {
         let m = Model::default();
         // Interior poses: at theta1 = 0 or pi (the target in the shoulder's vertical plane
         // through the track) two branches tie on their margin and rounding picks one.
         let q4 = Vector4::new(0.1 + u[0] * 2.9, 0.05 + u[1] * 1.45, 0.2 + u[2] * 1.8, u[3] * 0.54);
         let target = kinematics::tool_position(&m, &q4);
         // The straight chain: the same code path as the 4-DOF IK.
-        let today = ik::solve_at(&m, &target, q4[3], true);
+        let closed = ik::solve_at(&m, &target, q4[3], true);
         let c = Chain::straight(m.clone());
         let got = solve_at(&c, &target, q4[3], 0.0, true);
-        prop_assert_eq!(today.clone().map(|q| q.fixed_rows::<3>(0).into_owned()).ok(),
+        prop_assert_eq!(closed.clone().map(|q| q.fixed_rows::<3>(0).into_owned()).ok(),
             got.clone().map(|q| q.fixed_rows::<3>(0).into_owned()).ok());
         for policy in [ChainPolicy::Nearest { s: 0.1, z_b: 0.0 }, ChainPolicy::Manipulability] {
             let tp = match policy {
@@ -190,7 +190,7 @@ proptest! {
         let s = q4[3] - y0 + 1.0;
         let q5 = Vector5::new(q4[0], q4[1], q4[2], s, 0.0);
         prop_assert!((shifted.tool_position(&q5) - target).norm() < 1e-15);
-        if let Ok(t) = today {
+        if let Ok(t) = closed {
             let g = solve_at(&shifted, &target, s, 0.0, true).expect("same pose solves");
             // The general path's base position P(s) = (0, y0 - 1 + s) rounds differently
             // from y_b (~1e-16 m), which moves theta1 by ~1e-16 / r for a horizontal reach r.
@@ -229,7 +229,7 @@ fn workspace_grows_with_the_track_and_the_rail() {
         .find(|m| m.name == "full")
         .map(|m| m.measure)
         .expect("full");
-    let fixed_today = maps
+    let fixed_closed_form = maps
         .iter()
         .find(|m| m.name == "full_fixed_base")
         .map(|m| m.measure)
@@ -240,8 +240,8 @@ fn workspace_grows_with_the_track_and_the_rail() {
         along.volume
     );
     assert!(
-        (fixed.volume - fixed_today).abs() <= 0.02 * fixed_today,
-        "{} vs {fixed_today}",
+        (fixed.volume - fixed_closed_form).abs() <= 0.02 * fixed_closed_form,
+        "{} vs {fixed_closed_form}",
         fixed.volume
     );
     assert!(

@@ -33,8 +33,8 @@ fn the_example_chains_are_the_chair_track() {
 #[test]
 fn limits_off_and_margins_on_the_chain() {
     use wmra_model::Model;
-    let today = Chain::default().without_limits();
-    assert_eq!(today, Chain::straight(Model::default().without_limits()));
+    let closed = Chain::default().without_limits();
+    assert_eq!(closed, Chain::straight(Model::default().without_limits()));
     let m = [0.01, 0.02, 0.03, 0.004, 0.005];
     assert_eq!(
         Chain::default().with_position_margin(&m),

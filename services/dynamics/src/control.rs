@@ -178,7 +178,7 @@ mod tests {
     }
 
     #[test]
-    fn on_the_straight_chain_the_command_is_today_s_bit_for_bit() {
+    fn on_the_straight_chain_the_command_is_the_closed_form_s_bit_for_bit() {
         // The 4-DOF law, written out on the Model with Vector4, against the chain's.
         let m = Model::default();
         let c = Chain::default();

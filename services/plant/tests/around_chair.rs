@@ -130,7 +130,7 @@ fn zero_torque_conserves_energy_round_the_corner() {
 }
 
 #[test]
-fn the_fingerprint_tells_the_track_round_the_chair_from_todays() {
+fn the_fingerprint_tells_the_track_round_the_chair_from_the_straight_one() {
     let c = chair();
     let p = Params::default();
     let mut clock = Clock::new(c.clone(), p.clone(), 5);
