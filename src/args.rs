@@ -6,8 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use wmra_model::chain::Chain;
-pub use wmra_sim::parse_xyz;
-
+pub use wmra_sim::{f64_in, parse_xyz, seconds};
 /// `--model FILE.toml` selecting a model.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModelArgs {
@@ -28,28 +27,4 @@ impl ModelArgs {
 /// model (the straight track, no rail).
 pub(crate) fn load_chain(path: Option<&Path>) -> anyhow::Result<Chain> {
     Chain::from_optional_file(path).context("model")
-}
-
-/// A flag's parser for a number in `(lo, hi]` (`open_lo`) or `[lo, hi]`: the bound is clap's
-/// error, before anything runs.
-pub fn f64_in(
-    lo: f64,
-    hi: f64,
-    open_lo: bool,
-) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
-    move |s: &str| {
-        let v: f64 = s
-            .trim()
-            .parse()
-            .map_err(|_| format!("{s:?} is not a number"))?;
-        let above = if open_lo { v > lo } else { v >= lo };
-        if v.is_finite() && above && v <= hi {
-            Ok(v)
-        } else {
-            Err(format!(
-                "{v} must be in {}{lo}, {hi}]",
-                if open_lo { "(" } else { "[" }
-            ))
-        }
-    }
 }

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 pub use crate::args::ModelArgs;
@@ -129,9 +129,6 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         }
         Command::Planner(args) => wmra_planner::main(args).await.map(|_| 0),
         Command::Planners(args) => {
-            if !(args.wait.is_finite() && args.wait > 0.0 && args.wait <= 60.0) {
-                bail!("--wait {}: must be in (0, 60] seconds", args.wait);
-            }
             let list =
                 crate::planners_cmd::list(&args.zenoh, Duration::from_secs_f64(args.wait)).await?;
             if args.json {

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use anyhow::bail;
+use anyhow::Context;
 use wmra_bus::ZenohArgs;
 use wmra_proto::v1;
 
@@ -29,7 +29,7 @@ pub struct GoalArgs {
     #[arg(long, default_value = "default")]
     pub planner: String,
     /// Wait for the plant to finish the run (plant started with --stop-at-rest), up to SECONDS.
-    #[arg(long, value_name = "SECONDS", num_args = 0..=1, default_missing_value = "600")]
+    #[arg(long, value_name = "SECONDS", num_args = 0..=1, default_missing_value = "600", value_parser = crate::args::seconds)]
     pub wait: Option<f64>,
     /// Zenoh flags.
     #[command(flatten)]
@@ -62,8 +62,7 @@ pub async fn run(args: GoalArgs) -> anyhow::Result<i32> {
             .collect(),
     };
     let wait = match args.wait {
-        Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
-        Some(s) => bail!("--wait {s}: must be a positive number of seconds"),
+        Some(s) => Some(Duration::try_from_secs_f64(s).with_context(|| format!("--wait {s}"))?),
         None => None,
     };
     match wmra_sim::goal::send(&args.zenoh, goal, wait).await? {

@@ -14,8 +14,8 @@ pub struct PlannersArgs {
     /// Zenoh flags and the run id.
     #[command(flatten)]
     pub zenoh: ZenohArgs,
-    /// Seconds to listen for tokens and answers (0 < s <= 60).
-    #[arg(long, default_value_t = 2.0, value_name = "SECONDS")]
+    /// Seconds to listen for tokens and answers, (0, 60].
+    #[arg(long, default_value_t = 2.0, value_name = "SECONDS", value_parser = crate::args::f64_in(0.0, 60.0, true))]
     pub wait: f64,
     /// One JSON object per planner instead of the table.
     #[arg(long)]

@@ -10,7 +10,8 @@ use wmra_bus::ServiceParams;
 use wmra_proto::v1;
 use wmra_sim::embedded::{self, RunOptions};
 
-use crate::args::{load_chain, parse_xyz};
+use crate::args::{load_chain, parse_xyz, seconds};
+use wmra_sim::goal_duration;
 
 /// Default Rerun viewer address for `--connect`.
 pub const DEFAULT_VIEWER: &str = "rerun+http://127.0.0.1:9876/proxy";
@@ -39,7 +40,7 @@ pub enum PathArg {
 #[derive(Debug, Clone, clap::Args)]
 pub struct GoalOptionArgs {
     /// Motion duration, seconds (default: the shortest within the velocity limits).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = goal_duration)]
     pub duration: Option<f64>,
     /// A tool via point X,Y,Z in metres before the goal (repeatable).
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_xyz)]
@@ -72,15 +73,6 @@ impl GoalOptionArgs {
         };
         if policy == v1::TrackPolicy::Fixed && self.track.is_none() && self.rail.is_none() {
             bail!("--track-policy fixed needs --track Y_B (metres)");
-        }
-
-        if let Some(d) = self.duration {
-            if !wmra_proto::check::goal_duration_ok(d) {
-                bail!(
-                    "--duration {d}: must be in (0, {}] seconds",
-                    wmra_proto::check::MAX_GOAL_DURATION
-                );
-            }
         }
         Ok(v1::GoalOptions {
             ignore_limits: self.ignore_limits,
@@ -116,8 +108,8 @@ pub struct RunArgs {
     /// Spawn a Rerun viewer (needs `rerun` on PATH: pip install rerun-sdk==0.36.3).
     #[arg(long)]
     pub spawn: bool,
-    /// Log every Nth plant step to Rerun (default: the bridge's, ~100 Hz of sim time).
-    #[arg(long, value_name = "N")]
+    /// Log every Nth plant step to Rerun (default: the bridge's, ~100 Hz of sim time), >= 1.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub every: Option<u64>,
     /// Model file (TOML).
     #[arg(long, value_name = "FILE.toml")]
@@ -143,8 +135,8 @@ pub struct RunArgs {
     /// Run id (key namespace wmra/<run>/...).
     #[arg(long, default_value = "embedded")]
     pub run: String,
-    /// Give up after this many wall-clock seconds.
-    #[arg(long, default_value_t = 600.0, value_name = "SECONDS")]
+    /// Give up after this many wall-clock seconds, (0, one year].
+    #[arg(long, default_value_t = 600.0, value_name = "SECONDS", value_parser = seconds)]
     pub timeout: f64,
     /// Run the same cores in one loop, without the bus (no Rerun output; the record is
     /// byte-identical to the bus run's).
@@ -236,9 +228,6 @@ impl RunArgs {
             .context("dynamics parameters (--dynamics-params)")?;
         o.bridge = params_file(self.bridge_params.as_deref(), "--bridge-params")?;
         if let Some(n) = self.every {
-            if n == 0 {
-                bail!("--every 0: must be >= 1 (log every Nth step)");
-            }
             o.bridge.every = n;
         }
         o.bridge
@@ -255,13 +244,8 @@ impl RunArgs {
             wmra_bridge::RerunSink::None
         };
         o.run_id = self.run.clone();
-        if !(self.timeout.is_finite() && self.timeout > 0.0) {
-            bail!(
-                "--timeout {}: must be a positive number of seconds",
-                self.timeout
-            );
-        }
-        o.timeout = Duration::from_secs_f64(self.timeout);
+        o.timeout = Duration::try_from_secs_f64(self.timeout)
+            .with_context(|| format!("--timeout {}", self.timeout))?;
         Ok(o)
     }
 }

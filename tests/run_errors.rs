@@ -71,3 +71,25 @@ fn parameters_out_of_bounds_name_the_field_before_anything_runs() {
         assert!(took < Duration::from_secs(15), "{args:?}: {took:?}");
     }
 }
+
+#[test]
+fn flags_out_of_bounds_are_clap_errors_naming_the_flag_and_its_bound() {
+    fails_with(&["--every", "0"], &["--every", "0 is not in 1.."]);
+    // `fails_with` sets --duration and --timeout itself.
+    for (flag, value, bound) in [
+        ("--timeout", "1e300", "1e300 must be in (0, 31536000]"),
+        ("--timeout", "nan", "nan must be in (0, 31536000]"),
+        ("--duration", "4000", "4000 must be in (0, 3600]"),
+    ] {
+        let out = wmra()
+            .args(["run", "--goal", "0.20,0.30,0.25", flag, value])
+            .output()
+            .expect("wmra run");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {err}");
+        assert!(
+            err.contains(flag) && err.contains(bound),
+            "{flag} {value}:\n{err}"
+        );
+    }
+}

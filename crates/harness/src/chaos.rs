@@ -30,7 +30,7 @@ pub struct ChaosArgs {
     #[arg(long, value_name = "X,Y,Z", value_parser = wmra_sim::parse_xyz, default_value = "0.2,0.3,0.25")]
     pub goal: [f64; 3],
     /// Motion duration, seconds (default: the planner's shortest).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = wmra_sim::goal_duration)]
     pub duration: Option<f64>,
     /// Plant parameters (TOML) for the plant process (e.g. a short `peer_timeout`).
     #[arg(long, value_name = "FILE.toml")]
@@ -39,8 +39,8 @@ pub struct ChaosArgs {
     /// folder in the temporary directory).
     #[arg(long, value_name = "DIR")]
     pub dir: Option<PathBuf>,
-    /// Give up after this many wall-clock seconds.
-    #[arg(long, default_value_t = 600.0, value_name = "SECONDS")]
+    /// Give up after this many wall-clock seconds, (0, one year].
+    #[arg(long, default_value_t = 600.0, value_name = "SECONDS", value_parser = wmra_sim::seconds)]
     pub timeout: f64,
 }
 
@@ -94,12 +94,8 @@ fn signal(p: &Proc, sig: &str) -> anyhow::Result<()> {
 /// Run the chaos script with the `wmra` executable `exe`.
 pub async fn run(args: &ChaosArgs, exe: &Path) -> anyhow::Result<ChaosReport> {
     let script = FaultScript::load(&args.faults)?;
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        bail!(
-            "--timeout {}: must be a positive number of seconds",
-            args.timeout
-        );
-    }
+    Duration::try_from_secs_f64(args.timeout)
+        .with_context(|| format!("--timeout {}", args.timeout))?;
     let dir = match &args.dir {
         Some(d) => d.clone(),
         None => std::env::temp_dir().join(format!("wmra-chaos-{}", std::process::id())),
@@ -209,7 +205,9 @@ async fn drive(
     // Paused services and when they resume: a pause never blocks this loop (the plant does not
     // wait for a paused bridge, and a fault due meanwhile is still injected at its step).
     let mut paused = Paused::default();
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(args.timeout);
+    let deadline = tokio::time::Instant::now()
+        + Duration::try_from_secs_f64(args.timeout)
+            .with_context(|| format!("--timeout {}", args.timeout))?;
     let finished = loop {
         while todo.front().is_some_and(|f| f.step <= seen) {
             let Some(f) = todo.pop_front() else { break };

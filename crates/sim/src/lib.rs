@@ -10,7 +10,8 @@
 //! - [`goal`]: the goal client: send a goal on a run's bus and wait, bounded, for its admission
 //!   or its end.
 //!
-//! [`parse_xyz`] reads a point `X,Y,Z` (metres) as every command line types it.
+//! [`parse_xyz`] reads a point `X,Y,Z` (metres) as every command line types it; [`f64_in`] and
+//! [`seconds`] are the parsers of bounded numbers and waits, so a flag's bound is clap's error.
 
 pub mod embedded;
 pub mod fused;
@@ -40,4 +41,43 @@ pub fn parse_xyz(s: &str) -> Result<[f64; 3], String> {
         *o = v;
     }
     Ok(out)
+}
+
+/// A flag's parser for a number in `(lo, hi]` (`open_lo`) or `[lo, hi]`: the bound is clap's
+/// error, before anything runs.
+pub fn f64_in(
+    lo: f64,
+    hi: f64,
+    open_lo: bool,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("{s:?} is not a number"))?;
+        let above = if open_lo { v > lo } else { v >= lo };
+        if v.is_finite() && above && v <= hi {
+            Ok(v)
+        } else {
+            Err(format!(
+                "{} must be in {}{lo}, {hi}]",
+                s.trim(),
+                if open_lo { "(" } else { "[" }
+            ))
+        }
+    }
+}
+
+/// The longest wait a flag takes: a year, in seconds.
+pub const MAX_WAIT_SECONDS: f64 = 365.0 * 86_400.0;
+
+/// A flag's parser for a wait in seconds: in `(0, MAX_WAIT_SECONDS]`.
+pub fn seconds(s: &str) -> Result<f64, String> {
+    f64_in(0.0, MAX_WAIT_SECONDS, true)(s)
+}
+
+/// A flag's parser for a goal's duration in seconds: in `(0, MAX_GOAL_DURATION]`, the bound
+/// every goal is checked against (`wmra_proto::check`).
+pub fn goal_duration(s: &str) -> Result<f64, String> {
+    f64_in(0.0, wmra_proto::check::MAX_GOAL_DURATION, true)(s)
 }
