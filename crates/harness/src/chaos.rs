@@ -94,7 +94,7 @@ fn signal(p: &Proc, sig: &str) -> anyhow::Result<()> {
 /// Run the chaos script with the `wmra` executable `exe`.
 pub async fn run(args: &ChaosArgs, exe: &Path) -> anyhow::Result<ChaosReport> {
     let script = FaultScript::load(&args.faults)?;
-    Duration::try_from_secs_f64(args.timeout)
+    let timeout = Duration::try_from_secs_f64(args.timeout)
         .with_context(|| format!("--timeout {}", args.timeout))?;
     let dir = match &args.dir {
         Some(d) => d.clone(),
@@ -141,7 +141,10 @@ pub async fn run(args: &ChaosArgs, exe: &Path) -> anyhow::Result<ChaosReport> {
     let _ = std::fs::remove_dir_all(dir.join("plans"));
 
     let session = mesh.args(5).open().await?;
-    let result = drive(args, &script, &mesh, &topics, &session, lines, &dir).await;
+    let result = drive(
+        args, timeout, &script, &mesh, &topics, &session, lines, &dir,
+    )
+    .await;
     let _ = session.close().await;
     result.map(|(finished, injected, not_reached, events)| ChaosReport {
         finished,
@@ -154,8 +157,10 @@ pub async fn run(args: &ChaosArgs, exe: &Path) -> anyhow::Result<ChaosReport> {
 
 type Driven = (v1::ClockStatus, Vec<Fault>, Vec<Fault>, Vec<(u64, String)>);
 
+#[allow(clippy::too_many_arguments)]
 async fn drive(
     args: &ChaosArgs,
+    timeout: Duration,
     script: &FaultScript,
     mesh: &Mesh,
     topics: &Topics,
@@ -205,9 +210,7 @@ async fn drive(
     // Paused services and when they resume: a pause never blocks this loop (the plant does not
     // wait for a paused bridge, and a fault due meanwhile is still injected at its step).
     let mut paused = Paused::default();
-    let deadline = tokio::time::Instant::now()
-        + Duration::try_from_secs_f64(args.timeout)
-            .with_context(|| format!("--timeout {}", args.timeout))?;
+    let deadline = tokio::time::Instant::now() + timeout;
     let finished = loop {
         while todo.front().is_some_and(|f| f.step <= seen) {
             let Some(f) = todo.pop_front() else { break };

@@ -432,26 +432,17 @@ async fn run_on(
         ))
         .await?;
 
-    let mut plant_params = opts.plant.clone();
-    plant_params.start = wmra_plant::StartParam::OnGoal;
-    plant_params.stop_at_rest = true;
+    let mut plant_params = opts.plant_params();
     // The plant waits for the recorder on its own session: it then has the bridge's
     // subscriptions before it publishes step 0.
     if !plant_params.wait_for.iter().any(|w| w == service::BRIDGE) {
         plant_params.wait_for.push(service::BRIDGE.to_string());
     }
     let plant = {
-        // `ignore_limits` reproduces the paper's arm, which has no stops: the plant's end stops
-        // (the physical limits) go too, or they would hold the arm off a target beyond them.
-        let model = if opts.goal_options.ignore_limits {
-            opts.model.without_limits()
-        } else {
-            opts.model.clone()
-        };
         let cfg = wmra_plant::Config {
             topics: topics.clone(),
             instance: "main".to_string(),
-            model,
+            model: opts.plant_model(),
             params: plant_params,
         };
         let sig = services.shutdown.signal();
@@ -579,6 +570,28 @@ impl<T> Drop for AbortOnDrop<T> {
     fn drop(&mut self) {
         if let Some(h) = &self.0 {
             h.abort();
+        }
+    }
+}
+
+impl RunOptions {
+    /// The plant's parameters in a run of one goal: it starts on the goal and stops at rest.
+    pub fn plant_params(&self) -> wmra_plant::Params {
+        wmra_plant::Params {
+            start: wmra_plant::StartParam::OnGoal,
+            stop_at_rest: true,
+            ..self.plant.clone()
+        }
+    }
+
+    /// The model the plant integrates: `ignore_limits` reproduces the paper's arm, which has no
+    /// stops, so the plant's end stops (the physical limits) go too, or they would hold the
+    /// arm off a target beyond them.
+    pub fn plant_model(&self) -> Chain {
+        if self.goal_options.ignore_limits {
+            self.model.without_limits()
+        } else {
+            self.model.clone()
         }
     }
 }

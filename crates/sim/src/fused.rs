@@ -76,15 +76,9 @@ pub fn run_with(
     let invalid = |e: &dyn std::fmt::Display| FusedError::Invalid(e.to_string());
     let model = &opts.model;
     let topics = Topics::new(&opts.run_id).map_err(|e| invalid(&format!("--run: {e}")))?;
-    // As the embedded run starts the plant (`embedded::run_on`).
-    let plant_model = if opts.goal_options.ignore_limits {
-        model.without_limits()
-    } else {
-        model.clone()
-    };
-    let mut plant = opts.plant.clone();
-    plant.start = wmra_plant::StartParam::OnGoal;
-    plant.stop_at_rest = true;
+    // The plant as the embedded run starts it.
+    let plant_model = opts.plant_model();
+    let plant = opts.plant_params();
     plant.validate(&plant_model).map_err(|e| invalid(&e))?;
     opts.planner.validate(model).map_err(|e| invalid(&e))?;
     opts.dynamics.validate(model).map_err(|e| invalid(&e))?;
