@@ -335,31 +335,6 @@ async fn sleep_until(at: Option<Instant>) {
     }
 }
 
-/// The state message for `s` at `step` on `model`: `q`, `qd` of the chain's `dof` entries,
-/// the tool position from the chain's kinematics.
-pub fn state_message(
-    model: &Chain,
-    header: v1::Header,
-    step: u64,
-    t: f64,
-    s: &ChainState,
-    admitted: Vec<v1::AdmittedGoal>,
-) -> v1::JointState {
-    let dof = model.dof();
-    let tool = model.tool_position(&s.q);
-    v1::JointState {
-        header: Some(header),
-        step,
-        t,
-        q: s.q.as_slice()[..dof].to_vec(),
-        qd: s.qd.as_slice()[..dof].to_vec(),
-        tool: Some(wmra_proto::check::to_vec3([tool.x, tool.y, tool.z])),
-        admitted_goals: admitted,
-        applied_tau: Vec::new(),
-        latest_goal: None,
-    }
-}
-
 /// One plant step exactly as the plant takes it (tests hold recorded runs against this).
 pub fn step_once(
     model: &Chain,
