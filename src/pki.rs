@@ -182,7 +182,7 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
             messages: vec!["put", "declare_queryable", "reply", "liveliness_token"],
             flow: "ingress",
             keys: vec![
-                "wmra/*/plan".into(),
+                format!("wmra/*/plan/{name}"),
                 format!("wmra/*/plan/history/{name}"),
                 format!("wmra/*/planners/{name}"),
                 format!("wmra/*/alive/planner/{name}"),

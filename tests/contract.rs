@@ -51,7 +51,7 @@ impl Rogue {
         let events = b.subscriber(topics.event()).await.expect("sub");
         let clock = b.subscriber(topics.clock()).await.expect("sub");
         let node = b.announce().await.expect("announce");
-        let plan = node.publisher(topics.plan()).await.expect("pub");
+        let plan = node.publisher(topics.plan("rogue")).await.expect("pub");
         let goal = node.publisher(topics.goal()).await.expect("pub");
         Self {
             node,
@@ -67,6 +67,39 @@ impl Rogue {
         within("admission", self.node.recv(&self.admissions))
             .await
             .expect("open")
+    }
+
+    /// The Admission of goal `id` (skipping re-sent ones of earlier goals: the plant repeats
+    /// a step's Admissions whenever it re-sends that state).
+    async fn admission_of(&self, id: u64) -> v1::Admission {
+        loop {
+            let a = self.admission().await;
+            if a.goal.as_ref().is_some_and(|g| g.id == id) {
+                return a;
+            }
+        }
+    }
+
+    /// The next Event with `code` whose message contains `needle` (any goal).
+    async fn refusal(&self, code: &str, needle: &str) -> v1::Event {
+        loop {
+            let ev = within(code, self.node.recv(&self.events))
+                .await
+                .expect("open");
+            if ev.code == code && ev.message.contains(needle) {
+                return ev;
+            }
+        }
+    }
+
+    /// The Events during `window`.
+    async fn events_during(&self, window: Duration) -> Vec<v1::Event> {
+        let until = tokio::time::Instant::now() + window;
+        let mut out = Vec::new();
+        while let Ok(ev) = tokio::time::timeout_at(until, self.node.recv(&self.events)).await {
+            out.push(ev.expect("open"));
+        }
+        out
     }
 
     /// The next Event with `code` about goal `id` (and every Event about it before that).
@@ -253,7 +286,7 @@ async fn a_plan_that_breaks_the_contract_ends_its_goal_naming_the_field() {
         }
     }
     type Break = fn(&mut v1::PlanResult);
-    let cases: [(u64, Break, &[&str]); 4] = [
+    let cases: [(u64, Break, &[&str]); 2] = [
         (
             2,
             |p| coeffs(p).segments[0].duration = 0.0,
@@ -264,12 +297,6 @@ async fn a_plan_that_breaks_the_contract_ends_its_goal_naming_the_field() {
             |p| coeffs(p).segments[0].joints[2].coeffs[3] = f64::NAN,
             &["segments[0].joints[2].coeffs[3]", "finite"],
         ),
-        (
-            4,
-            |p| p.goal_id = 99,
-            &["PlanResult.goal_id = 99", "not a goal admitted"],
-        ),
-        (5, |p| p.header = None, &["header is missing"]),
     ];
     for (id, breaks, needles) in cases {
         rogue.goal.put(&goal(id, "rogue")).await.expect("put");
@@ -287,17 +314,65 @@ async fn a_plan_that_breaks_the_contract_ends_its_goal_naming_the_field() {
         eprintln!("goal {id}: goal_rejected {took:?} after the plan");
         assert!(took < Duration::from_secs(2), "goal {id} took {took:?}");
     }
+    // A PlanResult not addressed to the goal (another goal id, no header, another planner's
+    // name on this planner's key, another step) is refused with an Event and changes nothing:
+    // the goal's own valid plan, sent after it, is the one tracked.
+    let unaddressed: [(u64, Break, &str, &str); 4] = [
+        (
+            4,
+            |p| p.goal_id = 99,
+            "unaddressed_plan",
+            "PlanResult.goal_id = 99 is not a goal admitted",
+        ),
+        (
+            5,
+            |p| p.header = None,
+            "schema_mismatch",
+            "header is missing",
+        ),
+        (
+            6,
+            |p| p.header = Some(wmra_proto::header_in("planner/default", 2)),
+            "foreign_source",
+            "only \"planner/rogue\" puts on this key",
+        ),
+        (
+            7,
+            |p| p.step += 1,
+            "unaddressed_plan",
+            "but goal 7 was admitted at step",
+        ),
+    ];
+    for (id, breaks, code, needle) in unaddressed {
+        rogue.goal.put(&goal(id, "rogue")).await.expect("put");
+        let a = rogue.admission_of(id).await;
+        let mut p = valid_plan(&a);
+        breaks(&mut p);
+        rogue.plan.put(&p).await.expect("put");
+        let ev = rogue.refusal(code, needle).await;
+        eprintln!("goal {id}: {code}: {}", ev.message);
+        rogue.plan.put(&valid_plan(&a)).await.expect("put");
+        // Tracked: the goal is not rejected, and no state waits for its plan (a waiting
+        // plant re-sends the state after peer_timeout = 1 s, `torque_timeout`).
+        let seen = rogue.events_during(Duration::from_millis(1500)).await;
+        assert!(
+            seen.iter()
+                .all(|e| !(e.code == "goal_rejected" && e.goal_id == id)
+                    && e.code != "torque_timeout"),
+            "goal {id} after an unaddressed PlanResult and its own: {seen:?}"
+        );
+    }
     // And a valid plan still works: the goal is tracked.
-    rogue.goal.put(&goal(6, "rogue")).await.expect("put");
+    rogue.goal.put(&goal(8, "rogue")).await.expect("put");
     let a = rogue.admission().await;
     rogue.plan.put(&valid_plan(&a)).await.expect("put");
-    let (ev, _) = rogue.event("goal_admitted", 6).await;
+    let (ev, _) = rogue.event("goal_admitted", 8).await;
     assert_eq!(ev.step, Some(a.step));
     tokio::time::sleep(Duration::from_millis(500)).await;
     shutdown.fire();
     let out = within("plant", plant).await.expect("joined").expect("ok");
     eprintln!(
-        "run 2 ended at step {} (goal 6 admitted at {})",
+        "run 2 ended at step {} (goal 8 admitted at {})",
         out.last_step, a.step
     );
     assert!(out.last_step > a.step + 100, "{out:?}");

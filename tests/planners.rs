@@ -31,7 +31,7 @@ async fn two_planners_side_by_side_each_answer_only_their_goals() {
     // The test's own member (4) hears every plan; the CLI runs as member 5.
     let session = mesh.args(4).open().await.expect("session");
     let topics = mesh.args(4).topics().expect("topics");
-    let plans = wmra_bus::subscribe::<v1::PlanResult>(&session, topics.plan())
+    let plans = wmra_bus::subscribe::<v1::PlanResult>(&session, topics.plan_all())
         .await
         .expect("sub");
     let mut live = wmra_bus::Liveness::watch(&session, topics.alive_any("planner"))

@@ -91,7 +91,7 @@ async fn watch(
     for (i, key) in [
         topics.goal(),
         topics.admission("line"),
-        topics.plan(),
+        topics.plan("line"),
         topics.torque(),
     ]
     .into_iter()

@@ -85,7 +85,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         .await
         .expect("sub");
     let plans = b
-        .subscriber::<v1::PlanResult>(topics.plan())
+        .subscriber::<v1::PlanResult>(topics.plan_all())
         .await
         .expect("sub");
     let states = b
@@ -117,7 +117,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
 
     let keys = [
         topics.goal(),
-        topics.plan(),
+        topics.plan("default"),
         topics.state(),
         topics.torque(),
         topics.control(),
@@ -155,7 +155,8 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
     };
     pubs[0].put(&nan_goal).await.expect("put");
     let nan_state = v1::JointState {
-        header: Some(node.header()),
+        // In the plant's name (a state from anyone else is refused before its fields are read).
+        header: Some(wmra_proto::header("plant/garbage")),
         step: first.step,
         t: first.t,
         q: vec![f64::NAN; 4],
@@ -183,7 +184,13 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         let ev = ev.expect("open");
         codes.insert(ev.code.clone());
         for k in &keys {
-            if ev.message.contains(&format!("on {k}:")) {
+            // The services read every planner's results through one subscription, `plan/*`.
+            let read_on = if *k == topics.plan("default") {
+                topics.plan_all()
+            } else {
+                k.clone()
+            };
+            if ev.message.contains(&format!("on {read_on}:")) {
                 refused_on.insert(k.clone());
             }
         }

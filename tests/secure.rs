@@ -82,7 +82,7 @@ fn pki(name: &str) -> std::path::PathBuf {
     let dir = common::scratch(name);
     let plan = wmra::pki::PkiPlan {
         hosts: vec!["127.0.0.1".into(), "localhost".into()],
-        planners: vec!["default".into()],
+        planners: vec!["default".into(), "torque".into()],
         days: 2,
         dir: dir.clone(),
     };
@@ -98,10 +98,15 @@ fn tls_endpoint() -> String {
 
 /// Whether a put by `from` on `key` reaches a subscriber held by `to`.
 async fn delivered(from: &Session, to: &Session, key: &str) -> bool {
+    delivered_bytes(from, to, key, b"x".to_vec()).await
+}
+
+/// Whether `bytes` put by `from` on `key` reach a subscriber held by `to`.
+async fn delivered_bytes(from: &Session, to: &Session, key: &str, bytes: Vec<u8>) -> bool {
     let sub = to.declare_subscriber(key).await.expect("subscriber");
     // Let the declaration reach the router before the put.
     tokio::time::sleep(Duration::from_millis(300)).await;
-    from.put(key, b"x".to_vec()).await.expect("put");
+    from.put(key, bytes).await.expect("put");
     let got = tokio::time::timeout(GRACE, sub.recv_async()).await.is_ok();
     let _ = sub.undeclare().await;
     got
@@ -132,8 +137,8 @@ async fn the_router_lets_each_identity_put_only_its_own_topics() {
         "plant → state"
     );
     assert!(
-        delivered(&planner, &dynamics, "wmra/sec/plan").await,
-        "planner → plan"
+        delivered(&planner, &dynamics, "wmra/sec/plan/default").await,
+        "planner default → plan/default"
     );
     assert!(
         delivered(&bridge, &operator, "wmra/sec/event").await,
@@ -164,9 +169,65 @@ async fn the_router_lets_each_identity_put_only_its_own_topics() {
         "bridge must not put control"
     );
     assert!(
-        !delivered(&operator, &dynamics, "wmra/sec/plan").await,
+        !delivered(&operator, &dynamics, "wmra/sec/plan/default").await,
         "operator must not plan"
     );
+    // One planner never speaks for another: planner "torque" cannot put a valid-looking
+    // PlanResult in planner "default"'s name on its key (the router drops it: it reaches no
+    // one), nor on its own key (there it arrives, and the contract refuses it: its source is
+    // not the key's planner).
+    let torque = open(&dir, "planner-torque", &ep).await;
+    let forged = wmra_proto::encode(&v1::PlanResult {
+        header: Some(wmra_proto::header_in("planner/default", 7)),
+        goal_id: 1,
+        step: 0,
+        outcome: Some(v1::plan_result::Outcome::Trajectory(v1::Trajectory {
+            segments: vec![v1::Segment {
+                t0: 0.0,
+                duration: 1.0,
+                joints: vec![v1::Polynomial { coeffs: vec![0.5] }; 4],
+            }],
+            target_q: vec![0.5; 4],
+        })),
+        info: None,
+    });
+    for (to, name) in [
+        (&dynamics, "dynamics"),
+        (&bridge, "bridge"),
+        (&plant, "plant"),
+    ] {
+        assert!(
+            !delivered_bytes(&torque, to, "wmra/sec/plan/default", forged.clone()).await,
+            "planner torque's PlanResult on plan/default reached the {name}"
+        );
+    }
+    assert!(
+        !delivered(&planner, &dynamics, "wmra/sec/plan/torque").await,
+        "planner default must not put on planner torque's key"
+    );
+    let plans = wmra_bus::subscribe::<v1::PlanResult>(&dynamics, "wmra/sec/plan/*".to_string())
+        .await
+        .expect("subscribe plan/*");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    torque
+        .put("wmra/sec/plan/torque", forged)
+        .await
+        .expect("put");
+    let got = tokio::time::timeout(WAIT, plans.recv_raw())
+        .await
+        .expect("planner torque's own key is delivered")
+        .expect("open");
+    match got {
+        Err(e) => {
+            assert_eq!(e.code(), "foreign_source", "{e}");
+            assert!(
+                e.to_string()
+                    .contains("only \"planner/torque\" puts on this key"),
+                "{e}"
+            );
+        }
+        Ok(m) => panic!("a PlanResult in another planner's name was accepted: {m:?}"),
+    }
     // A wildcard put is not included in any allow rule: refused at the router.
     assert!(
         !delivered(&dynamics, &plant, "wmra/**").await,

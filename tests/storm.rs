@@ -47,7 +47,8 @@ async fn one_run(
     let stop = StormStop::default();
     let storm_task = storm.map(|(kinds, rate)| {
         let (s, t, stop) = (session.clone(), topics.clone(), stop.clone());
-        tokio::spawn(async move { storm::storm(&s, &t, kinds, rate, 14, stop).await })
+        let epoch = client.epoch();
+        tokio::spawn(async move { storm::storm(&s, &t, epoch, kinds, rate, 14, stop).await })
     });
     if storm_task.is_some() {
         tokio::time::sleep(Duration::from_millis(500)).await;
@@ -114,6 +115,10 @@ async fn storms_on_every_key_on_goal_and_on_torque_leave_the_record_identical_to
         ("storm-all", Kinds::All, rate),
         ("storm-goals", Kinds::Goals, 1000.0),
         ("storm-torques", Kinds::Torques, rate.min(5000.0)),
+        // PlanResults for the run's own goal that miss one address (schema, epoch, step,
+        // planner, sender): none ends, delays or alters the goal.
+        ("storm-plans-1", Kinds::Plans, 1.0),
+        ("storm-plans-1000", Kinds::Plans, 1000.0),
     ] {
         let (seen, counts) = one_run(&router, name, &dir, Some((kinds, rate))).await;
         let counts = counts.expect("storm counts");
@@ -130,6 +135,21 @@ async fn storms_on_every_key_on_goal_and_on_torque_leave_the_record_identical_to
                 goal_refusals * 10 >= counts.goals * 5,
                 "{name}: {goal_refusals} refusals counted for {} storm goals: {:?}",
                 counts.goals,
+                seen.refusals
+            );
+        }
+        if kinds == Kinds::Plans {
+            // Every one is refused where it lands: by the bus's decode (schema, sender) or by
+            // the dynamics service (earlier epoch, another step, another planner).
+            let plan_refusals: u64 = ["unaddressed_plan", "schema_mismatch", "foreign_source"]
+                .iter()
+                .map(|c| seen.refusals.get(*c).copied().unwrap_or(0))
+                .sum();
+            assert!(counts.plans > 0, "{name}: no plan sent");
+            assert!(
+                plan_refusals > 0 && !seen.refusals.contains_key("plan_refused"),
+                "{name}: {plan_refusals} plan refusals counted for {} storm plans: {:?}",
+                counts.plans,
                 seen.refusals
             );
         }

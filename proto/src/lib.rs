@@ -54,32 +54,72 @@ pub fn epoch_of<T: Headed>(msg: &T) -> u64 {
 pub trait Headed: prost::Message + Default {
     /// Name used in errors and logs, e.g. `JointState`.
     const NAME: &'static str;
+    /// The one service role that produces it ([`topics::service`]): its `header.source` must
+    /// be `"<role>/<instance>"` ([`decode`] refuses any other). `None`: any client may send it
+    /// (goals, clock controls, Events).
+    const SENDER: Option<&'static str>;
+    /// The last chunk of the key it is put on names its sender's instance (`plan/<name>`,
+    /// `plan/history/<name>`, `planners/<name>`): [`check_key_sender`] holds the source to it.
+    const KEY_NAMES_SENDER: bool;
     /// The header, if present.
     fn header(&self) -> Option<&v1::Header>;
 }
 
 macro_rules! headed {
-    ($($t:ident),*) => {$(
+    ($($t:ident => $sender:expr, $keyed:expr);* $(;)?) => {$(
         impl Headed for v1::$t {
             const NAME: &'static str = stringify!($t);
+            const SENDER: Option<&'static str> = $sender;
+            const KEY_NAMES_SENDER: bool = $keyed;
             fn header(&self) -> Option<&v1::Header> {
                 self.header.as_ref()
             }
         }
     )*};
 }
+// The producer of each message: the topic table of ARCHITECTURE.md.
 headed!(
-    Goal,
-    Admission,
-    PlanResult,
-    JointState,
-    TorqueCommand,
-    Event,
-    ClockStatus,
-    ClockControl,
-    PlannerInfo,
-    StateHistory
+    Goal => None, false;
+    Admission => Some(topics::service::PLANT), false;
+    PlanResult => Some(topics::service::PLANNER), true;
+    JointState => Some(topics::service::PLANT), false;
+    TorqueCommand => Some(topics::service::DYNAMICS), false;
+    Event => None, false;
+    ClockStatus => Some(topics::service::PLANT), false;
+    ClockControl => None, false;
+    PlannerInfo => Some(topics::service::PLANNER), true;
+    StateHistory => Some(topics::service::PLANT), false;
 );
+
+/// For a message whose key names its sender ([`Headed::KEY_NAMES_SENDER`]): refuse one whose
+/// `header.source` is not `"<role>/<last chunk of key>"` — a planner speaks only on its own
+/// key, so a router's per-key access rule is a rule on who speaks for which planner.
+pub fn check_key_sender<T: Headed>(key: &str, msg: &T) -> Result<(), DecodeError> {
+    let (Some(role), true) = (T::SENDER, T::KEY_NAMES_SENDER) else {
+        return Ok(());
+    };
+    let name = key.rsplit('/').next().unwrap_or_default();
+    let expected = format!("{role}/{name}");
+    let from = msg.header().map(|h| h.source.as_str()).unwrap_or_default();
+    if from == expected {
+        Ok(())
+    } else {
+        Err(DecodeError::KeySender {
+            message: T::NAME,
+            key: key.to_string(),
+            from: from.to_string(),
+            expected,
+        })
+    }
+}
+
+/// True when `source` is `"<role>/<instance>"` with a valid instance name.
+pub fn sent_by(source: &str, role: &str) -> bool {
+    source
+        .strip_prefix(role)
+        .and_then(|rest| rest.strip_prefix('/'))
+        .is_some_and(|name| topics::validate_name(name).is_ok())
+}
 
 /// Why a received payload was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -110,6 +150,28 @@ pub enum DecodeError {
         /// The schema this build speaks.
         expected: u32,
     },
+    /// The header's source is not the service that produces this message.
+    #[error("{message}.header.source = {from:?}: only the {role} service sends {message} (\"{role}/<instance>\" expected)")]
+    Sender {
+        /// Message type.
+        message: &'static str,
+        /// The source received.
+        from: String,
+        /// The role that produces it.
+        role: &'static str,
+    },
+    /// The message was put on another sender's key.
+    #[error("{message} on {key}: header.source = {from:?}, only {expected:?} puts on this key")]
+    KeySender {
+        /// Message type.
+        message: &'static str,
+        /// The key it came on.
+        key: String,
+        /// The source received.
+        from: String,
+        /// The one sender of this key.
+        expected: String,
+    },
     /// The message was put on a wildcard key expression (e.g. `wmra/**`), which Zenoh delivers
     /// to every subscriber it matches; wmra producers put on concrete keys only.
     #[error("{message} put on the wildcard key {key:?}: only concrete keys are accepted")]
@@ -128,11 +190,12 @@ impl DecodeError {
             DecodeError::Malformed { .. } => "decode_error",
             DecodeError::MissingHeader { .. } | DecodeError::Schema { .. } => "schema_mismatch",
             DecodeError::WildcardKey { .. } => "wildcard_key",
+            DecodeError::Sender { .. } | DecodeError::KeySender { .. } => "foreign_source",
         }
     }
 }
 
-/// Decode `bytes` as `T` and check its schema version.
+/// Decode `bytes` as `T` and check its schema version and its sender ([`Headed::SENDER`]).
 pub fn decode<T: Headed>(bytes: &[u8]) -> Result<T, DecodeError> {
     let msg = T::decode(bytes).map_err(|e| DecodeError::Malformed {
         message: T::NAME,
@@ -148,7 +211,14 @@ pub fn decode<T: Headed>(bytes: &[u8]) -> Result<T, DecodeError> {
             got: h.schema,
             expected: SCHEMA_VERSION,
         }),
-        Some(_) => Ok(msg),
+        Some(h) => match T::SENDER {
+            Some(role) if !sent_by(&h.source, role) => Err(DecodeError::Sender {
+                message: T::NAME,
+                from: h.source.clone(),
+                role,
+            }),
+            _ => Ok(msg),
+        },
     }
 }
 
@@ -164,7 +234,7 @@ mod tests {
     #[test]
     fn roundtrip_and_schema_check() {
         let s = v1::JointState {
-            header: Some(header("plant")),
+            header: Some(header("plant/main")),
             step: 7,
             t: 0.007,
             q: vec![0.1, 0.2, 0.3, 0.4],
@@ -193,6 +263,64 @@ mod tests {
             decode::<v1::JointState>(&encode(&none)),
             Err(DecodeError::MissingHeader { .. })
         ));
+    }
+
+    #[test]
+    fn a_message_from_another_role_is_refused_naming_the_source() {
+        let state = |source: &str| v1::JointState {
+            header: Some(header_in(source, 3)),
+            step: 1,
+            q: vec![0.0; 4],
+            qd: vec![0.0; 4],
+            ..Default::default()
+        };
+        for bad in [
+            "planner/default",
+            "plant",
+            "plant/",
+            "plant/a b",
+            "plantx/main",
+            "",
+        ] {
+            let err = decode::<v1::JointState>(&encode(&state(bad))).expect_err(bad);
+            assert_eq!(err.code(), "foreign_source", "{bad}");
+            let text = err.to_string();
+            assert!(
+                text.contains("JointState.header.source") && text.contains("plant/<instance>"),
+                "{text}"
+            );
+        }
+        assert!(decode::<v1::JointState>(&encode(&state("plant/main"))).is_ok());
+        // A PlanResult only from a planner, a TorqueCommand only from the dynamics service.
+        let plan = |source: &str| v1::PlanResult {
+            header: Some(header_in(source, 3)),
+            goal_id: 1,
+            ..Default::default()
+        };
+        assert!(decode::<v1::PlanResult>(&encode(&plan("planner/torque"))).is_ok());
+        assert_eq!(
+            decode::<v1::PlanResult>(&encode(&plan("dynamics/main")))
+                .map(|_| ())
+                .map_err(|e| e.code()),
+            Err("foreign_source")
+        );
+        let cmd = v1::TorqueCommand {
+            header: Some(header_in("planner/default", 3)),
+            ..Default::default()
+        };
+        assert_eq!(
+            decode::<v1::TorqueCommand>(&encode(&cmd))
+                .map(|_| ())
+                .map_err(|e| e.code()),
+            Err("foreign_source")
+        );
+        // Goals come from any client.
+        let goal = v1::Goal {
+            header: Some(header("anyone")),
+            id: 1,
+            ..Default::default()
+        };
+        assert!(decode::<v1::Goal>(&encode(&goal)).is_ok());
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! |----------------------------------|----------------|------------------|-----------------------------|
 //! | `wmra/<run>/goal`                | Goal           | clients, `wmra goal` | plant (admits)          |
 //! | `wmra/<run>/admission/<planner>` | Admission      | plant (each admitted goal, with its state) | that planner, bridge |
-//! | `wmra/<run>/plan`                | PlanResult     | planner(s)       | dynamics, bridge            |
+//! | `wmra/<run>/plan/<name>`         | PlanResult     | planner `<name>` (its own key only: `header.source` = `planner/<name>`) | dynamics, bridge (`plan/*`) |
 //! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (new epoch, restart), bridge (late join) |
 //! | `wmra/<run>/planners/<name>`     | PlannerInfo    | planner queryable| `wmra planners` (discovery) |
 //! | `wmra/<run>/state`               | JointState     | plant            | dynamics, bridge            |
@@ -72,7 +72,7 @@ pub fn is_wildcard(key: &str) -> bool {
 pub const NAMED: [&str; 7] = [
     "state",
     "torque",
-    "plan",
+    "plan/default",
     "goal",
     "event",
     "clock",
@@ -110,7 +110,7 @@ impl Topics {
         Ok(match name {
             "state" => self.state(),
             "torque" => self.torque(),
-            "plan" => self.plan(),
+            "plan/default" => self.plan("default"),
             "goal" => self.goal(),
             "event" => self.event(),
             "clock" => self.clock(),
@@ -137,9 +137,14 @@ impl Topics {
     pub fn admission_all(&self) -> String {
         self.key("admission/*")
     }
-    /// Plan results.
-    pub fn plan(&self) -> String {
-        self.key("plan")
+    /// Planner `planner`'s results: only it puts here (`header.source` = `planner/<planner>`;
+    /// in the secured deployment the router lets only its identity put on this key).
+    pub fn plan(&self, planner: &str) -> String {
+        self.key(&format!("plan/{planner}"))
+    }
+    /// Every planner's results (`plan/*`; the histories, one level down, are not matched).
+    pub fn plan_all(&self) -> String {
+        self.key("plan/*")
     }
     /// Queryable holding a planner's plan results of this run.
     pub fn plan_history(&self, planner: &str) -> String {
@@ -213,6 +218,8 @@ mod tests {
         assert_eq!(t.state(), "wmra/r1/state");
         assert_eq!(t.alive("plant", "main"), "wmra/r1/alive/plant/main");
         assert_eq!(t.plan_history_all(), "wmra/r1/plan/history/*");
+        assert_eq!(t.plan("torque"), "wmra/r1/plan/torque");
+        assert_eq!(t.plan_all(), "wmra/r1/plan/*");
         assert_eq!(t.admission("line"), "wmra/r1/admission/line");
     }
 

@@ -77,7 +77,7 @@ pub struct StateView {
     /// Torque held over the previous step, when sent.
     pub applied_tau: Option<Vector5<f64>>,
     /// The latest goal admitted so far: (goal id, planner, admission step).
-    pub latest: Option<(u64, String, u64)>,
+    pub latest: Option<(u64, std::sync::Arc<str>, u64)>,
 }
 
 /// The first `dof` entries of `v` (a message's joint vector).
@@ -114,7 +114,7 @@ impl StateView {
                 .as_ref()
                 .map(|(goal_id, planner, step)| v1::AdmittedGoal {
                     goal_id: *goal_id,
-                    planner: planner.clone(),
+                    planner: planner.to_string(),
                     step: *step,
                 }),
         }
@@ -192,7 +192,7 @@ pub fn joint_state(s: &v1::JointState, dof: usize) -> Result<StateView, FieldErr
                     format!("is {}, must be <= JointState.step = {}", a.step, s.step),
                 ));
             }
-            Some((a.goal_id, a.planner.clone(), a.step))
+            Some((a.goal_id, a.planner.as_str().into(), a.step))
         }
     };
     Ok(StateView {

@@ -66,6 +66,17 @@ class Book(unittest.TestCase):
         self.assertEqual(len(h), planner.KEPT_EPOCHS)
         self.assertEqual(h[0].header.epoch, 3)
 
+    def test_an_earlier_run_or_a_sender_that_is_no_plant_is_ignored(self):
+        self.book.on_admission(admission(epoch=5))
+        out = self.book.on_admission(admission(epoch=4))
+        self.assertEqual([m.code for m in out], ["stale_admission"])
+        self.assertIn("epoch 4, an earlier run's than epoch 5", out[0].message)
+        forged = pb.Admission.FromString(admission(epoch=6))
+        forged.header.source = "cli/storm"
+        out = self.book.on_admission(forged.SerializeToString())
+        self.assertEqual([m.code for m in out], ["foreign_source"])
+        self.assertEqual(len(self.calls), 1)
+
     def test_rejections_and_errors_are_results_and_events(self):
         def reject(adm):
             raise Reject("joint_limit", "theta2")

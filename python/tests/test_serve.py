@@ -53,7 +53,7 @@ class Serve(unittest.TestCase):
                                                 multicast_scouting=False))
         self.addCleanup(plant.close)
         plans = []
-        sub = plant.declare_subscriber(f"wmra/{run}/plan",
+        sub = plant.declare_subscriber(f"wmra/{run}/plan/line",
                                        lambda s: plans.append(s.payload.to_bytes()))
         self.addCleanup(sub.undeclare)
         token = f"wmra/{run}/alive/planner/line"

@@ -8,7 +8,7 @@ Everything else of the contract (docs/planners.md) is done here:
 - keys of run ``run``: subscriber ``admission/<name>``, queryable ``plan/history/<name>`` (and
   ``planners/<name>`` with the optional ``PlannerInfo``), declared *before* the liveliness
   token ``alive/planner/<name>`` (a plant that sees the token may send the Admission at once);
-  PlanResults on ``plan``; Events on ``event``;
+  PlanResults on its own key ``plan/<name>``; Events on ``event``;
 - each PlanResult's header (schema 2, source ``planner/<name>``, the Admission's epoch), its
   goal id and step;
 - a repeated Admission (same epoch, goal and step: the plant re-sent the state) gets the
@@ -148,6 +148,17 @@ class Book:
             got = a.header.schema if a.HasField("header") else "missing"
             return [self._warn("schema_mismatch", f"Admission.header.schema = {got}, "
                                f"this planner speaks schema {SCHEMA_VERSION}")]
+        source = a.header.source
+        if not (source.startswith("plant/") and len(source) > len("plant/")):
+            return [self._warn("foreign_source", f"Admission.header.source = {source!r}: only "
+                               "the plant sends Admissions (\"plant/<instance>\" expected)")]
+        newest = max(self.epochs, default=None)
+        if newest is not None and a.header.epoch < newest:
+            # Runs on one run id follow each other with growing epochs: an earlier run's
+            # Admission would only push the run's results out of the history.
+            return [self._warn("stale_admission", f"Admission {a.step} of epoch "
+                               f"{a.header.epoch}, an earlier run's than epoch {newest}: ignored",
+                               step=a.step, t=a.t)]
         # The plant checked the goal (wmra_proto::valid); only what we rely on is looked at.
         if not a.HasField("goal") or a.goal.id == 0 or len(a.q) != 4 or len(a.qd) != 4:
             return [self._warn("invalid_admission", f"refused Admission {a.step}: no goal, "
@@ -260,7 +271,7 @@ def serve(run: str, name: str, plan: PlanFn, *, connect=(), listen=(), mode: str
         pubs = {
             k: session.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK,
                                          express=True)
-            for k in (topics.plan(), topics.event())
+            for k in (topics.plan(name), topics.event())
         }
         declared = [
             session.declare_subscriber(topics.admission(name),
@@ -281,7 +292,7 @@ def serve(run: str, name: str, plan: PlanFn, *, connect=(), listen=(), mode: str
                 continue
             if kind == "admission":
                 for msg in book.on_admission(item):
-                    key = topics.plan() if isinstance(msg, pb.PlanResult) else topics.event()
+                    key = topics.plan(name) if isinstance(msg, pb.PlanResult) else topics.event()
                     pubs[key].put(msg.SerializeToString())
             elif kind == "event":
                 book.on_event(item)

@@ -35,9 +35,12 @@ class Topics:
         """Admissions of goals addressed to ``planner`` (plant -> that planner)."""
         return self._key(f"admission/{planner}")
 
-    def plan(self) -> str:
-        """Plan results (planners -> dynamics, bridge)."""
-        return self._key("plan")
+    def plan(self, planner: str) -> str:
+        """``planner``'s results (that planner only -> dynamics, bridge, which read ``plan/*``).
+
+        Only ``planner/<planner>`` puts here: a result on another planner's key is refused,
+        and the secured router lets each planner identity put on its own key only."""
+        return self._key(f"plan/{planner}")
 
     def plan_history(self, planner: str) -> str:
         """The queryable holding ``planner``'s results."""

@@ -597,7 +597,8 @@ impl<T: Headed> Sub<T> {
     }
 }
 
-/// Decode a sample, refusing one put on a wildcard key: Zenoh delivers a put on `wmra/**` to
+/// Decode a sample, refusing one put on another sender's key
+/// ([`wmra_proto::check_key_sender`]) or on a wildcard key: Zenoh delivers a put on `wmra/**` to
 /// every subscriber it matches (a `wmra/r/torque` subscriber included), so a stranger could
 /// reach every topic with one message; every wmra producer puts on concrete keys.
 pub fn decode_sample<T: Headed>(sample: &Sample) -> Result<T, wmra_proto::DecodeError> {
@@ -608,7 +609,9 @@ pub fn decode_sample<T: Headed>(sample: &Sample) -> Result<T, wmra_proto::Decode
             key: key.to_string(),
         });
     }
-    decode::<T>(&sample.payload().to_bytes())
+    let msg = decode::<T>(&sample.payload().to_bytes())?;
+    wmra_proto::check_key_sender(key, &msg)?;
+    Ok(msg)
 }
 
 /// What a [`query_all`] collected.

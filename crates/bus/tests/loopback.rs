@@ -56,8 +56,15 @@ async fn typed_pub_sub_and_events_over_loopback() {
     let publ = tx.publisher(topics.state()).await.expect("pub");
     tokio::time::sleep(Duration::from_millis(300)).await;
     publ.put_bytes(b"garbage".to_vec()).await.expect("put");
-    let msg = v1::JointState {
+    // A state from a client (not the plant) is refused too: only the plant sends states.
+    let foreign = v1::JointState {
         header: Some(tx.header()),
+        step: 2,
+        ..Default::default()
+    };
+    publ.put(&foreign).await.expect("put");
+    let msg = v1::JointState {
+        header: Some(wmra_proto::header("plant/t")),
         step: 3,
         ..Default::default()
     };
@@ -73,6 +80,16 @@ async fn typed_pub_sub_and_events_over_loopback() {
         .expect("open");
     assert_eq!(ev.code, "decode_error");
     assert!(ev.message.contains("wmra/bus-test/state"), "{}", ev.message);
+    let ev = tokio::time::timeout(Duration::from_secs(10), rx.recv(&events))
+        .await
+        .expect("in time")
+        .expect("open");
+    assert_eq!(ev.code, "foreign_source");
+    assert!(
+        ev.message.contains("JointState.header.source = \"cli/t\""),
+        "{}",
+        ev.message
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -188,6 +188,11 @@ impl Client {
         }
     }
 
+    /// The run's epoch, once [`Client::wait_ready`] has seen it.
+    pub fn epoch(&self) -> Option<u64> {
+        self.epoch
+    }
+
     /// An Event of this run: of its epoch, or of epoch 0 (a service that has not seen the
     /// run's first state yet).
     fn ours(&self, e: &v1::Event) -> bool {

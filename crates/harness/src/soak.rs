@@ -176,7 +176,8 @@ pub async fn run(exe: &Path, args: &SoakArgs) -> anyhow::Result<SoakReport> {
                 stop.clone(),
                 args.storm_rate,
             );
-            tokio::spawn(async move { storm::storm(&s, &t, kinds, rate, 6, stop).await })
+            let epoch = client.epoch();
+            tokio::spawn(async move { storm::storm(&s, &t, epoch, kinds, rate, 6, stop).await })
         });
         let watched = watch(&client, &procs, &record, args).await;
         stop.stop();

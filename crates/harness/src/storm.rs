@@ -4,12 +4,14 @@
 //! targets and states, goals with id 0 or a duration out of bounds or naming no live planner,
 //! bogus plans, states and admissions of a stale epoch, torques for stale or future steps or
 //! absurd ones of another run's epoch, replays of the run's own torque commands, unknown
-//! control commands, stale clock statuses. It never impersonates a producer with the run's
-//! own epoch at the run's current step (nothing on the bus can tell such a message from the
-//! real one).
+//! control commands, stale clock statuses; each message in the name of the service that
+//! produces it (`plant/storm`, `dynamics/storm`, `planner/storm`), now and then in another's.
+//! It never impersonates a producer with the run's own epoch at the run's current step
+//! (nothing on the bus can tell such a message from the real one).
 //!
 //! [`Kinds`] picks the keys: everything ([`Kinds::All`], the full storm), goals only
-//! ([`Kinds::Goals`]: 1000 goals/s in the soak), torques only ([`Kinds::Torques`]).
+//! ([`Kinds::Goals`]: 1000 goals/s in the soak), torques only ([`Kinds::Torques`]), or plans
+//! for the run's own goal that miss one address ([`Kinds::Plans`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -31,7 +33,17 @@ pub enum Kinds {
     Goals,
     /// `torque` only: wrong steps, duplicates (replays), other epochs, absurd values.
     Torques,
+    /// `plan/*` only: PlanResults for the goal a routed client sends ([`PLAN_GOAL`], admitted
+    /// at step 0) that are addressed to it in all but one respect — a wrong schema, an
+    /// earlier epoch, another step, another planner (`planner/torque`, on its own key or on
+    /// the goal's planner's), or a sender that is no planner — half of them valid plans to
+    /// another posture, half breaking a field rule.
+    Plans,
 }
+
+/// The goal a [`Kinds::Plans`] storm aims at: id 1, admitted at step 0 (what
+/// `routed::Client::send_goal` sends).
+pub const PLAN_GOAL: (u64, u64) = (1, 0);
 
 /// What a storm sent.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -42,6 +54,8 @@ pub struct StormCounts {
     pub goals: u64,
     /// Of them on `torque`.
     pub torques: u64,
+    /// Of them [`Kinds::Plans`]' PlanResults.
+    pub plans: u64,
     /// Wall seconds it ran.
     pub seconds: f64,
 }
@@ -60,17 +74,21 @@ impl StormStop {
     }
 }
 
+use wmra_proto::topics::service::{DYNAMICS as DYN, PLANNER, PLANT};
+
 /// The epoch of the storm's wrong-but-valid messages: older than any real run's.
 const STALE_EPOCH: u64 = 1;
 
-fn hdr(epoch: u64) -> Option<v1::Header> {
-    Some(wmra_proto::header_in("cli/storm", epoch))
+/// A header in the name of `role`'s storm instance, or (one time in ten) of another role's.
+fn hdr(rng: &mut StdRng, role: &str, epoch: u64) -> Option<v1::Header> {
+    let role = if rng.random_bool(0.1) { "cli" } else { role };
+    Some(wmra_proto::header_in(&format!("{role}/storm"), epoch))
 }
 
-fn wrong_schema() -> Option<v1::Header> {
+fn wrong_schema(role: &str) -> Option<v1::Header> {
     Some(v1::Header {
         schema: 999,
-        source: "cli/storm".into(),
+        source: format!("{role}/storm"),
         epoch: STALE_EPOCH,
     })
 }
@@ -82,14 +100,14 @@ fn random_bytes(rng: &mut StdRng) -> Vec<u8> {
 
 fn bad_goal(rng: &mut StdRng) -> Vec<u8> {
     let mut g = v1::Goal {
-        header: hdr(STALE_EPOCH),
+        header: hdr(rng, "cli", STALE_EPOCH),
         id: rng.random_range(1_000_000..u64::MAX / 2),
         target: Some(to_vec3([0.2, 0.3, 0.25])),
         ..Default::default()
     };
     match rng.random_range(0..7) {
         0 => return random_bytes(rng),
-        1 => g.header = wrong_schema(),
+        1 => g.header = wrong_schema("cli"),
         2 => g.target = Some(to_vec3([f64::NAN, 0.2, 0.2])),
         3 => g.id = 0,
         4 => g.duration = Some(-1.0),
@@ -102,21 +120,21 @@ fn bad_goal(rng: &mut StdRng) -> Vec<u8> {
 fn bad_torque(rng: &mut StdRng, latest: Option<&(u64, u64, Vec<u8>)>) -> Vec<u8> {
     let (epoch, step) = latest.map_or((STALE_EPOCH, 0), |(e, s, _)| (*e, *s));
     let mut c = v1::TorqueCommand {
-        header: hdr(epoch),
+        header: hdr(rng, DYN, epoch),
         step,
         tau: vec![0.0; 4],
         ..Default::default()
     };
     match rng.random_range(0..7) {
         0 => return random_bytes(rng),
-        1 => c.header = wrong_schema(),
+        1 => c.header = wrong_schema(DYN),
         // A stale step of the run's epoch.
         2 => c.step = step.saturating_sub(rng.random_range(1..100)),
         // A future step of the run's epoch.
         3 => c.step = step + rng.random_range(2..1000),
         // Another run's epoch, at the current step, absurd or NaN.
         4 => {
-            c.header = hdr(STALE_EPOCH);
+            c.header = hdr(rng, DYN, STALE_EPOCH);
             c.tau = vec![1e9, f64::NAN, 0.0, 0.0];
         }
         // A duplicate: the run's own last command, replayed.
@@ -126,7 +144,8 @@ fn bad_torque(rng: &mut StdRng, latest: Option<&(u64, u64, Vec<u8>)>) -> Vec<u8>
             }
         }
         _ => {
-            c.header = hdr(epoch.wrapping_add(rng.random_range(1..1000)));
+            let later = epoch.wrapping_add(rng.random_range(1..1000));
+            c.header = hdr(rng, DYN, later);
             c.tau = vec![0.0; 3];
         }
     }
@@ -137,11 +156,16 @@ fn bad_other(rng: &mut StdRng, key: usize) -> Vec<u8> {
     if rng.random_bool(0.3) {
         return random_bytes(rng);
     }
-    let stale = hdr(STALE_EPOCH);
+    // The role that produces what goes on each key.
+    let role = match key {
+        0 | 2 | 4 => PLANT,
+        1 => PLANNER,
+        _ => "cli",
+    };
     let bad = if rng.random_bool(0.3) {
-        wrong_schema()
+        wrong_schema(role)
     } else {
-        stale
+        hdr(rng, role, STALE_EPOCH)
     };
     match key {
         // admission/default
@@ -205,18 +229,67 @@ fn bad_other(rng: &mut StdRng, key: usize) -> Vec<u8> {
         }),
         // control: commands that are not commands
         _ => wmra_proto::encode(&v1::ClockControl {
-            header: hdr(STALE_EPOCH),
+            header: hdr(rng, "cli", STALE_EPOCH),
             command: rng.random_range(4..1000),
         }),
     }
 }
 
+/// A PlanResult for [`PLAN_GOAL`] in the run's `epoch` that misses one address, and whether it
+/// goes on the goal's planner's key (`plan/default`; else on `plan/torque`).
+fn bad_plan(rng: &mut StdRng, epoch: u64) -> (bool, Vec<u8>) {
+    let (goal_id, step) = PLAN_GOAL;
+    // Half a valid plan (holding another posture for 1 s), half one that breaks a field rule.
+    let (value, duration) = if rng.random_bool(0.5) {
+        (rng.random_range(0.1..0.9), 1.0)
+    } else {
+        (f64::NAN, -1.0)
+    };
+    let mut header = wmra_proto::header_in("planner/default", epoch);
+    let mut r = v1::PlanResult {
+        header: None,
+        goal_id,
+        step,
+        outcome: Some(v1::plan_result::Outcome::Trajectory(v1::Trajectory {
+            segments: vec![v1::Segment {
+                t0: 0.0,
+                duration,
+                joints: vec![
+                    v1::Polynomial {
+                        coeffs: vec![value],
+                    };
+                    4
+                ],
+            }],
+            target_q: vec![value; 4],
+        })),
+        info: None,
+    };
+    let mut own_key = true;
+    match rng.random_range(0..5) {
+        0 => header.schema = 1,
+        1 => header.epoch = epoch.saturating_sub(rng.random_range(1..1000)),
+        2 => r.step = step + rng.random_range(1..1000),
+        // Another planner: on the goal's planner's key, or on its own.
+        3 => {
+            header.source = "planner/torque".into();
+            own_key = rng.random_bool(0.5);
+        }
+        _ => header.source = "cli/storm".into(),
+    }
+    r.header = Some(header);
+    (own_key, wmra_proto::encode(&r))
+}
+
 /// Publish the storm on `topics`' keys at about `rate` messages per second until `stop`, from
 /// `seed`. With [`Kinds::Torques`] and [`Kinds::All`] it follows the run's torque stream to
-/// replay it and to aim at steps near the current one. Returns what it sent.
+/// replay it and to aim at steps near the current one; [`Kinds::Plans`] aims at the run's
+/// `epoch` (as a client learns it, `routed::Client::epoch`; else from the torque stream, and
+/// nothing is sent before it is known). Returns what it sent.
 pub async fn storm(
     session: &zenoh::Session,
     topics: &Topics,
+    epoch: Option<u64>,
     kinds: Kinds,
     rate: f64,
     seed: u64,
@@ -233,7 +306,7 @@ pub async fn storm(
     let torque = declare(topics.torque()).await?;
     let others = [
         declare(topics.admission("default")).await?,
-        declare(topics.plan()).await?,
+        declare(topics.plan("default")).await?,
         declare(topics.state()).await?,
         declare(topics.event()).await?,
         declare(topics.clock()).await?,
@@ -244,12 +317,15 @@ pub async fn storm(
         .with(zenoh::handlers::RingChannel::new(1))
         .await
         .map_err(|e| anyhow::anyhow!("storm: subscribe {}: {e}", topics.torque()))?;
+    let mut epoch = epoch;
+    // Another planner's own key (a planner that is not the goal's, speaking in its own name).
+    let other_plan = declare(topics.plan("torque")).await?;
     let mut rng = StdRng::seed_from_u64(seed);
     let mut counts = StormCounts::default();
     let mut latest: Option<(u64, u64, Vec<u8>)> = None;
     let started = Instant::now();
     let tick = Duration::from_millis(2);
-    let per_tick = (rate * tick.as_secs_f64()).max(1.0);
+    let per_tick = rate * tick.as_secs_f64();
     let mut owed = 0.0f64;
     let mut next = tokio::time::Instant::now();
     while !stop.stopped() {
@@ -263,15 +339,29 @@ pub async fn storm(
                 }
             }
         }
+        if epoch.is_none() {
+            epoch = latest.as_ref().map(|(e, _, _)| *e);
+        }
         owed += per_tick;
         while owed >= 1.0 {
             owed -= 1.0;
             let which = match kinds {
                 Kinds::Goals => 0,
                 Kinds::Torques => 1,
+                Kinds::Plans => 8,
                 Kinds::All => rng.random_range(0..8),
             };
             let (publ, bytes) = match which {
+                8 => {
+                    // Aimed at the run's own epoch: nothing to aim at until it is known.
+                    let Some(e) = epoch else {
+                        owed = 0.0;
+                        break;
+                    };
+                    counts.plans += 1;
+                    let (own_key, bytes) = bad_plan(&mut rng, e);
+                    (if own_key { &others[1] } else { &other_plan }, bytes)
+                }
                 0 => {
                     counts.goals += 1;
                     (&goal, bad_goal(&mut rng))

@@ -150,12 +150,13 @@ pub fn run_with(
     let mut outputs = Vec::new();
     let outcome = 'run: loop {
         // The plant's outputs in order: the admissions of step k go to the planner, its
-        // results to the dynamics service with state k; the end, when it comes, is last.
-        let mut state = None;
-        for o in pending.drain(..) {
+        // results to the dynamics service with state k; the end, when it comes, is last. The
+        // state is read where it lies (it is moved only to a bridge).
+        let (mut state_at, mut end_at) = (None, None);
+        for (i, o) in pending.iter().enumerate() {
             match o {
                 PlantOutput::Admission { msg, .. } => {
-                    for o in planner.on_admission(&msg) {
+                    for o in planner.on_admission(msg) {
                         if let wmra_planner::service::Output::Publish(r)
                         | wmra_planner::service::Output::Repeat(r) = o
                         {
@@ -163,13 +164,21 @@ pub fn run_with(
                         }
                     }
                 }
-                PlantOutput::State(s) => state = Some(s),
-                PlantOutput::Clock(c) => to_bridge(&mut bridge, BridgeInput::Clock(Ok(c)))?,
-                PlantOutput::End(outcome) => break 'run *outcome,
+                PlantOutput::State(_) => state_at = Some(i),
+                PlantOutput::Clock(c) => to_bridge(&mut bridge, BridgeInput::Clock(Ok(c.clone())))?,
+                PlantOutput::End(_) => {
+                    end_at = Some(i);
+                    break;
+                }
                 _ => {}
             }
         }
-        let Some(state) = state else {
+        if let Some(i) = end_at {
+            if let PlantOutput::End(outcome) = pending.swap_remove(i) {
+                break 'run *outcome;
+            }
+        }
+        let Some(PlantOutput::State(state)) = state_at.map(|i| &pending[i]) else {
             return Err(FusedError::NoCommand {
                 step: plant.clock().step(),
                 why: "the plant published no state".to_string(),
@@ -177,30 +186,38 @@ pub fn run_with(
         };
         let k = state.step;
         outputs.clear();
-        controller.on_state_view_into(&state, &mut outputs);
+        controller.on_state_view_into(state, &mut outputs);
         for r in plans.drain(..) {
             outputs.extend(controller.on_plan(&r));
         }
         // The state goes to the bridge too (as on the bus, where both subscribe to it).
-        to_bridge(&mut bridge, BridgeInput::StateView(state))?;
-        let mut cmd = None;
-        let mut said = Vec::new();
-        for o in outputs.drain(..) {
-            match o {
-                wmra_dynamics::controller::Output::Publish(c) => cmd = Some(c),
-                wmra_dynamics::controller::Output::Event(e) => said.push(e.message.to_string()),
-            }
+        if bridge.is_some() {
+            to_bridge(&mut bridge, BridgeInput::StateView(state.clone()))?;
         }
-        let Some(cmd) = cmd else {
-            return Err(FusedError::NoCommand {
-                step: k,
-                why: if said.is_empty() {
-                    "nothing (it waits for a plan)".to_string()
-                } else {
-                    said.join("; ")
-                },
-            });
+        // The command comes first, its Events (an effort warning) after it.
+        let mut answer = outputs.drain(..);
+        let cmd = match answer.next() {
+            Some(wmra_dynamics::controller::Output::Publish(c)) => c,
+            first => {
+                let said: Vec<String> = first
+                    .into_iter()
+                    .chain(answer)
+                    .filter_map(|o| match o {
+                        wmra_dynamics::controller::Output::Event(e) => Some(e.message.to_string()),
+                        wmra_dynamics::controller::Output::Publish(_) => None,
+                    })
+                    .collect();
+                return Err(FusedError::NoCommand {
+                    step: k,
+                    why: if said.is_empty() {
+                        "nothing (it waits for a plan)".to_string()
+                    } else {
+                        said.join("; ")
+                    },
+                });
+            }
         };
+        drop(answer);
         if motion_end.is_none() {
             // The end of the trajectory the dynamics service follows.
             motion_end = cmd.reference_end_t;

@@ -83,15 +83,23 @@ pub async fn send_on(
     goal.header = Some(node.header());
     publ.put(&goal).await?;
 
-    // First the plant's word on the goal.
-    let step = tokio::time::timeout(ADMISSION_WAIT, async {
+    // First the plant's word on the goal (an Event in another's name decides nothing); it
+    // names the run's epoch, whose FINISHED ends the wait.
+    let from_plant = |ev: &v1::Event| {
+        ev.header
+            .as_ref()
+            .is_some_and(|h| wmra_proto::sent_by(&h.source, service::PLANT))
+    };
+    let (step, epoch) = tokio::time::timeout(ADMISSION_WAIT, async {
         loop {
             let ev = node.recv(&events).await?;
-            if ev.goal_id != id {
+            if ev.goal_id != id || !from_plant(&ev) {
                 continue;
             }
             match ev.code.as_str() {
-                "goal_admitted" | "goal_late" => return anyhow::Ok(ev.step.unwrap_or(0)),
+                "goal_admitted" | "goal_late" => {
+                    return anyhow::Ok((ev.step.unwrap_or(0), wmra_proto::epoch_of(&ev)))
+                }
                 "goal_refused" => bail!("goal {id} refused by the plant: {}", ev.message),
                 _ => {}
             }
@@ -113,13 +121,13 @@ pub async fn send_on(
             tokio::select! {
                 c = node.recv(&clock) => {
                     let c = c?;
-                    if c.phase == v1::ClockPhase::Finished as i32 {
+                    if c.phase == v1::ClockPhase::Finished as i32 && wmra_proto::epoch_of(&c) == epoch {
                         return anyhow::Ok(c);
                     }
                 }
                 ev = node.recv(&events) => {
                     let ev = ev?;
-                    if ev.goal_id == id {
+                    if ev.goal_id == id && wmra_proto::epoch_of(&ev) == epoch {
                         match ev.code.as_str() {
                             "goal_rejected" => bail!("{}", ev.message),
                             "plan_refused" | "plan_timeout" => eprintln!("{}: {}", ev.code, ev.message),
@@ -133,7 +141,7 @@ pub async fn send_on(
     .await
     .with_context(|| {
         format!(
-            "goal {id} admitted at step {step}, but no FINISHED ClockStatus on {} within --wait {} s",
+            "goal {id} admitted at step {step}, but no FINISHED ClockStatus of epoch {epoch} on {} within --wait {} s",
             topics.clock(),
             wait.as_secs_f64()
         )

@@ -293,7 +293,7 @@ impl<W: Write> Core<W> {
             Input::Clock(Ok(c)) => self.on_clock(now, c, out)?,
             Input::State(Err(e)) => self.refuse_decode(&self.topics.state(), &e, out),
             Input::Torque(Err(e)) => self.refuse_decode(&self.topics.torque(), &e, out),
-            Input::Plan(Err(e)) => self.refuse_decode(&self.topics.plan(), &e, out),
+            Input::Plan(Err(e)) => self.refuse_decode(&self.topics.plan_all(), &e, out),
             Input::Admission(Err(e)) => self.refuse_decode(&self.topics.admission_all(), &e, out),
             Input::Event(Err(e)) => self.refuse_decode(&self.topics.event(), &e, out),
             Input::Clock(Err(e)) => self.refuse_decode(&self.topics.clock(), &e, out),

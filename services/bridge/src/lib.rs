@@ -187,7 +187,7 @@ pub async fn run(
     let subs = Subs {
         state: builder.subscriber(topics.state()).await?,
         torque: builder.subscriber(topics.torque()).await?,
-        plan: builder.subscriber(topics.plan()).await?,
+        plan: builder.subscriber(topics.plan_all()).await?,
         admission: builder.subscriber(topics.admission_all()).await?,
         event: builder.subscriber(topics.event()).await?,
         clock: builder.subscriber(topics.clock()).await?,

@@ -335,7 +335,10 @@ async fn a_5dof_run_on_the_rail_records_5_entries_and_draws_the_rail() {
     let target = [1.0, 0.6, 0.9, 0.7, 0.1];
     let q0 = state5(&rig, &chain, 0).q;
     let plan = v1::PlanResult {
-        header: Some(rig.dynamics.header()),
+        header: Some(wmra_proto::header_in(
+            "planner/default",
+            rig.dynamics.header().epoch,
+        )),
         goal_id: 1,
         step: 0,
         outcome: Some(v1::plan_result::Outcome::Trajectory(v1::Trajectory {

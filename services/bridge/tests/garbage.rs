@@ -24,8 +24,9 @@ async fn garbage_on_every_topic_becomes_events() {
     let pubs = [
         (&rig.state, rig.topics.state()),
         (&rig.torque, rig.topics.torque()),
-        (&rig.plan, rig.topics.plan()),
-        // The bridge reads every planner's admissions through one wildcard subscription.
+        // The bridge reads every planner's results and admissions through one wildcard
+        // subscription each.
+        (&rig.plan, rig.topics.plan_all()),
         (&rig.admission, rig.topics.admission_all()),
         (&rig.event, rig.topics.event()),
         (&rig.clock, rig.topics.clock()),

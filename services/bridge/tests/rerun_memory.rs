@@ -138,7 +138,10 @@ async fn recording_has_scene_arm_plots_and_events_on_sim_time() {
     rig.admission.put(&admission).await.expect("admission");
     let t0 = first as f64 / 1000.0;
     let plan = v1::PlanResult {
-        header: Some(rig.dynamics.header()),
+        header: Some(wmra_proto::header_in(
+            "planner/default",
+            rig.dynamics.header().epoch,
+        )),
         goal_id: 7,
         step: first,
         outcome: Some(v1::plan_result::Outcome::Trajectory(v1::Trajectory {

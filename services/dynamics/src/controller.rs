@@ -27,13 +27,19 @@ use wmra_proto::v1;
 use wmra_proto::valid::{self, StateView, TorqueView};
 
 use crate::active::{active_plan, latest_goal, KnownPlan};
-use crate::control::{computed_torque, Reference};
+use crate::control::{computed_torque, Gains, Reference};
 use crate::Config;
 
 /// Rejection codes this service gives a goal.
 pub mod codes {
-    /// Its PlanResult broke the contract, or named a goal not admitted at its step.
+    /// Its PlanResult (addressed to it: its planner, its admission step) broke a field rule.
     pub const PLAN_REFUSED: &str = "plan_refused";
+    /// A PlanResult not addressed to a goal of this run (another epoch, a step or a planner
+    /// other than the goal's, a goal not admitted at its step): refused and dropped; it
+    /// changes nothing.
+    pub const UNADDRESSED_PLAN: &str = "unaddressed_plan";
+    /// A second, different PlanResult for a goal whose result is known: the first is kept.
+    pub const CONFLICTING_PLAN: &str = "conflicting_plan";
     /// No PlanResult within `plan_timeout`.
     pub const PLAN_TIMEOUT: &str = "plan_timeout";
 }
@@ -80,9 +86,9 @@ pub struct Controller {
     seen_through: Option<u64>,
     admitted_at: BTreeMap<u64, Vec<u64>>,
     /// Valid results for goals at steps not seen yet (a plan may overtake its state).
-    early: BTreeMap<u64, v1::PlanResult>,
+    early: BTreeMap<EarlyKey, v1::PlanResult>,
     /// Refused results for goals at steps not seen yet: (step, planner, reason).
-    early_refused: BTreeMap<u64, (u64, Option<String>, String)>,
+    early_refused: BTreeMap<EarlyKey, String>,
     /// Results of other epochs (a new run's plan may overtake its first state).
     other_epochs: VecDeque<v1::PlanResult>,
     /// The newest state that cannot be answered yet.
@@ -92,6 +98,24 @@ pub struct Controller {
     /// Coordinates whose last command exceeded the effort limit (warned once per excursion);
     /// the first `dof` are used.
     over_effort: [bool; 5],
+    /// The gains of `cfg.params`.
+    gains: Gains,
+}
+
+/// An early PlanResult's goal id, step and planner (it is addressed to its goal when the
+/// goal's admission names that step and planner).
+type EarlyKey = (u64, u64, String);
+
+/// Where a PlanResult belongs ([`Controller::address`]).
+enum Address {
+    /// To goal it names, awaited since this step.
+    Awaited(u64),
+    /// To a goal admitted at a step not seen yet.
+    Early,
+    /// To a goal admitted before this service's first state.
+    Before,
+    /// Not to this run: why.
+    Unaddressed(String),
 }
 
 fn ev_at(mut e: EventSpec<'static>, step: u64, t: Option<f64>) -> EventSpec<'static> {
@@ -104,8 +128,10 @@ impl Controller {
     /// A controller with nothing received yet.
     pub fn new(cfg: Config) -> Self {
         let source = format!("{}/{}", service::DYNAMICS, cfg.instance);
-        let plan_key = cfg.topics.plan();
+        let plan_key = cfg.topics.plan_all();
+        let gains = cfg.params.gains();
         Self {
+            gains,
             cfg,
             source,
             plan_key,
@@ -226,102 +252,134 @@ impl Controller {
         out
     }
 
-    /// A PlanResult refused by the contract (`reason` names the field), for goal `goal_id`
-    /// admitted at `step` according to it, from `planner` when known.
-    pub fn on_plan_refused(
-        &mut self,
-        goal_id: u64,
-        step: u64,
-        planner: Option<&str>,
-        reason: String,
-    ) -> Vec<Output> {
-        let from = planner.map_or_else(|| "a planner".to_string(), |p| format!("planner {p:?}"));
-        let raw = reason;
-        let reason = format!(
-            "the PlanResult from {from} for goal {goal_id} (step {step}) was refused: {raw}"
-        );
-        if let Some(a) = self.awaited.get(&goal_id).cloned() {
-            return self.reject(goal_id, a.step, codes::PLAN_REFUSED, reason);
-        }
-        if goal_id != 0 && !self.known.contains_key(&goal_id) && !self.seen(step) {
-            // Its state has not come yet: the goal ends rejected when it does.
-            if self.early_refused.len() < MAX_EARLY {
-                self.early_refused
-                    .insert(goal_id, (step, planner.map(str::to_string), raw));
+    /// Where a PlanResult naming goal `id`, admitted at `step` according to it, from
+    /// `planner` (its `header.source`) belongs. Only the goal's own planner, answering for the
+    /// step the goal was admitted at, speaks for an awaited goal.
+    fn address(&self, id: u64, step: u64, planner: Option<&str>) -> Address {
+        let Some(planner) = planner else {
+            return Address::Unaddressed(
+                "its header.source names no planner (\"planner/<name>\" expected)".to_string(),
+            );
+        };
+        if let Some(a) = self.awaited.get(&id) {
+            if a.step != step {
+                return Address::Unaddressed(format!(
+                    "PlanResult.step = {step}, but goal {id} was admitted at step {}",
+                    a.step
+                ));
             }
-            return vec![Output::Event(ev_at(
-                EventSpec::refusal(codes::PLAN_REFUSED, reason).goal(goal_id),
-                step,
-                None,
-            ))];
+            if a.planner != planner {
+                return Address::Unaddressed(format!(
+                    "it comes from planner {planner:?}, but goal {id} is planned by {:?}",
+                    a.planner
+                ));
+            }
+            return Address::Awaited(a.step);
         }
-        // Not a goal this service waits for: end the goals its planner owes at that step.
-        let owed: Vec<(u64, u64)> = self
-            .awaited
-            .iter()
-            .filter(|(_, a)| a.step == step && Some(a.planner.as_str()) == planner)
-            .map(|(g, a)| (*g, a.step))
-            .collect();
-        if owed.is_empty() {
-            return vec![Output::Event(ev_at(
-                EventSpec::refusal(
-                    codes::PLAN_REFUSED,
-                    format!("{reason} (no goal awaited from it: nothing ended)"),
-                )
-                .goal(goal_id),
-                step,
-                None,
-            ))];
-        }
-        let mut out = Vec::new();
-        for (g, s) in owed {
-            out.extend(self.reject(
-                g,
-                s,
-                codes::PLAN_REFUSED,
-                format!("{reason}; goal {g} admitted at step {s} got no valid PlanResult from that planner"),
+        if self.seen(step) {
+            let there = self.admitted_at.get(&step).cloned().unwrap_or_default();
+            return Address::Unaddressed(format!(
+                "PlanResult.goal_id = {id} is not a goal admitted at PlanResult.step = {step} \
+                 (admitted there: {there:?})"
             ));
         }
-        out
+        if self.first_seen.is_some_and(|f| step < f) {
+            // Admitted before this service joined (a restart): the history it reloads.
+            return Address::Before;
+        }
+        Address::Early
     }
 
-    /// A received (or reloaded) PlanResult.
+    /// A PlanResult that is not addressed to this run: refused (rate-limited) and dropped.
+    fn unaddressed(id: u64, step: u64, planner: Option<&str>, why: &str) -> Vec<Output> {
+        let from = planner.map_or_else(|| "a sender".to_string(), |p| format!("planner {p:?}"));
+        vec![Output::Event(ev_at(
+            EventSpec::refusal(
+                codes::UNADDRESSED_PLAN,
+                format!(
+                    "a PlanResult from {from} for goal {id} (step {step}) ignored: {why}; \
+                     nothing changed"
+                ),
+            )
+            .goal(id),
+            step,
+            None,
+        ))]
+    }
+
+    /// A received (or reloaded) PlanResult. It decides something only when it is addressed
+    /// (this run's epoch, the goal's admission step, the goal's planner as its source): then
+    /// a valid one is the goal's plan and one that breaks a field rule ends the goal
+    /// (`plan_refused`). Anything else is refused (`unaddressed_plan`) and changes nothing.
     pub fn on_plan(&mut self, r: &v1::PlanResult) -> Vec<Output> {
         let epoch = wmra_proto::epoch_of(r);
-        if self.epoch != Some(epoch) {
-            // Another run's: keep it in case that run is the next one (its plan may overtake
-            // its first state).
-            if self.other_epochs.len() >= MAX_EARLY {
-                self.other_epochs.pop_front();
+        let planner = r
+            .header
+            .as_ref()
+            .and_then(|h| valid::planner_of_source(&h.source));
+        let planner = planner.as_deref();
+        match self.epoch {
+            Some(e) if epoch < e => {
+                return Self::unaddressed(
+                    r.goal_id,
+                    r.step,
+                    planner,
+                    &format!("header.epoch = {epoch} is an earlier run's (this run: {e})"),
+                );
             }
-            self.other_epochs.push_back(r.clone());
-            return Vec::new();
+            Some(e) if epoch == e => {}
+            _ => {
+                // A later run's: keep it in case that run is the next one (its plan may
+                // overtake its first state).
+                if self.other_epochs.len() >= MAX_EARLY {
+                    self.other_epochs.pop_front();
+                }
+                self.other_epochs.push_back(r.clone());
+                return Vec::new();
+            }
         }
-        let view = match wmra_wire::plan_result(r, self.cfg.model.dof()) {
-            Ok(v) => v,
-            Err(e) => {
-                let planner = r
-                    .header
-                    .as_ref()
-                    .and_then(|h| valid::planner_of_source(&h.source));
-                return self.on_plan_refused(r.goal_id, r.step, planner.as_deref(), e.to_string());
-            }
-        };
-        let id = view.goal_id;
-        if let Some((_, first)) = self.plans.get(&id) {
+        let id = r.goal_id;
+        if let Some((known, first)) = self.plans.get(&id) {
             let same = first
                 .as_ref()
                 .is_some_and(|f| f.step == r.step && f.outcome == r.outcome);
             if same {
+                // A repeat (planners re-send their results).
                 return Vec::new();
+            }
+            // Only the goal's planner at its admission step could have a conflicting result.
+            let first_planner = first.as_ref().and_then(|f| {
+                f.header
+                    .as_ref()
+                    .and_then(|h| valid::planner_of_source(&h.source))
+            });
+            let other = if known.step != r.step {
+                Some(format!(
+                    "PlanResult.step = {}, but goal {id} was admitted at step {}",
+                    r.step, known.step
+                ))
+            } else {
+                match (first_planner.as_deref(), planner) {
+                    (Some(p), Some(q)) if p != q => Some(format!(
+                        "it comes from planner {q:?}, but goal {id} is planned by {p:?}"
+                    )),
+                    (_, None) => Some(
+                        "its header.source names no planner (\"planner/<name>\" expected)"
+                            .to_string(),
+                    ),
+                    _ => None,
+                }
+            };
+            if let Some(why) = other {
+                return Self::unaddressed(id, r.step, planner, &why);
             }
             let why = match first {
                 Some(f) => format!("the first (step {}) is kept", f.step),
                 None => "the goal had already ended rejected here".to_string(),
             };
             return vec![Output::Event(
-                EventSpec::warn(
-                    "conflicting_plan",
+                EventSpec::refusal(
+                    codes::CONFLICTING_PLAN,
                     format!(
                         "a second, different PlanResult for goal {id} (step {}): {why}",
                         r.step
@@ -330,44 +388,94 @@ impl Controller {
                 .goal(id),
             )];
         }
-        if let Some(a) = self.awaited.get(&id).cloned() {
-            if a.step != view.step {
-                return self.on_plan_refused(
-                    id,
-                    view.step,
-                    view.planner.as_deref(),
-                    format!(
-                        "PlanResult.step = {}, but goal {id} was admitted at step {}",
-                        view.step, a.step
-                    ),
-                );
+        let address = self.address(id, r.step, planner);
+        if let Address::Unaddressed(why) = &address {
+            return Self::unaddressed(id, r.step, planner, why);
+        }
+        let view = wmra_wire::plan_result(r, self.cfg.model.dof());
+        match (address, view) {
+            (Address::Awaited(step), Ok(view)) => {
+                debug_assert_eq!(step, view.step);
+                self.record(id, KnownPlan::from_view(&view), Some(r.clone()))
             }
-            return self.record(id, KnownPlan::from_view(&view), Some(r.clone()));
-        }
-        if self.seen(view.step) {
-            let there = self
-                .admitted_at
-                .get(&view.step)
-                .cloned()
-                .unwrap_or_default();
-            return self.on_plan_refused(
+            (Address::Awaited(step), Err(e)) => {
+                let reason = format!(
+                    "the PlanResult from planner {:?} for goal {id} (step {step}) was refused: {e}",
+                    planner.unwrap_or_default()
+                );
+                self.reject(id, step, codes::PLAN_REFUSED, reason)
+            }
+            (Address::Before, Ok(view)) => {
+                self.record(id, KnownPlan::from_view(&view), Some(r.clone()))
+            }
+            (Address::Early, Ok(_)) => {
+                if self.early.len() < MAX_EARLY {
+                    self.early.insert(
+                        (id, r.step, planner.unwrap_or_default().to_string()),
+                        r.clone(),
+                    );
+                }
+                Vec::new()
+            }
+            (Address::Early, Err(e)) => {
+                // Its state has not come yet: the goal ends rejected when it does, if this
+                // PlanResult turns out to be addressed to it.
+                let raw = e.to_string();
+                let out = Self::unaddressed(
+                    id,
+                    r.step,
+                    planner,
+                    &format!("refused ({raw}); held until step {} is seen", r.step),
+                );
+                if self.early_refused.len() < MAX_EARLY {
+                    self.early_refused
+                        .insert((id, r.step, planner.unwrap_or_default().to_string()), raw);
+                }
+                out
+            }
+            (Address::Before, Err(e)) => Self::unaddressed(
                 id,
-                view.step,
-                view.planner.as_deref(),
-                format!(
-                    "PlanResult.goal_id = {id} is not a goal admitted at PlanResult.step = {} (admitted there: {there:?})",
-                    view.step
-                ),
+                r.step,
+                planner,
+                &format!("refused ({e}) for a goal admitted before this service's first state"),
+            ),
+            (Address::Unaddressed(_), _) => Vec::new(),
+        }
+    }
+
+    /// Goal `g`, admitted at `step` for `planner`, is awaited now: the PlanResults that came
+    /// before its state and are addressed to it decide it; the others for it are dropped.
+    fn settle_early(&mut self, g: u64, step: u64, planner: &str, out: &mut Vec<Output>) {
+        let key = (g, step, planner.to_string());
+        if let Some(raw) = self.early_refused.remove(&key) {
+            let reason = format!(
+                "the PlanResult from planner {planner:?} for goal {g} (step {step}) was refused: {raw}"
             );
+            out.extend(self.reject(g, step, codes::PLAN_REFUSED, reason));
+        } else if let Some(r) = self.early.remove(&key) {
+            out.extend(self.on_plan(&r));
         }
-        if self.first_seen.is_some_and(|f| view.step < f) {
-            // Admitted before this service joined (a restart): trust it.
-            return self.record(id, KnownPlan::from_view(&view), Some(r.clone()));
+        let others = |k: &EarlyKey| k.0 == g;
+        let refused: Vec<EarlyKey> = self
+            .early_refused
+            .keys()
+            .filter(|k| others(k))
+            .cloned()
+            .collect();
+        for k in refused {
+            self.early_refused.remove(&k);
+            let (_, step, from) = &k;
+            let from = (!from.is_empty()).then_some(from.as_str());
+            if let Address::Unaddressed(why) = self.address(g, *step, from) {
+                out.extend(Self::unaddressed(g, *step, from, &why));
+            }
         }
-        if self.early.len() < MAX_EARLY {
-            self.early.insert(id, r.clone());
+        let stray: Vec<EarlyKey> = self.early.keys().filter(|k| others(k)).cloned().collect();
+        for k in stray {
+            if let Some(r) = self.early.remove(&k) {
+                out.extend(self.on_plan(&r));
+            }
         }
-        Vec::new()
     }
 
     /// Goal `id` has waited `waited` seconds (at least `plan_timeout`) for its PlanResult:
@@ -435,11 +543,7 @@ impl Controller {
                     planner: planner.clone(),
                 },
             );
-            if let Some((step, from, reason)) = self.early_refused.remove(g) {
-                out.extend(self.on_plan_refused(*g, step, from.as_deref(), reason));
-            } else if let Some(r) = self.early.remove(g) {
-                out.extend(self.on_plan(&r));
-            }
+            self.settle_early(*g, s.step, planner, out);
         }
         // The latest goal, admitted before this service's first state (a restart) or in a
         // state it missed: its plan is needed too (the run loop re-reads the history).
@@ -449,29 +553,27 @@ impl Controller {
                     *g,
                     Awaited {
                         step: *step,
-                        planner: planner.clone(),
+                        planner: planner.to_string(),
                     },
                 );
-                if let Some(r) = self.early.remove(g) {
-                    out.extend(self.on_plan(&r));
-                }
+                self.settle_early(*g, *step, &planner.clone(), out);
             }
         }
         // Early results whose step has now been seen without admitting them name no goal.
-        let stale: Vec<u64> = self
+        let stale: Vec<EarlyKey> = self
             .early
-            .iter()
-            .filter(|(_, r)| r.step <= s.step)
-            .map(|(g, _)| *g)
+            .keys()
+            .filter(|(_, step, _)| *step <= s.step)
+            .cloned()
             .collect();
-        for g in stale {
+        for k in stale {
             // Seen now: `on_plan` refuses it (an unknown goal), or trusts it when its step came
             // before this service's first state.
-            if let Some(r) = self.early.remove(&g) {
+            if let Some(r) = self.early.remove(&k) {
                 out.extend(self.on_plan(&r));
             }
         }
-        self.early_refused.retain(|_, (step, _, _)| *step > s.step);
+        self.early_refused.retain(|(_, step, _), _| *step > s.step);
         if self.blocked(s.step) {
             if self.pending.as_ref().is_none_or(|p| p.step <= s.step) {
                 self.pending = Some(s.clone());
@@ -497,13 +599,7 @@ impl Controller {
             Some((id, tr)) => (id, Reference::from(tr.sample(s.t)), Some(tr.end_time())),
             None => (0, Reference::hold(s.q), None),
         };
-        let torque = computed_torque(
-            &self.cfg.model,
-            &self.cfg.params.gains(),
-            &s.q,
-            &s.qd,
-            &reference,
-        );
+        let torque = computed_torque(&self.cfg.model, &self.gains, &s.q, &s.qd, &reference);
         let dof = self.cfg.model.dof();
         let names = self.cfg.model.joint_names();
         let bad_ref = [("q_ref", &reference.q), ("qd_ref", &reference.qd)]
@@ -586,6 +682,10 @@ impl Controller {
         };
         self.last = Some(cmd.clone());
         // The command goes out before its Events.
-        out.insert(at, Output::Publish(cmd));
+        if at == out.len() {
+            out.push(Output::Publish(cmd));
+        } else {
+            out.insert(at, Output::Publish(cmd));
+        }
     }
 }

@@ -29,7 +29,9 @@ pub async fn run(
     let history_timeout = Duration::from_secs_f64(cfg.params.history_timeout);
     let builder = Node::join(session, topics.clone(), service::DYNAMICS, &instance).await?;
     let states = builder.subscriber::<v1::JointState>(topics.state()).await?;
-    let plans = builder.subscriber::<v1::PlanResult>(topics.plan()).await?;
+    let plans = builder
+        .subscriber::<v1::PlanResult>(topics.plan_all())
+        .await?;
     let node = builder.announce().await?;
     let torque = node.publisher(topics.torque()).await?;
     let mut ctl = Controller::new(cfg);
@@ -68,11 +70,10 @@ pub async fn run(
                 }
                 Err(e) => vec![Output::Event(wmra_bus::refused(states.key(), &e, e.code()))],
             },
-            r = plans.recv_raw_bytes() => {
-                let (bytes, r) = r.context("plan subscription")?;
-                match r {
+            r = plans.recv_raw() => {
+                match r.context("plan subscription")? {
                     Ok(r) => ctl.on_plan(&r),
-                    Err(e) => refused_plan(&mut ctl, plans.key(), &bytes, &e),
+                    Err(e) => refused_plan(plans.key(), &e),
                 }
             }
             () = sleep_until(retry_at), if retry_at.is_some() => {
@@ -114,31 +115,11 @@ pub async fn run(
     Ok(())
 }
 
-/// A plan payload that failed to decode: an Event, and when the bytes still name a goal (a
-/// missing header, another schema), that goal ends rejected.
-fn refused_plan(
-    ctl: &mut Controller,
-    key: &str,
-    bytes: &[u8],
-    e: &wmra_proto::DecodeError,
-) -> Vec<Output> {
-    let mut out = vec![Output::Event(wmra_bus::refused(key, e, e.code()))];
-    if let Ok(raw) = <v1::PlanResult as prost::Message>::decode(bytes) {
-        let epoch = wmra_proto::epoch_of(&raw);
-        if raw.goal_id != 0 && (epoch == 0 || ctl.epoch() == Some(epoch)) {
-            let planner = raw
-                .header
-                .as_ref()
-                .and_then(|h| valid::planner_of_source(&h.source));
-            out.extend(ctl.on_plan_refused(
-                raw.goal_id,
-                raw.step,
-                planner.as_deref(),
-                e.to_string(),
-            ));
-        }
-    }
-    out
+/// A plan payload that failed to decode (malformed, no header, another schema, a wildcard key,
+/// a sender that is not a planner): not addressed to this run, so a refusal Event
+/// (rate-limited) and nothing else — it never ends a goal.
+fn refused_plan(key: &str, e: &wmra_proto::DecodeError) -> Vec<Output> {
+    vec![Output::Event(wmra_bus::refused(key, e, e.code()))]
 }
 
 async fn sleep_until(at: Option<tokio::time::Instant>) {

@@ -190,7 +190,7 @@ fn refused_messages_are_events_and_change_nothing() {
     }
     let ev = c.on_plan(&r);
     let ev = events(&ev);
-    assert_eq!(ev[0].code, "plan_refused");
+    assert_eq!(ev[0].code, "unaddressed_plan");
     assert!(ev[0]
         .message
         .contains("PlanResult.trajectory.segments[0].duration"));
@@ -224,19 +224,102 @@ fn a_plan_that_breaks_the_contract_ends_its_goal() {
 }
 
 #[test]
-fn a_plan_for_a_goal_not_admitted_ends_the_goals_its_planner_owes() {
+fn a_plan_not_addressed_to_the_goal_is_refused_and_changes_nothing() {
     let mut c = controller();
     assert!(c.on_state(&state(0, q0(), vec![1])).is_empty());
-    let out = c.on_plan(&plan_result(99, 0));
+    // Each with the awaited goal's id (or the step it was admitted at): a goal not admitted
+    // there, another step, another planner (valid or broken), no planner as its source.
+    let mut other_step = plan_result(1, 3);
+    other_step.step = 3;
+    let mut other_planner = plan_result(1, 0);
+    other_planner.header = Some(wmra_proto::header("planner/torque"));
+    let mut nobody = plan_result(1, 0);
+    nobody.header = Some(wmra_proto::header("cli/storm"));
+    let mut broken = other_planner.clone();
+    if let Some(v1::plan_result::Outcome::Trajectory(t)) = &mut broken.outcome {
+        t.segments[0].duration = -1.0;
+    }
+    let cases = [
+        (
+            plan_result(99, 0),
+            "PlanResult.goal_id = 99 is not a goal admitted",
+        ),
+        (
+            other_step,
+            "PlanResult.step = 3, but goal 1 was admitted at step 0",
+        ),
+        (
+            other_planner,
+            "planner \"torque\", but goal 1 is planned by \"default\"",
+        ),
+        (
+            broken,
+            "planner \"torque\", but goal 1 is planned by \"default\"",
+        ),
+        (nobody, "names no planner"),
+    ];
+    for (r, why) in cases {
+        let out = c.on_plan(&r);
+        assert!(commands(&out).is_empty(), "{why}: {out:?}");
+        let ev = events(&out);
+        assert_eq!(ev.len(), 1, "{why}");
+        assert_eq!(ev[0].code, "unaddressed_plan", "{why}");
+        assert!(ev[0].message.contains(why), "{}", ev[0].message);
+        assert!(
+            ev[0].message.contains("nothing changed"),
+            "{}",
+            ev[0].message
+        );
+        assert_eq!(
+            c.awaited().len(),
+            1,
+            "goal 1 still waits for its planner: {why}"
+        );
+    }
+    // Its own planner's plan then decides it.
+    let out = c.on_plan(&plan_result(1, 0));
     let cmd = commands(&out).remove(0);
-    let rej = cmd.latest_goal_rejected.as_ref().expect("rejected");
+    assert_eq!((cmd.step, cmd.goal_id, cmd.latest_goal_id), (0, 1, 1));
+    assert!(cmd.latest_goal_rejected.is_none());
+}
+
+#[test]
+fn a_plan_of_an_earlier_epoch_is_refused_and_changes_nothing() {
+    let mut c = controller();
+    let mut s = state(0, q0(), vec![1]);
+    s.header = Some(wmra_proto::header_in("plant/main", 5));
+    assert!(c.on_state(&s).is_empty());
+    let mut r = plan_result(1, 0);
+    r.header = Some(wmra_proto::header_in("planner/default", 4));
+    let out = c.on_plan(&r);
+    let ev = events(&out);
+    assert_eq!(ev[0].code, "unaddressed_plan");
     assert!(
-        rej.reason
-            .contains("PlanResult.goal_id = 99 is not a goal admitted"),
+        ev[0]
+            .message
+            .contains("header.epoch = 4 is an earlier run's (this run: 5)"),
         "{}",
-        rej.reason
+        ev[0].message
     );
-    assert_eq!(cmd.latest_goal_id, 1);
+    assert_eq!(c.awaited().len(), 1);
+}
+
+#[test]
+fn an_early_broken_plan_from_another_planner_does_not_end_the_goal() {
+    let mut c = controller();
+    assert_eq!(commands(&c.on_state(&state(0, q0(), vec![])))[0].step, 0);
+    // Before its state: a broken plan from the wrong planner, then the right planner's.
+    let mut wrong = plan_result(4, 2);
+    wrong.header = Some(wmra_proto::header("planner/torque"));
+    if let Some(v1::plan_result::Outcome::Trajectory(t)) = &mut wrong.outcome {
+        t.segments[0].duration = -1.0;
+    }
+    assert_eq!(events(&c.on_plan(&wrong))[0].code, "unaddressed_plan");
+    assert!(c.on_plan(&plan_result(4, 2)).is_empty());
+    let out = c.on_state(&state(2, q0(), vec![4]));
+    let cmd = commands(&out).remove(0);
+    assert_eq!((cmd.step, cmd.goal_id, cmd.latest_goal_id), (2, 4, 4));
+    assert!(cmd.latest_goal_rejected.is_none());
 }
 
 #[test]
@@ -278,8 +361,16 @@ fn conflicting_plan_is_an_event_and_the_first_is_kept() {
     let mut c = controller();
     c.on_state(&state(0, q0(), vec![1]));
     c.on_plan(&plan_result(1, 0));
-    let out = c.on_plan(&plan_result(1, 7));
+    // The goal's own planner, at its admission step, with another result.
+    let mut other = plan_result(1, 0);
+    if let Some(v1::plan_result::Outcome::Trajectory(t)) = &mut other.outcome {
+        t.segments[0].duration *= 2.0;
+    }
+    let out = c.on_plan(&other);
     assert_eq!(events(&out)[0].code, "conflicting_plan");
+    // At another step it is not the goal's result at all.
+    let out = c.on_plan(&plan_result(1, 7));
+    assert_eq!(events(&out)[0].code, "unaddressed_plan");
     assert_eq!(commands(&c.on_state(&state(3, q0(), vec![])))[0].goal_id, 1);
 }
 

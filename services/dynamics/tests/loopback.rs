@@ -44,7 +44,7 @@ impl Client {
         let state = within("pub", node.publisher(topics.state()))
             .await
             .expect("pub");
-        let plan = within("pub", node.publisher(topics.plan()))
+        let plan = within("pub", node.publisher(topics.plan("default")))
             .await
             .expect("pub");
         Self {

@@ -127,7 +127,7 @@ impl Planner {
             Err(e) => {
                 let id = a.goal.as_ref().map_or(0, |g| g.id);
                 return vec![Output::Event(
-                    EventSpec::warn(
+                    EventSpec::refusal(
                         "invalid_admission",
                         format!("refused Admission {} (goal {id}): {e}", a.step),
                     )
@@ -136,6 +136,25 @@ impl Planner {
                 )];
             }
         };
+        // Runs on one run id follow each other with growing epochs: an Admission of an
+        // earlier one is not the run's (it would only push the run's results out of the
+        // history).
+        let newest = self.epochs.iter().map(|(e, _)| *e).max();
+        if let Some(newest) = newest.filter(|n| adm.epoch < *n) {
+            let id = adm.view.id;
+            return vec![Output::Event(
+                EventSpec::refusal(
+                    "stale_admission",
+                    format!(
+                        "Admission {} (goal {id}) of epoch {}, an earlier run's than epoch \
+                         {newest}: ignored",
+                        adm.step, adm.epoch
+                    ),
+                )
+                .goal(id)
+                .at(adm.step, adm.t),
+            )];
+        }
         if adm.view.planner != self.cfg.instance {
             // Not ours (only a wildcard put reaches this key with another planner's goal).
             return Vec::new();
@@ -248,7 +267,7 @@ pub async fn run(
     let info = wmra_proto::encode(&planner.info());
     // The token last: a peer that sees it sees the subscriber and the queryables too.
     let node = builder.announce().await?;
-    let plans = node.publisher(topics.plan()).await?;
+    let plans = node.publisher(topics.plan(&name)).await?;
     tracing::info!(planner = %name, run = topics.run(), "planner ready");
 
     tokio::pin!(shutdown);

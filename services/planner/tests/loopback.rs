@@ -37,7 +37,7 @@ async fn an_admission_gives_a_plan_result() {
     let client_b = within("join", Node::join(&sb, topics.clone(), "cli", "test"))
         .await
         .expect("join");
-    let plans: Sub<v1::PlanResult> = within("sub", client_b.subscriber(topics.plan()))
+    let plans: Sub<v1::PlanResult> = within("sub", client_b.subscriber(topics.plan_all()))
         .await
         .expect("sub");
     let events: Sub<v1::Event> = within("sub", client_b.subscriber(topics.event()))

@@ -40,7 +40,7 @@ async fn the_torque_planner_binary_answers_with_torque_limited_timing() {
     let b = Node::join(&s, topics.clone(), "plant", "test")
         .await
         .expect("join");
-    let plans: Sub<v1::PlanResult> = b.subscriber(topics.plan()).await.expect("sub");
+    let plans: Sub<v1::PlanResult> = b.subscriber(topics.plan_all()).await.expect("sub");
     let node = b.announce().await.expect("announce");
     let admissions = node
         .publisher(topics.admission("torque"))

@@ -120,7 +120,7 @@ pub struct Clock {
     by_step: BTreeMap<u64, Vec<u64>>,
     /// The admitted goals as received (forwarded to planners with their admitting state) and
     /// the planner of each.
-    goal_msgs: BTreeMap<u64, (v1::Goal, String)>,
+    goal_msgs: BTreeMap<u64, (v1::Goal, std::sync::Arc<str>)>,
     /// What the torque stream says of the goals.
     status: GoalStatus,
     /// Goals whose rejection was already reported.
@@ -233,12 +233,16 @@ impl Clock {
             self.goal_msgs
                 .get(id)
                 .map(|(_, p)| p.clone())
-                .unwrap_or_default()
+                .unwrap_or_else(|| "".into())
         };
         let admitted = self
             .by_step
             .get(&self.step)
-            .map(|ids| ids.iter().map(|id| (*id, planner_of(id))).collect())
+            .map(|ids| {
+                ids.iter()
+                    .map(|id| (*id, planner_of(id).to_string()))
+                    .collect()
+            })
             .unwrap_or_default();
         let latest = self.latest_goal().map(|id| {
             let step = self.goal_step.get(&id).copied().unwrap_or(self.step);
@@ -304,7 +308,8 @@ impl Clock {
         };
         self.goal_step.insert(goal.id, step);
         self.by_step.entry(step).or_default().push(goal.id);
-        self.goal_msgs.insert(goal.id, (goal.clone(), planner));
+        self.goal_msgs
+            .insert(goal.id, (goal.clone(), planner.into()));
         Ok(Admission {
             step,
             t: step as f64 * dt,
@@ -323,7 +328,7 @@ impl Clock {
             .filter_map(|id| self.goal_msgs.get(id))
             .map(|(goal, planner)| {
                 (
-                    planner.clone(),
+                    planner.to_string(),
                     v1::Admission {
                         header: Some(header.clone()),
                         step: self.step,
@@ -457,7 +462,7 @@ impl Clock {
                 self.goal_msgs.get(&id).map(|(g, planner)| SavedGoal {
                     id,
                     step,
-                    planner: planner.clone(),
+                    planner: planner.to_string(),
                     goal: prost::Message::encode_to_vec(g),
                 })
             })
@@ -513,7 +518,7 @@ impl Clock {
                 .map_err(|e| format!("checkpoint goals[id = {}].goal: {e}", g.id))?;
             c.goal_step.insert(g.id, g.step);
             c.by_step.entry(g.step).or_default().push(g.id);
-            c.goal_msgs.insert(g.id, (goal, g.planner.clone()));
+            c.goal_msgs.insert(g.id, (goal, g.planner.as_str().into()));
         }
         c.status = GoalStatus {
             latest_goal_id: cp.status.latest_goal_id,

@@ -86,7 +86,10 @@ impl Rig {
         let state = plant.publisher(topics.state()).await.expect("pub");
         let clock = plant.publisher(topics.clock()).await.expect("pub");
         let torque = dynamics.publisher(topics.torque()).await.expect("pub");
-        let plan = dynamics.publisher(topics.plan()).await.expect("pub");
+        let plan = dynamics
+            .publisher(topics.plan("default"))
+            .await
+            .expect("pub");
         let admission = plant
             .publisher(topics.admission("default"))
             .await
