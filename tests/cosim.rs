@@ -382,6 +382,21 @@ async fn realtime_mode_paces_sim_time_to_the_wall_clock() {
         report.wall_seconds,
         report.outcome.t
     );
+    // The run says how well it kept pace: its real-time factor (at most 1, as paced) and
+    // its largest lag, within max_lag (else it would have ended failed).
+    let rtf = report
+        .outcome
+        .realtime_factor
+        .expect("a realtime run reports its factor");
+    assert!(rtf > 0.5 && rtf <= 1.0 + 1e-9, "real-time factor {rtf}");
+    let lag = report.outcome.max_lag.expect("and its largest lag");
+    assert!((0.0..=0.1).contains(&lag), "max lag {lag} s");
+    assert!(
+        report.outcome.reason.contains("real-time factor"),
+        "{}",
+        report.outcome.reason
+    );
+    eprintln!("realtime: {}", report.outcome.reason);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]

@@ -19,7 +19,7 @@ use crate::clock::{Clock, StepEnd, TorqueVerdict};
 use crate::faults::{Fault, Kind, PlantFaults};
 use crate::goals::WaitingGoals;
 use crate::history::History;
-use crate::params::ClockModeParam;
+use crate::params::{ClockModeParam, OverrunParam};
 use crate::Outcome;
 
 /// A torque command as it came.
@@ -120,8 +120,16 @@ pub struct Plant {
     planners: BTreeSet<String>,
     dynamics: BTreeSet<String>,
     phase: Phase,
-    /// Realtime: the instant sim time started.
+    /// Realtime: the instant sim time started, and its step.
     wall_start: Option<Instant>,
+    start_step: u64,
+    /// Realtime: the latest step completion, the largest lag behind the schedule so far, and
+    /// the step the run fell back to lockstep at (`on_overrun = "lockstep"`).
+    last_wall: Option<Instant>,
+    max_lag_seen: Duration,
+    fell_back: Option<u64>,
+    /// `max_lag` as a duration.
+    max_lag: Duration,
     /// Realtime: the torque held over a step whose command missed its deadline.
     held: Vector5<f64>,
     /// Delays asked for within the current input (deadlines count from after them).
@@ -146,7 +154,13 @@ impl Plant {
         let held = clock.hold_torque();
         let peer_timeout = Duration::from_secs_f64(params.peer_timeout);
         let step_timeout = Duration::from_secs_f64(params.step_timeout);
+        let max_lag = Duration::from_secs_f64(params.max_lag);
         Self {
+            max_lag,
+            start_step: 0,
+            last_wall: None,
+            max_lag_seen: Duration::ZERO,
+            fell_back: None,
             peer_timeout,
             step_timeout,
             clock,
@@ -220,8 +234,50 @@ impl Plant {
         }
     }
 
+    /// Paced to the wall clock now (a realtime run that has not fallen back to lockstep).
     fn realtime(&self) -> bool {
+        self.paced() && self.fell_back.is_none()
+    }
+
+    /// Started as a realtime run.
+    fn paced(&self) -> bool {
         self.clock.params().mode == ClockModeParam::Realtime
+    }
+
+    /// A realtime run's pacing, for its final reason: the real-time factor (sim seconds per
+    /// wall second), the largest lag behind the schedule, the fallback to lockstep if any.
+    fn pacing(&self) -> Option<String> {
+        if !self.paced() {
+            return None;
+        }
+        let mut text = format!(
+            "real-time factor {}, max lag {:.4} s (max_lag = {} s)",
+            self.realtime_factor()
+                .map_or_else(|| "n/a".to_string(), |f| format!("{f:.4}")),
+            self.max_lag_seen.as_secs_f64(),
+            self.clock.params().max_lag
+        );
+        if let Some(k) = self.fell_back {
+            text.push_str(&format!("; in lockstep from step {k} (max_lag exceeded)"));
+        }
+        Some(text)
+    }
+
+    /// Sim seconds per wall second from the start to the latest step completed.
+    fn realtime_factor(&self) -> Option<f64> {
+        let (start, last) = (self.wall_start?, self.last_wall?);
+        let wall = last.saturating_duration_since(start).as_secs_f64();
+        let sim = (self.clock.step() - self.start_step.min(self.clock.step())) as f64
+            * self.clock.params().dt;
+        (wall > 0.0).then(|| sim / wall)
+    }
+
+    /// `reason`, with the pacing of a realtime run.
+    fn with_pacing(&self, reason: &str) -> String {
+        match self.pacing() {
+            Some(p) => format!("{reason}; {p}"),
+            None => reason.to_string(),
+        }
     }
 
     /// The plant's ClockStatus in `phase` (a FINISHED one carries the torque of its last step
@@ -236,7 +292,11 @@ impl Plant {
         let clock = &self.clock;
         let msg = v1::ClockStatus {
             header: Some(self.header.clone()),
-            mode: clock.mode() as i32,
+            mode: if self.realtime() {
+                v1::ClockMode::Realtime
+            } else {
+                v1::ClockMode::Lockstep
+            } as i32,
             phase: phase as i32,
             step: clock.step(),
             t: clock.t(),
@@ -269,6 +329,9 @@ impl Plant {
             success,
             reason: reason.to_string(),
             missed_deadlines: clock.missed_deadlines(),
+            realtime_factor: self.paced().then(|| self.realtime_factor()).flatten(),
+            max_lag: self.paced().then_some(self.max_lag_seen.as_secs_f64()),
+            fell_back_at: self.fell_back,
             final_state: *clock.state(),
             rejection: if success {
                 None
@@ -302,6 +365,7 @@ impl Plant {
         out.push(Output::Clock(status));
         self.faults.skip_before(self.clock.step());
         self.wall_start = Some(now);
+        self.start_step = self.clock.step();
         self.held = self.clock.hold_torque();
         self.begin_step(now, &mut out);
         out
@@ -578,6 +642,12 @@ impl Plant {
         };
         if self.realtime() {
             if now >= s.deadline {
+                let lag = now.saturating_duration_since(s.deadline);
+                self.max_lag_seen = self.max_lag_seen.max(lag);
+                if lag > self.max_lag {
+                    self.overrun(now, s, lag, out);
+                    return;
+                }
                 let tau = match s.tau {
                     Some(t) => t,
                     None => {
@@ -611,6 +681,51 @@ impl Plant {
                 return;
             }
             self.phase = Phase::Stepping(s);
+        }
+    }
+
+    /// Realtime: the current step is `lag` behind its schedule, beyond `max_lag`: the run ends
+    /// (`on_overrun = "fail"`) or goes on in lockstep from this step.
+    fn overrun(&mut self, now: Instant, mut s: Step, lag: Duration, out: &mut Vec<Output>) {
+        let (k, t) = (self.clock.step(), self.clock.t());
+        let behind = format!(
+            "step {k} (t = {t:.6} s) is {:.4} s behind the wall clock, beyond max_lag = {} s",
+            lag.as_secs_f64(),
+            self.clock.params().max_lag
+        );
+        match self.clock.params().on_overrun {
+            OverrunParam::Fail => {
+                out.push(Output::Event(
+                    EventSpec::error("realtime_overrun", format!("{behind}: the run ends"))
+                        .at(k, t),
+                ));
+                self.end(false, &format!("realtime overrun: {behind}"), out);
+            }
+            OverrunParam::Lockstep => {
+                self.fell_back = Some(k);
+                out.push(Output::Event(
+                    EventSpec::warn(
+                        "realtime_overrun",
+                        format!("{behind}: the run goes on in lockstep from step {k}"),
+                    )
+                    .at(k, t),
+                ));
+                let status = self.clock_status(
+                    v1::ClockPhase::Running,
+                    &format!("in lockstep from step {k} (realtime overrun)"),
+                    false,
+                );
+                out.push(Output::Clock(status));
+                match s.tau {
+                    Some(tau) => self.complete_step(now, tau, out),
+                    None => {
+                        // Wait for this step's torque as a lockstep run does.
+                        s.give_up = now + self.step_timeout;
+                        s.resend = now + self.peer_timeout();
+                        self.phase = Phase::Stepping(s);
+                    }
+                }
+            }
         }
     }
 
@@ -654,6 +769,9 @@ impl Plant {
     /// begin the next step.
     fn complete_step(&mut self, now: Instant, tau: Vector5<f64>, out: &mut Vec<Output>) {
         let (k, t) = (self.clock.step(), self.clock.t());
+        if self.paced() {
+            self.last_wall = Some(now);
+        }
         if let Some(h) = self.history.as_mut() {
             h.on_torque(k, &tau);
         }
@@ -672,6 +790,7 @@ impl Plant {
         }
         if let Some(end) = self.clock.end_of_step() {
             let (success, reason) = end.verdict();
+            let reason = self.with_pacing(&reason);
             if matches!(end, StepEnd::Finished(..)) {
                 let status = self.clock_status(v1::ClockPhase::Finished, &reason, success);
                 out.push(Output::Clock(status));
@@ -700,6 +819,7 @@ impl Plant {
 
     /// FINISHED with `reason`, and the end.
     fn end(&mut self, success: bool, reason: &str, out: &mut Vec<Output>) {
+        let reason = &self.with_pacing(reason);
         let status = self.clock_status(v1::ClockPhase::Finished, reason, success);
         out.push(Output::Clock(status));
         self.phase = Phase::Ended;
@@ -716,8 +836,9 @@ impl Plant {
         self.push_state(out);
         let from = now + self.slept;
         let dt = self.clock.params().dt;
-        let deadline =
-            self.wall_start.unwrap_or(now) + Duration::from_secs_f64(dt * (k + 1) as f64);
+        // Counted from the step sim time started at (a resumed run starts its schedule anew).
+        let done = (k - self.start_step.min(k) + 1) as f64;
+        let deadline = self.wall_start.unwrap_or(now) + Duration::from_secs_f64(dt * done);
         self.phase = Phase::Stepping(Step {
             tau: None,
             give_up: from + self.step_timeout,

@@ -46,7 +46,7 @@ pub use clock::{Clock, StepEnd, TorqueVerdict};
 pub use core::{Input, Output, Plant};
 pub use goals::WaitingGoals;
 use io::Io;
-pub use params::{ClockModeParam, Params, StartParam};
+pub use params::{ClockModeParam, OverrunParam, Params, StartParam};
 pub use wmra_bus::ParamsError;
 
 /// Everything the plant needs (instance: liveliness token `alive/plant/<instance>`; the model
@@ -66,6 +66,12 @@ pub struct Outcome {
     pub reason: String,
     /// Realtime mode: steps whose torque missed its deadline.
     pub missed_deadlines: u64,
+    /// Realtime mode: sim seconds per wall second from the start to the last step.
+    pub realtime_factor: Option<f64>,
+    /// Realtime mode: the largest lag of a step behind its schedule, wall s.
+    pub max_lag: Option<f64>,
+    /// Realtime mode with `on_overrun = "lockstep"`: the step it fell back to lockstep at.
+    pub fell_back_at: Option<u64>,
     /// The last state published (slot 4 is 0 at 4 DOF).
     pub final_state: ChainState,
     /// When the run ended because the latest goal was rejected: its `(code, reason)`.

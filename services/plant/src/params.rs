@@ -27,6 +27,17 @@ pub enum ClockModeParam {
     Realtime,
 }
 
+/// What a realtime run does once it falls more than `max_lag` behind the wall clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum OverrunParam {
+    /// End the run, `success=false`, naming the lag and the step.
+    Fail,
+    /// Go on in lockstep from that step (deterministic from there, no longer paced), saying so
+    /// in a `realtime_overrun` Event and in the run's final reason.
+    Lockstep,
+}
+
 /// When the plant starts stepping.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -47,6 +58,11 @@ pub struct Params {
     pub substeps: u32,
     /// Clock mode.
     pub mode: ClockModeParam,
+    /// Realtime: wall seconds a step may be completed behind its schedule
+    /// (`start + (k + 1) dt`) before `on_overrun` applies. (0, 3600]; default 0.1.
+    pub max_lag: f64,
+    /// Realtime: what happens past `max_lag`.
+    pub on_overrun: OverrunParam,
     /// When to start.
     pub start: StartParam,
     /// Initial joint position, q order (rad, rad, rad, m, and m for `z_b` with the rail):
@@ -125,6 +141,8 @@ impl Default for Params {
             dt: 0.001,
             substeps: 1,
             mode: ClockModeParam::Lockstep,
+            max_lag: 0.1,
+            on_overrun: OverrunParam::Fail,
             start: StartParam::Immediately,
             initial_q: None,
             initial_qd: None,
@@ -200,6 +218,7 @@ impl ServiceParams for Params {
             return Err(bad("max_steps", 0, ">= 1"));
         }
         in_range("peer_timeout", self.peer_timeout, 0.0, 3600.0)?;
+        in_range("max_lag", self.max_lag, 0.0, 3600.0)?;
         in_range("startup_timeout", self.startup_timeout, 0.0, 86400.0)?;
         in_range("planner_timeout", self.planner_timeout, 0.0, 3600.0)?;
         in_range("step_timeout", self.step_timeout, 0.0, 86400.0)?;

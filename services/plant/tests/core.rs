@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use tokio::time::Instant;
 use wmra_model::chain::Chain;
-use wmra_plant::{Clock, ClockModeParam, Input, Output, Params, Plant, StartParam};
+use wmra_plant::{Clock, ClockModeParam, Input, Output, OverrunParam, Params, Plant, StartParam};
 use wmra_proto::topics::{service, Topics};
 use wmra_proto::v1;
 
@@ -291,6 +291,101 @@ fn realtime_steps_at_each_deadline_holding_the_last_torque_when_one_is_missed() 
         Some(vec![0.0, 0.1, 0.0, 0.0])
     );
     assert_eq!(p.clock().missed_deadlines(), 1);
+}
+
+#[test]
+fn a_realtime_run_past_max_lag_ends_naming_the_lag_and_the_step() {
+    let t0 = Instant::now();
+    let (mut p, _, _) = started(
+        Params {
+            mode: ClockModeParam::Realtime,
+            max_lag: 0.05,
+            ..params()
+        },
+        t0,
+    );
+    let dt = Duration::from_secs_f64(p.clock().params().dt);
+    p.on(t0, Input::Torque(&cmd(0, [0.0; 4])));
+    // On time (within max_lag: 40 ms late), then 60 ms late.
+    let out = p.on(t0 + dt + Duration::from_millis(40), Input::Tick);
+    assert_eq!(states(&out), [1]);
+    p.on(t0 + dt, Input::Torque(&cmd(1, [0.0; 4])));
+    let out = p.on(t0 + 2 * dt + Duration::from_millis(60), Input::Tick);
+    assert_eq!(codes(&out), ["realtime_overrun"]);
+    let o = end(&out).expect("the run ends");
+    assert!(!o.success);
+    assert_eq!(o.last_step, 1);
+    assert!(
+        o.reason.contains(
+            "step 1 (t = 0.001000 s) is 0.0600 s behind the wall clock, beyond max_lag = 0.05 s"
+        ),
+        "{}",
+        o.reason
+    );
+    assert!(o.reason.contains("max lag 0.0600 s"), "{}", o.reason);
+    assert_eq!(o.max_lag, Some(0.06));
+    assert!(
+        o.realtime_factor.is_some_and(|f| f > 0.0 && f < 1.0),
+        "{o:?}"
+    );
+    assert_eq!(phases(&out), [v1::ClockPhase::Finished]);
+}
+
+#[test]
+fn a_realtime_run_past_max_lag_goes_on_in_lockstep_when_asked_and_says_so() {
+    let t0 = Instant::now();
+    let (mut p, _, _) = started(
+        Params {
+            mode: ClockModeParam::Realtime,
+            max_lag: 0.05,
+            on_overrun: OverrunParam::Lockstep,
+            max_steps: 3,
+            ..params()
+        },
+        t0,
+    );
+    let dt = Duration::from_secs_f64(p.clock().params().dt);
+    p.on(t0, Input::Torque(&cmd(0, [0.0; 4])));
+    // Step 0 completes 100 ms late with its torque in: the run falls back, step 1 begins.
+    let late = t0 + dt + Duration::from_millis(100);
+    let out = p.on(late, Input::Tick);
+    assert_eq!(codes(&out), ["realtime_overrun"]);
+    assert_eq!(states(&out), [1]);
+    let status = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Clock(c) => Some(c.clone()),
+            _ => None,
+        })
+        .expect("a status says it");
+    assert_eq!(status.mode, v1::ClockMode::Lockstep as i32);
+    assert!(
+        status.reason.contains("in lockstep from step 0"),
+        "{}",
+        status.reason
+    );
+    // Lockstep now: the next instant due is the re-send after peer_timeout, not a step
+    // deadline, and each torque steps the run at once.
+    assert_eq!(p.next_deadline(), Some(late + Duration::from_millis(500)));
+    let out = p.on(late, Input::Torque(&cmd(1, [0.0; 4])));
+    assert_eq!(states(&out), [2]);
+    let mut k = 2;
+    let out = loop {
+        let out = p.on(late, Input::Torque(&cmd(k, [0.0; 4])));
+        if end(&out).is_some() || k > 10 {
+            break out;
+        }
+        k += 1;
+    };
+    let o = end(&out).expect("max_steps ends it");
+    assert_eq!(o.fell_back_at, Some(0));
+    assert!(
+        o.reason
+            .contains("in lockstep from step 0 (max_lag exceeded)"),
+        "{}",
+        o.reason
+    );
+    assert!(o.reason.contains("real-time factor"), "{}", o.reason);
 }
 
 #[test]
