@@ -274,6 +274,14 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<i32> {
             "goal [{:.4}, {:.4}, {:.4}] m, tool [{:.6}, {:.6}, {:.6}] m, error {:.3e} m; {} steps recorded",
             goal[0], goal[1], goal[2], report.tool.x, report.tool.y, report.tool.z, report.tool_error, report.recorded_steps
         );
+    if let (Some(rtf), Some(lag)) = (o.realtime_factor, o.max_lag) {
+        println!(
+            "realtime: real-time factor {rtf:.4}, max lag {lag:.4} s{}",
+            o.fell_back_at
+                .map(|k| format!(", in lockstep from step {k} (max_lag exceeded)"))
+                .unwrap_or_default()
+        );
+    }
     if o.success {
         Ok(0)
     } else {
