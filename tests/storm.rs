@@ -3,8 +3,12 @@
 //! wrong-but-valid messages on every key of the run at a high rate (`wmra_harness::storm`) while a
 //! goal is sent and the run goes on; the goal is admitted, the run finishes, the record is
 //! identical (`wmra diff`) to a quiet run's, and the refusals are counted in the Events.
-//! Also the goal storm (1000 goals/s) and the torque storm (wrong steps, duplicates, other
-//! runs' epochs).
+//! Also the goal storm (1000 goals/s), the torque storm (wrong steps, duplicates, other
+//! runs' epochs), the Event storm (nonsense, and the plant's words about goal 1 of an earlier
+//! run) and the plan storm (PlanResults for the run's goal that miss one address); under each
+//! the goal is admitted within 1 s. The long form at 50 000 messages/s:
+//! `WMRA_STORM_RATE=50000 WMRA_STORM_ONE_KEY_RATE=50000 cargo test --release --test storm --
+//! --nocapture` (BENCHMARKS.md).
 
 mod common;
 
@@ -104,17 +108,21 @@ fn diff(dir: &Path, a: &str, b: &str) {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn storms_on_every_key_on_goal_and_on_torque_leave_the_record_identical_to_a_quiet_run() {
+async fn every_storm_leaves_the_record_identical_to_a_quiet_run_and_the_goal_admitted_within_1_s() {
     let dir = common::scratch("storm");
     let router = Router::open().await.expect("router");
     let rate = env_f64("WMRA_STORM_RATE", 19_000.0);
     let (quiet, _) = one_run(&router, "quiet", &dir, None).await;
     eprintln!("quiet: {quiet:?}");
 
+    // The short form (CI); WMRA_STORM_ONE_KEY_RATE sets the one-key storms' rate too (the
+    // long form: `WMRA_STORM_RATE=50000 WMRA_STORM_ONE_KEY_RATE=50000`, release).
+    let one_key = |default: f64| env_f64("WMRA_STORM_ONE_KEY_RATE", default);
     for (name, kinds, rate) in [
         ("storm-all", Kinds::All, rate),
-        ("storm-goals", Kinds::Goals, 1000.0),
-        ("storm-torques", Kinds::Torques, rate.min(5000.0)),
+        ("storm-goals", Kinds::Goals, one_key(1000.0)),
+        ("storm-torques", Kinds::Torques, one_key(rate.min(5000.0))),
+        ("storm-events", Kinds::Events, one_key(5000.0)),
         // PlanResults for the run's own goal that miss one address (schema, epoch, step,
         // planner, sender): none ends, delays or alters the goal.
         ("storm-plans-1", Kinds::Plans, 1.0),
@@ -125,9 +133,15 @@ async fn storms_on_every_key_on_goal_and_on_torque_leave_the_record_identical_to
         eprintln!("{name}: sent {counts:?}; saw {seen:?}");
         diff(&dir, "quiet", name);
         assert_eq!(seen.finished_step, quiet.finished_step, "{name}");
+        assert!(
+            seen.admitted_after_s < 1.0,
+            "{name}: the goal was admitted {} s after it was sent",
+            seen.admitted_after_s
+        );
         let refusals: u64 = seen.refusals.values().sum();
-        // Every storm message on goal is refused with an Event (folded or not).
-        if kinds == Kinds::Goals {
+        // Every storm message on goal is refused with an Event (folded or not); above a few
+        // thousand a second the storm's own publisher drops some (congestion control `Drop`).
+        if kinds == Kinds::Goals && rate <= 5000.0 {
             let goal_refusals = seen.refusals.get("goal_refused").copied().unwrap_or(0)
                 + seen.refusals.get("decode_error").copied().unwrap_or(0)
                 + seen.refusals.get("schema_mismatch").copied().unwrap_or(0);

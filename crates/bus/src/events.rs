@@ -132,11 +132,12 @@ impl Events {
             return Some(self.message(ev));
         };
         let now = Instant::now();
+        let also = ev.also;
         let msg = self.message(ev);
         let mut folds = self.folds();
         let f = folds.entry(group).or_default();
         if f.last_sent.is_some_and(|t| now - t < WINDOW) {
-            f.folded += 1;
+            f.folded += 1 + also;
             f.latest = Some(msg);
             return None;
         }
@@ -144,7 +145,7 @@ impl Events {
         let others = std::mem::take(&mut f.folded);
         f.latest = None;
         f.last_sent = Some(now);
-        Some(with_count(msg, others))
+        Some(with_count(msg, others + also))
     }
 
     pub(crate) async fn publish(&self, ev: EventSpec<'_>) {

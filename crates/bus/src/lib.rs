@@ -18,15 +18,14 @@ pub mod kit;
 pub use kit::{refused, serve, ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
 
 use std::collections::BTreeSet;
-use std::marker::PhantomData;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use wmra_proto::topics::Topics;
 use wmra_proto::v1;
 use wmra_proto::{decode, Headed};
-use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
@@ -375,7 +374,10 @@ impl Node {
         loop {
             match sub.recv_raw().await? {
                 Ok(msg) => return Ok(msg),
-                Err(e) => self.event(refused(&sub.key, &e, e.code())).await,
+                Err(e) => {
+                    let also = sub.take_folded();
+                    self.event(refused(&sub.key, &e, e.code()).also(also)).await
+                }
             }
         }
     }
@@ -395,7 +397,10 @@ pub struct NodeBuilder {
 
 impl NodeBuilder {
     /// Declare a subscriber before announcing.
-    pub async fn subscriber<T: Headed>(&self, key: String) -> Result<Sub<T>, BusError> {
+    pub async fn subscriber<T: Headed + Send + 'static>(
+        &self,
+        key: String,
+    ) -> Result<Sub<T>, BusError> {
         subscribe(&self.session, key).await
     }
     /// The run's topics.
@@ -448,22 +453,61 @@ async fn declare_pub(session: &Session, key: String) -> Result<Publisher<'static
 }
 
 /// Declare a typed subscriber on any session.
-pub async fn subscribe<T: Headed>(session: &Session, key: String) -> Result<Sub<T>, BusError> {
+///
+/// Zenoh hands each sample to a callback that decodes and checks it at once ([`decode_sample`]:
+/// schema, sender, key) and never waits: a message that passes goes into a bounded queue
+/// ([`SUB_CAPACITY`]; beyond it the newest is dropped and counted, [`Sub::overflowed`]); one that
+/// is refused never queues — the first refusal waits in the queue to be reported, those that
+/// come while it waits are only counted ([`Sub::take_folded`]). So garbage on one key, however
+/// fast it comes, neither fills a queue nor holds Zenoh's reception of every other key.
+pub async fn subscribe<T: Headed + Send + 'static>(
+    session: &Session,
+    key: String,
+) -> Result<Sub<T>, BusError> {
+    let (tx, rx) = flume::bounded(SUB_CAPACITY);
+    let state = Arc::new(SubState::default());
+    let st = state.clone();
     let inner = session
         .declare_subscriber(key.clone())
-        .with(zenoh::handlers::FifoChannel::new(SUB_CAPACITY))
+        .callback(move |sample: Sample| {
+            let msg = decode_sample::<T>(&sample);
+            if msg.is_err() && st.refusal_queued.swap(true, Ordering::AcqRel) {
+                st.folded.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+            let refusal = msg.is_err();
+            if tx.try_send(msg).is_err() {
+                if refusal {
+                    st.refusal_queued.store(false, Ordering::Release);
+                    st.folded.fetch_add(1, Ordering::Relaxed);
+                } else {
+                    st.overflowed.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        })
         .await
         .map_err(zerr(|| format!("declare subscriber {key}")))?;
     Ok(Sub {
-        inner,
+        _inner: inner,
+        rx,
         key,
-        _t: PhantomData,
+        state,
     })
 }
 
-/// Depth of every subscriber's queue. When it is full Zenoh holds the sender (publishers
-/// block on congestion), so nothing is lost.
-const SUB_CAPACITY: usize = 4096;
+/// Depth of every subscriber's queue of valid messages (refused ones never queue).
+pub const SUB_CAPACITY: usize = 4096;
+
+/// What a subscriber's callback counts.
+#[derive(Debug, Default)]
+struct SubState {
+    /// A refusal waits in the queue to be reported.
+    refusal_queued: AtomicBool,
+    /// Refusals counted but not queued since the last [`Sub::take_folded`].
+    folded: AtomicU64,
+    /// Valid messages dropped because the queue was full.
+    overflowed: AtomicU64,
+}
 
 /// What to put in an Event.
 #[derive(Debug, Clone)]
@@ -483,6 +527,9 @@ pub struct EventSpec<'a> {
     /// A refusal of a received message, rate-limited per group (its code, or its code and the
     /// key it came on): [`Node::event`].
     pub fold: Option<String>,
+    /// Refusals of the same kind this one stands for besides itself (counted where they came
+    /// in, not published one by one).
+    pub also: u64,
 }
 
 impl<'a> EventSpec<'a> {
@@ -495,7 +542,13 @@ impl<'a> EventSpec<'a> {
             t: None,
             goal_id: 0,
             fold: None,
+            also: 0,
         }
+    }
+    /// Stand for `n` more refusals of its kind besides itself.
+    pub fn also(mut self, n: u64) -> Self {
+        self.also = n;
+        self
     }
     /// A refusal of a received message (a warning, rate-limited per code).
     pub fn refusal(code: &'a str, message: impl Into<String>) -> Self {
@@ -557,39 +610,42 @@ impl Pub {
     }
 }
 
-/// A subscriber decoding messages of type `T`.
+/// A subscriber decoding messages of type `T` ([`subscribe`]).
 #[derive(Debug)]
 pub struct Sub<T> {
-    inner: Subscriber<FifoChannelHandler<Sample>>,
+    _inner: Subscriber<()>,
+    rx: flume::Receiver<Result<T, wmra_proto::DecodeError>>,
     key: String,
-    _t: PhantomData<fn() -> T>,
+    state: Arc<SubState>,
 }
 
 impl<T: Headed> Sub<T> {
-    async fn next_sample(&self) -> Result<Sample, BusError> {
-        self.inner.recv_async().await.map_err(|_| BusError::Closed {
-            key: self.key.clone(),
-        })
+    fn taken(&self, msg: Result<T, wmra_proto::DecodeError>) -> Result<T, wmra_proto::DecodeError> {
+        if msg.is_err() {
+            self.state.refusal_queued.store(false, Ordering::Release);
+        }
+        msg
     }
-    /// The next payload, decoded and schema-checked; the outer error means the channel closed.
+    /// The next payload, decoded and checked; the outer error means the channel closed. A
+    /// refusal stands for itself and the [`Sub::take_folded`] that came after it.
     pub async fn recv_raw(&self) -> Result<Result<T, wmra_proto::DecodeError>, BusError> {
-        let sample = self.next_sample().await?;
-        Ok(decode_sample::<T>(&sample))
-    }
-    /// The next payload with its bytes (for a receiver that reads a refused payload further).
-    pub async fn recv_raw_bytes(
-        &self,
-    ) -> Result<(Vec<u8>, Result<T, wmra_proto::DecodeError>), BusError> {
-        let sample = self.next_sample().await?;
-        let msg = decode_sample::<T>(&sample);
-        Ok((sample.payload().to_bytes().to_vec(), msg))
+        let msg = self.rx.recv_async().await.map_err(|_| BusError::Closed {
+            key: self.key.clone(),
+        })?;
+        Ok(self.taken(msg))
     }
     /// A payload already queued, without waiting.
     pub fn try_recv_raw(&self) -> Option<Result<T, wmra_proto::DecodeError>> {
-        match self.inner.try_recv() {
-            Ok(Some(sample)) => Some(decode_sample::<T>(&sample)),
-            _ => None,
-        }
+        self.rx.try_recv().ok().map(|m| self.taken(m))
+    }
+    /// Refusals counted (not queued) since the last call: those that came while one waited
+    /// to be reported.
+    pub fn take_folded(&self) -> u64 {
+        self.state.folded.swap(0, Ordering::Relaxed)
+    }
+    /// Valid messages dropped so far because the queue was full.
+    pub fn overflowed(&self) -> u64 {
+        self.state.overflowed.load(Ordering::Relaxed)
     }
     /// The key expression.
     pub fn key(&self) -> &str {
@@ -676,7 +732,7 @@ pub async fn query_all<T: Headed>(
 /// Tracks which instances matching a liveliness selector are alive.
 #[derive(Debug)]
 pub struct Liveness {
-    sub: Subscriber<FifoChannelHandler<Sample>>,
+    sub: Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     alive: BTreeSet<String>,
     selector: String,
 }

@@ -258,7 +258,8 @@ async fn watch(
             biased;
             c = client.clock.recv_raw() => {
                 if let Ok(c) = c? {
-                    let ours = c.header.as_ref().is_some_and(|h| h.source.starts_with("plant/"));
+                    // The run's own plant: its epoch (a storm's statuses are of another).
+                    let ours = client.epoch().is_some_and(|e| e == wmra_proto::epoch_of(&c));
                     if ours && c.phase == v1::ClockPhase::Finished as i32 {
                         break c.step;
                     }

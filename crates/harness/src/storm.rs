@@ -10,8 +10,9 @@
 //! (nothing on the bus can tell such a message from the real one).
 //!
 //! [`Kinds`] picks the keys: everything ([`Kinds::All`], the full storm), goals only
-//! ([`Kinds::Goals`]: 1000 goals/s in the soak), torques only ([`Kinds::Torques`]), or plans
-//! for the run's own goal that miss one address ([`Kinds::Plans`]).
+//! ([`Kinds::Goals`]: 1000 goals/s in the soak), torques only ([`Kinds::Torques`]), Events only
+//! ([`Kinds::Events`]), or plans for the run's own goal that miss one address
+//! ([`Kinds::Plans`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -33,11 +34,12 @@ pub enum Kinds {
     Goals,
     /// `torque` only: wrong steps, duplicates (replays), other epochs, absurd values.
     Torques,
-    /// `plan/*` only: PlanResults for the goal a routed client sends ([`PLAN_GOAL`], admitted
-    /// at step 0) that are addressed to it in all but one respect — a wrong schema, an
-    /// earlier epoch, another step, another planner (`planner/torque`, on its own key or on
-    /// the goal's planner's), or a sender that is no planner — half of them valid plans to
-    /// another posture, half breaking a field rule.
+    /// `event` only: random bytes, wrong schemas and Events of every severity in the name of
+    /// every service (every service and client reads Events).
+    Events,
+    /// `plan/*` only: PlanResults for goal 1 at step 0 (the goal a routed client sends) that
+    /// miss one address: a wrong schema, an earlier epoch, another step, another planner, a
+    /// sender that is no planner; half valid plans to another posture, half broken.
     Plans,
 }
 
@@ -211,6 +213,16 @@ fn bad_other(rng: &mut StdRng, key: usize) -> Vec<u8> {
             ..Default::default()
         }),
         // event
+        // event: nonsense, or the plant's words about goal 1 of an earlier run
+        3 if rng.random_bool(0.5) => wmra_proto::encode(&v1::Event {
+            header: hdr(rng, PLANT, STALE_EPOCH),
+            severity: v1::Severity::Error as i32,
+            source: PLANT.into(),
+            code: ["goal_refused", "goal_rejected", "run_failed"][rng.random_range(0..3)].into(),
+            message: "storm".into(),
+            goal_id: 1,
+            ..Default::default()
+        }),
         3 => wmra_proto::encode(&v1::Event {
             header: bad,
             severity: 7,
@@ -349,6 +361,8 @@ pub async fn storm(
                 Kinds::Goals => 0,
                 Kinds::Torques => 1,
                 Kinds::Plans => 8,
+                // `event` is `others[3]`.
+                Kinds::Events => 5,
                 Kinds::All => rng.random_range(0..8),
             };
             let (publ, bytes) = match which {

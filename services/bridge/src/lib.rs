@@ -134,6 +134,19 @@ struct Subs {
     clock: Sub<v1::ClockStatus>,
 }
 
+impl Subs {
+    /// Refusals the subscriptions counted without queueing them (they came while another
+    /// waited to be reported).
+    fn take_folded(&self) -> u64 {
+        self.state.take_folded()
+            + self.torque.take_folded()
+            + self.plan.take_folded()
+            + self.admission.take_folded()
+            + self.event.take_folded()
+            + self.clock.take_folded()
+    }
+}
+
 /// Record (and stream to Rerun, when `rec` is given) until `ClockStatus FINISHED` or
 /// `shutdown`. Subscribers are declared before the liveliness token
 /// `alive/bridge/<instance>`: a launcher that waits for the token loses no step.
@@ -310,7 +323,7 @@ pub async fn run(
         success: ending.success,
         reason: ending.reason,
         steps_missing: counts.steps_missing,
-        refused: counts.refused,
+        refused: counts.refused + subs.take_folded(),
         other_epoch: counts.other_epoch,
         incomplete,
         events_received: counts.events_received,

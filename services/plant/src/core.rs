@@ -428,6 +428,14 @@ impl Plant {
                 let key = self.topics.alive(service::PLANNER, &planner);
                 if self.planners.contains(&key) {
                     self.admit(&goal, out);
+                } else if self.waiting.is_full() {
+                    let reason = format!(
+                        "goal refused: Goal.planner = {planner:?} has no live token yet, and \
+                         {} goals already wait for their planners (at most {} wait at once)",
+                        crate::goals::MAX_WAITING,
+                        crate::goals::MAX_WAITING
+                    );
+                    refuse_goal(goal.id, reason, out);
                 } else {
                     let wait = Duration::from_secs_f64(self.clock.params().planner_timeout);
                     self.waiting.push(goal, planner, key, now + wait);

@@ -16,6 +16,10 @@ struct Waiting {
     deadline: Instant,
 }
 
+/// At most this many goals wait for their planners' tokens at once; a goal beyond is refused
+/// at once (a flood of goals naming a planner nobody runs costs a refusal each, not a wait).
+pub const MAX_WAITING: usize = 64;
+
 /// Goals waiting for their planner, in arrival order.
 #[derive(Debug, Default)]
 pub struct WaitingGoals {
@@ -31,6 +35,11 @@ impl WaitingGoals {
             alive_key,
             deadline,
         });
+    }
+
+    /// True when [`MAX_WAITING`] goals wait.
+    pub fn is_full(&self) -> bool {
+        self.goals.len() >= MAX_WAITING
     }
 
     /// True when nothing waits.

@@ -306,10 +306,17 @@ async fn drive(
             }
             g = io.goal.recv_raw() => {
                 let g = g?;
+                // A refused payload stands for those the subscription counted behind it.
+                let also = if g.is_err() { io.goal.take_folded() } else { 0 };
                 io.planners.poll();
                 let now = Instant::now();
                 let mut outs = plant.on(now, Input::Planners(io.planners.alive()));
                 outs.extend(plant.on(now, Input::Goal(g)));
+                if let Some(core::Output::Event(e)) = outs.iter_mut().rev().find(|o| {
+                    matches!(o, core::Output::Event(e) if e.fold.is_some())
+                }) {
+                    e.also += also;
+                }
                 outs
             }
         };

@@ -239,6 +239,29 @@ fn a_goal_waits_for_its_planner_and_is_refused_after_planner_timeout() {
 }
 
 #[test]
+fn at_most_64_goals_wait_for_planners_and_one_more_is_refused_naming_the_bound() {
+    let t0 = Instant::now();
+    let (mut p, _) = plant_with(params());
+    for id in 1..=64 {
+        let mut g = wmra_testkit::goal("test", id, [0.2, 0.3, 0.25]);
+        g.planner = "nobody".to_string();
+        assert!(p.on(t0, Input::Goal(Ok(g))).is_empty(), "goal {id} waits");
+    }
+    let mut g = wmra_testkit::goal("test", 65, [0.2, 0.3, 0.25]);
+    g.planner = "nobody".to_string();
+    let out = p.on(t0, Input::Goal(Ok(g)));
+    assert_eq!(codes(&out), ["goal_refused"]);
+    let Output::Event(e) = &out[0] else {
+        unreachable!()
+    };
+    assert!(
+        e.message.contains("at most 64 wait at once"),
+        "{}",
+        e.message
+    );
+}
+
+#[test]
 fn undecodable_and_invalid_goals_are_refused_naming_why() {
     let t0 = Instant::now();
     let (mut p, _) = plant_with(params());

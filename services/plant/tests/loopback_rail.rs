@@ -70,9 +70,10 @@ async fn drive(
                 let out = out.expect("plant task").expect("plant run");
                 return (out, seen);
             }
-            r = tokio::time::timeout(T, states.recv_raw_bytes()) => {
-                let (bytes, st) = r.expect("a state in time").expect("open");
-                let st = st.expect("decodes");
+            r = tokio::time::timeout(T, states.recv_raw()) => {
+                let st = r.expect("a state in time").expect("open").expect("decodes");
+                // prost encodes deterministically: the bytes the plant put.
+                let bytes = wmra_proto::encode(&st);
                 let v = valid::joint_state(&st, 5).expect("a valid 5-DOF JointState");
                 assert_eq!((st.q.len(), st.qd.len()), (5, 5));
                 if !st.applied_tau.is_empty() {
