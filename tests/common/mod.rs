@@ -86,10 +86,14 @@ pub fn assert_bit_identical(a: &[Line], b: &[Line]) {
 
 /// The flags of a plant that runs one goal and ends: it starts on the first goal, finishes at
 /// rest, and waits for its recorder first.
-pub const PLANT_ONE_GOAL: [&str; 5] = [
+pub const PLANT_ONE_GOAL: [&str; 7] = [
     "--start",
     "on-goal",
     "--stop-at-rest",
     "--wait-for",
     "bridge",
+    // The goal client sends as soon as the plant is up: on a loaded machine the planner's
+    // token may take longer than the default 1 s to reach the plant.
+    "--planner-timeout",
+    "30",
 ];

@@ -467,6 +467,7 @@ pub async fn subscribe<T: Headed + Send + 'static>(
     let (tx, rx) = flume::bounded(SUB_CAPACITY);
     let state = Arc::new(SubState::default());
     let st = state.clone();
+    let at = key.clone();
     let inner = session
         .declare_subscriber(key.clone())
         .callback(move |sample: Sample| {
@@ -481,7 +482,14 @@ pub async fn subscribe<T: Headed + Send + 'static>(
                     st.refusal_queued.store(false, Ordering::Release);
                     st.folded.fetch_add(1, Ordering::Relaxed);
                 } else {
-                    st.overflowed.fetch_add(1, Ordering::Relaxed);
+                    // Zenoh's thread has no Node to fold an Event with: the log says it at
+                    // the 1st, 2nd, 4th, ... drop.
+                    let n = st.overflowed.fetch_add(1, Ordering::Relaxed) + 1;
+                    if n.is_power_of_two() {
+                        tracing::warn!(
+                            "{at}: the queue of {SUB_CAPACITY} is full: {n} valid message(s) dropped so far"
+                        );
+                    }
                 }
             }
         })

@@ -231,7 +231,8 @@ async fn waiting(io: &mut Io, plant: &mut Plant, what: &str) -> anyhow::Result<(
 /// The run itself: the waits for the peers before step 0, then the core fed from the bus. One
 /// loop serves every phase: biased to the control path (the torque, then operator commands,
 /// then timers and peers); goals last, one payload per turn, so a storm on `goal` can never
-/// hold a torque back.
+/// hold a torque back — and after [`CONTROL_BUDGET`] control messages in a row a queued goal
+/// goes first, so a storm on the control path cannot hold a goal back either.
 async fn drive(
     session: &zenoh::Session,
     cfg: &Config,
@@ -281,43 +282,25 @@ async fn drive(
             return Ok(end);
         }
     }
+    // Consecutive turns the control path (torques, operator commands) was served.
+    let mut streak = 0u32;
     loop {
-        let next = plant.next_deadline();
-        let running = plant.running();
-        let outs = tokio::select! {
-            biased;
-            _ = shutdown.as_mut() => return Ok(plant.shutdown()),
-            c = io.node.recv(&io.torque), if plant.wants_torque() => plant.on(Instant::now(), Input::Torque(&c?)),
-            c = io.node.recv(&io.control), if running => plant.on(Instant::now(), Input::Control(c?)),
-            _ = sleep_until(next), if next.is_some() => plant.on(Instant::now(), Input::Tick),
-            ch = io.planners.changed(), if plant.has_waiting_goals() => {
-                ch?;
-                plant.on(Instant::now(), Input::Planners(io.planners.alive()))
-            }
-            ch = io.dynamics.changed(), if plant.watches_dynamics() => {
-                ch?;
-                plant.on(Instant::now(), Input::Dynamics(io.dynamics.alive()))
-            }
-            q = io.queryable.recv_async() => {
-                if let Ok(q) = q {
-                    io.answer_history(plant, q).await;
+        let outs = if streak >= CONTROL_BUDGET {
+            // The control path had its budget: a goal already queued goes first.
+            streak = 0;
+            io.goal.try_recv_raw().map(|g| goal_input(io, plant, g))
+        } else {
+            None
+        };
+        let outs = match outs {
+            Some(outs) => outs,
+            None => {
+                let (outs, control) = next_input(io, plant, shutdown).await?;
+                streak = if control { streak + 1 } else { 0 };
+                match outs {
+                    Some(outs) => outs,
+                    None => return Ok(plant.shutdown()),
                 }
-                Vec::new()
-            }
-            g = io.goal.recv_raw() => {
-                let g = g?;
-                // A refused payload stands for those the subscription counted behind it.
-                let also = if g.is_err() { io.goal.take_folded() } else { 0 };
-                io.planners.poll();
-                let now = Instant::now();
-                let mut outs = plant.on(now, Input::Planners(io.planners.alive()));
-                outs.extend(plant.on(now, Input::Goal(g)));
-                if let Some(core::Output::Event(e)) = outs.iter_mut().rev().find(|o| {
-                    matches!(o, core::Output::Event(e) if e.fold.is_some())
-                }) {
-                    e.also += also;
-                }
-                outs
             }
         };
         if let Some(end) = io.apply(plant, outs).await? {
@@ -330,6 +313,69 @@ async fn drive(
             }
         }
     }
+}
+
+/// The control path is served first, but after this many of its messages in a row a goal
+/// already queued is taken before the next: no input waits behind it forever.
+const CONTROL_BUDGET: u32 = 64;
+
+/// A goal payload: the planners' tokens as they are now, then the goal (a refused payload
+/// stands for those its subscription counted behind it).
+fn goal_input(
+    io: &mut Io,
+    plant: &mut Plant,
+    g: Result<v1::Goal, wmra_proto::DecodeError>,
+) -> Vec<core::Output> {
+    let also = if g.is_err() { io.goal.take_folded() } else { 0 };
+    io.planners.poll();
+    let now = Instant::now();
+    let mut outs = plant.on(now, Input::Planners(io.planners.alive()));
+    outs.extend(plant.on(now, Input::Goal(g)));
+    if let Some(core::Output::Event(e)) = outs
+        .iter_mut()
+        .rev()
+        .find(|o| matches!(o, core::Output::Event(e) if e.fold.is_some()))
+    {
+        e.also += also;
+    }
+    outs
+}
+
+/// The next input's outputs (None: the shutdown signal), and whether it came on the control
+/// path. Biased: the torque, then operator commands, then timers and peers; goals last.
+async fn next_input(
+    io: &mut Io,
+    plant: &mut Plant,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) -> anyhow::Result<(Option<Vec<core::Output>>, bool)> {
+    let next = plant.next_deadline();
+    let running = plant.running();
+    Ok(tokio::select! {
+        biased;
+        _ = shutdown.as_mut() => (None, false),
+        c = io.node.recv(&io.torque), if plant.wants_torque() => {
+            (Some(plant.on(Instant::now(), Input::Torque(&c?))), true)
+        }
+        c = io.node.recv(&io.control), if running => {
+            (Some(plant.on(Instant::now(), Input::Control(c?))), true)
+        }
+        _ = sleep_until(next), if next.is_some() => (Some(plant.on(Instant::now(), Input::Tick)), false),
+        ch = io.planners.changed(), if plant.has_waiting_goals() => {
+            ch?;
+            (Some(plant.on(Instant::now(), Input::Planners(io.planners.alive()))), false)
+        }
+        ch = io.dynamics.changed(), if plant.watches_dynamics() => {
+            ch?;
+            (Some(plant.on(Instant::now(), Input::Dynamics(io.dynamics.alive()))), false)
+        }
+        q = io.queryable.recv_async() => {
+            if let Ok(q) = q {
+                io.answer_history(plant, q).await;
+            }
+            (Some(Vec::new()), false)
+        }
+        g = io.goal.recv_raw() => (Some(goal_input(io, plant, g?)), false),
+    })
 }
 
 /// A run generation from the wall clock (nanoseconds since 1970, never 0): distinct for runs
