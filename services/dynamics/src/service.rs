@@ -44,60 +44,84 @@ pub async fn run(
     // admitted before a restart, a planner that restarted too).
     let retry = Duration::from_millis(500);
     let mut retry_at: Option<tokio::time::Instant> = None;
+    // Consecutive turns served by the state branch.
+    let mut streak = 0u32;
     loop {
         let overdue_at = since.values().min().map(|t| *t + plan_timeout);
+        // After STATE_BUDGET states in a row a plan already queued goes first: a flood of
+        // states (another run's, invalid ones) cannot hold a plan back.
+        let queued_plan = if streak >= STATE_BUDGET {
+            streak = 0;
+            plans.try_recv_raw()
+        } else {
+            None
+        };
         // Biased: the control path first — states, then plans (a state waiting for its plan
         // is released when the plan comes) — then the timers.
-        let outputs = tokio::select! {
-            biased;
-            () = &mut shutdown => break,
-            r = states.recv_raw() => match r.context("state subscription")? {
-                Ok(s) => {
-                    let mut out = Vec::new();
-                    let epoch = wmra_proto::epoch_of(&s);
-                    if ctl.epoch().is_none_or(|e| epoch > e)
-                        && valid::joint_state(&s, ctl.dof()).is_ok()
-                    {
-                        // A new run (or this service's first state): start afresh from the
-                        // planners' history of that run.
-                        out.extend(ctl.begin_epoch(epoch));
-                        node.set_epoch(epoch);
-                        since.clear();
-                        out.extend(load_history(session, &topics, epoch, history_timeout, &mut ctl, true).await?);
+        let mut from_states = false;
+        let outputs = if let Some(r) = queued_plan {
+            match r {
+                Ok(r) => ctl.on_plan(&r),
+                Err(e) => refused_plan(&plans, &e),
+            }
+        } else {
+            tokio::select! {
+                biased;
+                () = &mut shutdown => break,
+                r = states.recv_raw() => match r.context("state subscription")? {
+                    Ok(s) => {
+                        let mut out = Vec::new();
+                        let epoch = wmra_proto::epoch_of(&s);
+                        if ctl.epoch().is_none_or(|e| epoch > e)
+                            && valid::joint_state(&s, ctl.dof()).is_ok()
+                        {
+                            // A new run (or this service's first state): start afresh from the
+                            // planners' history of that run.
+                            out.extend(ctl.begin_epoch(epoch));
+                            node.set_epoch(epoch);
+                            since.clear();
+                            out.extend(load_history(session, &topics, epoch, history_timeout, &mut ctl, true).await?);
+                        }
+                        out.extend(ctl.on_state(&s));
+                        from_states = true;
+                        out
                     }
-                    out.extend(ctl.on_state(&s));
+                    Err(e) => {
+                        from_states = true;
+                        let also = states.take_folded();
+                        vec![Output::Event(wmra_bus::refused(states.key(), &e, e.code()).also(also))]
+                    }
+                },
+                r = plans.recv_raw() => {
+                    match r.context("plan subscription")? {
+                        Ok(r) => ctl.on_plan(&r),
+                        Err(e) => refused_plan(&plans, &e),
+                    }
+                }
+                () = sleep_until(retry_at), if retry_at.is_some() => {
+                    retry_at = None;
+                    match ctl.epoch() {
+                        Some(epoch) => load_history(session, &topics, epoch, history_timeout, &mut ctl, false).await?,
+                        None => Vec::new(),
+                    }
+                }
+                () = sleep_until(overdue_at), if overdue_at.is_some() => {
+                    let now = tokio::time::Instant::now();
+                    let due: Vec<(u64, f64)> = since
+                        .iter()
+                        .filter(|(_, t)| now >= **t + plan_timeout)
+                        .map(|(g, t)| (*g, (now - *t).as_secs_f64()))
+                        .collect();
+                    let mut out = Vec::new();
+                    for (g, waited) in due {
+                        since.remove(&g);
+                        out.extend(ctl.expire(g, waited));
+                    }
                     out
                 }
-                Err(e) => vec![Output::Event(wmra_bus::refused(states.key(), &e, e.code()))],
-            },
-            r = plans.recv_raw() => {
-                match r.context("plan subscription")? {
-                    Ok(r) => ctl.on_plan(&r),
-                    Err(e) => refused_plan(plans.key(), &e),
-                }
-            }
-            () = sleep_until(retry_at), if retry_at.is_some() => {
-                retry_at = None;
-                match ctl.epoch() {
-                    Some(epoch) => load_history(session, &topics, epoch, history_timeout, &mut ctl, false).await?,
-                    None => Vec::new(),
-                }
-            }
-            () = sleep_until(overdue_at), if overdue_at.is_some() => {
-                let now = tokio::time::Instant::now();
-                let due: Vec<(u64, f64)> = since
-                    .iter()
-                    .filter(|(_, t)| now >= **t + plan_timeout)
-                    .map(|(g, t)| (*g, (now - *t).as_secs_f64()))
-                    .collect();
-                let mut out = Vec::new();
-                for (g, waited) in due {
-                    since.remove(&g);
-                    out.extend(ctl.expire(g, waited));
-                }
-                out
             }
         };
+        streak = if from_states { streak + 1 } else { 0 };
         for o in outputs {
             emit(&node, &torque, &ctl, o).await?;
         }
@@ -115,11 +139,18 @@ pub async fn run(
     Ok(())
 }
 
+/// States served in a row before a queued plan goes first.
+const STATE_BUDGET: u32 = 64;
+
 /// A plan payload that failed to decode (malformed, no header, another schema, a wildcard key,
 /// a sender that is not a planner): not addressed to this run, so a refusal Event
-/// (rate-limited) and nothing else — it never ends a goal.
-fn refused_plan(key: &str, e: &wmra_proto::DecodeError) -> Vec<Output> {
-    vec![Output::Event(wmra_bus::refused(key, e, e.code()))]
+/// (rate-limited, standing for those its subscription counted behind it) and nothing else — it
+/// never ends a goal.
+fn refused_plan(plans: &wmra_bus::Sub<v1::PlanResult>, e: &wmra_proto::DecodeError) -> Vec<Output> {
+    let also = plans.take_folded();
+    vec![Output::Event(
+        wmra_bus::refused(plans.key(), e, e.code()).also(also),
+    )]
 }
 
 async fn sleep_until(at: Option<tokio::time::Instant>) {
