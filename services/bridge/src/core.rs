@@ -36,7 +36,7 @@ pub enum Input {
     StateView(valid::StateView),
     /// A torque command already read as the contract's view (an in-process controller's).
     TorqueView(valid::TorqueView),
-    /// A payload on `plan`.
+    /// A payload on `plan/*`.
     Plan(Result<v1::PlanResult, DecodeError>),
     /// A payload on `admission/*`.
     Admission(Result<v1::Admission, DecodeError>),

@@ -1,6 +1,6 @@
 //! `wmra-bridge`: the bus's recorder and its window into Rerun.
 //!
-//! It subscribes to `state`, `torque`, `plan`, `admission/*`, `event` and `clock` (checking
+//! It subscribes to `state`, `torque`, `plan/*`, `admission/*`, `event` and `clock` (checking
 //! each message with `wmra_proto::valid`, and keeping to the run epoch of the first state or
 //! clock status it sees) and
 //! - writes the JSON-lines recording of the run (`--record FILE.jsonl`): one line per plant

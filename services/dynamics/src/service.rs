@@ -1,4 +1,4 @@
-//! The dynamics service on the bus: [`run`] wires the [`Controller`] to `state`, `plan` and
+//! The dynamics service on the bus: [`run`] wires the [`Controller`] to `state`, `plan/*` and
 //! `torque`, times the awaited plans (`plan_timeout`), and loads `plan/history/*` at the first
 //! state of each run epoch.
 

@@ -1,6 +1,6 @@
 //! The planner on the bus: [`Planner`] is the message-driven state (the results published so
 //! far, per run epoch), free of Zenoh so that it is unit-tested; [`run`] wires it to its
-//! `admission/<name>` key, the `plan` topic and the `plan/history/<name>` queryable.
+//! `admission/<name>` key, its own `plan/<name>` key and the `plan/history/<name>` queryable.
 //!
 //! Rules (docs and ARCHITECTURE.md): an Admission is answered once per (epoch, goal); a repeat
 //! of it (the plant re-sent the state) gets the same PlanResult again; the PlanResult carries
@@ -23,9 +23,9 @@ pub const KEPT_EPOCHS: usize = 8;
 /// What the planner wants done after a message.
 #[derive(Debug, Clone)]
 pub enum Output {
-    /// Publish a new result on `plan` (and keep it in the history).
+    /// Publish a new result on `plan/<name>` (and keep it in the history).
     Publish(v1::PlanResult),
-    /// Publish a result again on `plan` (a repeated admission).
+    /// Publish a result again on `plan/<name>` (a repeated admission).
     Repeat(v1::PlanResult),
     /// Publish an Event.
     Event(EventSpec<'static>),
