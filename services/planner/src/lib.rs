@@ -1,8 +1,8 @@
 //! `wmra-planner`: the planner service. It answers each `Admission` addressed to its name (a
 //! goal admitted by the plant, with the state it takes effect at) with a joint trajectory
-//! starting at the admission step, published as a `PlanResult` on its own key `plan/<name>` (or a rejection
-//! naming the joint and bound), and keeps every result of the run in the queryable
-//! `plan/history/<name>` for a restarted dynamics service and a late bridge.
+//! starting at the admission step, published as a `PlanResult` on its own key `plan/<name>`
+//! (or a rejection naming the joint and bound), and keeps every result of the run in the
+//! queryable `plan/history/<name>` for a restarted dynamics service and a late bridge.
 //!
 //! Modules:
 //! - [`mod@plan`]: the pure planning function (IK with the goal's track policy, timing within the
