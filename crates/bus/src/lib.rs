@@ -375,7 +375,7 @@ impl Node {
             match sub.recv_raw().await? {
                 Ok(msg) => return Ok(msg),
                 Err(e) => {
-                    let also = sub.take_folded();
+                    let also = sub.take_folded_like(&e);
                     self.event(refused(&sub.key, &e, e.code()).also(also)).await
                 }
             }
@@ -457,8 +457,8 @@ async fn declare_pub(session: &Session, key: String) -> Result<Publisher<'static
 /// Zenoh hands each sample to a callback that decodes and checks it at once ([`decode_sample`]:
 /// schema, sender, key) and never waits: a message that passes goes into a bounded queue
 /// ([`SUB_CAPACITY`]; beyond it the newest is dropped and counted, [`Sub::overflowed`]); one that
-/// is refused never queues — the first refusal waits in the queue to be reported, those that
-/// come while it waits are only counted ([`Sub::take_folded`]). So garbage on one key, however
+/// is refused never queues — the first refusal of each code waits in the queue to be reported,
+/// those of its code that come while it waits are only counted ([`Sub::take_folded_like`]). So garbage on one key, however
 /// fast it comes, neither fills a queue nor holds Zenoh's reception of every other key.
 pub async fn subscribe<T: Headed + Send + 'static>(
     session: &Session,
@@ -472,15 +472,17 @@ pub async fn subscribe<T: Headed + Send + 'static>(
         .declare_subscriber(key.clone())
         .callback(move |sample: Sample| {
             let msg = decode_sample::<T>(&sample);
-            if msg.is_err() && st.refusal_queued.swap(true, Ordering::AcqRel) {
-                st.folded.fetch_add(1, Ordering::Relaxed);
-                return;
+            let refusal = msg.as_ref().err().map(slot);
+            if let Some(i) = refusal {
+                if st.refusal_queued[i].swap(true, Ordering::AcqRel) {
+                    st.folded[i].fetch_add(1, Ordering::Relaxed);
+                    return;
+                }
             }
-            let refusal = msg.is_err();
             if tx.try_send(msg).is_err() {
-                if refusal {
-                    st.refusal_queued.store(false, Ordering::Release);
-                    st.folded.fetch_add(1, Ordering::Relaxed);
+                if let Some(i) = refusal {
+                    st.refusal_queued[i].store(false, Ordering::Release);
+                    st.folded[i].fetch_add(1, Ordering::Relaxed);
                 } else {
                     // Zenoh's thread has no Node to fold an Event with: the log says it at
                     // the 1st, 2nd, 4th, ... drop.
@@ -506,13 +508,30 @@ pub async fn subscribe<T: Headed + Send + 'static>(
 /// Depth of every subscriber's queue of valid messages (refused ones never queue).
 pub const SUB_CAPACITY: usize = 4096;
 
-/// What a subscriber's callback counts.
+/// The refusal codes a subscriber keeps apart ([`wmra_proto::DecodeError::code`]; the last
+/// slot for any other).
+const REFUSAL_CODES: [&str; 4] = [
+    "decode_error",
+    "schema_mismatch",
+    "foreign_source",
+    "wildcard_key",
+];
+
+fn slot(e: &wmra_proto::DecodeError) -> usize {
+    let code = e.code();
+    REFUSAL_CODES
+        .iter()
+        .position(|c| *c == code)
+        .unwrap_or(REFUSAL_CODES.len())
+}
+
+/// What a subscriber's callback counts, per refusal code.
 #[derive(Debug, Default)]
 struct SubState {
-    /// A refusal waits in the queue to be reported.
-    refusal_queued: AtomicBool,
-    /// Refusals counted but not queued since the last [`Sub::take_folded`].
-    folded: AtomicU64,
+    /// A refusal of this code waits in the queue to be reported.
+    refusal_queued: [AtomicBool; REFUSAL_CODES.len() + 1],
+    /// Refusals of this code counted but not queued since it was last taken.
+    folded: [AtomicU64; REFUSAL_CODES.len() + 1],
     /// Valid messages dropped because the queue was full.
     overflowed: AtomicU64,
 }
@@ -535,8 +554,8 @@ pub struct EventSpec<'a> {
     /// A refusal of a received message, rate-limited per group (its code, or its code and the
     /// key it came on): [`Node::event`].
     pub fold: Option<String>,
-    /// Refusals of the same kind this one stands for besides itself (counted where they came
-    /// in, not published one by one).
+    /// Refusals this one stands for besides itself: those of its code its subscription
+    /// counted while it waited to be reported.
     pub also: u64,
 }
 
@@ -629,13 +648,14 @@ pub struct Sub<T> {
 
 impl<T: Headed> Sub<T> {
     fn taken(&self, msg: Result<T, wmra_proto::DecodeError>) -> Result<T, wmra_proto::DecodeError> {
-        if msg.is_err() {
-            self.state.refusal_queued.store(false, Ordering::Release);
+        if let Err(e) = &msg {
+            self.state.refusal_queued[slot(e)].store(false, Ordering::Release);
         }
         msg
     }
     /// The next payload, decoded and checked; the outer error means the channel closed. A
-    /// refusal stands for itself and the [`Sub::take_folded`] that came after it.
+    /// refusal stands for itself and those of its code counted after it
+    /// ([`Sub::take_folded_like`]).
     pub async fn recv_raw(&self) -> Result<Result<T, wmra_proto::DecodeError>, BusError> {
         let msg = self.rx.recv_async().await.map_err(|_| BusError::Closed {
             key: self.key.clone(),
@@ -646,10 +666,19 @@ impl<T: Headed> Sub<T> {
     pub fn try_recv_raw(&self) -> Option<Result<T, wmra_proto::DecodeError>> {
         self.rx.try_recv().ok().map(|m| self.taken(m))
     }
-    /// Refusals counted (not queued) since the last call: those that came while one waited
-    /// to be reported.
+    /// Refusals counted (not queued) since they were last taken, of every code: those that
+    /// came while one of their code waited to be reported.
     pub fn take_folded(&self) -> u64 {
-        self.state.folded.swap(0, Ordering::Relaxed)
+        self.state
+            .folded
+            .iter()
+            .map(|n| n.swap(0, Ordering::Relaxed))
+            .sum()
+    }
+    /// [`Sub::take_folded`] for the code of `e` only: the refusals the Event of `e` stands for
+    /// besides itself.
+    pub fn take_folded_like(&self, e: &wmra_proto::DecodeError) -> u64 {
+        self.state.folded[slot(e)].swap(0, Ordering::Relaxed)
     }
     /// Valid messages dropped so far because the queue was full.
     pub fn overflowed(&self) -> u64 {

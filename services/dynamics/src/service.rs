@@ -88,7 +88,7 @@ pub async fn run(
                     }
                     Err(e) => {
                         from_states = true;
-                        let also = states.take_folded();
+                        let also = states.take_folded_like(&e);
                         vec![Output::Event(wmra_bus::refused(states.key(), &e, e.code()).also(also))]
                     }
                 },
@@ -147,7 +147,7 @@ const STATE_BUDGET: u32 = 64;
 /// (rate-limited, standing for those its subscription counted behind it) and nothing else — it
 /// never ends a goal.
 fn refused_plan(plans: &wmra_bus::Sub<v1::PlanResult>, e: &wmra_proto::DecodeError) -> Vec<Output> {
-    let also = plans.take_folded();
+    let also = plans.take_folded_like(e);
     vec![Output::Event(
         wmra_bus::refused(plans.key(), e, e.code()).also(also),
     )]

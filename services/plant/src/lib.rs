@@ -326,7 +326,7 @@ fn goal_input(
     plant: &mut Plant,
     g: Result<v1::Goal, wmra_proto::DecodeError>,
 ) -> Vec<core::Output> {
-    let also = if g.is_err() { io.goal.take_folded() } else { 0 };
+    let also = g.as_ref().err().map_or(0, |e| io.goal.take_folded_like(e));
     io.planners.poll();
     let now = Instant::now();
     let mut outs = plant.on(now, Input::Planners(io.planners.alive()));
