@@ -72,24 +72,28 @@ impl Rogue {
     /// The Admission of goal `id` (skipping re-sent ones of earlier goals: the plant repeats
     /// a step's Admissions whenever it re-sends that state).
     async fn admission_of(&self, id: u64) -> v1::Admission {
-        loop {
-            let a = self.admission().await;
-            if a.goal.as_ref().is_some_and(|g| g.id == id) {
-                return a;
+        within(&format!("the Admission of goal {id}"), async {
+            loop {
+                let a = self.node.recv(&self.admissions).await.expect("open");
+                if a.goal.as_ref().is_some_and(|g| g.id == id) {
+                    return a;
+                }
             }
-        }
+        })
+        .await
     }
 
     /// The next Event with `code` whose message contains `needle` (any goal).
     async fn refusal(&self, code: &str, needle: &str) -> v1::Event {
-        loop {
-            let ev = within(code, self.node.recv(&self.events))
-                .await
-                .expect("open");
-            if ev.code == code && ev.message.contains(needle) {
-                return ev;
+        within(&format!("a {code} Event saying {needle:?}"), async {
+            loop {
+                let ev = self.node.recv(&self.events).await.expect("open");
+                if ev.code == code && ev.message.contains(needle) {
+                    return ev;
+                }
             }
-        }
+        })
+        .await
     }
 
     /// The Events during `window`.

@@ -115,10 +115,15 @@ pub fn check_key_sender<T: Headed>(key: &str, msg: &T) -> Result<(), DecodeError
 
 /// True when `source` is `"<role>/<instance>"` with a valid instance name.
 pub fn sent_by(source: &str, role: &str) -> bool {
+    instance_of(source, role).is_some()
+}
+
+/// The instance of a `"<role>/<instance>"` source (a valid name), if `source` is one of `role`.
+pub fn instance_of<'a>(source: &'a str, role: &str) -> Option<&'a str> {
     source
         .strip_prefix(role)
         .and_then(|rest| rest.strip_prefix('/'))
-        .is_some_and(|name| topics::validate_name(name).is_ok())
+        .filter(|name| topics::validate_name(name).is_ok())
 }
 
 /// Why a received payload was refused.

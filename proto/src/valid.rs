@@ -277,10 +277,7 @@ pub fn rejection(field: &str, r: &v1::Rejection) -> Result<(String, String), Fie
 
 /// The planner name of a `planner/<name>` source.
 pub fn planner_of_source(source: &str) -> Option<String> {
-    source
-        .strip_prefix("planner/")
-        .filter(|n| validate_name(n).is_ok())
-        .map(str::to_string)
+    crate::instance_of(source, crate::topics::service::PLANNER).map(str::to_string)
 }
 
 /// A valid TorqueCommand's content.

@@ -102,6 +102,34 @@ pub struct Controller {
     gains: Gains,
 }
 
+/// A PlanResult's source that names no planner.
+const NO_PLANNER: &str = "its header.source names no planner (\"planner/<name>\" expected)";
+
+/// Why a PlanResult for goal `id` at `step` from `planner` is not that goal's, admitted at
+/// `admitted` for `goal_planner` (when known); None when it is.
+fn misaddressed(
+    id: u64,
+    step: u64,
+    planner: Option<&str>,
+    admitted: u64,
+    goal_planner: Option<&str>,
+) -> Option<String> {
+    let Some(planner) = planner else {
+        return Some(NO_PLANNER.to_string());
+    };
+    if step != admitted {
+        return Some(format!(
+            "PlanResult.step = {step}, but goal {id} was admitted at step {admitted}"
+        ));
+    }
+    match goal_planner {
+        Some(p) if p != planner => Some(format!(
+            "it comes from planner {planner:?}, but goal {id} is planned by {p:?}"
+        )),
+        _ => None,
+    }
+}
+
 /// An early PlanResult's goal id, step and planner (it is addressed to its goal when the
 /// goal's admission names that step and planner).
 type EarlyKey = (u64, u64, String);
@@ -256,25 +284,14 @@ impl Controller {
     /// `planner` (its `header.source`) belongs. Only the goal's own planner, answering for the
     /// step the goal was admitted at, speaks for an awaited goal.
     fn address(&self, id: u64, step: u64, planner: Option<&str>) -> Address {
-        let Some(planner) = planner else {
-            return Address::Unaddressed(
-                "its header.source names no planner (\"planner/<name>\" expected)".to_string(),
-            );
-        };
         if let Some(a) = self.awaited.get(&id) {
-            if a.step != step {
-                return Address::Unaddressed(format!(
-                    "PlanResult.step = {step}, but goal {id} was admitted at step {}",
-                    a.step
-                ));
-            }
-            if a.planner != planner {
-                return Address::Unaddressed(format!(
-                    "it comes from planner {planner:?}, but goal {id} is planned by {:?}",
-                    a.planner
-                ));
-            }
-            return Address::Awaited(a.step);
+            return match misaddressed(id, step, planner, a.step, Some(&a.planner)) {
+                Some(why) => Address::Unaddressed(why),
+                None => Address::Awaited(a.step),
+            };
+        }
+        if planner.is_none() {
+            return Address::Unaddressed(NO_PLANNER.to_string());
         }
         if self.seen(step) {
             let there = self.admitted_at.get(&step).cloned().unwrap_or_default();
@@ -353,23 +370,7 @@ impl Controller {
                     .as_ref()
                     .and_then(|h| valid::planner_of_source(&h.source))
             });
-            let other = if known.step != r.step {
-                Some(format!(
-                    "PlanResult.step = {}, but goal {id} was admitted at step {}",
-                    r.step, known.step
-                ))
-            } else {
-                match (first_planner.as_deref(), planner) {
-                    (Some(p), Some(q)) if p != q => Some(format!(
-                        "it comes from planner {q:?}, but goal {id} is planned by {p:?}"
-                    )),
-                    (_, None) => Some(
-                        "its header.source names no planner (\"planner/<name>\" expected)"
-                            .to_string(),
-                    ),
-                    _ => None,
-                }
-            };
+            let other = misaddressed(id, r.step, planner, known.step, first_planner.as_deref());
             if let Some(why) = other {
                 return Self::unaddressed(id, r.step, planner, &why);
             }

@@ -33,7 +33,7 @@ pub enum ClockModeParam {
 pub enum OverrunParam {
     /// End the run, `success=false`, naming the lag and the step.
     Fail,
-    /// Go on in lockstep from that step (deterministic from there, no longer paced), saying so
+    /// Go on in lockstep from that step (deterministic and unpaced from there), saying so
     /// in a `realtime_overrun` Event and in the run's final reason.
     Lockstep,
 }
