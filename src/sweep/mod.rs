@@ -1,6 +1,7 @@
-//! `wmra sweep FILE.toml [--out DIR] [--jobs N] [--records]`: many closed-loop runs from one
-//! file, each run fused ([`wmra_sim::fused`]) and so bit-identical to its own `wmra run`, in
-//! parallel over the cores (rayon), with a table of results and a summary figure.
+//! `wmra sweep FILE.toml [--out DIR] [--jobs N] [--records] [--shard K/N]`: many closed-loop
+//! runs from one file, each run fused ([`wmra_sim::fused`]) and so bit-identical to its own
+//! `wmra run`, in parallel over the cores (rayon), with a table of results and a summary
+//! figure. `wmra sweep merge DIR... --out DIR` joins the shards of one sweep.
 //!
 //! # The file
 //!
@@ -81,33 +82,53 @@
 //! - `runs/<index>.jsonl` with `--records`: each started run's record, byte-identical to
 //!   `wmra run --record` with the same options.
 //!
+//! # Shards: `--shard K/N` and `wmra sweep merge`
+//!
+//! `--shard K/N` runs only the runs whose index i has `i % N == K` (0 ≤ K < N) and writes a
+//! shard folder ([`shard`]: its rows with their global indices, `shard.json` last) instead
+//! of the outputs above; `--records` names each record by its global index. `wmra sweep
+//! merge DIR... --out DIR` checks that the folders are the N shards of one sweep, each once
+//! ([`merge`]), and writes `results.csv`, `summary.png` and `summary.json` with the writers
+//! of the unsharded sweep: the same bytes but for the wall-clock fields. Records stay in the
+//! shards' `runs/` folders. A sweep file named `merge` is given as `./merge`.
+//!
 //! Modules: `spec.rs` the file; `cells.rs` the CSV cells of each kind of value; `exec.rs` one
-//! run and its measurements; `output.rs` the CSV and the figure.
+//! run and its measurements; `output.rs` the CSV and the figure; `shard.rs` the shard rule and
+//! folder; `merge.rs` the merge; `digest.rs` SHA-256.
 
 mod cells;
+mod digest;
 pub mod exec;
+pub mod merge;
 pub mod output;
+pub mod shard;
 pub mod spec;
 
 use std::io::{BufWriter, IsTerminal as _, Write as _};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use exec::{run_one, Row};
+pub use merge::MergeArgs;
+pub use shard::Shard;
 pub use spec::{RunSpec, SpecError, Sweep};
 
 /// `wmra sweep`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct SweepArgs {
+    /// `merge`: join shard folders (instead of running a file).
+    #[command(subcommand)]
+    pub command: Option<SweepCommand>,
     /// The sweep file (TOML: a base table, a grid table and/or run tables; see
     /// examples/sweep.toml).
-    #[arg(value_name = "FILE.toml")]
-    pub file: PathBuf,
+    #[arg(value_name = "FILE.toml", required = true)]
+    pub file: Option<PathBuf>,
     /// Output folder (created if missing): results.csv, summary.png, summary.json, runs/.
     #[arg(long, value_name = "DIR", default_value = "sweep-out")]
     pub out: PathBuf,
@@ -117,10 +138,25 @@ pub struct SweepArgs {
     /// Also write each run's JSONL record to DIR/runs/INDEX.jsonl.
     #[arg(long)]
     pub records: bool,
+    /// Run only shard K of N: the runs whose index i has i % N == K (0 <= K < N); --out
+    /// becomes a shard folder (rows.jsonl, results.csv, summary.json, shard.json) for
+    /// `wmra sweep merge`.
+    #[arg(long, value_name = "K/N", value_parser = Shard::parse)]
+    pub shard: Option<Shard>,
+}
+
+/// The subcommands of `wmra sweep`.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum SweepCommand {
+    /// Join the shard folders of one sweep (each `wmra sweep FILE --shard K/N --out DIR`)
+    /// into results.csv, summary.json and summary.png in --out; refuses missing, doubled or
+    /// foreign shards, naming the runs.
+    Merge(MergeArgs),
 }
 
 /// The end-of-sweep figures (also `summary.json`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Summary {
     /// Runs.
     pub runs: usize,
@@ -182,7 +218,19 @@ fn progress_bar(len: usize) -> ProgressBar {
 pub fn run_all(
     sweep: &Sweep,
     jobs: usize,
-    records: Option<&std::path::Path>,
+    records: Option<&Path>,
+    progress: &ProgressBar,
+) -> anyhow::Result<Vec<Row>> {
+    let all: Vec<&RunSpec> = sweep.runs.iter().collect();
+    run_specs(&all, jobs, records, progress)
+}
+
+/// Run `specs` on `jobs` threads (records into `records` when given, named by each run's
+/// index), in the order given.
+pub fn run_specs(
+    specs: &[&RunSpec],
+    jobs: usize,
+    records: Option<&Path>,
     progress: &ProgressBar,
 ) -> anyhow::Result<Vec<Row>> {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -191,8 +239,7 @@ pub fn run_all(
         .build()
         .context("starting the sweep's threads")?;
     pool.install(|| {
-        sweep
-            .runs
+        specs
             .par_iter()
             .map(|spec| {
                 let started = Instant::now();
@@ -220,34 +267,11 @@ pub fn run_all(
     })
 }
 
-/// `wmra sweep`: load, run, write the outputs, print the summary. Failing runs are rows; an
-/// invalid file or an I/O failure is the error.
-pub fn run(args: &SweepArgs) -> anyhow::Result<Summary> {
-    let sweep = Sweep::load(&args.file).with_context(|| format!("{}", args.file.display()))?;
-    let jobs = match args.jobs {
-        Some(0) => bail!("--jobs 0: must be >= 1"),
-        Some(n) if n > 1024 => bail!("--jobs {n}: must be <= 1024"),
-        Some(n) => n,
-        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-    };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
-    let records = if args.records {
-        let dir = args.out.join("runs");
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        Some(dir)
-    } else {
-        None
-    };
-
-    let pb = progress_bar(sweep.runs.len());
-    let started = Instant::now();
-    let rows = run_all(&sweep, jobs, records.as_deref(), &pb)?;
-    let seconds = started.elapsed().as_secs_f64().max(1e-9);
-    pb.finish_and_clear();
-
+/// The summary of `rows`, run on `jobs` threads in `seconds` of parallel phase.
+pub fn summarize(rows: &[Row], jobs: usize, seconds: f64) -> Summary {
     let succeeded = rows.iter().filter(|r| r.success).count();
     let steps: u64 = rows.iter().filter_map(|r| r.steps).sum();
-    let summary = Summary {
+    Summary {
         runs: rows.len(),
         succeeded,
         failed: rows.len() - succeeded,
@@ -261,34 +285,149 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<Summary> {
         } else {
             0.0
         },
-    };
+    }
+}
 
-    let csv = args.out.join("results.csv");
+/// Write a whole sweep's `results.csv`, `summary.png` (titled after `file`, the sweep file as
+/// given) and `summary.json` into `out`: the one writer of `wmra sweep` and `wmra sweep
+/// merge`. Returns the paths written, for the closing line.
+pub fn write_outputs(
+    out: &Path,
+    file: &str,
+    summary: &Summary,
+    header: &str,
+    dof: usize,
+    params: &[Vec<String>],
+    rows: &[Row],
+) -> anyhow::Result<String> {
+    let csv = out.join("results.csv");
     let f = std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
-    output::write_csv(&mut BufWriter::new(f), &sweep.runs, &sweep.swept, &rows)
+    output::write_table(&mut BufWriter::new(f), header, dof, params.iter().zip(rows))
         .with_context(|| format!("writing {}", csv.display()))?;
-    let png = args.out.join("summary.png");
-    let title = format!(
-        "{}: {} runs, {} failed",
-        args.file.display(),
-        summary.runs,
-        summary.failed
-    );
-    output::write_figure(&png, &title, &rows)
+    let png = out.join("summary.png");
+    let title = format!("{file}: {} runs, {} failed", summary.runs, summary.failed);
+    output::write_figure(&png, &title, rows)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("drawing {}", png.display()))?;
-    let json = args.out.join("summary.json");
-    std::fs::write(&json, serde_json::to_string_pretty(&summary)? + "\n")
+    let json = out.join("summary.json");
+    std::fs::write(&json, serde_json::to_string_pretty(summary)? + "\n")
         .with_context(|| format!("writing {}", json.display()))?;
-    println!("{summary}");
-    println!(
-        "results: {}, {}{}",
+    Ok(format!(
+        "{}, {}, {}",
         csv.display(),
         png.display(),
-        match &records {
-            Some(d) => format!(", records in {}", d.display()),
-            None => String::new(),
+        json.display()
+    ))
+}
+
+/// `wmra sweep`: load, run, write the outputs (or the shard folder), print the summary; or
+/// `wmra sweep merge`. Failing runs are rows; an invalid file or an I/O failure is the error.
+pub fn run(args: &SweepArgs) -> anyhow::Result<Summary> {
+    if let Some(SweepCommand::Merge(m)) = &args.command {
+        return merge::run(m);
+    }
+    let file = args
+        .file
+        .as_deref()
+        .context("a sweep file (FILE.toml) is required")?;
+    let sweep = Sweep::load(file).with_context(|| format!("{}", file.display()))?;
+    let jobs = match args.jobs {
+        Some(0) => bail!("--jobs 0: must be >= 1"),
+        Some(n) if n > 1024 => bail!("--jobs {n}: must be <= 1024"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    std::fs::create_dir_all(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
+    if args.shard.is_some() {
+        // Until this run writes its own, the folder is not a finished shard.
+        shard::clear_manifest(&args.out)?;
+    }
+    let records = if args.records {
+        let dir = args.out.join("runs");
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Some(dir)
+    } else {
+        None
+    };
+
+    let specs: Vec<&RunSpec> = match args.shard {
+        Some(s) => sweep.runs.iter().filter(|r| s.holds(r.index)).collect(),
+        None => sweep.runs.iter().collect(),
+    };
+    let pb = progress_bar(specs.len());
+    let started = Instant::now();
+    let rows = run_specs(&specs, jobs, records.as_deref(), &pb)?;
+    let seconds = started.elapsed().as_secs_f64().max(1e-9);
+    pb.finish_and_clear();
+    let summary = summarize(&rows, jobs, seconds);
+
+    let dof = output::dof_of(&sweep.runs);
+    let header = output::header(&sweep.swept, dof);
+    let params: Vec<Vec<String>> = specs
+        .iter()
+        .map(|s| output::params(s, &sweep.swept))
+        .collect();
+    let records_note = match &records {
+        Some(d) => format!(", records in {}", d.display()),
+        None => String::new(),
+    };
+    match args.shard {
+        None => {
+            let written = write_outputs(
+                &args.out,
+                &file.display().to_string(),
+                &summary,
+                &header,
+                dof,
+                &params,
+                &rows,
+            )?;
+            println!("{summary}");
+            println!("results: {written}{records_note}");
         }
-    );
+        Some(s) => {
+            let id = shard::identity(file, &sweep, header.clone(), dof)?;
+            let rows_path = shard::write_rows(&args.out, &params, &rows)?;
+            let csv = args.out.join("results.csv");
+            let f = std::fs::File::create(&csv)
+                .with_context(|| format!("creating {}", csv.display()))?;
+            output::write_table(
+                &mut BufWriter::new(f),
+                &header,
+                dof,
+                params.iter().zip(&rows),
+            )
+            .with_context(|| format!("writing {}", csv.display()))?;
+            let json = args.out.join("summary.json");
+            std::fs::write(&json, serde_json::to_string_pretty(&summary)? + "\n")
+                .with_context(|| format!("writing {}", json.display()))?;
+            let manifest = shard::Manifest {
+                format: shard::FORMAT.into(),
+                wmra: env!("CARGO_PKG_VERSION").into(),
+                sweep: id,
+                shard: s.index,
+                shards: s.count,
+                rule: shard::RULE.into(),
+                indices: shard::Indices {
+                    from: s.index,
+                    step: s.count,
+                    count: rows.len(),
+                },
+                records: records.is_some(),
+                summary: summary.clone(),
+            };
+            let m = shard::write_manifest(&args.out, &manifest)?;
+            println!("{summary}");
+            println!(
+                "shard {s}: {} of {} runs: {}, {}, {}, {}{records_note}",
+                rows.len(),
+                sweep.runs.len(),
+                rows_path.display(),
+                csv.display(),
+                json.display(),
+                m.display()
+            );
+        }
+    }
     Ok(summary)
 }

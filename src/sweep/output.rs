@@ -68,13 +68,22 @@ pub fn header(swept: &[&str], dof: usize) -> String {
     cols.join(",")
 }
 
+/// The raw cells of the swept keys of one run (merged over `[base]`), before CSV quoting:
+/// what [`line`] writes before the measurements.
+pub fn params(spec: &RunSpec, swept: &[&str]) -> Vec<String> {
+    swept.iter().flat_map(|k| spec.layer.cells(k)).collect()
+}
+
 /// One row: the run's value of each swept key (merged over `[base]`), then its measurements.
 /// The reason is always quoted.
 pub fn line(spec: &RunSpec, swept: &[&str], r: &Row, dof: usize) -> String {
+    row_line(&params(spec, swept), r, dof)
+}
+
+/// One row from the raw cells of its swept keys ([`params`]) and its measurements.
+pub fn row_line(params: &[String], r: &Row, dof: usize) -> String {
     let mut cells = vec![r.index.to_string()];
-    for k in swept {
-        cells.extend(spec.layer.cells(k).iter().map(|c| field(c)));
-    }
+    cells.extend(params.iter().map(|c| field(c)));
     cells.push(r.success.to_string());
     cells.push(format!("\"{}\"", r.reason.replace('"', "\"\"")));
     cells.push(r.steps.map(|s| s.to_string()).unwrap_or_default());
@@ -97,9 +106,28 @@ pub fn write_csv(
     rows: &[Row],
 ) -> std::io::Result<()> {
     let dof = dof_of(runs);
-    writeln!(w, "{}", header(swept, dof))?;
-    for (spec, r) in runs.iter().zip(rows) {
-        writeln!(w, "{}", line(spec, swept, r, dof))?;
+    write_table(
+        w,
+        &header(swept, dof),
+        dof,
+        runs.iter()
+            .zip(rows)
+            .map(|(spec, r)| (params(spec, swept), r)),
+    )
+}
+
+/// Write `results.csv` from its header ([`header`]), the sweep's DOF count ([`dof_of`] of all
+/// its runs) and each row's raw parameter cells ([`params`]) with its measurements, in the
+/// order given: the writer of both `wmra sweep` and `wmra sweep merge`.
+pub fn write_table<'a, P: AsRef<[String]>>(
+    w: &mut dyn Write,
+    header: &str,
+    dof: usize,
+    rows: impl IntoIterator<Item = (P, &'a Row)>,
+) -> std::io::Result<()> {
+    writeln!(w, "{header}")?;
+    for (params, r) in rows {
+        writeln!(w, "{}", row_line(params.as_ref(), r, dof))?;
     }
     w.flush()
 }
