@@ -446,6 +446,7 @@ pub fn run(args: &MergeArgs) -> anyhow::Result<Summary> {
         }
     }
     let merged = gather(&args.dirs)?;
+    let read = started.elapsed().as_secs_f64();
     let summary = super::summarize(&merged.rows, merged.jobs, merged.seconds);
     std::fs::create_dir_all(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
     let id = &merged.manifest.sweep;
@@ -459,11 +460,11 @@ pub fn run(args: &MergeArgs) -> anyhow::Result<Summary> {
         &merged.rows,
     )?;
     println!("{summary}");
+    let all = started.elapsed().as_secs_f64();
     println!(
-        "merged {} shards in {:.3} s: {}",
+        "merged {} shards in {all:.3} s (reading and checking {read:.3} s, writing {:.3} s): {written}",
         merged.manifest.shards,
-        started.elapsed().as_secs_f64(),
-        written
+        all - read,
     );
     Ok(summary)
 }

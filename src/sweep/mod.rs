@@ -291,18 +291,18 @@ pub fn summarize(rows: &[Row], jobs: usize, seconds: f64) -> Summary {
 /// Write a whole sweep's `results.csv`, `summary.png` (titled after `file`, the sweep file as
 /// given) and `summary.json` into `out`: the one writer of `wmra sweep` and `wmra sweep
 /// merge`. Returns the paths written, for the closing line.
-pub fn write_outputs(
+pub fn write_outputs<P: AsRef<[String]>>(
     out: &Path,
     file: &str,
     summary: &Summary,
     header: &str,
     dof: usize,
-    params: &[Vec<String>],
+    params: impl IntoIterator<Item = P>,
     rows: &[Row],
 ) -> anyhow::Result<String> {
     let csv = out.join("results.csv");
     let f = std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
-    output::write_table(&mut BufWriter::new(f), header, dof, params.iter().zip(rows))
+    output::write_table(&mut BufWriter::new(f), header, dof, params.into_iter().zip(rows))
         .with_context(|| format!("writing {}", csv.display()))?;
     let png = out.join("summary.png");
     let title = format!("{file}: {} runs, {} failed", summary.runs, summary.failed);
@@ -363,10 +363,7 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<Summary> {
 
     let dof = output::dof_of(&sweep.runs);
     let header = output::header(&sweep.swept, dof);
-    let params: Vec<Vec<String>> = specs
-        .iter()
-        .map(|s| output::params(s, &sweep.swept))
-        .collect();
+    let params = || specs.iter().map(|s| output::params(s, &sweep.swept));
     let records_note = match &records {
         Some(d) => format!(", records in {}", d.display()),
         None => String::new(),
@@ -379,7 +376,7 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<Summary> {
                 &summary,
                 &header,
                 dof,
-                &params,
+                params(),
                 &rows,
             )?;
             println!("{summary}");
@@ -387,6 +384,7 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<Summary> {
         }
         Some(s) => {
             let id = shard::identity(file, &sweep, header.clone(), dof)?;
+            let params: Vec<Vec<String>> = params().collect();
             let rows_path = shard::write_rows(&args.out, &params, &rows)?;
             let csv = args.out.join("results.csv");
             let f = std::fs::File::create(&csv)
