@@ -112,6 +112,24 @@ pub enum PkiWhat {
 }
 
 /// Run a parsed command line. Returns the process exit code.
+/// The plant's last line: how the run ended, and the step that took longest in wall time
+/// (`longest step K: S s wall`), so that a stalled peer or recorder shows.
+pub fn plant_summary(o: &wmra_plant::Outcome) -> String {
+    let mut s = format!(
+        "plant: {} at step {} (t = {:.6} s)",
+        if o.success { "finished" } else { "FAILED" },
+        o.last_step,
+        o.t
+    );
+    if let Some((k, wall)) = o.longest_step {
+        s.push_str(&format!("; longest step {k}: {wall:.6} s wall"));
+    }
+    if let (Some(rtf), Some(lag)) = (o.realtime_factor, o.max_lag) {
+        s.push_str(&format!("; real-time factor {rtf:.4}, max lag {lag:.4} s"));
+    }
+    s
+}
+
 pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
     match cli.command {
         Command::Run(args) => crate::run_cmd::run(&args).await,
@@ -120,6 +138,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         Command::Bench { what } => crate::bench_cmd::run(what, cli.worker_threads).await,
         Command::Plant(args) => {
             let out = wmra_plant::main(args).await?;
+            println!("{}", plant_summary(&out));
             if out.success {
                 Ok(0)
             } else {

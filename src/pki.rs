@@ -148,12 +148,13 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
         },
         one(
             "plant",
-            "Only the plant owns sim time and the arm's state: it alone publishes states, \
-             admissions of goals and the clock, serves its step history (what a recorder \
-             missed), and holds its liveliness token.",
+            "Only the plant owns sim time and the arm's state: it alone publishes states \
+             (and the recorder's copy), admissions of goals and the clock, serves its step \
+             history (what a recorder missed), and holds its liveliness token.",
             vec!["put", "liveliness_token", "declare_queryable", "reply"],
             &[
                 "wmra/*/state",
+                "wmra/*/record/state",
                 "wmra/*/state/history",
                 "wmra/*/admission/*",
                 "wmra/*/clock",
@@ -163,10 +164,14 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
         ),
         one(
             "dynamics",
-            "Only the dynamics service puts torques: a torque from anyone else would move the \
-             arm.",
+            "Only the dynamics service puts torques (and the recorder's copy): a torque from \
+             anyone else would move the arm.",
             vec!["put", "liveliness_token"],
-            &["wmra/*/torque", "wmra/*/alive/dynamics/*"],
+            &[
+                "wmra/*/torque",
+                "wmra/*/record/torque",
+                "wmra/*/alive/dynamics/*",
+            ],
             Identity::Dynamics,
         ),
     ];
@@ -295,7 +300,60 @@ pub fn router_config(pki_dir: &Path, listen: &str, planners: &[String]) -> Strin
             subjects.join(", ")
         );
     }
-    s.push_str("    ],\n  },\n}\n");
+    s.push_str("    ],\n  },\n");
+    s.push_str(&flood_limits());
+    s.push_str("}\n");
+    s
+}
+
+/// Ingress rate limits per connection ([`FLOOD_LIMITS`]) as Zenoh's downsampling interceptor:
+/// each key's puts from one connection closer together than 1/rate are dropped at the router
+/// (logged once by the router: "Some message(s) have been dropped by the downsampling
+/// interceptor").
+pub const FLOOD_LIMITS: [(&str, f64, &str); 4] = [
+    (
+        "wmra/*/event",
+        wmra_bus::ROUTER_EVENT_HZ,
+        "Events: every node spaces its process's Events 10 ms apart (at most 100/s).",
+    ),
+    (
+        "wmra/*/goal",
+        FLOOD_GOAL_HZ,
+        "Goals: a client sends one and waits for its admission; faster than this is a flood.",
+    ),
+    (
+        "wmra/*/plan/*",
+        FLOOD_GOAL_HZ,
+        "Plans: a planner answers each admitted goal once.",
+    ),
+    (
+        "wmra/*/control",
+        FLOOD_GOAL_HZ,
+        "Clock commands (start, pause, step, stop) from operators.",
+    ),
+];
+
+/// The rate of goals (and of clock commands) per connection above which the router drops
+/// them, Hz.
+pub const FLOOD_GOAL_HZ: f64 = 200.0;
+
+fn flood_limits() -> String {
+    let mut s = String::new();
+    s.push_str(
+        "  // Flood limits per connection (Zenoh's downsampling: puts on a key closer together than\n  \
+         // 1/freq are dropped at ingress). The control path (state, torque, their record copies,\n  \
+         // admissions, the clock) is not limited: it runs at the lockstep's rate, and only its one\n  \
+         // producer may put there (access_control).\n",
+    );
+    s.push_str("  downsampling: [\n    {\n      id: \"flood-limits\",\n      messages: [\"put\"],\n      flows: [\"ingress\"],\n      rules: [\n");
+    for (key, hz, why) in FLOOD_LIMITS {
+        let _ = writeln!(
+            s,
+            "        // {why}\n        {{ key_expr: {}, freq: {hz:.1} }},",
+            json(key)
+        );
+    }
+    s.push_str("      ],\n    },\n  ],\n");
     s
 }
 

@@ -123,6 +123,9 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         topics.control(),
         topics.clock(),
         topics.admission("default"),
+        // The bridge's copies of the control path.
+        topics.record_state(),
+        topics.record_torque(),
     ];
     let mut pubs = Vec::new();
     for k in &keys {
@@ -134,7 +137,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             .await
             .expect("put");
     }
-    let wrong: [Vec<u8>; 7] = [
+    let wrong: [Vec<u8>; 9] = [
         wrong_schema::<v1::Goal>(|m| m.header = bad_header()),
         wrong_schema::<v1::PlanResult>(|m| m.header = bad_header()),
         wrong_schema::<v1::JointState>(|m| m.header = bad_header()),
@@ -142,6 +145,8 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
         wrong_schema::<v1::ClockControl>(|m| m.header = bad_header()),
         wrong_schema::<v1::ClockStatus>(|m| m.header = bad_header()),
         wrong_schema::<v1::Admission>(|m| m.header = bad_header()),
+        wrong_schema::<v1::JointState>(|m| m.header = bad_header()),
+        wrong_schema::<v1::TorqueCommand>(|m| m.header = bad_header()),
     ];
     for (p, bytes) in pubs.iter().zip(wrong) {
         p.put_bytes(bytes).await.expect("put");

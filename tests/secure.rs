@@ -477,3 +477,230 @@ fn a_client_started_without_a_router_exits_naming_the_endpoint() {
         .expect("wmra goal");
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--connect-timeout"));
 }
+
+/// `wmra ARGS` as a process logging into `dir/name.log`, with `RUST_LOG` = `log`.
+fn spawn(dir: &Path, name: &str, args: &[String], log: &str) -> common::Proc {
+    let f = std::fs::File::create(dir.join(format!("{name}.log"))).expect("log");
+    let child = common::wmra()
+        .args(args)
+        .env("RUST_LOG", log)
+        .stdin(std::process::Stdio::null())
+        .stdout(f.try_clone().expect("log"))
+        .stderr(f)
+        .spawn()
+        .expect("spawn wmra");
+    common::Proc {
+        name: name.to_string(),
+        child,
+    }
+}
+
+/// A compromised certificate floods Events: a storm client holding a real identity (the
+/// `torque` planner's) publishes Events (random bytes, wrong schemas, Events of every severity
+/// in every service's name) as fast as it can on a secured deployment — router, the four
+/// services and the operator's goal as processes over mutual TLS — for the whole run. The
+/// router's downsampling (written by `wmra pki init`) lets at most
+/// [`wmra_bus::ROUTER_EVENT_HZ`] Events a second through from that connection and says so in
+/// its log; the run's own Events (each process spaces its own 10 ms apart) all pass: the goal
+/// is admitted and done, and the record is the fused run's bit for bit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is_undisturbed() {
+    const GOAL: &str = "0.20,0.30,0.25";
+    let dir = pki("secure-flood");
+    let ep = tls_endpoint();
+    let run = "flood";
+    let reference = dir.join("fused.jsonl");
+    let out = common::wmra()
+        .args([
+            "run",
+            "--fused",
+            "--goal",
+            GOAL,
+            "--duration",
+            "1",
+            "--record",
+        ])
+        .arg(&reference)
+        .output()
+        .expect("wmra run --fused");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    let cfg = |id: &str| dir.join(format!("{id}.json5")).display().to_string();
+    let client = |id: &str| s(&["--config", &cfg(id), "-e", &ep, "--run", run]);
+    let quiet = "info,zenoh=warn";
+    let mut router = spawn(
+        &dir,
+        "router",
+        &[s(&["router", "--config", &cfg("router"), "-l", &ep])].concat(),
+        // Every message the interceptor drops, one trace line each: the router's counter.
+        "info,zenoh=warn,zenoh::net::routing::interceptor::downsampling=trace",
+    );
+    let record = dir.join("flood.jsonl");
+    let mut services = vec![
+        spawn(
+            &dir,
+            "planner",
+            &[s(&["planner"]), client("planner-default")].concat(),
+            quiet,
+        ),
+        spawn(
+            &dir,
+            "dynamics",
+            &[s(&["dynamics"]), client("dynamics")].concat(),
+            quiet,
+        ),
+        spawn(
+            &dir,
+            "bridge",
+            &[
+                s(&["bridge", "--record", &record.display().to_string()]),
+                client("bridge"),
+            ]
+            .concat(),
+            quiet,
+        ),
+        spawn(
+            &dir,
+            "plant",
+            &[s(&["plant"]), client("plant"), s(&common::PLANT_ONE_GOAL)].concat(),
+            quiet,
+        ),
+    ];
+
+    // The flooder and a listener on the Events, each with its own identity.
+    let flooder = open(&dir, "planner-torque", &ep).await;
+    let listener = open(&dir, "operator", &ep).await;
+    let topics = wmra_proto::topics::Topics::new(run).expect("run id");
+    let events = listener
+        .declare_subscriber(topics.event())
+        .await
+        .expect("subscriber");
+    let stop = wmra_harness::storm::StormStop::default();
+    let storm = {
+        let (stop, topics) = (stop.clone(), topics.clone());
+        tokio::spawn(async move {
+            wmra_harness::storm::storm(
+                &flooder,
+                &topics,
+                None,
+                wmra_harness::storm::Kinds::Events,
+                50_000.0,
+                22,
+                stop,
+            )
+            .await
+        })
+    };
+    let counting = tokio::spawn(async move {
+        // From the first Event to the last (2 s without one: the flood is over).
+        let mut n = 0u64;
+        let mut span = None;
+        while let Ok(Ok(_)) =
+            tokio::time::timeout(Duration::from_secs(2), events.recv_async()).await
+        {
+            n += 1;
+            let now = std::time::Instant::now();
+            span = Some((span.map_or(now, |(first, _)| first), now));
+        }
+        (n, span.map_or(Duration::ZERO, |(a, b)| b - a))
+    });
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let mut goal = spawn(
+        &dir,
+        "goal",
+        &[
+            s(&["goal", GOAL]),
+            client("operator"),
+            s(&[
+                "--duration",
+                "1",
+                "--start-time",
+                "0",
+                "--id",
+                "1",
+                "--wait",
+                "60",
+            ]),
+        ]
+        .concat(),
+        quiet,
+    );
+    let st = tokio::task::spawn_blocking(move || {
+        let st = goal.wait_timeout(Duration::from_secs(90));
+        (goal, st)
+    })
+    .await
+    .expect("goal client");
+    assert!(
+        st.1.is_some_and(|s| s.success()),
+        "the goal client failed under the flood: logs in {}",
+        dir.display()
+    );
+    stop.stop();
+    let sent = tokio::time::timeout(Duration::from_secs(10), storm)
+        .await
+        .expect("the storm stops")
+        .expect("no panic")
+        .expect("storm");
+    let (received, window) = tokio::time::timeout(Duration::from_secs(30), counting)
+        .await
+        .expect("the flood ends")
+        .expect("listener");
+    for p in &mut services {
+        let st = p.wait_timeout(Duration::from_secs(30));
+        assert!(
+            st.is_some_and(|s| s.success()),
+            "{} did not exit 0: logs in {}",
+            p.name,
+            dir.display()
+        );
+    }
+    router.kill();
+    let cmp = common::wmra()
+        .arg("diff")
+        .arg(&reference)
+        .arg(&record)
+        .output()
+        .expect("wmra diff");
+    assert!(
+        cmp.status.success(),
+        "the record under the flood differs from the fused run's: {}",
+        String::from_utf8_lossy(&cmp.stdout)
+    );
+    let log = std::fs::read_to_string(dir.join("router.log")).expect("router log");
+    let dropped = log
+        .lines()
+        .filter(|l| l.contains("Message dropped by the downsampling interceptor"))
+        .count() as u64;
+    let rate = sent.sent as f64 / sent.seconds;
+    let through = received as f64 / window.as_secs_f64().max(1.0);
+    eprintln!(
+        "flood: {} Events in {:.1} s ({rate:.0}/s) from planner-torque; the listener got {received} in {:.1} s ({through:.0}/s, the run's own included); the router dropped {dropped}",
+        sent.sent,
+        sent.seconds,
+        window.as_secs_f64(),
+    );
+    assert!(
+        log.contains("Some message(s) have been dropped by the downsampling interceptor"),
+        "the router does not say it dropped the flood: {}",
+        dir.display()
+    );
+    // The flood must be one: at least 4 times what the router lets through.
+    assert!(
+        rate > 4.0 * wmra_bus::ROUTER_EVENT_HZ,
+        "the storm reached only {rate:.0} Events/s"
+    );
+    // What got through: at most the limit, with 10 % for the run's own Events and the
+    // window's edges.
+    assert!(
+        through <= 1.1 * wmra_bus::ROUTER_EVENT_HZ,
+        "{through:.0} Events/s passed the router's limit of {} / s",
+        wmra_bus::ROUTER_EVENT_HZ
+    );
+    assert!(dropped > 0, "the router's trace counts no dropped message");
+}

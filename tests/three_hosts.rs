@@ -295,6 +295,9 @@ fn one_run_with(
     during: impl FnOnce(&Hosts),
 ) {
     let r = s(&["--run", run]);
+    // The goal client's wait: 120 s, and a long motion's sim seconds on top (lockstep runs
+    // across hosts at a few thousand steps per second, dt = 1 ms).
+    let wait = 120 + duration.parse::<f64>().expect("duration in s").ceil() as u64;
     let mut bridge = hosts.spawn(
         2,
         &format!("{tag}-bridge"),
@@ -335,7 +338,7 @@ fn one_run_with(
                 "--id",
                 "1",
                 "--wait",
-                "120",
+                &wait.to_string(),
             ]),
         ]
         .concat(),
@@ -343,7 +346,7 @@ fn one_run_with(
     );
     during(hosts);
     let st = goal
-        .wait_timeout(Duration::from_secs(150))
+        .wait_timeout(Duration::from_secs(wait + 30))
         .expect("the goal client finishes");
     assert!(
         st.success(),
@@ -469,6 +472,107 @@ fn a_recorder_cut_off_mid_run_catches_up_and_its_record_is_complete() {
         },
     );
     assert_same(&reference, &record);
+    let _ = router.child.kill();
+    let _ = router.child.wait();
+}
+
+/// The longest step of a plant's run, from its last line (`longest step K: S s wall`).
+fn longest_step(log: &Path) -> (u64, f64) {
+    let text = std::fs::read_to_string(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    let line = text
+        .lines()
+        .rev()
+        .find_map(|l| l.split("longest step ").nth(1))
+        .unwrap_or_else(|| panic!("no `longest step` in {}", log.display()));
+    let (k, rest) = line.split_once(": ").expect("`K: S s wall`");
+    let s = rest.split(' ').next().expect("seconds");
+    (
+        k.parse().expect("step"),
+        s.parse().expect("seconds as a number"),
+    )
+}
+
+/// The recorder's host is cut off three times for 8 s (under Zenoh's 10 s lease: the session
+/// survives, the router's queue towards it fills) during a long lockstep run. The bridge
+/// reads the droppable copies of the control path (`record/state`, `record/torque`), so the
+/// router drops what it cannot deliver instead of holding up the plant; no step of the run
+/// takes 0.1 s of wall time (with the copies on the control path, a cut held a step up for
+/// Zenoh's 5 s congestion wait), and the bridge fills each gap from `state/history`: its
+/// record is the fused run's.
+#[test]
+fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_complete() {
+    if !root_or_skip() {
+        return;
+    }
+    let dir = scratch("three-hosts-cuts");
+    let hosts = Hosts::new(9).unwrap_or_else(|e| panic!("building three hosts: {e}"));
+    let w = Wiring {
+        tls: None,
+        port: 7447,
+    };
+    // Long enough (at dt = 1 ms) for three cuts of 8 s at this machine's lockstep rate.
+    let duration = "240";
+    let reference = reference_of(&dir, duration);
+    let params = dir.join("plant.toml");
+    // The steps of one cut fit in the history, with room.
+    std::fs::write(&params, "history_steps = 400000\nhistory_linger = 60.0\n").expect("params");
+    let mut router = start_router(&hosts, &w, &dir, "router");
+    let _b = start_b(&hosts, &w, "cuts", &dir);
+    let record = dir.join("cuts.jsonl");
+    let rec = record.clone();
+    let veth = trim(&format!("wo2-{}", hosts.pid));
+    let plant_log = dir.join("cuts-plant.log");
+    let lines = |p: &Path| std::fs::read_to_string(p).map_or(0, |t| t.lines().count());
+    one_run_with(
+        &hosts,
+        &w,
+        "cuts",
+        "cuts",
+        &dir,
+        &record,
+        duration,
+        &["--params", params.to_str().expect("utf8")],
+        |hosts| {
+            let deadline = std::time::Instant::now() + Duration::from_secs(60);
+            while lines(&rec) < 200 {
+                assert!(
+                    std::time::Instant::now() < deadline,
+                    "the record never began"
+                );
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            for cut in 1..=3 {
+                let before = lines(&rec);
+                sh(&["ip", "-n", &hosts.names[2], "link", "set", &veth, "down"]).expect("cut");
+                std::thread::sleep(Duration::from_secs(8));
+                sh(&["ip", "-n", &hosts.names[2], "link", "set", &veth, "up"]).expect("restore");
+                // The bridge catches up on the cut before the next one.
+                let deadline = std::time::Instant::now() + Duration::from_secs(30);
+                while lines(&rec) <= before + 1000 {
+                    assert!(
+                        std::time::Instant::now() < deadline,
+                        "cut {cut}: the record did not go on within 30 s of the link's return"
+                    );
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                let log = std::fs::read_to_string(&plant_log).unwrap_or_default();
+                assert!(
+                    !log.contains("longest step"),
+                    "the run ended before cut {cut} was over: make the motion longer ({})",
+                    dir.display()
+                );
+                std::thread::sleep(Duration::from_secs(2));
+            }
+        },
+    );
+    assert_same(&reference, &record);
+    let (k, wall) = longest_step(&plant_log);
+    eprintln!("three cuts of 8 s: the longest step (step {k}) took {wall:.6} s of wall time");
+    assert!(
+        wall < 0.1,
+        "step {k} took {wall} s of wall time: a cut recorder held up the lockstep (logs in {})",
+        dir.display()
+    );
     let _ = router.child.kill();
     let _ = router.child.wait();
 }

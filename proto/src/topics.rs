@@ -10,9 +10,11 @@
 //! | `wmra/<run>/plan/<name>`         | PlanResult     | planner `<name>` (its own key only: `header.source` = `planner/<name>`) | dynamics, bridge (`plan/*`) |
 //! | `wmra/<run>/plan/history/<name>` | PlanResult*    | planner queryable| dynamics (new epoch, restart), bridge (late join) |
 //! | `wmra/<run>/planners/<name>`     | PlannerInfo    | planner queryable| `wmra planners` (discovery) |
-//! | `wmra/<run>/state`               | JointState     | plant            | dynamics, bridge            |
-//! | `wmra/<run>/state/history`       | StateHistory*  | plant queryable  | bridge (restart, reconnect: what it missed) |
-//! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant, bridge               |
+//! | `wmra/<run>/state`               | JointState     | plant            | dynamics (the lockstep: never dropped) |
+//! | `wmra/<run>/state/history`       | StateHistory*  | plant queryable  | bridge (restart, reconnect, a gap: what it missed) |
+//! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant (never dropped)       |
+//! | `wmra/<run>/record/state`        | JointState     | plant (each state again, droppable) | bridge   |
+//! | `wmra/<run>/record/torque`       | TorqueCommand  | dynamics (each command again, droppable) | bridge |
 //! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra goal`, `wmra run` |
 //! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra goal`, `wmra run` |
 //! | `wmra/<run>/control`             | ClockControl   | operators        | plant                       |
@@ -173,6 +175,16 @@ impl Topics {
     /// Torque commands.
     pub fn torque(&self) -> String {
         self.key("torque")
+    }
+    /// The recorder's copy of every joint state: published under congestion control `Drop`,
+    /// so a recorder that is slow or cut off never holds up the step (it fills any gap from
+    /// [`Topics::state_history`]).
+    pub fn record_state(&self) -> String {
+        self.key("record/state")
+    }
+    /// The recorder's copy of every torque command (droppable, as [`Topics::record_state`]).
+    pub fn record_torque(&self) -> String {
+        self.key("record/torque")
     }
     /// Events.
     pub fn event(&self) -> String {

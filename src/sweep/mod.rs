@@ -302,8 +302,13 @@ pub fn write_outputs<P: AsRef<[String]>>(
 ) -> anyhow::Result<String> {
     let csv = out.join("results.csv");
     let f = std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
-    output::write_table(&mut BufWriter::new(f), header, dof, params.into_iter().zip(rows))
-        .with_context(|| format!("writing {}", csv.display()))?;
+    output::write_table(
+        &mut BufWriter::new(f),
+        header,
+        dof,
+        params.into_iter().zip(rows),
+    )
+    .with_context(|| format!("writing {}", csv.display()))?;
     let png = out.join("summary.png");
     let title = format!("{file}: {} runs, {} failed", summary.runs, summary.failed);
     output::write_figure(&png, &title, rows)

@@ -5,6 +5,11 @@
 //! the next carrying how many were folded in meanwhile. So a
 //! storm of bad messages costs a counter increment each, never a log line and a network
 //! message each, and can never hold the step loop behind a backed-up Event stream.
+//!
+//! The Events of one process go out at least [`SPACING`] apart (at most 100 a second, all
+//! nodes together): the secured deployment's router lets each connection put on `event` at
+//! most [`ROUTER_EVENT_HZ`] times a second, and a legitimate stream stays below it even when
+//! the network delays one Event and delivers it together with the next.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -24,6 +29,31 @@ pub const WINDOW: Duration = Duration::from_secs(1);
 /// Events waiting for the sender task at most; past it a new Event is dropped and counted
 /// (logged once per [`WINDOW`]): the step loop never waits for the network.
 pub const QUEUE_CAP: usize = 4096;
+
+/// The least time between two Events this process sends ([`spaced`]).
+pub const SPACING: Duration = Duration::from_millis(10);
+
+/// The rate of Events per connection above which the secured deployment's router drops them
+/// (Zenoh's downsampling interceptor, written by `wmra pki init`): a minimum interval of
+/// 2 ms, 5 times under [`SPACING`], so only a delay of more than 8 ms between two Events
+/// could bring a legitimate pair within it.
+pub const ROUTER_EVENT_HZ: f64 = 500.0;
+
+/// When this process last sent an Event (or is due to).
+static LAST_SENT: Mutex<Option<Instant>> = Mutex::new(None);
+
+/// How long to wait before the next Event may go out, and the slot taken for it.
+fn spaced() -> Duration {
+    let now = Instant::now();
+    let mut last = LAST_SENT.lock().unwrap_or_else(|p| p.into_inner());
+    let at = last.map_or(now, |t| (t + SPACING).max(now));
+    *last = Some(at);
+    at - now
+}
+
+/// Past this, [`Events::flush_all`] gives up spacing the Events still queued (a node going
+/// away does not wait longer for its last Events).
+const FLUSH_BUDGET: Duration = Duration::from_secs(1);
 
 /// The node's Event publisher: reliable (a refusal or a `goal_admitted` that reaches the
 /// network is delivered even through a congested link), below the control path. Only the
@@ -179,6 +209,11 @@ impl Events {
     }
 
     fn send_now(&self, e: &v1::Event) {
+        std::thread::sleep(spaced());
+        self.put_blocking(e);
+    }
+
+    fn put_blocking(&self, e: &v1::Event) {
         if let Err(err) = self.publisher.put(wmra_proto::encode(e)).wait() {
             tracing::warn!("event not published: {err}");
         }
@@ -193,6 +228,7 @@ impl Events {
                 .unwrap_or_else(|p| p.into_inner())
                 .pop_front();
             let Some(e) = next else { break };
+            tokio::time::sleep(spaced()).await;
             if let Err(err) = self.publisher.put(wmra_proto::encode(&e)).await {
                 tracing::warn!("event not published: {err}");
             }
@@ -234,12 +270,28 @@ impl Events {
             .unwrap_or_else(|p| p.into_inner())
             .drain(..)
             .collect();
-        for e in &queued {
-            self.send_now(e);
+        let due = self.due(true);
+        for e in &due {
+            self.log(e);
         }
-        for e in self.due(true) {
-            self.log(&e);
-            self.send_now(&e);
+        let until = Instant::now() + FLUSH_BUDGET;
+        let all: Vec<&v1::Event> = queued.iter().chain(&due).collect();
+        let mut unsent = 0usize;
+        for (i, e) in all.iter().enumerate() {
+            let wait = spaced();
+            if Instant::now() + wait > until {
+                unsent = all.len() - i;
+                break;
+            }
+            std::thread::sleep(wait);
+            self.put_blocking(e);
+        }
+        if unsent > 0 {
+            tracing::warn!(
+                "{unsent} Event(s) not sent: the node went away with more queued than {} s of Events at one per {} ms",
+                FLUSH_BUDGET.as_secs_f64(),
+                SPACING.as_millis()
+            );
         }
     }
 }

@@ -13,6 +13,7 @@
 //!   `serve` main, one refusal Event.
 
 mod events;
+pub use events::{ROUTER_EVENT_HZ, SPACING as EVENT_SPACING};
 pub mod kit;
 
 pub use kit::{refused, serve, ParamsError, ServiceArgs, ServiceConfig, ServiceParams};
@@ -356,8 +357,25 @@ impl Node {
         })
     }
 
-    /// Publish an Event and log it with `tracing`. Never waits on the network: Events are
-    /// dropped under congestion, at [`EVENT_PRIORITY`], below the control path. A refusal
+    /// A publisher for a recorder's copy of the control path ([`Topics::record_state`],
+    /// [`Topics::record_torque`]): congestion control `Drop` at [`RECORD_PRIORITY`], batched.
+    /// A subscriber that is slow or cut off loses messages instead of holding up the
+    /// publisher — and with it, at a router, every other message from this session.
+    pub async fn record_publisher(&self, key: String) -> Result<Pub, BusError> {
+        let inner = self
+            .session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Drop)
+            .priority(RECORD_PRIORITY)
+            .express(false)
+            .await
+            .map_err(zerr(|| format!("declare publisher {key}")))?;
+        Ok(Pub { inner })
+    }
+
+    /// Publish an Event and log it with `tracing`. Never waits on the network: Events go
+    /// to a bounded queue served by the node's sender task, at [`EVENT_PRIORITY`], below the
+    /// control path. A refusal
     /// ([`EventSpec::refusal`], [`refused`]) is rate-limited per code (and per key, for a
     /// payload refused on a key): at most one a second is published and
     /// logged, the next one carrying how many were folded in meanwhile (`[+N folded]`,
@@ -441,6 +459,11 @@ pub const CONTROL_PRIORITY: Priority = Priority::InteractiveHigh;
 
 /// Priority of Events: below the control path and below the default.
 pub const EVENT_PRIORITY: Priority = Priority::DataLow;
+
+/// Priority of the recorder's droppable copies ([`Node::record_publisher`]): a queue of its
+/// own (Zenoh's default, `Data`, carries query replies), so its congestion (a recorder cut
+/// off) never marks another queue congested.
+pub const RECORD_PRIORITY: Priority = Priority::DataHigh;
 
 async fn declare_pub(session: &Session, key: String) -> Result<Publisher<'static>, BusError> {
     session
@@ -849,11 +872,14 @@ impl Liveness {
     }
 }
 
-/// Start `tracing` output on stderr, filtered by `RUST_LOG` (default `info`, Zenoh at `warn`).
+/// Start `tracing` output on stderr, filtered by `RUST_LOG` (default `info`, Zenoh at `warn`
+/// but for a router's flood limits: the downsampling interceptor's one line when it first
+/// drops a message).
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new(
-            "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error",
+            "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error,\
+             zenoh::net::routing::interceptor::downsampling=info",
         )
     });
     // A second init (tests, embedded runs) is harmless: keep the first subscriber.

@@ -324,6 +324,10 @@ pub async fn storm(
         declare(topics.clock()).await?,
         declare(topics.control()).await?,
     ];
+    // The recorder's copies of the control path: under `All`, half the bad states and torques
+    // go there.
+    let record_state = declare(topics.record_state()).await?;
+    let record_torque = declare(topics.record_torque()).await?;
     let torques = session
         .declare_subscriber(topics.torque())
         .with(zenoh::handlers::RingChannel::new(1))
@@ -385,6 +389,11 @@ pub async fn storm(
                     (&torque, bad_torque(&mut rng, latest.as_ref()))
                 }
                 k => (&others[k - 2], bad_other(&mut rng, k - 2)),
+            };
+            let publ = match which {
+                1 if kinds == Kinds::All && rng.random_bool(0.5) => &record_torque,
+                4 if kinds == Kinds::All && rng.random_bool(0.5) => &record_state,
+                _ => publ,
             };
             publ.put(bytes)
                 .await

@@ -254,7 +254,7 @@ impl<W: Write> Core<W> {
             }
             Input::State(Ok(s)) => {
                 self.idle_at = now + self.timing.idle;
-                let key = self.topics.state();
+                let key = self.topics.record_state();
                 self.on_state(&key, s, out)?;
                 self.extend(now);
             }
@@ -291,8 +291,8 @@ impl<W: Write> Core<W> {
             },
             Input::Event(Ok(ev)) => self.on_event(ev, out),
             Input::Clock(Ok(c)) => self.on_clock(now, c, out)?,
-            Input::State(Err(e)) => self.refuse_decode(&self.topics.state(), &e, out),
-            Input::Torque(Err(e)) => self.refuse_decode(&self.topics.torque(), &e, out),
+            Input::State(Err(e)) => self.refuse_decode(&self.topics.record_state(), &e, out),
+            Input::Torque(Err(e)) => self.refuse_decode(&self.topics.record_torque(), &e, out),
             Input::Plan(Err(e)) => self.refuse_decode(&self.topics.plan_all(), &e, out),
             Input::Admission(Err(e)) => self.refuse_decode(&self.topics.admission_all(), &e, out),
             Input::Event(Err(e)) => self.refuse_decode(&self.topics.event(), &e, out),
@@ -568,7 +568,7 @@ impl<W: Write> Core<W> {
             Ok(v) => v,
             Err(e) => {
                 // The plant refuses it too, and its next state's applied_tau fills the step.
-                let key = self.topics.torque();
+                let key = self.topics.record_torque();
                 self.refuse(
                     &key,
                     format!("TorqueCommand {}: {e}", c.step),

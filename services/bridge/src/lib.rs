@@ -1,6 +1,8 @@
 //! `wmra-bridge`: the bus's recorder and its window into Rerun.
 //!
-//! It subscribes to `state`, `torque`, `plan/*`, `admission/*`, `event` and `clock` (checking
+//! It subscribes to `record/state`, `record/torque` (the droppable copies of the control path:
+//! a bridge that is slow or cut off loses messages there, never holds up the lockstep, and
+//! fills the gap from `state/history`), `plan/*`, `admission/*`, `event` and `clock` (checking
 //! each message with `wmra_proto::valid`, and keeping to the run epoch of the first state or
 //! clock status it sees) and
 //! - writes the JSON-lines recording of the run (`--record FILE.jsonl`): one line per plant
@@ -198,8 +200,8 @@ pub async fn run(
     };
     let builder = Node::join(session, topics.clone(), service::BRIDGE, &cfg.instance).await?;
     let subs = Subs {
-        state: builder.subscriber(topics.state()).await?,
-        torque: builder.subscriber(topics.torque()).await?,
+        state: builder.subscriber(topics.record_state()).await?,
+        torque: builder.subscriber(topics.record_torque()).await?,
         plan: builder.subscriber(topics.plan_all()).await?,
         admission: builder.subscriber(topics.admission_all()).await?,
         event: builder.subscriber(topics.event()).await?,

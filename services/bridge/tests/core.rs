@@ -150,7 +150,11 @@ fn another_epoch_is_left_out_and_garbage_refused_naming_the_key() {
     let Some(Output::Event(e)) = out.first() else {
         panic!("a refusal: {out:?}")
     };
-    assert!(e.message.contains("wmra/core/state"), "{}", e.message);
+    assert!(
+        e.message.contains("wmra/core/record/state"),
+        "{}",
+        e.message
+    );
     assert_eq!(c.counts().refused, 1);
 }
 

@@ -22,8 +22,8 @@ async fn garbage_on_every_topic_becomes_events() {
     let h = rig.start(cfg, None).await;
 
     let pubs = [
-        (&rig.state, rig.topics.state()),
-        (&rig.torque, rig.topics.torque()),
+        (&rig.state, rig.topics.record_state()),
+        (&rig.torque, rig.topics.record_torque()),
         // The bridge reads every planner's results and admissions through one wildcard
         // subscription each.
         (&rig.plan, rig.topics.plan_all()),

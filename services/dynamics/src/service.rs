@@ -33,7 +33,10 @@ pub async fn run(
         .subscriber::<v1::PlanResult>(topics.plan_all())
         .await?;
     let node = builder.announce().await?;
-    let torque = node.publisher(topics.torque()).await?;
+    let torque = Torques {
+        control: node.publisher(topics.torque()).await?,
+        record: node.record_publisher(topics.record_torque()).await?,
+    };
     let mut ctl = Controller::new(cfg);
     tracing::info!(dynamics = %instance, run = topics.run(), "dynamics ready");
 
@@ -160,14 +163,20 @@ async fn sleep_until(at: Option<tokio::time::Instant>) {
     }
 }
 
-async fn emit(
-    node: &Node,
-    torque: &wmra_bus::Pub,
-    ctl: &Controller,
-    o: Output,
-) -> anyhow::Result<()> {
+/// Each command goes to the plant on `torque` (never dropped) and to the recorder on
+/// `record/torque` (droppable: a recorder cut off never holds up the lockstep).
+struct Torques {
+    control: wmra_bus::Pub,
+    record: wmra_bus::Pub,
+}
+
+async fn emit(node: &Node, torque: &Torques, ctl: &Controller, o: Output) -> anyhow::Result<()> {
     match o {
-        Output::Publish(cmd) => torque.put(&ctl.message(&cmd)).await?,
+        Output::Publish(cmd) => {
+            let bytes = wmra_proto::encode(&ctl.message(&cmd));
+            torque.control.put_bytes(bytes.clone()).await?;
+            torque.record.put_bytes(bytes).await?;
+        }
         Output::Event(ev) => node.event(ev).await,
     }
     Ok(())

@@ -128,6 +128,10 @@ pub struct Plant {
     last_wall: Option<Instant>,
     max_lag_seen: Duration,
     fell_back: Option<u64>,
+    /// When the current step's state was published, and the longest wall time a step took
+    /// from its state to the next one so far (its step; pauses count).
+    step_began: Option<Instant>,
+    longest_step: Option<(u64, Duration)>,
     /// `max_lag` as a duration.
     max_lag: Duration,
     /// Realtime: the torque held over a step whose command missed its deadline.
@@ -161,6 +165,8 @@ impl Plant {
             last_wall: None,
             max_lag_seen: Duration::ZERO,
             fell_back: None,
+            step_began: None,
+            longest_step: None,
             peer_timeout,
             step_timeout,
             clock,
@@ -332,6 +338,7 @@ impl Plant {
             realtime_factor: self.paced().then(|| self.realtime_factor()).flatten(),
             max_lag: self.paced().then_some(self.max_lag_seen.as_secs_f64()),
             fell_back_at: self.fell_back,
+            longest_step: self.longest_step.map(|(k, d)| (k, d.as_secs_f64())),
             final_state: *clock.state(),
             rejection: if success {
                 None
@@ -838,6 +845,13 @@ impl Plant {
     /// admissions and state, and the wait for its torque.
     fn begin_step(&mut self, now: Instant, out: &mut Vec<Output>) {
         let k = self.clock.step();
+        if let Some(began) = self.step_began {
+            let took = now.saturating_duration_since(began);
+            if self.longest_step.is_none_or(|(_, d)| took > d) {
+                self.longest_step = Some((k.saturating_sub(1), took));
+            }
+        }
+        self.step_began = Some(now);
         if k.is_multiple_of(self.clock.params().checkpoint_every) {
             self.push_checkpoint(out);
         }

@@ -21,6 +21,8 @@ pub(crate) struct Io {
     pub(crate) goal: Sub<v1::Goal>,
     pub(crate) control: Sub<v1::ClockControl>,
     pub(crate) state_pub: Pub,
+    /// The recorder's droppable copy of each state (`record/state`).
+    pub(crate) record_pub: Pub,
     /// One publisher per planner addressed so far (`admission/<planner>`).
     pub(crate) admission_pubs: HashMap<String, Pub>,
     pub(crate) clock_pub: Pub,
@@ -54,7 +56,9 @@ impl Io {
                 }
                 Output::State(view) => {
                     let msg = view.to_message(plant.header().clone(), plant.clock().dof());
-                    self.state_pub.put(&msg).await?
+                    let bytes = wmra_proto::encode(&msg);
+                    self.state_pub.put_bytes(bytes.clone()).await?;
+                    self.record_pub.put_bytes(bytes).await?
                 }
                 Output::Clock(msg) => self.clock_pub.put(&msg).await?,
                 Output::Event(e) => self.node.event(e).await,
@@ -88,7 +92,9 @@ impl Io {
         }
     }
 
-    /// Answer a `state/history` query: the steps from `from=<step>` on, in chunks.
+    /// Answer a `state/history` query: the steps from `from=<step>` on, in chunks. The steps
+    /// are taken here; encoding and sending them is a task of its own, so a recorder catching
+    /// up on many steps does not hold up the step loop.
     pub(crate) async fn answer_history(&self, plant: &Plant, q: Query) {
         let key = self.node.topics().state_history();
         let replies = match crate::history::from_parameter(q.parameters().as_str()) {
@@ -98,19 +104,21 @@ impl Io {
                 .ok_or_else(|| "this plant keeps no step history".to_string()),
             Err(why) => Err(why),
         };
-        match replies {
-            Ok(replies) => {
-                for r in replies {
-                    if let Err(e) = q.reply(key.clone(), wmra_proto::encode(&r)).await {
-                        tracing::warn!("{key}: reply failed: {e}");
+        tokio::spawn(async move {
+            match replies {
+                Ok(replies) => {
+                    for r in replies {
+                        if let Err(e) = q.reply(key.clone(), wmra_proto::encode(&r)).await {
+                            tracing::warn!("{key}: reply failed: {e}");
+                        }
+                    }
+                }
+                Err(why) => {
+                    if let Err(e) = q.reply_err(why).await {
+                        tracing::warn!("{key}: error reply failed: {e}");
                     }
                 }
             }
-            Err(why) => {
-                if let Err(e) = q.reply_err(why).await {
-                    tracing::warn!("{key}: error reply failed: {e}");
-                }
-            }
-        }
+        });
     }
 }

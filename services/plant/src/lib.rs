@@ -72,6 +72,9 @@ pub struct Outcome {
     pub max_lag: Option<f64>,
     /// Realtime mode with `on_overrun = "lockstep"`: the step it fell back to lockstep at.
     pub fell_back_at: Option<u64>,
+    /// The step that took longest in wall time, from its state to the next one, and that
+    /// time in s (a pause counts; what a stalled peer or recorder cost the run).
+    pub longest_step: Option<(u64, f64)>,
     /// The last state published (slot 4 is 0 at 4 DOF).
     pub final_state: ChainState,
     /// When the run ended because the latest goal was rejected: its `(code, reason)`.
@@ -143,6 +146,7 @@ pub async fn run(
     let node = builder.announce().await?;
     node.set_epoch(epoch);
     let state_pub = node.publisher(topics.state()).await?;
+    let record_pub = node.record_publisher(topics.record_state()).await?;
     let clock_pub = node.publisher(topics.clock()).await?;
     let dynamics = Liveness::watch(session, topics.alive_any(service::DYNAMICS)).await?;
     let planners = Liveness::watch(session, topics.alive_any(service::PLANNER)).await?;
@@ -152,6 +156,7 @@ pub async fn run(
         goal,
         control,
         state_pub,
+        record_pub,
         admission_pubs: HashMap::new(),
         clock_pub,
         dynamics,

@@ -83,9 +83,12 @@ impl Rig {
                 .expect("announce")
         })
         .await;
-        let state = plant.publisher(topics.state()).await.expect("pub");
+        let state = plant.publisher(topics.record_state()).await.expect("pub");
         let clock = plant.publisher(topics.clock()).await.expect("pub");
-        let torque = dynamics.publisher(topics.torque()).await.expect("pub");
+        let torque = dynamics
+            .publisher(topics.record_torque())
+            .await
+            .expect("pub");
         let plan = dynamics
             .publisher(topics.plan("default"))
             .await
