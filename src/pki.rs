@@ -134,23 +134,14 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
             ],
             flow: "egress",
             keys: vec!["wmra/**".into()],
-            subjects: clients.clone(),
-        },
-        Rule {
-            id: "events".into(),
-            reason: "Every service reports refusals and progress as Events; no service moves \
-                     the arm on an Event."
-                .into(),
-            messages: vec!["put"],
-            flow: "ingress",
-            keys: vec!["wmra/*/event".into()],
             subjects: clients,
         },
         one(
             "plant",
             "Only the plant owns sim time and the arm's state: it alone publishes states \
              (and the recorder's copy), admissions of goals and the clock, serves its step \
-             history (what a recorder missed), and holds its liveliness token.",
+             history (what a recorder missed), speaks as the plant on `event/plant` (goal \
+             admissions, refusals, the run's end) and holds its liveliness token.",
             vec!["put", "liveliness_token", "declare_queryable", "reply"],
             &[
                 "wmra/*/state",
@@ -158,6 +149,7 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
                 "wmra/*/state/history",
                 "wmra/*/admission/*",
                 "wmra/*/clock",
+                "wmra/*/event/plant",
                 "wmra/*/alive/plant/*",
             ],
             Identity::Plant,
@@ -165,11 +157,12 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
         one(
             "dynamics",
             "Only the dynamics service puts torques (and the recorder's copy): a torque from \
-             anyone else would move the arm.",
+             anyone else would move the arm. Its Events go on `event/dynamics`.",
             vec!["put", "liveliness_token"],
             &[
                 "wmra/*/torque",
                 "wmra/*/record/torque",
+                "wmra/*/event/dynamics",
                 "wmra/*/alive/dynamics/*",
             ],
             Identity::Dynamics,
@@ -182,7 +175,7 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
             reason: format!(
                 "Planner {name:?} puts plans and serves its own history and description under \
                  its own name only, so it can neither impersonate another planner nor answer \
-                 for it."
+                 for it; its Events go on `event/planner`, never in another role's name."
             ),
             messages: vec!["put", "declare_queryable", "reply", "liveliness_token"],
             flow: "ingress",
@@ -191,23 +184,30 @@ pub fn acl_rules(planners: &[String]) -> Vec<Rule> {
                 format!("wmra/*/plan/history/{name}"),
                 format!("wmra/*/planners/{name}"),
                 format!("wmra/*/alive/planner/{name}"),
+                "wmra/*/event/planner".into(),
             ],
             subjects: vec![who],
         });
     }
     rules.push(one(
         "bridge",
-        "The bridge reads (rule `read`) and reports (rule `events`); it announces itself so \
-         that a plant can wait for its recorder.",
-        vec!["liveliness_token"],
-        &["wmra/*/alive/bridge/*"],
+        "The bridge reads (rule `read`) and reports refusals on `event/bridge`; it announces \
+         itself so that a plant can wait for its recorder.",
+        vec!["put", "liveliness_token"],
+        &["wmra/*/event/bridge", "wmra/*/alive/bridge/*"],
         Identity::Bridge,
     ));
     rules.push(one(
         "operator",
-        "Only an operator sends goals and clock commands (start, pause, step, stop).",
+        "Only an operator sends goals and clock commands (start, pause, step, stop); its \
+         Events go on `event/cli`.",
         vec!["put", "liveliness_token"],
-        &["wmra/*/goal", "wmra/*/control", "wmra/*/alive/cli/*"],
+        &[
+            "wmra/*/goal",
+            "wmra/*/control",
+            "wmra/*/event/cli",
+            "wmra/*/alive/cli/*",
+        ],
         Identity::Operator,
     ));
     rules
@@ -312,7 +312,7 @@ pub fn router_config(pki_dir: &Path, listen: &str, planners: &[String]) -> Strin
 /// interceptor").
 pub const FLOOD_LIMITS: [(&str, f64, &str); 4] = [
     (
-        "wmra/*/event",
+        "wmra/*/event/*",
         wmra_bus::ROUTER_EVENT_HZ,
         "Events: every node spaces its process's Events 10 ms apart (at most 100/s).",
     ),

@@ -140,10 +140,29 @@ async fn the_router_lets_each_identity_put_only_its_own_topics() {
         delivered(&planner, &dynamics, "wmra/sec/plan/default").await,
         "planner default → plan/default"
     );
-    assert!(
-        delivered(&bridge, &operator, "wmra/sec/event").await,
-        "events from anyone"
-    );
+    // Events: each identity on its own role's key, and on no other (heard by another
+    // session: a session hears its own puts locally).
+    for (who, s, role) in [
+        ("plant", &plant, "plant"),
+        ("dynamics", &dynamics, "dynamics"),
+        ("planner", &planner, "planner"),
+        ("bridge", &bridge, "bridge"),
+        ("operator", &operator, "cli"),
+    ] {
+        let key = format!("wmra/sec/event/{role}");
+        let to = if who == "plant" { &operator } else { &plant };
+        assert!(delivered(s, to, &key).await, "{who} → {key}");
+    }
+    for (who, s) in [
+        ("bridge", &bridge),
+        ("planner", &planner),
+        ("operator", &operator),
+    ] {
+        assert!(
+            !delivered(s, &dynamics, "wmra/sec/event/plant").await,
+            "{who} must not speak as the plant"
+        );
+    }
 
     // Denied: torques, states, goals and plans from anyone else.
     for (who, s) in [
@@ -497,12 +516,14 @@ fn spawn(dir: &Path, name: &str, args: &[String], log: &str) -> common::Proc {
 
 /// A compromised certificate floods Events: a storm client holding a real identity (the
 /// `torque` planner's) publishes Events (random bytes, wrong schemas, Events of every severity
-/// in every service's name) as fast as it can on a secured deployment — router, the four
-/// services and the operator's goal as processes over mutual TLS — for the whole run. The
+/// in every service's name, the plant's refusal of the run's goal among them) as fast as it
+/// can on a secured deployment — router, the four services and the operator's goal as
+/// processes over mutual TLS — for the whole run, on the one Event key its certificate may put
+/// on (`event/planner`: what it says there in another role's name every reader refuses). The
 /// router's downsampling (written by `wmra pki init`) lets at most
-/// [`wmra_bus::ROUTER_EVENT_HZ`] Events a second through from that connection and says so in
-/// its log; the run's own Events (each process spaces its own 10 ms apart) all pass: the goal
-/// is admitted and done, and the record is the fused run's bit for bit.
+/// [`wmra_bus::ROUTER_EVENT_HZ`] of them a second through, and says so in its log; the run's own
+/// Events (each process spaces its own 10 ms apart) all pass: the goal is admitted and done,
+/// and the record is the fused run's bit for bit.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is_undisturbed() {
     const GOAL: &str = "0.20,0.30,0.25";
@@ -588,7 +609,7 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
                 &flooder,
                 &topics,
                 None,
-                wmra_harness::storm::Kinds::Events,
+                wmra_harness::storm::Kinds::PlannerEvents,
                 50_000.0,
                 22,
                 stop,
@@ -651,7 +672,9 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
         .await
         .expect("the flood ends")
         .expect("listener");
-    for p in &mut services {
+    // The plant and the bridge end with the run; the planner and the dynamics service serve
+    // until stopped.
+    for p in &mut services[2..] {
         let st = p.wait_timeout(Duration::from_secs(30));
         assert!(
             st.is_some_and(|s| s.success()),
@@ -659,6 +682,15 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
             p.name,
             dir.display()
         );
+    }
+    for p in &mut services[..2] {
+        assert!(
+            p.child.try_wait().expect("status").is_none(),
+            "{} exited under the flood: logs in {}",
+            p.name,
+            dir.display()
+        );
+        p.kill();
     }
     router.kill();
     let cmp = common::wmra()
@@ -677,10 +709,16 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
         .lines()
         .filter(|l| l.contains("Message dropped by the downsampling interceptor"))
         .count() as u64;
-    let rate = sent.sent as f64 / sent.seconds;
+    // Every Event of the flood went on the planner's own key.
+    let own = sent
+        .keys
+        .get(&topics.event_from("planner"))
+        .copied()
+        .unwrap_or(0);
+    let rate = own as f64 / sent.seconds;
     let through = received as f64 / window.as_secs_f64().max(1.0);
     eprintln!(
-        "flood: {} Events in {:.1} s ({rate:.0}/s) from planner-torque; the listener got {received} in {:.1} s ({through:.0}/s, the run's own included); the router dropped {dropped}",
+        "flood: {} Events in {:.1} s from planner-torque, {own} on its own key ({rate:.0}/s); the listener got {received} in {:.1} s ({through:.0}/s, the run's own included); the router dropped {dropped}",
         sent.sent,
         sent.seconds,
         window.as_secs_f64(),
@@ -693,7 +731,8 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
     // The flood must be one: at least 4 times what the router lets through.
     assert!(
         rate > 4.0 * wmra_bus::ROUTER_EVENT_HZ,
-        "the storm reached only {rate:.0} Events/s"
+        "the storm reached only {rate:.0} Events/s on {}",
+        topics.event_from("planner")
     );
     // What got through: at most the limit, with 10 % for the run's own Events and the
     // window's edges.

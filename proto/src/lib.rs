@@ -58,11 +58,23 @@ pub trait Headed: prost::Message + Default {
     /// be `"<role>/<instance>"` ([`decode`] refuses any other). `None`: any client may send it
     /// (goals, clock controls, Events).
     const SENDER: Option<&'static str>;
-    /// The last chunk of the key it is put on names its sender's instance (`plan/<name>`,
-    /// `plan/history/<name>`, `planners/<name>`): [`check_key_sender`] holds the source to it.
-    const KEY_NAMES_SENDER: bool;
+    /// What the last chunk of the key it is put on names of its sender: its instance
+    /// (`plan/<name>`, `plan/history/<name>`, `planners/<name>`) or its role
+    /// (`event/<role>`); [`check_key_sender`] holds the source to it.
+    const KEY_NAMES: KeyNames;
     /// The header, if present.
     fn header(&self) -> Option<&v1::Header>;
+}
+
+/// What the last chunk of a message's key names of its sender ([`Headed::KEY_NAMES`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeyNames {
+    /// Nothing: the key is the topic's alone.
+    Nothing,
+    /// The sender's instance: `header.source` is `"<SENDER>/<chunk>"`.
+    Instance,
+    /// The sender's role: `header.source` is `"<chunk>/<instance>"`.
+    Role,
 }
 
 macro_rules! headed {
@@ -70,7 +82,7 @@ macro_rules! headed {
         impl Headed for v1::$t {
             const NAME: &'static str = stringify!($t);
             const SENDER: Option<&'static str> = $sender;
-            const KEY_NAMES_SENDER: bool = $keyed;
+            const KEY_NAMES: KeyNames = $keyed;
             fn header(&self) -> Option<&v1::Header> {
                 self.header.as_ref()
             }
@@ -79,29 +91,34 @@ macro_rules! headed {
 }
 // The producer of each message: the topic table of ARCHITECTURE.md.
 headed!(
-    Goal => None, false;
-    Admission => Some(topics::service::PLANT), false;
-    PlanResult => Some(topics::service::PLANNER), true;
-    JointState => Some(topics::service::PLANT), false;
-    TorqueCommand => Some(topics::service::DYNAMICS), false;
-    Event => None, false;
-    ClockStatus => Some(topics::service::PLANT), false;
-    ClockControl => None, false;
-    PlannerInfo => Some(topics::service::PLANNER), true;
-    StateHistory => Some(topics::service::PLANT), false;
+    Goal => None, KeyNames::Nothing;
+    Admission => Some(topics::service::PLANT), KeyNames::Nothing;
+    PlanResult => Some(topics::service::PLANNER), KeyNames::Instance;
+    JointState => Some(topics::service::PLANT), KeyNames::Nothing;
+    TorqueCommand => Some(topics::service::DYNAMICS), KeyNames::Nothing;
+    Event => None, KeyNames::Role;
+    ClockStatus => Some(topics::service::PLANT), KeyNames::Nothing;
+    ClockControl => None, KeyNames::Nothing;
+    PlannerInfo => Some(topics::service::PLANNER), KeyNames::Instance;
+    StateHistory => Some(topics::service::PLANT), KeyNames::Nothing;
 );
 
-/// For a message whose key names its sender ([`Headed::KEY_NAMES_SENDER`]): refuse one whose
-/// `header.source` is not `"<role>/<last chunk of key>"` — a planner speaks only on its own
-/// key, so a router's per-key access rule is a rule on who speaks for which planner.
+/// For a message whose key names its sender ([`Headed::KEY_NAMES`]): refuse one whose
+/// `header.source` is not `"<role>/<last chunk of key>"` (a planner speaks only on its own
+/// key) or, for an Event, not `"<last chunk of key>/<instance>"` (each role puts its Events
+/// on `event/<role>`). So a router's per-key access rule is a rule on who speaks for whom.
 pub fn check_key_sender<T: Headed>(key: &str, msg: &T) -> Result<(), DecodeError> {
-    let (Some(role), true) = (T::SENDER, T::KEY_NAMES_SENDER) else {
-        return Ok(());
-    };
     let name = key.rsplit('/').next().unwrap_or_default();
-    let expected = format!("{role}/{name}");
     let from = msg.header().map(|h| h.source.as_str()).unwrap_or_default();
-    if from == expected {
+    let (ok, expected) = match (T::KEY_NAMES, T::SENDER) {
+        (KeyNames::Instance, Some(role)) => {
+            let expected = format!("{role}/{name}");
+            (from == expected, expected)
+        }
+        (KeyNames::Role, _) => (sent_by(from, name), format!("{name}/<instance>")),
+        _ => return Ok(()),
+    };
+    if ok {
         Ok(())
     } else {
         Err(DecodeError::KeySender {
@@ -326,6 +343,42 @@ mod tests {
             ..Default::default()
         };
         assert!(decode::<v1::Goal>(&encode(&goal)).is_ok());
+    }
+
+    #[test]
+    fn a_key_holds_its_sender_an_event_to_its_role_a_plan_to_its_planner() {
+        let event = |source: &str| v1::Event {
+            header: Some(header_in(source, 3)),
+            code: "goal_refused".into(),
+            ..Default::default()
+        };
+        assert!(check_key_sender("wmra/r/event/plant", &event("plant/main")).is_ok());
+        assert!(check_key_sender("wmra/r/event/planner", &event("planner/torque")).is_ok());
+        for (key, source) in [
+            // Another role's words on one's own key, and one's own on another's.
+            ("wmra/r/event/planner", "plant/main"),
+            ("wmra/r/event/plant", "planner/torque"),
+            // No instance, a bad instance, no header.
+            ("wmra/r/event/plant", "plant"),
+            ("wmra/r/event/plant", "plant/a*b"),
+            ("wmra/r/event/plant", ""),
+        ] {
+            let e = check_key_sender(key, &event(source)).expect_err(source);
+            assert_eq!(e.code(), "foreign_source");
+            assert!(e.to_string().contains(key), "{e}");
+        }
+        let plan = |source: &str| v1::PlanResult {
+            header: Some(header_in(source, 3)),
+            ..Default::default()
+        };
+        assert!(check_key_sender("wmra/r/plan/torque", &plan("planner/torque")).is_ok());
+        assert!(check_key_sender("wmra/r/plan/default", &plan("planner/torque")).is_err());
+        // Keys that name nobody.
+        let goal = v1::Goal {
+            header: Some(header_in("cli/x", 1)),
+            ..Default::default()
+        };
+        assert!(check_key_sender("wmra/r/goal", &goal).is_ok());
     }
 
     #[test]

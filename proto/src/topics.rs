@@ -15,7 +15,7 @@
 //! | `wmra/<run>/torque`              | TorqueCommand  | dynamics         | plant (never dropped)       |
 //! | `wmra/<run>/record/state`        | JointState     | plant (each state again, droppable) | bridge   |
 //! | `wmra/<run>/record/torque`       | TorqueCommand  | dynamics (each command again, droppable) | bridge |
-//! | `wmra/<run>/event`               | Event          | everyone         | bridge, `wmra goal`, `wmra run` |
+//! | `wmra/<run>/event/<role>`        | Event          | each role on its own key (`header.source` = `<role>/<instance>`) | bridge, `wmra goal`, `wmra run` (`event/*`) |
 //! | `wmra/<run>/clock`               | ClockStatus    | plant            | bridge, `wmra goal`, `wmra run` |
 //! | `wmra/<run>/control`             | ClockControl   | operators        | plant                       |
 //! | `wmra/<run>/alive/<service>/<instance>` | liveliness token | every service | plant, `wmra run`   |
@@ -70,7 +70,8 @@ pub fn is_wildcard(key: &str) -> bool {
 }
 
 /// The run's topics a user may name (a fault script's `corrupt` target, a storm's key), in
-/// the table's order: each maps to one key of [`Topics::named`].
+/// the table's order: each maps to one key of [`Topics::named`] (`event`: the plant's Events,
+/// `event/plant`).
 pub const NAMED: [&str; 7] = [
     "state",
     "torque",
@@ -114,7 +115,7 @@ impl Topics {
             "torque" => self.torque(),
             "plan/default" => self.plan("default"),
             "goal" => self.goal(),
-            "event" => self.event(),
+            "event" => self.event_from(service::PLANT),
             "clock" => self.clock(),
             "admission/default" => self.admission("default"),
             other => {
@@ -186,9 +187,15 @@ impl Topics {
     pub fn record_torque(&self) -> String {
         self.key("record/torque")
     }
-    /// Events.
+    /// Every role's Events (`event/*`): what a listener subscribes to.
     pub fn event(&self) -> String {
-        self.key("event")
+        self.key("event/*")
+    }
+    /// The Events of `role` ([`service`]): only that role puts here (`header.source` =
+    /// `<role>/<instance>`; in the secured deployment the router lets only its identities put
+    /// on this key), so an Event in the plant's name comes from the plant.
+    pub fn event_from(&self, role: &str) -> String {
+        self.key(&format!("event/{role}"))
     }
     /// Clock status.
     pub fn clock(&self) -> String {

@@ -8,7 +8,7 @@ Everything else of the contract (docs/planners.md) is done here:
 - keys of run ``run``: subscriber ``admission/<name>``, queryable ``plan/history/<name>`` (and
   ``planners/<name>`` with the optional ``PlannerInfo``), declared *before* the liveliness
   token ``alive/planner/<name>`` (a plant that sees the token may send the Admission at once);
-  PlanResults on its own key ``plan/<name>``; Events on ``event``;
+  PlanResults on its own key ``plan/<name>``; Events on ``event/planner``;
 - each PlanResult's header (schema 2, source ``planner/<name>``, the Admission's epoch), its
   goal id and step;
 - a repeated Admission (same epoch, goal and step: the plant re-sent the state) gets the
@@ -271,12 +271,13 @@ def serve(run: str, name: str, plan: PlanFn, *, connect=(), listen=(), mode: str
         pubs = {
             k: session.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK,
                                          express=True)
-            for k in (topics.plan(name), topics.event())
+            for k in (topics.plan(name), topics.event_from(PLANNER))
         }
         declared = [
             session.declare_subscriber(topics.admission(name),
                                        lambda s: inbox.put(("admission", s.payload.to_bytes()))),
-            session.declare_subscriber(topics.event(),
+            # The dynamics service's word on our plans (``plan_refused``), on its own key.
+            session.declare_subscriber(topics.event_from("dynamics"),
                                        lambda s: inbox.put(("event", s.payload.to_bytes()))),
             session.declare_queryable(history_key, lambda q: inbox.put(("history", q))),
         ]
@@ -292,7 +293,8 @@ def serve(run: str, name: str, plan: PlanFn, *, connect=(), listen=(), mode: str
                 continue
             if kind == "admission":
                 for msg in book.on_admission(item):
-                    key = topics.plan(name) if isinstance(msg, pb.PlanResult) else topics.event()
+                    key = (topics.plan(name) if isinstance(msg, pb.PlanResult)
+                           else topics.event_from(PLANNER))
                     pubs[key].put(msg.SerializeToString())
             elif kind == "event":
                 book.on_event(item)

@@ -51,8 +51,14 @@ class Topics:
         return self._key(f"planners/{planner}")
 
     def event(self) -> str:
-        """Events (everyone -> bridge, ``wmra goal``, planners reading ``plan_refused``)."""
-        return self._key("event")
+        """Every role's Events (``event/*``): what a listener subscribes to."""
+        return self._key("event/*")
+
+    def event_from(self, role: str) -> str:
+        """The Events of ``role`` (``plant``, ``planner``, ``dynamics``, ``bridge``, ``cli``):
+        only that role puts here (header source ``<role>/<instance>``; the secured router lets
+        only its identities put on this key)."""
+        return self._key(f"event/{role}")
 
     def alive(self, service: str, instance: str) -> str:
         """Liveliness token of one service instance."""

@@ -312,7 +312,7 @@ impl Node {
             field: "instance".into(),
             problem: e.to_string(),
         })?;
-        let events = events::declare(session, topics.event()).await?;
+        let events = events::declare(session, topics.event_from(service)).await?;
         Ok(NodeBuilder {
             session: session.clone(),
             source: format!("{service}/{instance}"),

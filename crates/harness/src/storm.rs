@@ -11,7 +11,7 @@
 //!
 //! [`Kinds`] picks the keys: everything ([`Kinds::All`], the full storm), goals only
 //! ([`Kinds::Goals`]: 1000 goals/s in the soak), torques only ([`Kinds::Torques`]), Events only
-//! ([`Kinds::Events`]), or plans for the run's own goal that miss one address
+//! ([`Kinds::Events`]; [`Kinds::PlannerEvents`] all on one role's key), or plans for the run's own goal that miss one address
 //! ([`Kinds::Plans`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -37,6 +37,10 @@ pub enum Kinds {
     /// `event` only: random bytes, wrong schemas and Events of every severity in the name of
     /// every service (every service and client reads Events).
     Events,
+    /// `event/planner` only: the [`Kinds::Events`] storm, every Event on the planner role's
+    /// own key: what one compromised planner certificate can put past the secured router's
+    /// access control.
+    PlannerEvents,
     /// `plan/*` only: PlanResults for goal 1 at step 0 (the goal a routed client sends) that
     /// miss one address: a wrong schema, an earlier epoch, another step, another planner, a
     /// sender that is no planner; half valid plans to another posture, half broken.
@@ -60,6 +64,8 @@ pub struct StormCounts {
     pub plans: u64,
     /// Wall seconds it ran.
     pub seconds: f64,
+    /// Messages published per key.
+    pub keys: std::collections::BTreeMap<String, u64>,
 }
 
 /// Stops a running storm.
@@ -76,7 +82,27 @@ impl StormStop {
     }
 }
 
-use wmra_proto::topics::service::{DYNAMICS as DYN, PLANNER, PLANT};
+use wmra_proto::topics::service::{BRIDGE, CLI, DYNAMICS as DYN, PLANNER, PLANT};
+
+/// The roles whose Event keys (`event/<role>`) a storm puts on ([`PLANNER`]'s second).
+const EVENT_ROLES: [&str; 5] = [PLANT, PLANNER, DYN, BRIDGE, CLI];
+
+/// Which of [`EVENT_ROLES`]' keys an Event's bytes go on: its header's role, one time in ten
+/// (and for bytes naming no role) another.
+fn event_key(rng: &mut StdRng, bytes: &[u8]) -> usize {
+    let role = <v1::Event as prost::Message>::decode(bytes)
+        .ok()
+        .and_then(|e| e.header)
+        .and_then(|h| {
+            EVENT_ROLES
+                .iter()
+                .position(|r| wmra_proto::sent_by(&h.source, r))
+        });
+    match role {
+        Some(i) if rng.random_bool(0.9) => i,
+        _ => rng.random_range(0..EVENT_ROLES.len()),
+    }
+}
 
 /// The epoch of the storm's wrong-but-valid messages: older than any real run's.
 const STALE_EPOCH: u64 = 1;
@@ -320,10 +346,16 @@ pub async fn storm(
         declare(topics.admission("default")).await?,
         declare(topics.plan("default")).await?,
         declare(topics.state()).await?,
-        declare(topics.event()).await?,
+        declare(topics.event_from(PLANT)).await?,
         declare(topics.clock()).await?,
         declare(topics.control()).await?,
     ];
+    // Events go on the key of the role they name (on an open bus anyone can), one in ten on
+    // another role's key (refused: `foreign_source`).
+    let mut event_pubs = Vec::new();
+    for role in EVENT_ROLES {
+        event_pubs.push(declare(topics.event_from(role)).await?);
+    }
     // The recorder's copies of the control path: under `All`, half the bad states and torques
     // go there.
     let record_state = declare(topics.record_state()).await?;
@@ -366,7 +398,7 @@ pub async fn storm(
                 Kinds::Torques => 1,
                 Kinds::Plans => 8,
                 // `event` is `others[3]`.
-                Kinds::Events => 5,
+                Kinds::Events | Kinds::PlannerEvents => 5,
                 Kinds::All => rng.random_range(0..8),
             };
             let (publ, bytes) = match which {
@@ -393,12 +425,15 @@ pub async fn storm(
             let publ = match which {
                 1 if kinds == Kinds::All && rng.random_bool(0.5) => &record_torque,
                 4 if kinds == Kinds::All && rng.random_bool(0.5) => &record_state,
+                5 if kinds == Kinds::PlannerEvents => &event_pubs[1],
+                5 => &event_pubs[event_key(&mut rng, &bytes)],
                 _ => publ,
             };
             publ.put(bytes)
                 .await
                 .map_err(|e| anyhow::anyhow!("storm: put on {}: {e}", publ.key_expr()))?;
             counts.sent += 1;
+            *counts.keys.entry(publ.key_expr().to_string()).or_default() += 1;
         }
         next += tick;
         tokio::time::sleep_until(next).await;

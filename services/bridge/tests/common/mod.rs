@@ -97,7 +97,10 @@ impl Rig {
             .publisher(topics.admission("default"))
             .await
             .expect("pub");
-        let event = plant.publisher(topics.event()).await.expect("pub");
+        let event = plant
+            .publisher(topics.event_from(wmra_proto::topics::service::PLANT))
+            .await
+            .expect("pub");
         Self {
             bridge_session,
             session,
