@@ -295,9 +295,10 @@ fn one_run_with(
     during: impl FnOnce(&Hosts),
 ) {
     let r = s(&["--run", run]);
-    // The goal client's wait: 120 s, and a long motion's sim seconds on top (lockstep runs
-    // across hosts at a few thousand steps per second, dt = 1 ms).
-    let wait = 120 + duration.parse::<f64>().expect("duration in s").ceil() as u64;
+    // The goal client's wait: 120 s, and 20 wall seconds per sim second of a long motion on
+    // top (a dev build's lockstep across the hosts on a loaded machine: about 200 steps/s at
+    // dt = 1 ms).
+    let wait = 120 + 20 * duration.parse::<f64>().expect("duration in s").ceil() as u64;
     let mut bridge = hosts.spawn(
         2,
         &format!("{tag}-bridge"),
@@ -510,19 +511,62 @@ fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_c
         tls: None,
         port: 7447,
     };
-    // Long enough (at dt = 1 ms) for three cuts of 8 s at this machine's lockstep rate.
-    let duration = "240";
-    let reference = reference_of(&dir, duration);
-    let params = dir.join("plant.toml");
-    // The steps of one cut fit in the history, with room.
-    std::fs::write(&params, "history_steps = 400000\nhistory_linger = 60.0\n").expect("params");
     let mut router = start_router(&hosts, &w, &dir, "router");
     let _b = start_b(&hosts, &w, "cuts", &dir);
+    // This machine's lockstep rate across the hosts: the record's growth from line 200 to
+    // line 1800 of a 2 s motion.
+    let lines = |p: &Path| std::fs::read_to_string(p).map_or(0, |t| t.lines().count());
+    let calibration = dir.join("calibration.jsonl");
+    let mut rate = 0.0;
+    one_run_with(
+        &hosts,
+        &w,
+        "cuts",
+        "calibration",
+        &dir,
+        &calibration,
+        "2",
+        &[],
+        |_| {
+            let deadline = std::time::Instant::now() + Duration::from_secs(120);
+            let mut mark = None;
+            while std::time::Instant::now() < deadline {
+                let n = lines(&calibration);
+                match mark {
+                    None if n >= 200 => mark = Some((std::time::Instant::now(), n)),
+                    Some((t0, n0)) if n >= 1800 => {
+                        rate = (n - n0) as f64 / t0.elapsed().as_secs_f64();
+                        break;
+                    }
+                    _ => {}
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        },
+    );
+    assert!(
+        rate > 0.0,
+        "the calibration record never reached 1800 lines"
+    );
+    // Three cuts of 8 s, each with up to 10 s to catch up and 2 s after: 60 s of wall time
+    // at that rate, at dt = 1 ms.
+    let duration = format!("{:.0}", (rate * 60.0 / 1000.0).clamp(10.0, 600.0));
+    eprintln!("lockstep across the hosts: {rate:.0} steps/s; a {duration} s motion");
+    let reference = reference_of(&dir, &duration);
+    let params = dir.join("plant.toml");
+    // Every step of the run fits in the history.
+    std::fs::write(
+        &params,
+        format!(
+            "history_steps = {}\nhistory_linger = 60.0\n",
+            (duration.parse::<f64>().expect("s") * 1000.0) as u64 + 1000
+        ),
+    )
+    .expect("params");
     let record = dir.join("cuts.jsonl");
     let rec = record.clone();
     let veth = trim(&format!("wo2-{}", hosts.pid));
     let plant_log = dir.join("cuts-plant.log");
-    let lines = |p: &Path| std::fs::read_to_string(p).map_or(0, |t| t.lines().count());
     one_run_with(
         &hosts,
         &w,
@@ -530,7 +574,7 @@ fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_c
         "cuts",
         &dir,
         &record,
-        duration,
+        &duration,
         &["--params", params.to_str().expect("utf8")],
         |hosts| {
             let deadline = std::time::Instant::now() + Duration::from_secs(60);
@@ -547,11 +591,11 @@ fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_c
                 std::thread::sleep(Duration::from_secs(8));
                 sh(&["ip", "-n", &hosts.names[2], "link", "set", &veth, "up"]).expect("restore");
                 // The bridge catches up on the cut before the next one.
-                let deadline = std::time::Instant::now() + Duration::from_secs(30);
+                let deadline = std::time::Instant::now() + Duration::from_secs(10);
                 while lines(&rec) <= before + 1000 {
                     assert!(
                         std::time::Instant::now() < deadline,
-                        "cut {cut}: the record did not go on within 30 s of the link's return"
+                        "cut {cut}: the record did not go on within 10 s of the link's return"
                     );
                     std::thread::sleep(Duration::from_millis(50));
                 }

@@ -21,6 +21,14 @@
 //! | `wmra/<run>/alive/<service>/<instance>` | liveliness token | every service | plant, `wmra run`   |
 //! | `wmra/<run>/bench/ping`, `.../pong` | raw bytes | `wmra bench lockstep` and its echo | each other |
 
+/// Event codes one service acts on when another says them.
+pub mod code {
+    /// The bridge holds every step of a finished run (its record is complete): the plant,
+    /// waiting for its recorder (`wait_for`), serves its step history until it hears this of
+    /// the run's epoch on `event/bridge`, at most `history_linger`.
+    pub const RECORD_COMPLETE: &str = "record_complete";
+}
+
 /// Run ids used when none is given.
 pub const DEFAULT_RUN: &str = "default";
 

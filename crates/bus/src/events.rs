@@ -90,6 +90,8 @@ pub(crate) struct Events {
     overflow: AtomicU64,
     /// No sender task (no Tokio runtime at announce): send at once, blocking.
     direct: std::sync::atomic::AtomicBool,
+    /// The sender task holds an Event taken off the queue and not yet put.
+    in_flight: std::sync::atomic::AtomicBool,
     service: &'static str,
     source: String,
     epoch: AtomicU64,
@@ -115,6 +117,7 @@ impl Events {
             wake: tokio::sync::Notify::new(),
             overflow: AtomicU64::new(0),
             direct: std::sync::atomic::AtomicBool::new(true),
+            in_flight: std::sync::atomic::AtomicBool::new(false),
             service,
             source,
             epoch: AtomicU64::new(0),
@@ -222,16 +225,28 @@ impl Events {
     /// Send what is queued, in order (the sender task).
     async fn send_queued(&self) {
         loop {
-            let next = self
+            if self
                 .queue
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
-                .pop_front();
-            let Some(e) = next else { break };
+                .is_empty()
+            {
+                break;
+            }
+            // Spaced before it is taken: a node going away ([`Events::flush_all`]) sends
+            // what is still queued itself and waits only for an Event already taken.
             tokio::time::sleep(spaced()).await;
+            let next = {
+                let mut q = self.queue.lock().unwrap_or_else(|p| p.into_inner());
+                let e = q.pop_front();
+                self.in_flight.store(e.is_some(), Ordering::Release);
+                e
+            };
+            let Some(e) = next else { break };
             if let Err(err) = self.publisher.put(wmra_proto::encode(&e)).await {
                 tracing::warn!("event not published: {err}");
             }
+            self.in_flight.store(false, Ordering::Release);
         }
     }
 
@@ -275,6 +290,10 @@ impl Events {
             self.log(e);
         }
         let until = Instant::now() + FLUSH_BUDGET;
+        // The sender task's Event in flight goes out before the node does.
+        while self.in_flight.load(Ordering::Acquire) && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(1));
+        }
         let all: Vec<&v1::Event> = queued.iter().chain(&due).collect();
         let mut unsent = 0usize;
         for (i, e) in all.iter().enumerate() {

@@ -316,6 +316,21 @@ pub async fn run(
         io.node
             .event(EventSpec::error("record_incomplete", why.clone()))
             .await;
+    } else if let (true, Some(through)) = (ending.finished, ending.through) {
+        // The plant serves its history until its recorder says this (or `history_linger`).
+        let what = match &cfg.record {
+            Some(path) => format!("the record {} holds", path.display()),
+            None => "the bridge has seen".to_string(),
+        };
+        io.node
+            .event(
+                EventSpec::info(
+                    wmra_proto::topics::code::RECORD_COMPLETE,
+                    format!("{what} every step through the FINISHED step {through}"),
+                )
+                .at(through, core.recorder().last().map_or(0.0, |r| r.state.t)),
+            )
+            .await;
     }
     let summary = Summary {
         steps_written: core.recorder().steps_written(),

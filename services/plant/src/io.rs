@@ -33,6 +33,10 @@ pub(crate) struct Io {
     pub(crate) checkpoint: Option<PathBuf>,
     /// The `wait_for` services, watched (the end of the run waits for a missing one).
     pub(crate) waited_for: Vec<(String, Liveness)>,
+    /// Set once a bridge says `record_complete` of this run's epoch (on `event/bridge`).
+    pub(crate) recorded: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    /// The subscriber that sets [`Io::recorded`].
+    pub(crate) _recorded_sub: Option<zenoh::pubsub::Subscriber<()>>,
 }
 
 impl Io {

@@ -150,6 +150,12 @@ pub async fn run(
     let clock_pub = node.publisher(topics.clock()).await?;
     let dynamics = Liveness::watch(session, topics.alive_any(service::DYNAMICS)).await?;
     let planners = Liveness::watch(session, topics.alive_any(service::PLANNER)).await?;
+    let recorded = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let recorded_sub = if cfg.params.wait_for.iter().any(|s| s == service::BRIDGE) {
+        Some(record_complete(session, &topics, epoch, recorded.clone()).await?)
+    } else {
+        None
+    };
     let mut io = Io {
         node,
         torque,
@@ -164,6 +170,8 @@ pub async fn run(
         queryable,
         checkpoint: checkpoint_path,
         waited_for: Vec::new(),
+        recorded,
+        _recorded_sub: recorded_sub,
     };
     tracing::info!(run = topics.run(), epoch, "plant starting");
     let resuming = resumed.is_some();
@@ -178,8 +186,34 @@ pub async fn run(
     out
 }
 
-/// After the run: while a service of `wait_for` (a restarting recorder) is not alive, keep
-/// answering history queries, at most `history_linger` seconds.
+/// Watch `event/bridge` for a bridge's `record_complete` of `epoch` (checked like every
+/// Event: only the bridge role speaks there), setting `flag`; nothing queues.
+async fn record_complete(
+    session: &zenoh::Session,
+    topics: &wmra_proto::topics::Topics,
+    epoch: u64,
+    flag: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let key = topics.event_from(service::BRIDGE);
+    session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            if let Ok(ev) = wmra_bus::decode_sample::<v1::Event>(&sample) {
+                if ev.code == wmra_proto::topics::code::RECORD_COMPLETE
+                    && wmra_proto::epoch_of(&ev) == epoch
+                {
+                    flag.store(true, std::sync::atomic::Ordering::Release);
+                }
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("declare subscriber {key}: {e}"))
+}
+
+/// After the run, keep answering history queries until every service of `wait_for` is done
+/// with the run — a bridge once it says `record_complete` (it may be cut off, reconnecting or
+/// catching up from the history although its token never went away), any other service once
+/// it is alive — at most `history_linger` seconds.
 async fn linger(
     io: &mut Io,
     plant: &Plant,
@@ -189,19 +223,25 @@ async fn linger(
     let until = Instant::now() + Duration::from_secs_f64(params.history_linger);
     let mut said = false;
     loop {
+        let recorded = io.recorded.load(std::sync::atomic::Ordering::Acquire);
         let missing: Vec<String> = io
             .waited_for
             .iter_mut()
             .filter_map(|(name, live)| {
                 live.poll();
-                (!live.any()).then(|| name.clone())
+                let done = if name == service::BRIDGE {
+                    recorded
+                } else {
+                    live.any()
+                };
+                (!done).then(|| name.clone())
             })
             .collect();
         if missing.is_empty() || Instant::now() >= until {
             if !missing.is_empty() {
                 tracing::warn!(
                     ?missing,
-                    "the run is over and {missing:?} did not come back within history_linger = {} s: the plant stops serving its history",
+                    "the run is over and {missing:?} did not finish with it within history_linger = {} s: the plant stops serving its history",
                     params.history_linger
                 );
             }
@@ -211,7 +251,7 @@ async fn linger(
             said = true;
             tracing::info!(
                 ?missing,
-                "the run is over; serving the step history until {missing:?} is back (at most history_linger = {} s)",
+                "the run is over; serving the step history until {missing:?} is done with it (at most history_linger = {} s)",
                 params.history_linger
             );
         }

@@ -120,9 +120,10 @@ pub struct Params {
     /// Steps the `state/history` queryable holds for a recorder that restarts or is cut off.
     /// 1..=10^7; default 60 000 (a minute at 1 kHz, about 15 MB).
     pub history_steps: u64,
-    /// Wall seconds the plant, once the run is over, keeps serving its history while a service
-    /// of `wait_for` (a restarting recorder) is not alive, so it can fetch the end of the run.
-    /// [0, 3600]; default 10.
+    /// Wall seconds the plant, once the run is over, keeps serving its history at most while a
+    /// service of `wait_for` is not done with the run (a bridge: until it says its record is
+    /// complete; another service: until it is alive), so a recorder that was cut off or
+    /// restarted can fetch the end of the run. [0, 3600]; default 10.
     pub history_linger: f64,
     /// Faults the plant injects itself (drops and delays of its state or of the torque it
     /// receives, by step), from `--faults FILE.toml` ([`crate::faults`]); set in code.
