@@ -562,7 +562,7 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
         "info,zenoh=warn,zenoh::net::routing::interceptor::downsampling=trace",
     );
     let record = dir.join("flood.jsonl");
-    let mut services = vec![
+    let mut services = [
         spawn(
             &dir,
             "planner",
