@@ -317,6 +317,7 @@ pub async fn run(
             .event(EventSpec::error("record_incomplete", why.clone()))
             .await;
     } else if let (true, Some(through)) = (ending.finished, ending.through) {
+        io.sync_epoch(&core);
         // The plant serves its history until its recorder says this (or `history_linger`).
         let what = match &cfg.record {
             Some(path) => format!("the record {} holds", path.display()),
@@ -368,6 +369,8 @@ impl Io {
         core: &mut Core<JsonlFile>,
         outputs: Vec<Output>,
     ) -> anyhow::Result<Option<Ending>> {
+        // The bridge speaks in the epoch of the run it records, from its first state on.
+        self.sync_epoch(core);
         let mut queue = std::collections::VecDeque::from(outputs);
         while let Some(o) = queue.pop_front() {
             match o {
@@ -399,13 +402,17 @@ impl Io {
                 }
                 Output::End(e) => return Ok(Some(e)),
             }
-            if let Some(epoch) = core.epoch() {
-                if self.node.epoch() != epoch {
-                    self.node.set_epoch(epoch);
-                }
-            }
+            self.sync_epoch(core);
         }
         Ok(None)
+    }
+
+    fn sync_epoch(&self, core: &Core<JsonlFile>) {
+        if let Some(epoch) = core.epoch() {
+            if self.node.epoch() != epoch {
+                self.node.set_epoch(epoch);
+            }
+        }
     }
 
     /// Take the states and torques already queued without going back through `select!`

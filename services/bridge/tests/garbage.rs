@@ -17,6 +17,7 @@ async fn garbage_on_every_topic_becomes_events() {
         .await
         .expect("sub");
     let tmp_path = TempFile::new("garbage.jsonl");
+    rig.plant.set_epoch(EPOCH);
     let path = tmp_path.path();
     let cfg = rig.config(Params::default(), Some(path.clone()));
     let h = rig.start(cfg, None).await;
@@ -86,4 +87,21 @@ async fn garbage_on_every_topic_becomes_events() {
     assert!(codes.contains("invalid_field"), "{codes:?}");
     let text = std::fs::read_to_string(&path).expect("read");
     assert_eq!(text.lines().count(), 1);
+
+    // Its record complete, the bridge says so in the run's epoch (the plant, waiting for its
+    // recorder, serves its history until it hears it).
+    loop {
+        let ev = within("record_complete", rig.dynamics.recv(&events))
+            .await
+            .expect("open");
+        if ev.code == wmra_proto::topics::code::RECORD_COMPLETE {
+            assert_eq!(wmra_proto::epoch_of(&ev), EPOCH, "{ev:?}");
+            assert_eq!(ev.step, Some(0), "{ev:?}");
+            assert!(ev.message.contains("every step through"), "{ev:?}");
+            break;
+        }
+    }
 }
+
+/// The run's epoch in this test (the rig's plant speaks in it).
+const EPOCH: u64 = 41;
