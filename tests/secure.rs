@@ -531,24 +531,7 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
     let ep = tls_endpoint();
     let run = "flood";
     let reference = dir.join("fused.jsonl");
-    let out = common::wmra()
-        .args([
-            "run",
-            "--fused",
-            "--goal",
-            GOAL,
-            "--duration",
-            "1",
-            "--record",
-        ])
-        .arg(&reference)
-        .output()
-        .expect("wmra run --fused");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::fused_reference(&reference, GOAL, "1");
 
     let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
     let cfg = |id: &str| dir.join(format!("{id}.json5")).display().to_string();
@@ -693,17 +676,7 @@ async fn an_event_flood_from_a_real_identity_is_cut_at_the_router_and_the_run_is
         p.kill();
     }
     router.kill();
-    let cmp = common::wmra()
-        .arg("diff")
-        .arg(&reference)
-        .arg(&record)
-        .output()
-        .expect("wmra diff");
-    assert!(
-        cmp.status.success(),
-        "the record under the flood differs from the fused run's: {}",
-        String::from_utf8_lossy(&cmp.stdout)
-    );
+    common::assert_same_record(&reference, &record);
     let log = std::fs::read_to_string(dir.join("router.log")).expect("router log");
     let dropped = log
         .lines()

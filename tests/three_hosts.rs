@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::{read_record, scratch, Proc};
+use common::{scratch, Proc};
 
 const GOAL: &str = "0.20,0.30,0.25";
 const DURATION: &str = "1";
@@ -165,42 +165,12 @@ fn reference(dir: &Path) -> PathBuf {
 
 fn reference_of(dir: &Path, duration: &str) -> PathBuf {
     let path = dir.join(format!("fused-{duration}.jsonl"));
-    let st = common::wmra()
-        .args([
-            "run",
-            "--fused",
-            "--goal",
-            GOAL,
-            "--duration",
-            duration,
-            "--record",
-        ])
-        .arg(&path)
-        .output()
-        .expect("wmra run --fused");
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    common::fused_reference(&path, GOAL, duration);
     path
 }
 
 fn assert_same(reference: &Path, record: &Path) {
-    let out = common::wmra()
-        .arg("diff")
-        .arg(reference)
-        .arg(record)
-        .output()
-        .expect("wmra diff");
-    assert!(
-        out.status.success(),
-        "wmra diff {} {}: {}",
-        reference.display(),
-        record.display(),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    assert!(!read_record(record).is_empty());
+    common::assert_same_record(reference, record);
 }
 
 /// How each host reaches the router: (flags on A, flags on B, flags on C, flags of the

@@ -97,3 +97,48 @@ pub const PLANT_ONE_GOAL: [&str; 7] = [
     "--planner-timeout",
     "30",
 ];
+
+/// `wmra run --fused --goal GOAL --duration DURATION --record PATH`: the reference record of a
+/// run over the bus with the same options.
+pub fn fused_reference(path: &Path, goal: &str, duration: &str) {
+    let out = wmra()
+        .args([
+            "run",
+            "--fused",
+            "--goal",
+            goal,
+            "--duration",
+            duration,
+            "--record",
+        ])
+        .arg(path)
+        .output()
+        .expect("wmra run --fused");
+    assert!(
+        out.status.success(),
+        "wmra run --fused: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `wmra diff reference record` exits 0 (identical bit for bit), and the record is not empty.
+pub fn assert_same_record(reference: &Path, record: &Path) {
+    let out = wmra()
+        .arg("diff")
+        .arg(reference)
+        .arg(record)
+        .output()
+        .expect("wmra diff");
+    assert!(
+        out.status.success(),
+        "wmra diff {} {}: {}",
+        reference.display(),
+        record.display(),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(
+        !read_record(record).is_empty(),
+        "{} is empty",
+        record.display()
+    );
+}
