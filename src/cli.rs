@@ -51,6 +51,9 @@ pub enum Command {
     /// Print the URDF of the model (a straight track and a rail are prismatic joints; a track
     /// with arcs needs --track S).
     Urdf(crate::urdf_cmd::UrdfArgs),
+    /// Convert a JSONL record to MCAP (Foxglove, Rerun, ROS tools): joint states, frame
+    /// transforms, the scene and the URDF, on sim time.
+    Export(crate::export_cmd::ExportArgs),
     /// Compare two records bit for bit: exit 0 when identical, else the first step and field
     /// that differ, both values, and how many steps differ (exit 1).
     Diff(crate::diff_cmd::DiffArgs),
@@ -135,6 +138,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         Command::Run(args) => crate::run_cmd::run(&args).await,
         Command::Goal(args) => crate::goal_cmd::run(args).await,
         Command::Urdf(args) => crate::urdf_cmd::run(&args),
+        Command::Export(args) => crate::export_cmd::run(&args),
         Command::Bench { what } => crate::bench_cmd::run(what, cli.worker_threads).await,
         Command::Plant(args) => {
             let out = wmra_plant::main(args).await?;

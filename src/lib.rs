@@ -8,6 +8,7 @@
 //! - [`args`]: argument pieces several subcommands share (the model selection).
 //! - [`planners_cmd`]: `wmra planners`, the planners alive on a run and what they accept.
 //! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
+//! - [`export_cmd`]: `wmra export`, a record as MCAP.
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
 //! - [`fuzz`]: `wmra fuzz`, the seeded structure-aware fuzz driver of every decoder and loader.
 //! - [`router_cmd`]: `wmra router`, a Zenoh router that outlives runs (across machines).
@@ -25,6 +26,7 @@ pub mod args;
 pub mod bench_cmd;
 pub mod cli;
 pub mod diff_cmd;
+pub mod export_cmd;
 pub mod fuzz;
 pub mod goal_cmd;
 pub mod model_cmd;

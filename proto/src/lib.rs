@@ -9,6 +9,10 @@
 //!   vectors; a PlanResult's trajectory is checked by `wmra-wire`), the default planner name and [`valid::effective_planner`].
 //! - [`check`]: the field checks the validators are made of (vector lengths, finiteness,
 //!   goal bounds), with errors naming the field and the bound.
+//! - [`foxglove`]: the Foxglove schemas the MCAP output writes (`proto/foxglove`, the upstream
+//!   field numbers), and the serialized descriptor sets of the MCAP schemas
+//!   ([`FILE_DESCRIPTOR_SET`], [`foxglove::FRAME_TRANSFORMS_DESCRIPTOR_SET`],
+//!   [`foxglove::SCENE_UPDATE_DESCRIPTOR_SET`]).
 //!
 //! [`decode`] checks the schema version; the validators check the fields.
 
@@ -21,6 +25,30 @@
 )]
 pub mod v1 {
     include!(concat!(env!("OUT_DIR"), "/wmra.v1.rs"));
+}
+
+/// The serialized `FileDescriptorSet` of `proto/wmra/v1/wmra.proto` (no source info): the
+/// schema data of a `wmra.v1.*` protobuf channel in MCAP.
+pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/wmra.fds"));
+
+/// The Foxglove schemas (package `foxglove`) that the MCAP output writes: the subset of the
+/// upstream messages in `proto/foxglove`, with their field numbers.
+#[allow(
+    missing_docs,
+    clippy::all,
+    clippy::pedantic,
+    missing_debug_implementations
+)]
+pub mod foxglove {
+    include!(concat!(env!("OUT_DIR"), "/foxglove.rs"));
+
+    /// The serialized `FileDescriptorSet` of `foxglove.FrameTransforms` (its file and imports,
+    /// `google/protobuf/timestamp.proto` among them).
+    pub const FRAME_TRANSFORMS_DESCRIPTOR_SET: &[u8] =
+        include_bytes!(concat!(env!("OUT_DIR"), "/foxglove_frame_transforms.fds"));
+    /// The serialized `FileDescriptorSet` of `foxglove.SceneUpdate` (its file and imports).
+    pub const SCENE_UPDATE_DESCRIPTOR_SET: &[u8] =
+        include_bytes!(concat!(env!("OUT_DIR"), "/foxglove_scene_update.fds"));
 }
 
 pub mod check;

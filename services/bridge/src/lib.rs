@@ -45,6 +45,7 @@ pub mod core;
 pub mod joints;
 pub mod jsonl;
 mod lookup;
+pub mod mcap;
 pub mod names;
 pub mod params;
 pub mod path;

@@ -128,58 +128,131 @@ pub fn log_static(rec: &RecordingStream, chain: &Chain, workspace: bool) -> LogR
     Ok(())
 }
 
-fn log_wheelchair(rec: &RecordingStream) -> LogResult {
+/// The shapes of one part of the wheelchair, in frame 0.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    /// Boxes: centres and full sizes along x0, y0, z0, m.
+    Boxes {
+        /// Centres.
+        centers: Vec<[f32; 3]>,
+        /// Sizes.
+        sizes: Vec<[f32; 3]>,
+    },
+    /// Cylinders with their axes along x0 (wheels and casters): centres, length, radius, m.
+    Cylinders {
+        /// Centres.
+        centers: Vec<[f32; 3]>,
+        /// Length along the axis.
+        length: f32,
+        /// Radius.
+        radius: f32,
+    },
+}
+
+/// One part of the wheelchair, `world/wheelchair/<name>`: its shapes and their colour (RGB).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Part {
+    /// Entity name under [`paths::WHEELCHAIR`].
+    pub name: &'static str,
+    /// Its shapes.
+    pub shape: Shape,
+    /// Its colour.
+    pub color: [u8; 3],
+}
+
+/// The wheelchair of the module table, part by part: what the Rerun scene and the MCAP scene
+/// both draw.
+pub fn wheelchair() -> Vec<Part> {
     // Light enough to read against the viewer's dark background, opaque (it stands behind the
     // arm from the default camera, see `crate::blueprint::EYE`).
-    let chair = rerun::Color::from_rgb(105, 115, 132);
-    let tyre = rerun::Color::from_rgb(150, 155, 165);
+    let chair = [105, 115, 132];
+    let tyre = [150, 155, 165];
     let seat_z = -SEAT_DROP - SEAT_SIZE[2] / 2.0;
     let seat_y = 0.0 + SEAT_SIZE[1] / 2.0;
-    rec.log_static(
-        format!("{}/seat", paths::WHEELCHAIR),
-        &rerun::Boxes3D::from_centers_and_sizes([[SEAT_X, seat_y, seat_z]], [SEAT_SIZE])
-            .with_colors([chair])
-            .with_fill_mode(rerun::FillMode::Solid),
-    )?;
-    rec.log_static(
-        format!("{}/backrest", paths::WHEELCHAIR),
-        &rerun::Boxes3D::from_centers_and_sizes(
-            [[SEAT_X, -0.04, -SEAT_DROP + 0.225]],
-            [[SEAT_SIZE[0], 0.04, 0.45]],
-        )
-        .with_colors([chair])
-        .with_fill_mode(rerun::FillMode::Solid),
-    )?;
-    rec.log_static(
-        format!("{}/armrests", paths::WHEELCHAIR),
-        &rerun::Boxes3D::from_centers_and_sizes(
-            [[0.0, 0.20, -0.03], [-0.50, 0.20, -0.015]],
-            [[0.05, 0.40, 0.03], [0.05, 0.40, 0.03]],
-        )
-        .with_colors([chair])
-        .with_fill_mode(rerun::FillMode::Solid),
-    )?;
     let axle_z = -TRACK_HEIGHT + WHEEL_RADIUS;
-    rec.log_static(
-        format!("{}/wheels", paths::WHEELCHAIR),
-        &rerun::Cylinders3D::from_lengths_and_radii([0.03, 0.03], [WHEEL_RADIUS, WHEEL_RADIUS])
-            .with_centers([[0.04, 0.05, axle_z], [SEAT_X * 2.0 - 0.04, 0.05, axle_z]])
-            .with_quaternions([quat(Z_TO_X), quat(Z_TO_X)])
-            .with_colors([tyre])
-            .with_fill_mode(rerun::FillMode::Solid),
-    )?;
     let caster_z = -TRACK_HEIGHT + CASTER_RADIUS;
-    rec.log_static(
-        format!("{}/casters", paths::WHEELCHAIR),
-        &rerun::Cylinders3D::from_lengths_and_radii([0.03, 0.03], [CASTER_RADIUS, CASTER_RADIUS])
-            .with_centers([
-                [-0.04, 0.48, caster_z],
-                [SEAT_X * 2.0 + 0.04, 0.48, caster_z],
-            ])
-            .with_quaternions([quat(Z_TO_X), quat(Z_TO_X)])
-            .with_colors([tyre])
-            .with_fill_mode(rerun::FillMode::Solid),
-    )?;
+    vec![
+        Part {
+            name: "seat",
+            shape: Shape::Boxes {
+                centers: vec![[SEAT_X, seat_y, seat_z]],
+                sizes: vec![SEAT_SIZE],
+            },
+            color: chair,
+        },
+        Part {
+            name: "backrest",
+            shape: Shape::Boxes {
+                centers: vec![[SEAT_X, -0.04, -SEAT_DROP + 0.225]],
+                sizes: vec![[SEAT_SIZE[0], 0.04, 0.45]],
+            },
+            color: chair,
+        },
+        Part {
+            name: "armrests",
+            shape: Shape::Boxes {
+                centers: vec![[0.0, 0.20, -0.03], [-0.50, 0.20, -0.015]],
+                sizes: vec![[0.05, 0.40, 0.03], [0.05, 0.40, 0.03]],
+            },
+            color: chair,
+        },
+        Part {
+            name: "wheels",
+            shape: Shape::Cylinders {
+                centers: vec![[0.04, 0.05, axle_z], [SEAT_X * 2.0 - 0.04, 0.05, axle_z]],
+                length: 0.03,
+                radius: WHEEL_RADIUS,
+            },
+            color: tyre,
+        },
+        Part {
+            name: "casters",
+            shape: Shape::Cylinders {
+                centers: vec![
+                    [-0.04, 0.48, caster_z],
+                    [SEAT_X * 2.0 + 0.04, 0.48, caster_z],
+                ],
+                length: 0.03,
+                radius: CASTER_RADIUS,
+            },
+            color: tyre,
+        },
+    ]
+}
+
+/// A quarter turn about +y taking local +z to +x, as (x, y, z, w): the orientation of the
+/// [`Shape::Cylinders`] (whose own axis is z).
+pub const CYLINDER_ALONG_X: [f32; 4] = Z_TO_X;
+
+fn log_wheelchair(rec: &RecordingStream) -> LogResult {
+    for part in wheelchair() {
+        let path = format!("{}/{}", paths::WHEELCHAIR, part.name);
+        let [r, g, b] = part.color;
+        let color = rerun::Color::from_rgb(r, g, b);
+        match part.shape {
+            Shape::Boxes { centers, sizes } => rec.log_static(
+                path,
+                &rerun::Boxes3D::from_centers_and_sizes(centers, sizes)
+                    .with_colors([color])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
+            Shape::Cylinders {
+                centers,
+                length,
+                radius,
+            } => {
+                let n = centers.len();
+                rec.log_static(
+                    path,
+                    &rerun::Cylinders3D::from_lengths_and_radii(vec![length; n], vec![radius; n])
+                        .with_centers(centers)
+                        .with_quaternions(vec![quat(Z_TO_X); n])
+                        .with_colors([color])
+                        .with_fill_mode(rerun::FillMode::Solid),
+                )?
+            }
+        }
+    }
     Ok(())
 }
 

@@ -121,6 +121,20 @@ pub fn sim_nanos(t: f64) -> i64 {
     }
 }
 
+/// The poses in frame 0 of the chain's frames at `q`: frame B, frames 1-3 and the tool
+/// (`Chain::frames`), and with a rail frame C, the carriage on the track below it (at `s`,
+/// z = 0). What the Rerun logging and the MCAP `/tf` both draw.
+pub fn arm_poses(
+    chain: &Chain,
+    q: &wmra_model::Vector5<f64>,
+) -> (
+    [nalgebra::Isometry3<f64>; 5],
+    Option<nalgebra::Isometry3<f64>>,
+) {
+    let rail = chain.rail().map(|_| chain.base_frame(q[S], 0.0));
+    (chain.frames(q), rail)
+}
+
 /// The plotted quantities, in a fixed order: `plots/<base>/<name>`, one series per joint (per
 /// torque entry where the flag is set), `dof` of them each.
 const SERIES_BASES: [(&str, bool); 8] = [
@@ -309,10 +323,8 @@ impl Telemetry {
         let s = &r.state;
         self.at(s.step, s.t);
         let q = s.q.to_vector5();
-        let frames = self.chain.frames(&q);
+        let (frames, rail) = arm_poses(&self.chain, &q);
         let (k, ns) = (seq(s.step), sim_nanos(s.t));
-        // Frame C (the carriage on the track, below the rail) follows frame B's poses.
-        let rail = self.chain.rail().map(|_| self.chain.base_frame(q[S], 0.0));
         for (b, f) in self.poses.iter_mut().zip(frames.iter().chain(rail.iter())) {
             let tr = f.translation.vector;
             let rq = f.rotation.coords; // (x, y, z, w)

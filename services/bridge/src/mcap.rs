@@ -1,0 +1,760 @@
+//! The run as MCAP (Foxglove, Rerun's MCAP importer, ROS tools): one writer fed one record
+//! [`Line`] at a time, by `wmra export` (a JSONL record after the fact) and by the bridge
+//! (`--mcap`, live; [`McapFile`] runs it on a thread of its own).
+//!
+//! Log time = publish time = the line's sim time `t` in nanoseconds, `(t * 1e9).round()`.
+//! Channels ([`topics`]), all on the chair's frame 0 (`chair`, the URDF's root link):
+//! - [`topics::PLANT_STEP`]: `wmra.v1.PlantStep` (protobuf; schema: the descriptor set of
+//!   `proto/wmra/v1/wmra.proto`), one per line: `state` holds the line's step, t, q, qd (its
+//!   header carries the schema version only: a record keeps no source or epoch; no tool, no
+//!   admitted goals, `applied_tau` empty) and `tau` the torque held from it to the next step,
+//!   every number with the line's bits.
+//! - [`topics::JOINT_STATES`]: ROS 2 `sensor_msgs/msg/JointState` (CDR, schema `ros2msg`), one
+//!   per line: the model's joint names, position = q, velocity = qd, effort = tau, stamped
+//!   with the sim time.
+//! - [`topics::TF`]: `foxglove.FrameTransforms`, one per line, one transform per frame of the
+//!   chain, each in its parent, named as the URDF's links: `chair` → `carriage` (frame B on
+//!   the track; with a rail frame C, then `carriage` → `slider`, frame B at `z_b`) →
+//!   `turntable` (frame 1) → `upper_arm` (2) → `forearm` (3) → `end_effector` (the tool). The
+//!   poses are the telemetry's ([`crate::telemetry::arm_poses`]), made relative to their
+//!   parents.
+//! - [`topics::SCENE`]: `foxglove.SceneUpdate`, once at t = 0: the wheelchair
+//!   ([`crate::scene::wheelchair`]) and the track ([`crate::scene::track_strip`]).
+//! - the URDF (`wmra_model::urdf::to_urdf`) as the attachment [`URDF_ATTACHMENT`]
+//!   (`application/xml`) and the metadata record [`URDF_METADATA`] (key `urdf`). A track with
+//!   arcs has no URDF (its carriage moves on no URDF joint): then both are left out.
+//!
+//! Chunks are zstd-compressed and close after [`CHUNK_STEPS`] lines or [`CHUNK_BYTES`] of
+//! messages, whichever comes first; each is written out and flushed to the file as it closes,
+//! so a writer killed mid-run leaves a file readable up to its last complete chunk (the
+//! summary, chunk indexes and statistics are written by [`McapRecord::finish`]).
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, SyncSender};
+use std::thread::JoinHandle;
+
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, Compression, WriteOptions, Writer};
+use prost::Message as _;
+use wmra_model::chain::Chain;
+use wmra_proto::{foxglove as fx, v1};
+
+use crate::recorder::Line;
+
+/// The channels' topics.
+pub mod topics {
+    /// `wmra.v1.PlantStep` (protobuf), one per line.
+    pub const PLANT_STEP: &str = "/wmra/plant_step";
+    /// `sensor_msgs/msg/JointState` (ROS 2 CDR), one per line.
+    pub const JOINT_STATES: &str = "/joint_states";
+    /// `foxglove.FrameTransforms` (protobuf), one per line.
+    pub const TF: &str = "/tf";
+    /// `foxglove.SceneUpdate` (protobuf), once at t = 0.
+    pub const SCENE: &str = "/scene";
+}
+
+/// The attachment holding the URDF.
+pub const URDF_ATTACHMENT: &str = "robot_description.urdf";
+/// The metadata record holding the URDF (under the key `urdf`).
+pub const URDF_METADATA: &str = "robot_description";
+/// The root frame: frame 0 of the chair (the URDF's root link).
+pub const ROOT_FRAME: &str = "chair";
+/// Lines per chunk at most.
+pub const CHUNK_STEPS: u64 = 1000;
+/// Message bytes per chunk (uncompressed) at most, once a line is complete.
+pub const CHUNK_BYTES: usize = 256 << 10;
+
+/// The ROS 2 message definition of `sensor_msgs/msg/JointState` with its dependencies, as
+/// the `ros2msg` schema encoding lays them out.
+const JOINT_STATE_MSG: &str = "std_msgs/Header header\n\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n\n================================================================================\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n\n================================================================================\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n";
+
+/// Why an MCAP file could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum McapError {
+    /// The MCAP library (or the file under it) failed.
+    #[error("{what}: {source}")]
+    Mcap {
+        /// What was being written.
+        what: &'static str,
+        /// The library's error.
+        #[source]
+        source: mcap::McapError,
+    },
+    /// Opening or flushing the file failed.
+    #[error("{what} {path}: {source}")]
+    Io {
+        /// What was being done.
+        what: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A line's time is no sim time.
+    #[error("the line of step {step}: t = {t} s is not a sim time (finite, >= 0, below 2^64 ns)")]
+    Time {
+        /// Step.
+        step: u64,
+        /// Its time.
+        t: f64,
+    },
+    /// A line does not come after the one before it.
+    #[error(
+        "the line of step {step} (t = {t} s, {nanos} ns) does not come after the line of step \
+         {last_step} ({last_nanos} ns): steps and log times must increase"
+    )]
+    Order {
+        /// Step.
+        step: u64,
+        /// Its time, s.
+        t: f64,
+        /// Its log time, ns.
+        nanos: u64,
+        /// The step before it.
+        last_step: u64,
+        /// Its log time, ns.
+        last_nanos: u64,
+    },
+    /// A line has another DOF count than the model.
+    #[error("the line of step {step} has {got} entries per joint vector, the model has {dof} DOF")]
+    Dof {
+        /// Step.
+        step: u64,
+        /// Its entries.
+        got: usize,
+        /// The model's DOF count.
+        dof: usize,
+    },
+    /// A message could not be encoded.
+    #[error("encoding {what}: {source}")]
+    Encode {
+        /// The message.
+        what: &'static str,
+        /// The error.
+        #[source]
+        source: prost::EncodeError,
+    },
+    /// The writer thread stopped (after an earlier error, reported by `finish`).
+    #[error("the MCAP writer thread of {0} has stopped (an earlier write failed)")]
+    Stopped(PathBuf),
+}
+
+fn lib(what: &'static str) -> impl FnOnce(mcap::McapError) -> McapError {
+    move |source| McapError::Mcap { what, source }
+}
+
+/// A line's sim time in nanoseconds, `(t * 1e9).round()`.
+pub fn nanos(step: u64, t: f64) -> Result<u64, McapError> {
+    let n = (t * 1e9).round();
+    if t.is_finite() && t >= 0.0 && n < u64::MAX as f64 {
+        Ok(n as u64)
+    } else {
+        Err(McapError::Time { step, t })
+    }
+}
+
+fn timestamp(ns: u64) -> prost_types::Timestamp {
+    prost_types::Timestamp {
+        seconds: (ns / 1_000_000_000) as i64,
+        nanos: (ns % 1_000_000_000) as i32,
+    }
+}
+
+/// The frames of `/tf`, child and parent, in the order of [`crate::telemetry::arm_poses`]
+/// (with a rail: frame C first).
+fn frame_names(rail: bool) -> Vec<(&'static str, &'static str)> {
+    let mut v = vec![(ROOT_FRAME, "carriage")];
+    if rail {
+        v.push(("carriage", "slider"));
+    }
+    let last = v[v.len() - 1].1;
+    v.extend([
+        (last, "turntable"),
+        ("turntable", "upper_arm"),
+        ("upper_arm", "forearm"),
+        ("forearm", "end_effector"),
+    ]);
+    v
+}
+
+/// The child frames of `/tf` for `chain`, from the root outwards.
+pub fn tf_frames(chain: &Chain) -> Vec<&'static str> {
+    frame_names(chain.rail().is_some())
+        .into_iter()
+        .map(|(_, child)| child)
+        .collect()
+}
+
+/// A little-endian CDR buffer (the ROS 2 serialization), alignment counted from after the
+/// 4-byte encapsulation header.
+struct Cdr<'a>(&'a mut Vec<u8>);
+
+impl Cdr<'_> {
+    const HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+    fn align(&mut self, n: usize) {
+        while !(self.0.len() - Self::HEADER.len()).is_multiple_of(n) {
+            self.0.push(0);
+        }
+    }
+    fn u32(&mut self, v: u32) {
+        self.align(4);
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn string(&mut self, s: &str) {
+        self.u32(s.len() as u32 + 1);
+        self.0.extend_from_slice(s.as_bytes());
+        self.0.push(0);
+    }
+    fn f64s(&mut self, v: &[f64]) {
+        self.u32(v.len() as u32);
+        if !v.is_empty() {
+            self.align(8);
+        }
+        for x in v {
+            self.0.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+}
+
+struct Channels {
+    plant_step: u16,
+    joint_states: u16,
+    tf: u16,
+    scene: u16,
+}
+
+/// What is known at the start of a file besides the chain: the URDF is written unless the
+/// chain has none.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Opened {
+    /// Why the URDF was left out (a track with arcs), if it was.
+    pub urdf_skipped: Option<String>,
+}
+
+/// An MCAP file being written, one [`Line`] at a time ([`McapRecord::line`]), closed by
+/// [`McapRecord::finish`].
+pub struct McapRecord<W: Write + Seek> {
+    w: Writer<W>,
+    chain: Chain,
+    names: Vec<(&'static str, &'static str)>,
+    joint_names: &'static [&'static str],
+    ch: Channels,
+    sequence: u32,
+    last: Option<(u64, u64)>,
+    chunk_lines: u64,
+    chunk_bytes: usize,
+    buf: Vec<u8>,
+    tf: fx::FrameTransforms,
+    opened: Opened,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for McapRecord<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("McapRecord")
+            .field("sequence", &self.sequence)
+            .field("last", &self.last)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<W: Write + Seek> McapRecord<W> {
+    /// Start an MCAP file on `out` for `chain`: the header, the schemas and channels, the
+    /// URDF (attachment and metadata), the scene at t = 0, flushed.
+    pub fn new(out: W, chain: &Chain) -> Result<Self, McapError> {
+        let opts = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_threads(0)
+            .chunk_size(None)
+            .disable_seeking(true)
+            .profile("")
+            .library(concat!("wmra ", env!("CARGO_PKG_VERSION")));
+        let mut w = Writer::with_options(out, opts).map_err(lib("the MCAP header"))?;
+        let none = BTreeMap::new();
+        let step_schema = w
+            .add_schema(
+                "wmra.v1.PlantStep",
+                "protobuf",
+                wmra_proto::FILE_DESCRIPTOR_SET,
+            )
+            .map_err(lib("the schema wmra.v1.PlantStep"))?;
+        let js_schema = w
+            .add_schema(
+                "sensor_msgs/msg/JointState",
+                "ros2msg",
+                JOINT_STATE_MSG.as_bytes(),
+            )
+            .map_err(lib("the schema sensor_msgs/msg/JointState"))?;
+        let tf_schema = w
+            .add_schema(
+                "foxglove.FrameTransforms",
+                "protobuf",
+                fx::FRAME_TRANSFORMS_DESCRIPTOR_SET,
+            )
+            .map_err(lib("the schema foxglove.FrameTransforms"))?;
+        let scene_schema = w
+            .add_schema(
+                "foxglove.SceneUpdate",
+                "protobuf",
+                fx::SCENE_UPDATE_DESCRIPTOR_SET,
+            )
+            .map_err(lib("the schema foxglove.SceneUpdate"))?;
+        let ch = Channels {
+            plant_step: w
+                .add_channel(step_schema, topics::PLANT_STEP, "protobuf", &none)
+                .map_err(lib("the channel /wmra/plant_step"))?,
+            joint_states: w
+                .add_channel(js_schema, topics::JOINT_STATES, "cdr", &none)
+                .map_err(lib("the channel /joint_states"))?,
+            tf: w
+                .add_channel(tf_schema, topics::TF, "protobuf", &none)
+                .map_err(lib("the channel /tf"))?,
+            scene: w
+                .add_channel(scene_schema, topics::SCENE, "protobuf", &none)
+                .map_err(lib("the channel /scene"))?,
+        };
+        let urdf_skipped = match wmra_model::urdf::to_urdf(chain, None) {
+            Ok(urdf) => {
+                w.attach(&Attachment {
+                    log_time: 0,
+                    create_time: 0,
+                    name: URDF_ATTACHMENT.to_string(),
+                    media_type: "application/xml".to_string(),
+                    data: Cow::Borrowed(urdf.as_bytes()),
+                })
+                .map_err(lib("the URDF attachment"))?;
+                w.write_metadata(&Metadata {
+                    name: URDF_METADATA.to_string(),
+                    metadata: BTreeMap::from([("urdf".to_string(), urdf)]),
+                })
+                .map_err(lib("the URDF metadata"))?;
+                None
+            }
+            Err(e) => {
+                tracing::warn!("MCAP: no URDF attachment: {e}");
+                Some(e.to_string())
+            }
+        };
+        let names = frame_names(chain.rail().is_some());
+        let tf = fx::FrameTransforms {
+            transforms: names
+                .iter()
+                .map(|(parent, child)| fx::FrameTransform {
+                    parent_frame_id: (*parent).to_string(),
+                    child_frame_id: (*child).to_string(),
+                    ..Default::default()
+                })
+                .collect(),
+        };
+        let mut rec = Self {
+            w,
+            chain: chain.clone(),
+            names,
+            joint_names: chain.joint_names(),
+            ch,
+            sequence: 0,
+            last: None,
+            chunk_lines: 0,
+            chunk_bytes: 0,
+            buf: Vec::with_capacity(1024),
+            tf,
+            opened: Opened { urdf_skipped },
+        };
+        let scene = scene_update(chain).encode_to_vec();
+        rec.put(rec.ch.scene, 0, &scene, "a /scene message")?;
+        rec.w.flush().map_err(lib("flushing the MCAP file"))?;
+        Ok(rec)
+    }
+
+    /// What the start of the file holds.
+    pub fn opened(&self) -> &Opened {
+        &self.opened
+    }
+
+    fn put(
+        &mut self,
+        channel_id: u16,
+        ns: u64,
+        data: &[u8],
+        what: &'static str,
+    ) -> Result<(), McapError> {
+        self.sequence = self.sequence.wrapping_add(1);
+        self.chunk_bytes += data.len();
+        self.w
+            .write_to_known_channel(
+                &MessageHeader {
+                    channel_id,
+                    sequence: self.sequence,
+                    log_time: ns,
+                    publish_time: ns,
+                },
+                data,
+            )
+            .map_err(lib(what))
+    }
+
+    /// Write one line: its `/wmra/plant_step`, `/joint_states` and `/tf` messages. Lines must
+    /// come in increasing step and log time, with the model's DOF count of entries.
+    pub fn line(&mut self, l: &Line) -> Result<(), McapError> {
+        let ns = nanos(l.step, l.t)?;
+        if let Some((last_step, last_nanos)) = self.last {
+            if l.step <= last_step || ns <= last_nanos {
+                return Err(McapError::Order {
+                    step: l.step,
+                    t: l.t,
+                    nanos: ns,
+                    last_step,
+                    last_nanos,
+                });
+            }
+        }
+        let dof = self.chain.dof();
+        if l.dof() != dof {
+            return Err(McapError::Dof {
+                step: l.step,
+                got: l.dof(),
+                dof,
+            });
+        }
+        self.last = Some((l.step, ns));
+
+        let msg = v1::PlantStep {
+            state: Some(v1::JointState {
+                header: Some(v1::Header {
+                    schema: wmra_proto::SCHEMA_VERSION,
+                    ..Default::default()
+                }),
+                step: l.step,
+                t: l.t,
+                q: l.q.to_vec(),
+                qd: l.qd.to_vec(),
+                ..Default::default()
+            }),
+            tau: l.tau.to_vec(),
+        };
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        msg.encode(&mut buf).map_err(|source| McapError::Encode {
+            what: "a wmra.v1.PlantStep",
+            source,
+        })?;
+        let r = self.put(self.ch.plant_step, ns, &buf, "a /wmra/plant_step message");
+        r?;
+
+        buf.clear();
+        buf.extend_from_slice(&Cdr::HEADER);
+        {
+            let mut c = Cdr(&mut buf);
+            c.u32((ns / 1_000_000_000) as u32);
+            c.u32((ns % 1_000_000_000) as u32);
+            c.string("");
+            c.u32(self.joint_names.len() as u32);
+            for n in self.joint_names {
+                c.string(n);
+            }
+            c.f64s(&l.q);
+            c.f64s(&l.qd);
+            c.f64s(&l.tau);
+        }
+        self.put(self.ch.joint_states, ns, &buf, "a /joint_states message")?;
+
+        let (frames, rail) = crate::telemetry::arm_poses(&self.chain, &l.q.to_vector5());
+        let world: Vec<_> = rail.iter().chain(frames.iter()).copied().collect();
+        let stamp = timestamp(ns);
+        for (i, tr) in self.tf.transforms.iter_mut().enumerate() {
+            let rel = if i == 0 {
+                world[0]
+            } else {
+                world[i - 1].inverse() * world[i]
+            };
+            let t = rel.translation.vector;
+            let q = rel.rotation.coords; // (x, y, z, w)
+            tr.timestamp = Some(stamp);
+            tr.translation = Some(fx::Vector3 {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            });
+            tr.rotation = Some(fx::Quaternion {
+                x: q.x,
+                y: q.y,
+                z: q.z,
+                w: q.w,
+            });
+        }
+        buf.clear();
+        self.tf
+            .encode(&mut buf)
+            .map_err(|source| McapError::Encode {
+                what: "a foxglove.FrameTransforms",
+                source,
+            })?;
+        let r = self.put(self.ch.tf, ns, &buf, "a /tf message");
+        self.buf = buf;
+        r?;
+
+        self.chunk_lines += 1;
+        if self.chunk_lines >= CHUNK_STEPS || self.chunk_bytes >= CHUNK_BYTES {
+            self.w.flush().map_err(lib("closing an MCAP chunk"))?;
+            self.chunk_lines = 0;
+            self.chunk_bytes = 0;
+        }
+        Ok(())
+    }
+
+    /// Close the last chunk and write the summary (schemas, channels, statistics, chunk,
+    /// attachment and metadata indexes) and the footer; flushed.
+    pub fn finish(mut self) -> Result<W, McapError> {
+        self.w.finish().map_err(lib("the MCAP summary"))?;
+        let mut out = self.w.into_inner();
+        out.flush()
+            .map_err(|e| lib("flushing the MCAP file")(mcap::McapError::Io(e)))?;
+        Ok(out)
+    }
+
+    /// The names of the `/tf` frames, parent and child, in message order.
+    pub fn frames(&self) -> &[(&'static str, &'static str)] {
+        &self.names
+    }
+}
+
+fn color([r, g, b]: [u8; 3]) -> fx::Color {
+    fx::Color {
+        r: f64::from(r) / 255.0,
+        g: f64::from(g) / 255.0,
+        b: f64::from(b) / 255.0,
+        a: 1.0,
+    }
+}
+
+fn pose(center: [f32; 3], rotation: [f32; 4]) -> fx::Pose {
+    let [x, y, z] = center.map(f64::from);
+    let [qx, qy, qz, qw] = rotation.map(f64::from);
+    fx::Pose {
+        position: Some(fx::Vector3 { x, y, z }),
+        orientation: Some(fx::Quaternion {
+            x: qx,
+            y: qy,
+            z: qz,
+            w: qw,
+        }),
+    }
+}
+
+/// The scene of `/scene`: one entity per part of the wheelchair (`wheelchair/<part>`) and
+/// the track (`track`), in [`ROOT_FRAME`], shown until replaced.
+pub fn scene_update(chain: &Chain) -> fx::SceneUpdate {
+    use crate::scene::{Shape, CYLINDER_ALONG_X};
+    let identity = [0.0, 0.0, 0.0, 1.0];
+    let entity = |id: String| fx::SceneEntity {
+        timestamp: Some(timestamp(0)),
+        frame_id: ROOT_FRAME.to_string(),
+        id,
+        ..Default::default()
+    };
+    let mut entities: Vec<fx::SceneEntity> = crate::scene::wheelchair()
+        .into_iter()
+        .map(|part| {
+            let mut e = entity(format!("wheelchair/{}", part.name));
+            match part.shape {
+                Shape::Boxes { centers, sizes } => {
+                    e.cubes = centers
+                        .iter()
+                        .zip(&sizes)
+                        .map(|(c, s)| fx::CubePrimitive {
+                            pose: Some(pose(*c, identity)),
+                            size: Some(fx::Vector3 {
+                                x: f64::from(s[0]),
+                                y: f64::from(s[1]),
+                                z: f64::from(s[2]),
+                            }),
+                            color: Some(color(part.color)),
+                        })
+                        .collect();
+                }
+                Shape::Cylinders {
+                    centers,
+                    length,
+                    radius,
+                } => {
+                    let d = f64::from(2.0 * radius);
+                    e.cylinders = centers
+                        .iter()
+                        .map(|c| fx::CylinderPrimitive {
+                            pose: Some(pose(*c, CYLINDER_ALONG_X)),
+                            size: Some(fx::Vector3 {
+                                x: d,
+                                y: d,
+                                z: f64::from(length),
+                            }),
+                            bottom_scale: 1.0,
+                            top_scale: 1.0,
+                            color: Some(color(part.color)),
+                        })
+                        .collect();
+                }
+            }
+            e
+        })
+        .collect();
+    let mut track = entity("track".to_string());
+    track.lines = vec![fx::LinePrimitive {
+        r#type: fx::line_primitive::Type::LineStrip as i32,
+        pose: Some(pose([0.0; 3], identity)),
+        thickness: 0.012,
+        scale_invariant: false,
+        points: crate::scene::track_strip(chain)
+            .iter()
+            .map(|p| fx::Point3 {
+                x: f64::from(p[0]),
+                y: f64::from(p[1]),
+                z: f64::from(p[2]),
+            })
+            .collect(),
+        color: Some(color([120, 120, 130])),
+        ..Default::default()
+    }];
+    entities.push(track);
+    fx::SceneUpdate {
+        deletions: Vec::new(),
+        entities,
+    }
+}
+
+/// Write a whole record to `path` as MCAP for `chain`.
+pub fn export(lines: &[Line], chain: &Chain, path: &Path) -> Result<Opened, McapError> {
+    let file = File::create(path).map_err(|source| McapError::Io {
+        what: "creating",
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut rec = McapRecord::new(BufWriter::with_capacity(1 << 16, file), chain)?;
+    for l in lines {
+        rec.line(l)?;
+    }
+    let opened = rec.opened().clone();
+    let out = rec.finish()?;
+    out.get_ref().sync_data().map_err(|source| McapError::Io {
+        what: "syncing",
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(opened)
+}
+
+/// Lines handed to the writer thread at once.
+const BATCH: usize = 256;
+/// Batches in flight before [`McapFile::line`] waits for the writer.
+const IN_FLIGHT: usize = 64;
+
+/// An MCAP file written by a thread of its own (the bridge's live output): [`McapFile::line`]
+/// only buffers, the thread encodes, compresses and writes.
+#[derive(Debug)]
+pub struct McapFile {
+    path: PathBuf,
+    batch: Vec<Line>,
+    tx: Option<SyncSender<Vec<Line>>>,
+    thread: Option<JoinHandle<Result<(), McapError>>>,
+    opened: Opened,
+}
+
+impl McapFile {
+    /// Create (truncate) `path`, write the start of the file ([`McapRecord::new`]) and start
+    /// the writer thread.
+    pub fn create(path: &Path, chain: &Chain) -> Result<Self, McapError> {
+        let file = File::create(path).map_err(|source| McapError::Io {
+            what: "creating",
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut rec = McapRecord::new(BufWriter::with_capacity(1 << 16, file), chain)?;
+        let opened = rec.opened().clone();
+        let (tx, rx) = sync_channel::<Vec<Line>>(IN_FLIGHT);
+        let p = path.to_path_buf();
+        let thread = std::thread::Builder::new()
+            .name("wmra-mcap".into())
+            .spawn(move || {
+                while let Ok(batch) = rx.recv() {
+                    for l in &batch {
+                        rec.line(l)?;
+                    }
+                }
+                let out = rec.finish()?;
+                out.get_ref().sync_data().map_err(|source| McapError::Io {
+                    what: "syncing",
+                    path: p,
+                    source,
+                })
+            })
+            .map_err(|source| McapError::Io {
+                what: "starting the writer thread of",
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            batch: Vec::with_capacity(BATCH),
+            tx: Some(tx),
+            thread: Some(thread),
+            opened,
+        })
+    }
+
+    /// What the start of the file holds.
+    pub fn opened(&self) -> &Opened {
+        &self.opened
+    }
+
+    /// Queue one line (lines in step order).
+    pub fn line(&mut self, l: &Line) -> Result<(), McapError> {
+        self.batch.push(*l);
+        if self.batch.len() >= BATCH {
+            self.send()?;
+        }
+        Ok(())
+    }
+
+    fn send(&mut self) -> Result<(), McapError> {
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        match &self.tx {
+            Some(tx) => tx
+                .send(batch)
+                .map_err(|_| McapError::Stopped(self.path.clone())),
+            None => Err(McapError::Stopped(self.path.clone())),
+        }
+    }
+
+    /// Write what is queued, the summary and the footer, sync and stop the thread: the first
+    /// error of the file, if any. Blocks: call it from a blocking context.
+    pub fn finish(mut self) -> Result<(), McapError> {
+        let sent = if self.batch.is_empty() {
+            Ok(())
+        } else {
+            self.send()
+        };
+        self.tx = None;
+        let joined = match self.thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| McapError::Stopped(self.path.clone()))?,
+            None => Ok(()),
+        };
+        joined.and(sent)
+    }
+}
+
+impl Drop for McapFile {
+    fn drop(&mut self) {
+        if !self.batch.is_empty() {
+            let _ = self.send();
+        }
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
