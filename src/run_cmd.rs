@@ -99,6 +99,10 @@ pub struct RunArgs {
     /// Write one JSON object per plant step: {"step","t","q","qd","tau"}.
     #[arg(long, value_name = "FILE.jsonl")]
     pub record: Option<PathBuf>,
+    /// Write the run as MCAP as it goes (Foxglove, Rerun, ROS tools; the channels of
+    /// `wmra export`), with or without --fused.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
     /// Save the Rerun recording to a file.
     #[arg(long, value_name = "FILE.rrd")]
     pub save: Option<PathBuf>,
@@ -234,6 +238,7 @@ impl RunArgs {
             .validate(&o.model)
             .context("bridge parameters (--bridge-params, --every)")?;
         o.record = self.record.clone();
+        o.mcap = self.mcap.clone();
         o.rerun = if let Some(p) = &self.save {
             wmra_bridge::RerunSink::Save(p.clone())
         } else if let Some(url) = &self.connect {

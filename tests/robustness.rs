@@ -70,6 +70,7 @@ async fn every_topic_fed_garbage_wrong_schema_or_nan_gives_events_and_the_system
             model: Chain::straight(model.clone()),
             params: Default::default(),
             record: None,
+            mcap: None,
             rerun: wmra_bridge::RerunSink::None,
         };
         let (sess, sig) = (s[2].clone(), shutdown.signal());

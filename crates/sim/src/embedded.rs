@@ -48,6 +48,8 @@ pub struct RunOptions {
     pub bridge: wmra_bridge::Params,
     /// JSON-lines record of every plant step.
     pub record: Option<PathBuf>,
+    /// The same lines as MCAP, written as the run goes (`wmra_bridge::mcap`).
+    pub mcap: Option<PathBuf>,
     /// Rerun sink of the bridge.
     pub rerun: wmra_bridge::RerunSink,
     /// Run id (key namespace).
@@ -86,6 +88,7 @@ impl RunOptions {
             dynamics: wmra_dynamics::Params::default(),
             bridge: wmra_bridge::Params::default(),
             record: None,
+            mcap: None,
             rerun: wmra_bridge::RerunSink::None,
             run_id: "embedded".to_string(),
             timeout: Duration::from_secs(600),
@@ -409,6 +412,7 @@ async fn run_on(
             model: opts.model.clone(),
             params: opts.bridge.clone(),
             record: opts.record.clone(),
+            mcap: opts.mcap.clone(),
             rerun: opts.rerun.clone(),
         };
         let sig = services.shutdown.signal();

@@ -305,21 +305,50 @@ fn bridge_outputs(
     Ok(())
 }
 
-/// Run `opts` fused, writing `opts.record` when set.
+/// Run `opts` fused, writing `opts.record` and `opts.mcap` (on a thread of its own, fed every
+/// line as the bridge completes it) when set.
 pub fn run(opts: &RunOptions) -> anyhow::Result<RunReport> {
     use anyhow::Context as _;
-    match &opts.record {
+    let mut mcap = match &opts.mcap {
+        Some(path) => Some(
+            wmra_bridge::mcap::McapFile::create(path, &opts.model)
+                .with_context(|| format!("--mcap {}", path.display()))?,
+        ),
+        None => None,
+    };
+    let mut mcap_error = None;
+    let mut feed = |l: &Line| {
+        if let (Some(m), None) = (mcap.as_mut(), &mcap_error) {
+            if let Err(e) = m.line(l) {
+                mcap_error = Some(e);
+            }
+        }
+    };
+    let observe: Option<&mut dyn FnMut(&Line)> = match opts.mcap {
+        Some(_) => Some(&mut feed),
+        None => None,
+    };
+    let report = match &opts.record {
         Some(path) => {
             let f = std::fs::File::create(path)
                 .with_context(|| format!("--record {}", path.display()))?;
             let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
-            let r = run_to(opts, Some(&mut w))?;
+            let r = run_with(opts, Some(&mut w), observe)?.report;
             w.into_inner()
                 .map_err(|e| e.into_error())
                 .and_then(|f| f.sync_data())
                 .with_context(|| format!("--record {}", path.display()))?;
-            Ok(r)
+            r
         }
-        None => Ok(run_to(opts, None)?),
+        None if observe.is_some() => run_with(opts, None, observe)?.report,
+        None => run_to(opts, None)?,
+    };
+    if let (Some(m), Some(path)) = (mcap, &opts.mcap) {
+        let done = match mcap_error {
+            Some(e) => Err(e),
+            None => m.finish(),
+        };
+        done.with_context(|| format!("--mcap {}", path.display()))?;
     }
+    Ok(report)
 }

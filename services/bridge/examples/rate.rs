@@ -46,6 +46,7 @@ async fn once(label: &str, steps: u64, every: u64, rrd: bool) -> anyhow::Result<
             ..Params::default()
         },
         record: Some(jsonl.clone()),
+        mcap: None,
         rerun: RerunSink::None,
     };
     let sa2 = sa.clone();
@@ -179,6 +180,7 @@ async fn lockstep(label: &str, steps: u64, bridge: Option<bool>) -> anyhow::Resu
                 ..Params::default()
             },
             record: Some(dir.join("lock.jsonl")),
+            mcap: None,
             rerun: RerunSink::None,
         };
         let bs2 = bs.clone();

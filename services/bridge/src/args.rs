@@ -16,6 +16,11 @@ pub struct Args {
     /// Write the JSON-lines recording, one line per plant step.
     #[arg(long, value_name = "FILE.jsonl")]
     pub record: Option<PathBuf>,
+    /// Write the run as MCAP as it goes (Foxglove, Rerun, ROS tools): the record's lines as
+    /// joint states and frame transforms, the scene, the URDF. A new file: it cannot be
+    /// continued by --append.
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "append")]
+    pub mcap: Option<PathBuf>,
     /// Save the Rerun recording to a file.
     #[arg(long, value_name = "FILE.rrd", conflicts_with_all = ["connect_viewer", "spawn"])]
     pub save: Option<PathBuf>,
@@ -71,6 +76,7 @@ impl Args {
             model: c.model,
             params: c.params,
             record: self.record,
+            mcap: self.mcap,
             rerun,
         })
     }

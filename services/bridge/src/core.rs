@@ -65,6 +65,9 @@ pub enum Output {
     Telemetry(Msg),
     /// A completed step to draw (every `every`-th; the Rerun thread's `Msg::Step`).
     Step(StepRecord),
+    /// Every completed step's line, in step order, when asked for ([`Core::with_lines`]):
+    /// the MCAP output's.
+    Line(crate::recorder::Line),
     /// Query the plant's `state/history` from this step on and hand the answers back as
     /// [`Input::History`] before anything else.
     Fetch {
@@ -140,6 +143,8 @@ pub struct Core<W: Write> {
     /// Hand steps, plans, goals, events and clock changes to the Rerun thread.
     telemetry: bool,
     every: u64,
+    /// Hand every completed step's line out ([`Output::Line`]).
+    lines: bool,
     /// The run epoch this record belongs to (from the first state or clock status).
     epoch: Option<u64>,
     /// Plan history drawn once the epoch is known.
@@ -178,6 +183,7 @@ impl<W: Write> Core<W> {
             recorder,
             telemetry,
             every: every.max(1),
+            lines: false,
             epoch: None,
             plans: Vec::new(),
             times: Times::default(),
@@ -192,6 +198,13 @@ impl<W: Write> Core<W> {
             counts: Counts::default(),
             completed: Vec::new(),
         }
+    }
+
+    /// Also hand out every completed step's line ([`Output::Line`], before its
+    /// [`Output::Step`]).
+    pub fn with_lines(mut self) -> Self {
+        self.lines = true;
+        self
     }
 
     /// The planners' plans of this run, drawn once the first state fixes the epoch.
@@ -453,6 +466,9 @@ impl<W: Write> Core<W> {
         let mut push = |r: &StepRecord| completed.push(*r);
         let fed = f(&mut self.recorder, &mut push);
         for r in completed.drain(..) {
+            if self.lines {
+                out.push(Output::Line(r.line()));
+            }
             let k = r.state.step;
             if self.last_logged.is_none() || k % self.every == 0 {
                 self.log_step(r, out);

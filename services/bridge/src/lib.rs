@@ -9,6 +9,8 @@
 //!   step, `{"step":k,"t":s,"q":[dof],"qd":[dof],"tau":[dof]}` (each joint vector with the
 //!   model's DOF count of entries: 4, or 5 with the rail), in step order, with the torque held
 //!   from that state to the next; numbers round-trip bit-exactly ([`recorder`]);
+//! - writes the same lines as MCAP as they complete (`--mcap FILE.mcap`, [`mcap`]: joint
+//!   states, frame transforms, the scene and the URDF, on sim time), on a thread of its own;
 //! - streams the run to Rerun (`--save FILE.rrd`, `--connect-viewer [URL]`, `--spawn`) on the
 //!   `sim_time` and `step` timelines: the static scene, the moving arm, the tool trail, goals,
 //!   planned paths, plots and events, with a default layout ([`telemetry`], [`scene`],
@@ -34,6 +36,7 @@
 //! returns what to publish, draw, fetch or end with), [`params`] (TOML parameters),
 //! [`recorder`] (pairing and JSONL, no I/O of its own),
 //! [`joints`] (a record's joint vector), [`jsonl`] (the file, written on its own thread),
+//! [`mcap`] (the MCAP output of a run and of `wmra export`),
 //! [`telemetry`] (Rerun logging), [`names`] (entity paths and timelines), [`scene`] (static
 //! geometry), [`blueprint`] (the layout), [`path`] (trajectory → Cartesian path),
 //! [`rerun_sink`] (where Rerun data goes), [`args`] (the command line); this file's [`run`]
@@ -94,6 +97,9 @@ pub struct Config {
     pub params: Params,
     /// The JSON-lines recording to write.
     pub record: Option<PathBuf>,
+    /// The MCAP file to write as the run goes ([`mcap`]: every line, as `wmra export` writes
+    /// the record).
+    pub mcap: Option<PathBuf>,
     /// Where Rerun data goes (used by [`main`] to call [`open_rerun_async`]).
     pub rerun: RerunSink,
 }
@@ -184,6 +190,13 @@ pub async fn run(
         ),
         None => (None, None),
     };
+    let mcap = match &cfg.mcap {
+        Some(path) => Some(
+            mcap::McapFile::create(path, &cfg.model)
+                .with_context(|| format!("--mcap {}", path.display()))?,
+        ),
+        None => None,
+    };
     // The blueprint and the static scene go out first (the workspace maps take a moment), before
     // the bridge shows up on the bus.
     let worker = match rec {
@@ -228,6 +241,9 @@ pub async fn run(
         p.every,
         Instant::now(),
     );
+    if mcap.is_some() {
+        core = core.with_lines();
+    }
     if worker.is_some() {
         // Drawn once the first state says which run this is.
         let plans = plan_history(session, &topics, Duration::from_secs_f64(p.history_timeout))
@@ -243,6 +259,7 @@ pub async fn run(
         history_key: topics.state_history(),
         history_wait: Duration::from_secs_f64(p.history_timeout.max(1.0)),
         worker,
+        mcap,
     };
 
     // A restarted bridge: what it missed while it was down (and whether the run is over).
@@ -289,6 +306,13 @@ pub async fn run(
             .await
             .context("the JSONL writer")?
             .context("writing the JSONL recording")?;
+    }
+    if let Some(m) = io.mcap.take() {
+        let path = cfg.mcap.clone().unwrap_or_default();
+        tokio::task::spawn_blocking(move || m.finish())
+            .await
+            .context("the MCAP writer")?
+            .with_context(|| format!("writing the MCAP file {}", path.display()))?;
     }
     let telemetry = match io.worker.take() {
         Some(w) => w.finish().await,
@@ -344,6 +368,7 @@ struct Io {
     /// Bound on a `state/history` query.
     history_wait: Duration,
     worker: Option<Worker>,
+    mcap: Option<mcap::McapFile>,
 }
 
 impl Io {
@@ -361,6 +386,11 @@ impl Io {
                 Output::Telemetry(m) => {
                     if let Some(w) = &self.worker {
                         w.send(m).await;
+                    }
+                }
+                Output::Line(l) => {
+                    if let Some(m) = &mut self.mcap {
+                        m.line(&l).context("writing the MCAP file")?;
                     }
                 }
                 Output::Step(r) => {

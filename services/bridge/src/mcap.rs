@@ -76,7 +76,7 @@ const JOINT_STATE_MSG: &str = "std_msgs/Header header\n\nstring[] name\nfloat64[
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
     /// The MCAP library (or the file under it) failed.
-    #[error("{what}: {source}")]
+    #[error("{what}")]
     Mcap {
         /// What was being written.
         what: &'static str,
@@ -85,7 +85,7 @@ pub enum McapError {
         source: mcap::McapError,
     },
     /// Opening or flushing the file failed.
-    #[error("{what} {path}: {source}")]
+    #[error("{what} {path}")]
     Io {
         /// What was being done.
         what: &'static str,
@@ -131,7 +131,7 @@ pub enum McapError {
         dof: usize,
     },
     /// A message could not be encoded.
-    #[error("encoding {what}: {source}")]
+    #[error("encoding {what}")]
     Encode {
         /// The message.
         what: &'static str,

@@ -121,6 +121,7 @@ impl Rig {
             model: wmra_model::chain::Chain::default(),
             params,
             record,
+            mcap: None,
             rerun: RerunSink::None,
         }
     }
