@@ -48,8 +48,8 @@ pub enum BenchWhat {
         #[arg(long)]
         against_default: bool,
     },
-    /// Fused lockstep steps/s (`wmra run --fused`), without and with the JSONL record, as one
-    /// JSON object.
+    /// Fused lockstep steps/s (`wmra run --fused`), without a record, with the JSONL record
+    /// and with the record and the MCAP file (`--mcap`), as one JSON object.
     Fused {
         /// Sim seconds of each measured motion (1 kHz control), (0, 3600].
         #[arg(long, default_value_t = 10.0, value_parser = f64_in(0.0, 3600.0, true))]

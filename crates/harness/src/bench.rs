@@ -553,36 +553,59 @@ pub struct FusedBench {
     pub steps_per_s: f64,
     /// Median steps per wall second writing the JSONL record to a file.
     pub steps_per_s_recording: f64,
+    /// Median steps per wall second writing the JSONL record and the MCAP file (`--mcap`).
+    pub steps_per_s_recording_mcap: f64,
+    /// `1 - steps_per_s_recording_mcap / steps_per_s_recording`: the share of the recording
+    /// run's rate that MCAP writing costs.
+    pub mcap_cost: f64,
     /// Bytes of one record.
     pub record_bytes: u64,
+    /// Bytes of one MCAP file.
+    pub mcap_bytes: u64,
 }
 
-/// Run the default goal fused `runs` times without and with a record.
+/// Run the default goal fused `runs` times each without a record, with the JSONL record and
+/// with the record and the MCAP file, the three kinds in turn.
 pub fn fused(sim_seconds: f64, runs: u32) -> anyhow::Result<FusedBench> {
     use anyhow::Context;
     let dir = std::env::temp_dir().join(format!("wmra-bench-fused-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
     let record = dir.join("run.jsonl");
+    let mcap = dir.join("run.mcap");
     let mut o = wmra_sim::embedded::RunOptions::new([0.20, 0.30, 0.25]);
     o.duration = Some(sim_seconds);
     let mut plain = Vec::new();
     let mut recording = Vec::new();
+    let mut with_mcap = Vec::new();
     let mut steps = 0;
     for _ in 0..runs {
         o.record = None;
+        o.mcap = None;
         let r = wmra_sim::fused::run(&o)?;
         steps = r.recorded_steps;
         plain.push(r.recorded_steps as f64 / r.wall_seconds);
+        // The recording runs are timed until their files are synced (`fused::run` returns
+        // then), the MCAP file's summary written.
         o.record = Some(record.clone());
+        let started = std::time::Instant::now();
         let r = wmra_sim::fused::run(&o)?;
-        recording.push(r.recorded_steps as f64 / r.wall_seconds);
+        recording.push(r.recorded_steps as f64 / started.elapsed().as_secs_f64());
+        o.mcap = Some(mcap.clone());
+        let started = std::time::Instant::now();
+        let r = wmra_sim::fused::run(&o)?;
+        with_mcap.push(r.recorded_steps as f64 / started.elapsed().as_secs_f64());
     }
-    let bytes = std::fs::metadata(&record).map(|m| m.len()).unwrap_or(0);
+    let size = |p: &std::path::Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    let (record_bytes, mcap_bytes) = (size(&record), size(&mcap));
     let _ = std::fs::remove_dir_all(&dir);
+    let (rec, rec_mcap) = (median(&recording), median(&with_mcap));
     Ok(FusedBench {
         steps,
         steps_per_s: median(&plain),
-        steps_per_s_recording: median(&recording),
-        record_bytes: bytes,
+        steps_per_s_recording: rec,
+        steps_per_s_recording_mcap: rec_mcap,
+        mcap_cost: 1.0 - rec_mcap / rec,
+        record_bytes,
+        mcap_bytes,
     })
 }

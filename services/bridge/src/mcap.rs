@@ -758,3 +758,65 @@ impl Drop for McapFile {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::joints::Joints;
+
+    fn line(k: u64) -> Line {
+        let v = Joints::from_slice(&[0.1, 0.2, 0.3, 0.0]).expect("4 entries");
+        Line {
+            step: k,
+            t: k as f64 * 0.001,
+            q: v,
+            qd: v,
+            tau: v,
+        }
+    }
+
+    #[test]
+    fn each_line_is_three_messages_on_sim_time_and_order_is_enforced() {
+        let chain = Chain::default();
+        let mut rec = McapRecord::new(std::io::Cursor::new(Vec::new()), &chain).expect("start");
+        for k in 0..5 {
+            rec.line(&line(k)).expect("line");
+        }
+        let e = rec.line(&line(3)).expect_err("out of order");
+        assert!(
+            e.to_string()
+                .contains("the line of step 3 (t = 0.003 s, 3000000 ns) does not come after the line of step 4"),
+            "{e}"
+        );
+        let mut five = line(5);
+        five.q = Joints::from_slice(&[0.0; 5]).expect("5 entries");
+        let e = rec.line(&five).expect_err("dof");
+        assert!(e
+            .to_string()
+            .contains("has 5 entries per joint vector, the model has 4 DOF"));
+        let bytes = rec.finish().expect("finish").into_inner();
+        let mut per_topic = BTreeMap::<String, Vec<u64>>::new();
+        for m in mcap::MessageStream::new(&bytes).expect("stream") {
+            let m = m.expect("message");
+            assert_eq!(m.log_time, m.publish_time);
+            per_topic
+                .entry(m.channel.topic.clone())
+                .or_default()
+                .push(m.log_time);
+        }
+        let steps: Vec<u64> = (0..5).map(|k| k * 1_000_000).collect();
+        assert_eq!(per_topic[topics::PLANT_STEP], steps);
+        assert_eq!(per_topic[topics::JOINT_STATES], steps);
+        assert_eq!(per_topic[topics::TF], steps);
+        assert_eq!(per_topic[topics::SCENE], vec![0]);
+    }
+
+    #[test]
+    fn sim_time_rounds_to_nanoseconds_and_refuses_what_is_no_time() {
+        assert_eq!(nanos(3, 0.003).expect("t"), 3_000_000);
+        assert_eq!(nanos(1, 1.5e-9).expect("t"), 2);
+        assert!(nanos(0, -1.0).is_err());
+        assert!(nanos(0, f64::NAN).is_err());
+        assert!(nanos(0, 1e11).is_err());
+    }
+}
