@@ -24,7 +24,8 @@
 //!   (`application/xml`) and the metadata record [`URDF_METADATA`] (key `urdf`). A track with
 //!   arcs has no URDF (its carriage moves on no URDF joint): then both are left out.
 //!
-//! Chunks are zstd-compressed and close after [`CHUNK_STEPS`] lines or [`CHUNK_BYTES`] of
+//! Chunks are LZ4-compressed (zstd writes a quarter fewer bytes at about twice the writer's
+//! time per line; BENCHMARKS.md, "MCAP") and close after [`CHUNK_STEPS`] lines or [`CHUNK_BYTES`] of
 //! messages, whichever comes first; each is written out and flushed to the file as it closes,
 //! so a writer killed mid-run leaves a file readable up to its last complete chunk (the
 //! summary, chunk indexes and statistics are written by [`McapRecord::finish`]).
@@ -241,7 +242,6 @@ pub struct Opened {
 pub struct McapRecord<W: Write + Seek> {
     w: Writer<W>,
     chain: Chain,
-    names: Vec<(&'static str, &'static str)>,
     joint_names: &'static [&'static str],
     ch: Channels,
     sequence: u32,
@@ -267,8 +267,7 @@ impl<W: Write + Seek> McapRecord<W> {
     /// URDF (attachment and metadata), the scene at t = 0, flushed.
     pub fn new(out: W, chain: &Chain) -> Result<Self, McapError> {
         let opts = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .compression_threads(0)
+            .compression(Some(Compression::Lz4))
             .chunk_size(None)
             .disable_seeking(true)
             .profile("")
@@ -353,7 +352,6 @@ impl<W: Write + Seek> McapRecord<W> {
         let mut rec = Self {
             w,
             chain: chain.clone(),
-            names,
             joint_names: chain.joint_names(),
             ch,
             sequence: 0,
@@ -514,11 +512,6 @@ impl<W: Write + Seek> McapRecord<W> {
         out.flush()
             .map_err(|e| lib("flushing the MCAP file")(mcap::McapError::Io(e)))?;
         Ok(out)
-    }
-
-    /// The names of the `/tf` frames, parent and child, in message order.
-    pub fn frames(&self) -> &[(&'static str, &'static str)] {
-        &self.names
     }
 }
 
@@ -718,13 +711,18 @@ impl McapFile {
         Ok(())
     }
 
+    /// Hand the batch to the thread; when the thread has stopped, its error.
     fn send(&mut self) -> Result<(), McapError> {
         let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
-        match &self.tx {
-            Some(tx) => tx
-                .send(batch)
-                .map_err(|_| McapError::Stopped(self.path.clone())),
-            None => Err(McapError::Stopped(self.path.clone())),
+        if let Some(tx) = &self.tx {
+            if tx.send(batch).is_ok() {
+                return Ok(());
+            }
+        }
+        self.tx = None;
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => Err(e),
+            _ => Err(McapError::Stopped(self.path.clone())),
         }
     }
 
