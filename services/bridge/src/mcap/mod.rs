@@ -29,14 +29,16 @@
 //! messages, whichever comes first; each is written out and flushed to the file as it closes,
 //! so a writer killed mid-run leaves a file readable up to its last complete chunk (the
 //! summary, chunk indexes and statistics are written by [`McapRecord::finish`]).
+//!
+//! Here: the channels, [`McapRecord`] (the writer) and [`export`]; [`McapFile`] runs the writer
+//! on a thread of its own (module `live`); [`scene_update`] is the `/scene` message (module
+//! `scene`).
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{sync_channel, SyncSender};
-use std::thread::JoinHandle;
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
@@ -45,6 +47,12 @@ use wmra_model::chain::Chain;
 use wmra_proto::{foxglove as fx, v1};
 
 use crate::recorder::Line;
+
+mod live;
+mod scene;
+
+pub use live::McapFile;
+pub use scene::scene_update;
 
 /// The channels' topics.
 pub mod topics {
@@ -515,109 +523,6 @@ impl<W: Write + Seek> McapRecord<W> {
     }
 }
 
-fn color([r, g, b]: [u8; 3]) -> fx::Color {
-    fx::Color {
-        r: f64::from(r) / 255.0,
-        g: f64::from(g) / 255.0,
-        b: f64::from(b) / 255.0,
-        a: 1.0,
-    }
-}
-
-fn pose(center: [f32; 3], rotation: [f32; 4]) -> fx::Pose {
-    let [x, y, z] = center.map(f64::from);
-    let [qx, qy, qz, qw] = rotation.map(f64::from);
-    fx::Pose {
-        position: Some(fx::Vector3 { x, y, z }),
-        orientation: Some(fx::Quaternion {
-            x: qx,
-            y: qy,
-            z: qz,
-            w: qw,
-        }),
-    }
-}
-
-/// The scene of `/scene`: one entity per part of the wheelchair (`wheelchair/<part>`) and
-/// the track (`track`), in [`ROOT_FRAME`], shown until replaced.
-pub fn scene_update(chain: &Chain) -> fx::SceneUpdate {
-    use crate::scene::{Shape, CYLINDER_ALONG_X};
-    let identity = [0.0, 0.0, 0.0, 1.0];
-    let entity = |id: String| fx::SceneEntity {
-        timestamp: Some(timestamp(0)),
-        frame_id: ROOT_FRAME.to_string(),
-        id,
-        ..Default::default()
-    };
-    let mut entities: Vec<fx::SceneEntity> = crate::scene::wheelchair()
-        .into_iter()
-        .map(|part| {
-            let mut e = entity(format!("wheelchair/{}", part.name));
-            match part.shape {
-                Shape::Boxes { centers, sizes } => {
-                    e.cubes = centers
-                        .iter()
-                        .zip(&sizes)
-                        .map(|(c, s)| fx::CubePrimitive {
-                            pose: Some(pose(*c, identity)),
-                            size: Some(fx::Vector3 {
-                                x: f64::from(s[0]),
-                                y: f64::from(s[1]),
-                                z: f64::from(s[2]),
-                            }),
-                            color: Some(color(part.color)),
-                        })
-                        .collect();
-                }
-                Shape::Cylinders {
-                    centers,
-                    length,
-                    radius,
-                } => {
-                    let d = f64::from(2.0 * radius);
-                    e.cylinders = centers
-                        .iter()
-                        .map(|c| fx::CylinderPrimitive {
-                            pose: Some(pose(*c, CYLINDER_ALONG_X)),
-                            size: Some(fx::Vector3 {
-                                x: d,
-                                y: d,
-                                z: f64::from(length),
-                            }),
-                            bottom_scale: 1.0,
-                            top_scale: 1.0,
-                            color: Some(color(part.color)),
-                        })
-                        .collect();
-                }
-            }
-            e
-        })
-        .collect();
-    let mut track = entity("track".to_string());
-    track.lines = vec![fx::LinePrimitive {
-        r#type: fx::line_primitive::Type::LineStrip as i32,
-        pose: Some(pose([0.0; 3], identity)),
-        thickness: 0.012,
-        scale_invariant: false,
-        points: crate::scene::track_strip(chain)
-            .iter()
-            .map(|p| fx::Point3 {
-                x: f64::from(p[0]),
-                y: f64::from(p[1]),
-                z: f64::from(p[2]),
-            })
-            .collect(),
-        color: Some(color([120, 120, 130])),
-        ..Default::default()
-    }];
-    entities.push(track);
-    fx::SceneUpdate {
-        deletions: Vec::new(),
-        entities,
-    }
-}
-
 /// Write a whole record to `path` as MCAP for `chain`.
 pub fn export(lines: &[Line], chain: &Chain, path: &Path) -> Result<Opened, McapError> {
     let file = File::create(path).map_err(|source| McapError::Io {
@@ -637,124 +542,6 @@ pub fn export(lines: &[Line], chain: &Chain, path: &Path) -> Result<Opened, Mcap
         source,
     })?;
     Ok(opened)
-}
-
-/// Lines handed to the writer thread at once.
-const BATCH: usize = 256;
-/// Batches in flight before [`McapFile::line`] waits for the writer.
-const IN_FLIGHT: usize = 64;
-
-/// An MCAP file written by a thread of its own (the bridge's live output): [`McapFile::line`]
-/// only buffers, the thread encodes, compresses and writes.
-#[derive(Debug)]
-pub struct McapFile {
-    path: PathBuf,
-    batch: Vec<Line>,
-    tx: Option<SyncSender<Vec<Line>>>,
-    thread: Option<JoinHandle<Result<(), McapError>>>,
-    opened: Opened,
-}
-
-impl McapFile {
-    /// Create (truncate) `path`, write the start of the file ([`McapRecord::new`]) and start
-    /// the writer thread.
-    pub fn create(path: &Path, chain: &Chain) -> Result<Self, McapError> {
-        let file = File::create(path).map_err(|source| McapError::Io {
-            what: "creating",
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let mut rec = McapRecord::new(BufWriter::with_capacity(1 << 16, file), chain)?;
-        let opened = rec.opened().clone();
-        let (tx, rx) = sync_channel::<Vec<Line>>(IN_FLIGHT);
-        let p = path.to_path_buf();
-        let thread = std::thread::Builder::new()
-            .name("wmra-mcap".into())
-            .spawn(move || {
-                while let Ok(batch) = rx.recv() {
-                    for l in &batch {
-                        rec.line(l)?;
-                    }
-                }
-                let out = rec.finish()?;
-                out.get_ref().sync_data().map_err(|source| McapError::Io {
-                    what: "syncing",
-                    path: p,
-                    source,
-                })
-            })
-            .map_err(|source| McapError::Io {
-                what: "starting the writer thread of",
-                path: path.to_path_buf(),
-                source,
-            })?;
-        Ok(Self {
-            path: path.to_path_buf(),
-            batch: Vec::with_capacity(BATCH),
-            tx: Some(tx),
-            thread: Some(thread),
-            opened,
-        })
-    }
-
-    /// What the start of the file holds.
-    pub fn opened(&self) -> &Opened {
-        &self.opened
-    }
-
-    /// Queue one line (lines in step order).
-    pub fn line(&mut self, l: &Line) -> Result<(), McapError> {
-        self.batch.push(*l);
-        if self.batch.len() >= BATCH {
-            self.send()?;
-        }
-        Ok(())
-    }
-
-    /// Hand the batch to the thread; when the thread has stopped, its error.
-    fn send(&mut self) -> Result<(), McapError> {
-        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
-        if let Some(tx) = &self.tx {
-            if tx.send(batch).is_ok() {
-                return Ok(());
-            }
-        }
-        self.tx = None;
-        match self.thread.take().map(JoinHandle::join) {
-            Some(Ok(Err(e))) => Err(e),
-            _ => Err(McapError::Stopped(self.path.clone())),
-        }
-    }
-
-    /// Write what is queued, the summary and the footer, sync and stop the thread: the first
-    /// error of the file, if any. Blocks: call it from a blocking context.
-    pub fn finish(mut self) -> Result<(), McapError> {
-        let sent = if self.batch.is_empty() {
-            Ok(())
-        } else {
-            self.send()
-        };
-        self.tx = None;
-        let joined = match self.thread.take() {
-            Some(t) => t
-                .join()
-                .map_err(|_| McapError::Stopped(self.path.clone()))?,
-            None => Ok(()),
-        };
-        joined.and(sent)
-    }
-}
-
-impl Drop for McapFile {
-    fn drop(&mut self) {
-        if !self.batch.is_empty() {
-            let _ = self.send();
-        }
-        self.tx = None;
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
 }
 
 #[cfg(test)]
