@@ -124,6 +124,7 @@ impl Rig {
             model: wmra_model::chain::Chain::default(),
             params,
             record,
+            mcap: None,
             rerun: RerunSink::None,
         }
     }
