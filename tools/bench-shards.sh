@@ -19,6 +19,7 @@
 
 set -euo pipefail
 
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 wmra="${WMRA:-$HOME/.cache/wmra-release/release/wmra}"
 rows=1000000
 while [[ $# -gt 0 ]]; do
@@ -44,35 +45,24 @@ fi
 now() { date +%s.%N; }
 secs() { python3 -c "print(f'{$2 - $1:.2f}')"; }
 
-# 1. The 2048-run grid (tools/bench-sweep.sh's).
-freqs="$(seq 30 0.5 61.5 | paste -sd, -)"
-goals=""
-for x in 0.10 0.14 0.18 0.22; do
-    for y in 0.05 0.15 0.25 0.35; do
-        for z in 0.26 0.30; do
-            goals+="[$x, $y, $z], "
-        done
-    done
-done
-cat > "$tmp/grid.toml" <<EOF
-[base]
-duration = 2.0
-dt = 0.001
+# 1. The 2048-run grid (tools/bench-grid.sh, as tools/bench-sweep.sh).
+"$here/bench-grid.sh" > "$tmp/grid.toml"
 
-[grid]
-goal = [${goals%, }]
-natural_frequency = [$freqs]
-EOF
+# `two_shards FILE PREFIX`: shards 0/2 and 1/2 of FILE at once, `--jobs 1` each, into
+# PREFIX0 and PREFIX1.
+two_shards() {
+    "$wmra" sweep "$1" --jobs 1 --shard 0/2 --out "${2}0" >/dev/null &
+    local p0=$!
+    "$wmra" sweep "$1" --jobs 1 --shard 1/2 --out "${2}1" >/dev/null &
+    local p1=$!
+    wait "$p0"
+    wait "$p1"
+}
 
 t0="$(now)"
 "$wmra" sweep "$tmp/grid.toml" --jobs 2 --out "$tmp/one" >/dev/null
 t1="$(now)"
-"$wmra" sweep "$tmp/grid.toml" --jobs 1 --shard 0/2 --out "$tmp/s0" >/dev/null &
-p0=$!
-"$wmra" sweep "$tmp/grid.toml" --jobs 1 --shard 1/2 --out "$tmp/s1" >/dev/null &
-p1=$!
-wait "$p0"
-wait "$p1"
+two_shards "$tmp/grid.toml" "$tmp/s"
 t2="$(now)"
 "$wmra" sweep merge "$tmp/s0" "$tmp/s1" --out "$tmp/merged" >/dev/null
 t3="$(now)"
@@ -111,12 +101,7 @@ natural_frequency = [$ws]
 EOF
 runs=$((4 * side * side))
 t4="$(now)"
-"$wmra" sweep "$tmp/many.toml" --jobs 1 --shard 0/2 --out "$tmp/m0" >/dev/null &
-p0=$!
-"$wmra" sweep "$tmp/many.toml" --jobs 1 --shard 1/2 --out "$tmp/m1" >/dev/null &
-p1=$!
-wait "$p0"
-wait "$p1"
+two_shards "$tmp/many.toml" "$tmp/m"
 t5="$(now)"
 "$wmra" sweep merge "$tmp/m0" "$tmp/m1" --out "$tmp/mmerged" | tail -1
 t6="$(now)"

@@ -39,26 +39,7 @@ if [[ "${KEEP:-0}" != 1 ]]; then
     trap 'rm -rf "$tmp"' EXIT
 fi
 
-# The grid: goals x gains, all reachable under Table 2's limits from the home pose.
-freqs="$(seq 30 0.5 61.5 | paste -sd, -)"
-goals=""
-for x in 0.10 0.14 0.18 0.22; do
-    for y in 0.05 0.15 0.25 0.35; do
-        for z in 0.26 0.30; do
-            goals+="[$x, $y, $z], "
-        done
-    done
-done
-cat > "$tmp/bench.toml" <<EOF
-# tools/bench-sweep.sh: 32 goals x 64 gains = 2048 runs of a 2 s motion.
-[base]
-duration = 2.0
-dt = 0.001
-
-[grid]
-goal = [${goals%, }]
-natural_frequency = [$freqs]
-EOF
+"$here/bench-grid.sh" > "$tmp/bench.toml"
 
 "$wmra" sweep "$tmp/bench.toml" --out "$tmp/out" --jobs "$jobs" > "$tmp/sweep.txt"
 cat "$tmp/sweep.txt" >&2
