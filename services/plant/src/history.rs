@@ -3,6 +3,7 @@
 //! that restarted or was cut off fetches the steps it missed (ARCHITECTURE.md). No I/O here.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use wmra_model::Vector5;
 use wmra_proto::v1;
@@ -13,8 +14,43 @@ use wmra_proto::valid::MAX_HISTORY_STEPS;
 pub struct History {
     capacity: usize,
     dof: usize,
-    steps: VecDeque<v1::PlantStep>,
+    /// Shared with the slices being answered ([`History::slice`]): taking one costs a count
+    /// per step, never a copy in the step loop.
+    steps: VecDeque<Arc<v1::PlantStep>>,
     finished: Option<v1::ClockStatus>,
+}
+
+/// The steps a query asked for, taken from a [`History`] without copying them
+/// ([`HistorySlice::into_replies`] builds the messages, off the step loop).
+#[derive(Debug, Clone)]
+pub struct HistorySlice {
+    header: v1::Header,
+    oldest: u64,
+    steps: Vec<Arc<v1::PlantStep>>,
+    finished: Option<v1::ClockStatus>,
+}
+
+impl HistorySlice {
+    /// The replies: chunks of at most [`MAX_HISTORY_STEPS`] steps, the last one carrying the
+    /// FINISHED status when the run is over (always at least one reply, so the requester
+    /// learns `oldest`).
+    pub fn into_replies(self) -> Vec<v1::StateHistory> {
+        let reply = |steps: &[Arc<v1::PlantStep>]| v1::StateHistory {
+            header: Some(self.header.clone()),
+            oldest: self.oldest,
+            steps: steps.iter().map(|s| (**s).clone()).collect(),
+            finished: None,
+        };
+        let mut out: Vec<v1::StateHistory> =
+            self.steps.chunks(MAX_HISTORY_STEPS).map(reply).collect();
+        if out.is_empty() {
+            out.push(reply(&[]));
+        }
+        if let Some(last) = out.last_mut() {
+            last.finished = self.finished;
+        }
+        out
+    }
 }
 
 impl History {
@@ -33,17 +69,17 @@ impl History {
     /// identical in lockstep).
     pub fn on_state(&mut self, s: &v1::JointState) {
         if let Some(pos) = self.position(s.step) {
-            self.steps[pos].state = Some(s.clone());
+            Arc::make_mut(&mut self.steps[pos]).state = Some(s.clone());
             return;
         }
         // A resumed plant re-sends steps it holds already; anything later is new.
         if self.steps.back().is_some_and(|b| step_of(b) > s.step) {
             self.steps.clear();
         }
-        self.steps.push_back(v1::PlantStep {
+        self.steps.push_back(Arc::new(v1::PlantStep {
             state: Some(s.clone()),
             tau: Vec::new(),
-        });
+        }));
         while self.steps.len() > self.capacity {
             self.steps.pop_front();
         }
@@ -53,7 +89,7 @@ impl History {
     /// `dof` entries.
     pub fn on_torque(&mut self, k: u64, tau: &Vector5<f64>) {
         if let Some(pos) = self.position(k) {
-            self.steps[pos].tau = tau.as_slice()[..self.dof].to_vec();
+            Arc::make_mut(&mut self.steps[pos]).tau = tau.as_slice()[..self.dof].to_vec();
         }
     }
 
@@ -70,7 +106,7 @@ impl History {
 
     /// The oldest step held.
     pub fn oldest(&self) -> Option<u64> {
-        self.steps.front().map(step_of)
+        self.steps.front().map(|s| step_of(s))
     }
 
     fn position(&self, k: u64) -> Option<usize> {
@@ -79,34 +115,25 @@ impl History {
         (pos < self.steps.len() && step_of(&self.steps[pos]) == k).then_some(pos)
     }
 
+    /// The steps from `from` on, for a query ([`HistorySlice::into_replies`]).
+    pub fn slice(&self, header: &v1::Header, from: u64) -> HistorySlice {
+        let oldest = self.oldest().unwrap_or(0);
+        let start = usize::try_from(from.saturating_sub(oldest))
+            .unwrap_or(usize::MAX)
+            .min(self.steps.len());
+        HistorySlice {
+            header: header.clone(),
+            oldest,
+            steps: self.steps.range(start..).cloned().collect(),
+            finished: self.finished.clone(),
+        }
+    }
+
     /// The replies to a query for the steps from `from` on: chunks of at most
     /// [`MAX_HISTORY_STEPS`] steps, the last one carrying the FINISHED status when the run is
     /// over (always at least one reply, so the requester learns `oldest`).
     pub fn replies(&self, header: &v1::Header, from: u64) -> Vec<v1::StateHistory> {
-        let oldest = self.oldest().unwrap_or(0);
-        let start = usize::try_from(from.saturating_sub(oldest)).unwrap_or(usize::MAX);
-        let wanted: Vec<&v1::PlantStep> = self.steps.iter().skip(start).collect();
-        let mut out: Vec<v1::StateHistory> = wanted
-            .chunks(MAX_HISTORY_STEPS)
-            .map(|c| v1::StateHistory {
-                header: Some(header.clone()),
-                oldest,
-                steps: c.iter().map(|s| (*s).clone()).collect(),
-                finished: None,
-            })
-            .collect();
-        if out.is_empty() {
-            out.push(v1::StateHistory {
-                header: Some(header.clone()),
-                oldest,
-                steps: Vec::new(),
-                finished: None,
-            });
-        }
-        if let Some(last) = out.last_mut() {
-            last.finished = self.finished.clone();
-        }
-        out
+        self.slice(header, from).into_replies()
     }
 }
 

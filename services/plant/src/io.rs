@@ -101,24 +101,27 @@ impl Io {
     /// up on many steps does not hold up the step loop.
     pub(crate) async fn answer_history(&self, plant: &Plant, q: Query) {
         let key = self.node.topics().state_history();
-        let replies = match crate::history::from_parameter(q.parameters().as_str()) {
+        let slice = match crate::history::from_parameter(q.parameters().as_str()) {
             Ok(from) => plant
                 .history()
-                .map(|h| h.replies(plant.header(), from))
+                .map(|h| h.slice(plant.header(), from))
                 .ok_or_else(|| "this plant keeps no step history".to_string()),
             Err(why) => Err(why),
         };
-        tokio::spawn(async move {
-            match replies {
-                Ok(replies) => {
-                    for r in replies {
-                        if let Err(e) = q.reply(key.clone(), wmra_proto::encode(&r)).await {
+        // Copying, encoding and sending thousands of steps takes milliseconds: on a thread of
+        // its own, never in the step loop nor on a worker it may need.
+        tokio::task::spawn_blocking(move || {
+            use zenoh::Wait as _;
+            match slice {
+                Ok(slice) => {
+                    for r in slice.into_replies() {
+                        if let Err(e) = q.reply(key.clone(), wmra_proto::encode(&r)).wait() {
                             tracing::warn!("{key}: reply failed: {e}");
                         }
                     }
                 }
                 Err(why) => {
-                    if let Err(e) = q.reply_err(why).await {
+                    if let Err(e) = q.reply_err(why).wait() {
                         tracing::warn!("{key}: error reply failed: {e}");
                     }
                 }

@@ -1,14 +1,12 @@
 //! [`McapFile`]: the MCAP output of a live run, written by a thread of its own.
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, SyncSender};
 use std::thread::JoinHandle;
 
 use wmra_model::chain::Chain;
 
-use super::{McapError, McapRecord, Opened};
+use super::{McapError, Opened};
 use crate::recorder::Line;
 
 /// Lines handed to the writer thread at once.
@@ -31,12 +29,7 @@ impl McapFile {
     /// Create (truncate) `path`, write the start of the file ([`McapRecord::new`]) and start
     /// the writer thread.
     pub fn create(path: &Path, chain: &Chain) -> Result<Self, McapError> {
-        let file = File::create(path).map_err(|source| McapError::Io {
-            what: "creating",
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let mut rec = McapRecord::new(BufWriter::with_capacity(1 << 16, file), chain)?;
+        let mut rec = super::create(path, chain)?;
         let opened = rec.opened().clone();
         let (tx, rx) = sync_channel::<Vec<Line>>(IN_FLIGHT);
         let p = path.to_path_buf();

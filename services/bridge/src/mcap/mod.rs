@@ -523,14 +523,20 @@ impl<W: Write + Seek> McapRecord<W> {
     }
 }
 
-/// Write a whole record to `path` as MCAP for `chain`.
-pub fn export(lines: &[Line], chain: &Chain, path: &Path) -> Result<Opened, McapError> {
+/// Create (truncate) the MCAP file `path` for `chain` and write its start
+/// ([`McapRecord::new`]), buffered.
+pub(crate) fn create(path: &Path, chain: &Chain) -> Result<McapRecord<BufWriter<File>>, McapError> {
     let file = File::create(path).map_err(|source| McapError::Io {
         what: "creating",
         path: path.to_path_buf(),
         source,
     })?;
-    let mut rec = McapRecord::new(BufWriter::with_capacity(1 << 16, file), chain)?;
+    McapRecord::new(BufWriter::with_capacity(1 << 16, file), chain)
+}
+
+/// Write a whole record to `path` as MCAP for `chain`.
+pub fn export(lines: &[Line], chain: &Chain, path: &Path) -> Result<Opened, McapError> {
+    let mut rec = create(path, chain)?;
     for l in lines {
         rec.line(l)?;
     }
