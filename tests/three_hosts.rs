@@ -467,9 +467,9 @@ fn longest_step(log: &Path) -> (u64, f64) {
 /// survives, the router's queue towards it fills) during a long lockstep run. The bridge
 /// reads the droppable copies of the control path (`record/state`, `record/torque`), so the
 /// router drops what it cannot deliver instead of holding up the plant; no step of the run
-/// takes 0.1 s of wall time (with the copies on the control path, a cut held a step up for
-/// Zenoh's 5 s congestion wait), and the bridge fills each gap from `state/history`: its
-/// record is the fused run's.
+/// takes 0.1 s of wall time (a blocking subscriber cut off would hold a step up for Zenoh's
+/// 5 s congestion wait), and the bridge fills each gap from `state/history`: its record is
+/// the fused run's.
 #[test]
 fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_complete() {
     if !root_or_skip() {

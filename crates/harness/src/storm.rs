@@ -84,7 +84,7 @@ impl StormStop {
 
 use wmra_proto::topics::service::{BRIDGE, CLI, DYNAMICS as DYN, PLANNER, PLANT};
 
-/// The roles whose Event keys (`event/<role>`) a storm puts on ([`PLANNER`]'s second).
+/// The roles whose Event keys (`event/<role>`) a storm puts on.
 const EVENT_ROLES: [&str; 5] = [PLANT, PLANNER, DYN, BRIDGE, CLI];
 
 /// Which of [`EVENT_ROLES`]' keys an Event's bytes go on: its header's role, one time in ten
@@ -352,6 +352,10 @@ pub async fn storm(
     ];
     // Events go on the key of the role they name (on an open bus anyone can), one in ten on
     // another role's key (refused: `foreign_source`).
+    let planner_events = EVENT_ROLES
+        .iter()
+        .position(|r| *r == PLANNER)
+        .unwrap_or_default();
     let mut event_pubs = Vec::new();
     for role in EVENT_ROLES {
         event_pubs.push(declare(topics.event_from(role)).await?);
@@ -425,7 +429,7 @@ pub async fn storm(
             let publ = match which {
                 1 if kinds == Kinds::All && rng.random_bool(0.5) => &record_torque,
                 4 if kinds == Kinds::All && rng.random_bool(0.5) => &record_state,
-                5 if kinds == Kinds::PlannerEvents => &event_pubs[1],
+                5 if kinds == Kinds::PlannerEvents => &event_pubs[planner_events],
                 5 => &event_pubs[event_key(&mut rng, &bytes)],
                 _ => publ,
             };
