@@ -18,6 +18,7 @@ async fn garbage_on_every_topic_becomes_events() {
         .expect("sub");
     let tmp_path = TempFile::new("garbage.jsonl");
     rig.plant.set_epoch(EPOCH);
+    rig.dynamics.set_epoch(EPOCH);
     let path = tmp_path.path();
     let cfg = rig.config(Params::default(), Some(path.clone()));
     let h = rig.start(cfg, None).await;
