@@ -127,6 +127,11 @@ pub fn plant_summary(o: &wmra_plant::Outcome) -> String {
     if let Some((k, wall)) = o.longest_step {
         s.push_str(&format!("; longest step {k}: {wall:.6} s wall"));
     }
+    let (n, wall) = o.slow_steps;
+    s.push_str(&format!(
+        "; {n} steps over {} ms: {wall:.6} s wall",
+        wmra_plant::SLOW_STEP.as_millis()
+    ));
     if let (Some(rtf), Some(lag)) = (o.realtime_factor, o.max_lag) {
         s.push_str(&format!("; real-time factor {rtf:.4}, max lag {lag:.4} s"));
     }

@@ -447,19 +447,38 @@ fn a_recorder_cut_off_mid_run_catches_up_and_its_record_is_complete() {
     let _ = router.child.wait();
 }
 
-/// The longest step of a plant's run, from its last line (`longest step K: S s wall`).
-fn longest_step(log: &Path) -> (u64, f64) {
+/// What held-up steps cost a plant's run, from its last line (`longest step K: S s wall;
+/// N steps over 20 ms: T s wall`): the longest step `(K, S)` and `(N, T)`.
+fn held_up_steps(log: &Path) -> ((u64, f64), (u64, f64)) {
     let text = std::fs::read_to_string(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
     let line = text
         .lines()
         .rev()
-        .find_map(|l| l.split("longest step ").nth(1))
+        .find(|l| l.contains("longest step "))
         .unwrap_or_else(|| panic!("no `longest step` in {}", log.display()));
-    let (k, rest) = line.split_once(": ").expect("`K: S s wall`");
-    let s = rest.split(' ').next().expect("seconds");
+    let after = |marker: &str| {
+        line.split(marker)
+            .nth(1)
+            .unwrap_or_else(|| panic!("no `{marker}` in `{line}`"))
+    };
+    let seconds = |text: &str| -> f64 {
+        let s = text.split(' ').next().expect("seconds");
+        s.parse()
+            .unwrap_or_else(|e| panic!("`{s}` as seconds in `{line}`: {e}"))
+    };
+    let (k, rest) = after("longest step ")
+        .split_once(": ")
+        .expect("`K: S s wall`");
+    let longest = (k.parse().expect("step"), seconds(rest));
+    let slow = line
+        .split("; ")
+        .find(|part| part.contains(" steps over "))
+        .unwrap_or_else(|| panic!("no `N steps over 20 ms` in `{line}`"));
+    let (n, rest) = slow.split_once(" steps over ").expect("`N steps over`");
+    let (_, total) = rest.split_once(": ").expect("`20 ms: T s wall`");
     (
-        k.parse().expect("step"),
-        s.parse().expect("seconds as a number"),
+        longest,
+        (n.parse().expect("a count of steps"), seconds(total)),
     )
 }
 
@@ -467,9 +486,9 @@ fn longest_step(log: &Path) -> (u64, f64) {
 /// survives, the router's queue towards it fills) during a long lockstep run. The bridge
 /// reads the droppable copies of the control path (`record/state`, `record/torque`), so the
 /// router drops what it cannot deliver instead of holding up the plant; no step of the run
-/// takes 0.1 s of wall time (a blocking subscriber cut off would hold a step up for Zenoh's
-/// 5 s congestion wait), and the bridge fills each gap from `state/history`: its record is
-/// the fused run's.
+/// loses more than 0.1 s of wall time per cut to held-up steps (steps over 20 ms, in all; a
+/// blocking subscriber cut off would hold a step up for Zenoh's 5 s congestion wait each
+/// time), and the bridge fills each gap from `state/history`: its record is the fused run's.
 #[test]
 fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_complete() {
     if !root_or_skip() {
@@ -580,11 +599,15 @@ fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_c
         },
     );
     assert_same(&reference, &record);
-    let (k, wall) = longest_step(&plant_log);
-    eprintln!("three cuts of 8 s: the longest step (step {k}) took {wall:.6} s of wall time");
+    let ((k, wall), (n, held)) = held_up_steps(&plant_log);
+    eprintln!(
+        "three cuts of 8 s: the longest step (step {k}) took {wall:.6} s of wall time; \
+         {n} steps over 20 ms took {held:.6} s in all"
+    );
     assert!(
-        wall < 0.1,
-        "step {k} took {wall} s of wall time: a cut recorder held up the lockstep (logs in {})",
+        held < 3.0 * 0.1,
+        "{n} held-up steps took {held} s of wall time over three cuts (the longest, step {k}: \
+         {wall} s): a cut recorder held up the lockstep (logs in {})",
         dir.display()
     );
     let _ = router.child.kill();

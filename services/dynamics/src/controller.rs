@@ -68,7 +68,7 @@ pub struct Awaited {
 }
 
 /// The controller's state.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Controller {
     cfg: Config,
     source: String,

@@ -32,7 +32,7 @@ pub enum Output {
 }
 
 /// The results of one run generation.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 struct Epoch {
     /// Every result published, by goal id.
     published: BTreeMap<u64, v1::PlanResult>,
@@ -41,7 +41,7 @@ struct Epoch {
 }
 
 /// The planner's state: a pure function of the admissions it has received.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Planner {
     cfg: Config,
     source: String,

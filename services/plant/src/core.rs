@@ -22,6 +22,10 @@ use crate::history::History;
 use crate::params::{ClockModeParam, OverrunParam};
 use crate::Outcome;
 
+/// A step that takes longer than this in wall time counts as held up (the plant's summary
+/// gives how many and their wall time in all): about ten lockstep steps across machines.
+pub const SLOW_STEP: Duration = Duration::from_millis(20);
+
 /// A torque command as it came.
 #[derive(Debug, Clone, Copy)]
 enum Torque<'a> {
@@ -108,7 +112,7 @@ struct Step {
 
 /// The plant's I/O-free core: its [`Clock`], the goals waiting for their planner, its fault
 /// schedule and its step history.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Plant {
     clock: Clock,
     topics: Topics,
@@ -132,6 +136,8 @@ pub struct Plant {
     /// from its state to the next one so far (its step; pauses count).
     step_began: Option<Instant>,
     longest_step: Option<(u64, Duration)>,
+    /// Steps that took longer than [`SLOW_STEP`] of wall time, and their wall time in all.
+    slow_steps: (u64, Duration),
     /// `max_lag` as a duration.
     max_lag: Duration,
     /// Realtime: the torque held over a step whose command missed its deadline.
@@ -167,6 +173,7 @@ impl Plant {
             fell_back: None,
             step_began: None,
             longest_step: None,
+            slow_steps: (0, Duration::ZERO),
             peer_timeout,
             step_timeout,
             clock,
@@ -339,6 +346,7 @@ impl Plant {
             max_lag: self.paced().then_some(self.max_lag_seen.as_secs_f64()),
             fell_back_at: self.fell_back,
             longest_step: self.longest_step.map(|(k, d)| (k, d.as_secs_f64())),
+            slow_steps: (self.slow_steps.0, self.slow_steps.1.as_secs_f64()),
             final_state: *clock.state(),
             rejection: if success {
                 None
@@ -849,6 +857,10 @@ impl Plant {
             let took = now.saturating_duration_since(began);
             if self.longest_step.is_none_or(|(_, d)| took > d) {
                 self.longest_step = Some((k.saturating_sub(1), took));
+            }
+            if took > SLOW_STEP {
+                self.slow_steps.0 += 1;
+                self.slow_steps.1 += took;
             }
         }
         self.step_began = Some(now);

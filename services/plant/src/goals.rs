@@ -21,7 +21,7 @@ struct Waiting {
 pub const MAX_WAITING: usize = 64;
 
 /// Goals waiting for their planner, in arrival order.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct WaitingGoals {
     goals: Vec<Waiting>,
 }

@@ -43,7 +43,7 @@ use wmra_proto::v1;
 pub use args::{main, Args};
 pub use checkpoint::{Checkpoint, CheckpointError};
 pub use clock::{Clock, StepEnd, TorqueVerdict};
-pub use core::{Input, Output, Plant};
+pub use core::{Input, Output, Plant, SLOW_STEP};
 pub use goals::WaitingGoals;
 use io::Io;
 pub use params::{ClockModeParam, OverrunParam, Params, StartParam};
@@ -75,6 +75,9 @@ pub struct Outcome {
     /// The step that took longest in wall time, from its state to the next one, and that
     /// time in s (a pause counts; what a stalled peer or recorder cost the run).
     pub longest_step: Option<(u64, f64)>,
+    /// How many steps took longer than [`SLOW_STEP`] of wall time, and their wall time
+    /// in all, s (what held-up steps cost the run).
+    pub slow_steps: (u64, f64),
     /// The last state published (slot 4 is 0 at 4 DOF).
     pub final_state: ChainState,
     /// When the run ended because the latest goal was rejected: its `(code, reason)`.
