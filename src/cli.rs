@@ -54,6 +54,9 @@ pub enum Command {
     /// Convert a JSONL record to MCAP (Foxglove, Rerun, ROS tools): joint states, frame
     /// transforms, the scene and the URDF, on sim time.
     Export(crate::export_cmd::ExportArgs),
+    /// Build the FMI 2.0 co-simulation units of a model: wmra_plant.fmu (torques in, q, q' and
+    /// the tool out) and wmra_closed_loop.fmu (one goal through planner, dynamics and plant).
+    Fmu(crate::fmu_cmd::FmuArgs),
     /// Compare two records bit for bit: exit 0 when identical, else the first step and field
     /// that differ, both values, and how many steps differ (exit 1).
     Diff(crate::diff_cmd::DiffArgs),
@@ -144,6 +147,7 @@ pub async fn dispatch(cli: Cli) -> anyhow::Result<i32> {
         Command::Goal(args) => crate::goal_cmd::run(args).await,
         Command::Urdf(args) => crate::urdf_cmd::run(&args),
         Command::Export(args) => crate::export_cmd::run(&args),
+        Command::Fmu(args) => crate::fmu_cmd::run(&args),
         Command::Bench { what } => crate::bench_cmd::run(what, cli.worker_threads).await,
         Command::Plant(args) => {
             let out = wmra_plant::main(args).await?;

@@ -9,6 +9,7 @@
 //! - [`planners_cmd`]: `wmra planners`, the planners alive on a run and what they accept.
 //! - [`diff_cmd`]: `wmra diff`, two records compared bit for bit.
 //! - [`export_cmd`]: `wmra export`, a record as MCAP.
+//! - [`fmu_cmd`]: `wmra fmu`, the FMI 2.0 co-simulation units (crate `wmra-fmu`).
 //! - [`model_cmd`]: `wmra model`, JSON lines to the model core.
 //! - [`fuzz`]: `wmra fuzz`, the seeded structure-aware fuzz driver of every decoder and loader.
 //! - [`router_cmd`]: `wmra router`, a Zenoh router that outlives runs (across machines).
@@ -27,6 +28,7 @@ pub mod bench_cmd;
 pub mod cli;
 pub mod diff_cmd;
 pub mod export_cmd;
+pub mod fmu_cmd;
 pub mod fuzz;
 pub mod goal_cmd;
 pub mod model_cmd;
