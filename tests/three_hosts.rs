@@ -131,6 +131,14 @@ impl Drop for Hosts {
     }
 }
 
+/// The test that measures the lockstep's wall time runs alone: the other tests of this file
+/// (three hosts each, on the same two cores) share this lock for reading.
+static TIMING: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+fn shared_machine() -> std::sync::RwLockReadGuard<'static, ()> {
+    TIMING.read().unwrap_or_else(|e| e.into_inner())
+}
+
 fn root_or_skip() -> bool {
     let uid = Command::new("id")
         .arg("-u")
@@ -333,6 +341,7 @@ fn deployment(name: &str, tls: bool) {
     if !root_or_skip() {
         return;
     }
+    let _machine = shared_machine();
     let dir = scratch(name);
     let hosts = Hosts::new(u32::from(tls)).unwrap_or_else(|e| panic!("building three hosts: {e}"));
     let pki = dir.join("pki");
@@ -402,6 +411,7 @@ fn a_recorder_cut_off_mid_run_catches_up_and_its_record_is_complete() {
     if !root_or_skip() {
         return;
     }
+    let _machine = shared_machine();
     let dir = scratch("three-hosts-cut");
     let hosts = Hosts::new(7).unwrap_or_else(|e| panic!("building three hosts: {e}"));
     let w = Wiring {
@@ -494,6 +504,7 @@ fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_c
     if !root_or_skip() {
         return;
     }
+    let _alone = TIMING.write().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("three-hosts-cuts");
     let hosts = Hosts::new(9).unwrap_or_else(|e| panic!("building three hosts: {e}"));
     let w = Wiring {
