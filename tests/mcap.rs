@@ -69,9 +69,8 @@ fn check(mcap: &Path, record: &Path, extra: &[&str]) -> Value {
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("check_mcap.py printed {out:?}: {e}"))
 }
 
-/// The bytes before the summary section (the footer's `summary_start`): header, URDF, scene
-/// and every chunk. The summary's schema and channel records come in the writer library's
-/// hash order, so only the data section is compared.
+/// The bytes before the summary section (the footer's `summary_start`): header, schemas,
+/// channels, URDF, scene and every chunk with its message indexes.
 fn data_section(path: &Path) -> Vec<u8> {
     let bytes = std::fs::read(path).expect("read mcap");
     // Footer record: opcode, length (8), summary_start (8), summary_offset_start (8), crc (4),

@@ -25,31 +25,34 @@
 //!   arcs has no URDF (its carriage moves on no URDF joint): then both are left out.
 //!
 //! Chunks are LZ4-compressed (zstd writes a quarter fewer bytes at about twice the writer's
-//! time per line; BENCHMARKS.md, "MCAP") and close after [`CHUNK_STEPS`] lines or [`CHUNK_BYTES`] of
-//! messages, whichever comes first; each is written out and flushed to the file as it closes,
-//! so a writer killed mid-run leaves a file readable up to its last complete chunk (the
-//! summary, chunk indexes and statistics are written by [`McapRecord::finish`]).
+//! time per line; BENCHMARKS.md, "MCAP") and close after [`CHUNK_STEPS`] lines or
+//! [`CHUNK_BYTES`] of records, whichever comes first; each is written out and flushed to the
+//! file as it closes, so a writer killed mid-run leaves a file readable up to its last complete
+//! chunk (the summary, chunk indexes and statistics are written by [`McapRecord::finish`]).
+//! A line's messages are encoded straight into the open chunk; the encode buffers and the
+//! messages' structs are reused from line to line.
 //!
-//! Here: the channels, [`McapRecord`] (the writer) and [`export`]; [`McapFile`] runs the writer
-//! on a thread of its own (module `live`); [`scene_update`] is the `/scene` message (module
-//! `scene`).
+//! Here: the channels, [`McapRecord`] (the writer) and [`export`]; the file's records are laid
+//! out by module `layout`; [`McapFile`] runs the writer on a thread of its own (module `live`);
+//! [`scene_update`] is the `/scene` message (module `scene`).
 
-use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Attachment, Compression, WriteOptions, Writer};
+use mcap::records::Metadata;
 use prost::Message as _;
 use wmra_model::chain::Chain;
 use wmra_proto::{foxglove as fx, v1};
 
 use crate::recorder::Line;
 
+mod layout;
 mod live;
 mod scene;
+
+use layout::Layout;
 
 pub use live::McapFile;
 pub use scene::scene_update;
@@ -74,7 +77,7 @@ pub const URDF_METADATA: &str = "robot_description";
 pub const ROOT_FRAME: &str = "chair";
 /// Lines per chunk at most.
 pub const CHUNK_STEPS: u64 = 1000;
-/// Message bytes per chunk (uncompressed) at most, once a line is complete.
+/// Record bytes per chunk (uncompressed) at most, once a line is complete.
 pub const CHUNK_BYTES: usize = 256 << 10;
 
 /// The ROS 2 message definition of `sensor_msgs/msg/JointState` with its dependencies, as
@@ -84,14 +87,14 @@ const JOINT_STATE_MSG: &str = "std_msgs/Header header\n\nstring[] name\nfloat64[
 /// Why an MCAP file could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
-    /// The MCAP library (or the file under it) failed.
-    #[error("{what}")]
-    Mcap {
+    /// Writing to the file failed.
+    #[error("writing {what}")]
+    Write {
         /// What was being written.
         what: &'static str,
-        /// The library's error.
+        /// The error.
         #[source]
-        source: mcap::McapError,
+        source: std::io::Error,
     },
     /// Opening or flushing the file failed.
     #[error("{what} {path}")]
@@ -153,8 +156,8 @@ pub enum McapError {
     Stopped(PathBuf),
 }
 
-fn lib(what: &'static str) -> impl FnOnce(mcap::McapError) -> McapError {
-    move |source| McapError::Mcap { what, source }
+fn io(what: &'static str) -> impl FnOnce(std::io::Error) -> McapError {
+    move |source| McapError::Write { what, source }
 }
 
 /// A line's sim time in nanoseconds, `(t * 1e9).round()`.
@@ -199,25 +202,28 @@ pub fn tf_frames(chain: &Chain) -> Vec<&'static str> {
         .collect()
 }
 
-/// A little-endian CDR buffer (the ROS 2 serialization), alignment counted from after the
-/// 4-byte encapsulation header.
-struct Cdr<'a>(&'a mut Vec<u8>);
+/// A little-endian CDR message (the ROS 2 serialization) being appended to `buf`, its
+/// alignment counted from `start`, the end of its 4-byte encapsulation header.
+struct Cdr<'a> {
+    buf: &'a mut Vec<u8>,
+    start: usize,
+}
 
 impl Cdr<'_> {
     const HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
     fn align(&mut self, n: usize) {
-        while !(self.0.len() - Self::HEADER.len()).is_multiple_of(n) {
-            self.0.push(0);
+        while !(self.buf.len() - self.start).is_multiple_of(n) {
+            self.buf.push(0);
         }
     }
     fn u32(&mut self, v: u32) {
         self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
+        self.buf.extend_from_slice(&v.to_le_bytes());
     }
     fn string(&mut self, s: &str) {
         self.u32(s.len() as u32 + 1);
-        self.0.extend_from_slice(s.as_bytes());
-        self.0.push(0);
+        self.buf.extend_from_slice(s.as_bytes());
+        self.buf.push(0);
     }
     fn f64s(&mut self, v: &[f64]) {
         self.u32(v.len() as u32);
@@ -225,7 +231,7 @@ impl Cdr<'_> {
             self.align(8);
         }
         for x in v {
-            self.0.extend_from_slice(&x.to_le_bytes());
+            self.buf.extend_from_slice(&x.to_le_bytes());
         }
     }
 }
@@ -247,21 +253,20 @@ pub struct Opened {
 
 /// An MCAP file being written, one [`Line`] at a time ([`McapRecord::line`]), closed by
 /// [`McapRecord::finish`].
-pub struct McapRecord<W: Write + Seek> {
-    w: Writer<W>,
+pub struct McapRecord<W: Write> {
+    w: Layout<W>,
     chain: Chain,
     joint_names: &'static [&'static str],
     ch: Channels,
     sequence: u32,
     last: Option<(u64, u64)>,
     chunk_lines: u64,
-    chunk_bytes: usize,
-    buf: Vec<u8>,
+    step: v1::PlantStep,
     tf: fx::FrameTransforms,
     opened: Opened,
 }
 
-impl<W: Write + Seek> std::fmt::Debug for McapRecord<W> {
+impl<W: Write> std::fmt::Debug for McapRecord<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("McapRecord")
             .field("sequence", &self.sequence)
@@ -270,75 +275,63 @@ impl<W: Write + Seek> std::fmt::Debug for McapRecord<W> {
     }
 }
 
-impl<W: Write + Seek> McapRecord<W> {
+impl<W: Write> McapRecord<W> {
     /// Start an MCAP file on `out` for `chain`: the header, the schemas and channels, the
     /// URDF (attachment and metadata), the scene at t = 0, flushed.
     pub fn new(out: W, chain: &Chain) -> Result<Self, McapError> {
-        let opts = WriteOptions::new()
-            .compression(Some(Compression::Lz4))
-            .chunk_size(None)
-            .disable_seeking(true)
-            .profile("")
-            .library(concat!("wmra ", env!("CARGO_PKG_VERSION")));
-        let mut w = Writer::with_options(out, opts).map_err(lib("the MCAP header"))?;
-        let none = BTreeMap::new();
+        let mut w = Layout::new(out, concat!("wmra ", env!("CARGO_PKG_VERSION")))
+            .map_err(io("the MCAP header"))?;
         let step_schema = w
-            .add_schema(
+            .schema(
                 "wmra.v1.PlantStep",
                 "protobuf",
                 wmra_proto::FILE_DESCRIPTOR_SET,
             )
-            .map_err(lib("the schema wmra.v1.PlantStep"))?;
+            .map_err(io("the schema wmra.v1.PlantStep"))?;
         let js_schema = w
-            .add_schema(
+            .schema(
                 "sensor_msgs/msg/JointState",
                 "ros2msg",
                 JOINT_STATE_MSG.as_bytes(),
             )
-            .map_err(lib("the schema sensor_msgs/msg/JointState"))?;
+            .map_err(io("the schema sensor_msgs/msg/JointState"))?;
         let tf_schema = w
-            .add_schema(
+            .schema(
                 "foxglove.FrameTransforms",
                 "protobuf",
                 fx::FRAME_TRANSFORMS_DESCRIPTOR_SET,
             )
-            .map_err(lib("the schema foxglove.FrameTransforms"))?;
+            .map_err(io("the schema foxglove.FrameTransforms"))?;
         let scene_schema = w
-            .add_schema(
+            .schema(
                 "foxglove.SceneUpdate",
                 "protobuf",
                 fx::SCENE_UPDATE_DESCRIPTOR_SET,
             )
-            .map_err(lib("the schema foxglove.SceneUpdate"))?;
+            .map_err(io("the schema foxglove.SceneUpdate"))?;
         let ch = Channels {
             plant_step: w
-                .add_channel(step_schema, topics::PLANT_STEP, "protobuf", &none)
-                .map_err(lib("the channel /wmra/plant_step"))?,
+                .channel(step_schema, topics::PLANT_STEP, "protobuf")
+                .map_err(io("the channel /wmra/plant_step"))?,
             joint_states: w
-                .add_channel(js_schema, topics::JOINT_STATES, "cdr", &none)
-                .map_err(lib("the channel /joint_states"))?,
+                .channel(js_schema, topics::JOINT_STATES, "cdr")
+                .map_err(io("the channel /joint_states"))?,
             tf: w
-                .add_channel(tf_schema, topics::TF, "protobuf", &none)
-                .map_err(lib("the channel /tf"))?,
+                .channel(tf_schema, topics::TF, "protobuf")
+                .map_err(io("the channel /tf"))?,
             scene: w
-                .add_channel(scene_schema, topics::SCENE, "protobuf", &none)
-                .map_err(lib("the channel /scene"))?,
+                .channel(scene_schema, topics::SCENE, "protobuf")
+                .map_err(io("the channel /scene"))?,
         };
         let urdf_skipped = match wmra_model::urdf::to_urdf(chain, None) {
             Ok(urdf) => {
-                w.attach(&Attachment {
-                    log_time: 0,
-                    create_time: 0,
-                    name: URDF_ATTACHMENT.to_string(),
-                    media_type: "application/xml".to_string(),
-                    data: Cow::Borrowed(urdf.as_bytes()),
-                })
-                .map_err(lib("the URDF attachment"))?;
-                w.write_metadata(&Metadata {
+                w.attach(URDF_ATTACHMENT, "application/xml", urdf.as_bytes())
+                    .map_err(io("the URDF attachment"))?;
+                w.metadata(&Metadata {
                     name: URDF_METADATA.to_string(),
                     metadata: BTreeMap::from([("urdf".to_string(), urdf)]),
                 })
-                .map_err(lib("the URDF metadata"))?;
+                .map_err(io("the URDF metadata"))?;
                 None
             }
             Err(e) => {
@@ -357,6 +350,19 @@ impl<W: Write + Seek> McapRecord<W> {
                 })
                 .collect(),
         };
+        let dof = chain.dof();
+        let step = v1::PlantStep {
+            state: Some(v1::JointState {
+                header: Some(v1::Header {
+                    schema: wmra_proto::SCHEMA_VERSION,
+                    ..Default::default()
+                }),
+                q: Vec::with_capacity(dof),
+                qd: Vec::with_capacity(dof),
+                ..Default::default()
+            }),
+            tau: Vec::with_capacity(dof),
+        };
         let mut rec = Self {
             w,
             chain: chain.clone(),
@@ -365,42 +371,25 @@ impl<W: Write + Seek> McapRecord<W> {
             sequence: 0,
             last: None,
             chunk_lines: 0,
-            chunk_bytes: 0,
-            buf: Vec::with_capacity(1024),
+            step,
             tf,
             opened: Opened { urdf_skipped },
         };
-        let scene = scene_update(chain).encode_to_vec();
-        rec.put(rec.ch.scene, 0, &scene, "a /scene message")?;
-        rec.w.flush().map_err(lib("flushing the MCAP file"))?;
+        let scene = scene_update(chain);
+        rec.sequence = rec.sequence.wrapping_add(1);
+        rec.w
+            .message(rec.ch.scene, rec.sequence, 0, |buf| scene.encode(buf))
+            .map_err(|source| McapError::Encode {
+                what: "a foxglove.SceneUpdate",
+                source,
+            })?;
+        rec.w.flush().map_err(io("flushing the MCAP file"))?;
         Ok(rec)
     }
 
     /// What the start of the file holds.
     pub fn opened(&self) -> &Opened {
         &self.opened
-    }
-
-    fn put(
-        &mut self,
-        channel_id: u16,
-        ns: u64,
-        data: &[u8],
-        what: &'static str,
-    ) -> Result<(), McapError> {
-        self.sequence = self.sequence.wrapping_add(1);
-        self.chunk_bytes += data.len();
-        self.w
-            .write_to_known_channel(
-                &MessageHeader {
-                    channel_id,
-                    sequence: self.sequence,
-                    log_time: ns,
-                    publish_time: ns,
-                },
-                data,
-            )
-            .map_err(lib(what))
     }
 
     /// Write one line: its `/wmra/plant_step`, `/joint_states` and `/tf` messages. Lines must
@@ -428,55 +417,62 @@ impl<W: Write + Seek> McapRecord<W> {
         }
         self.last = Some((l.step, ns));
 
-        let msg = v1::PlantStep {
-            state: Some(v1::JointState {
-                header: Some(v1::Header {
-                    schema: wmra_proto::SCHEMA_VERSION,
-                    ..Default::default()
-                }),
-                step: l.step,
-                t: l.t,
-                q: l.q.to_vec(),
-                qd: l.qd.to_vec(),
-                ..Default::default()
-            }),
-            tau: l.tau.to_vec(),
-        };
-        let mut buf = std::mem::take(&mut self.buf);
-        buf.clear();
-        msg.encode(&mut buf).map_err(|source| McapError::Encode {
-            what: "a wmra.v1.PlantStep",
-            source,
-        })?;
-        let r = self.put(self.ch.plant_step, ns, &buf, "a /wmra/plant_step message");
-        r?;
-
-        buf.clear();
-        buf.extend_from_slice(&Cdr::HEADER);
-        {
-            let mut c = Cdr(&mut buf);
-            c.u32((ns / 1_000_000_000) as u32);
-            c.u32((ns % 1_000_000_000) as u32);
-            c.string("");
-            c.u32(self.joint_names.len() as u32);
-            for n in self.joint_names {
-                c.string(n);
-            }
-            c.f64s(&l.q);
-            c.f64s(&l.qd);
-            c.f64s(&l.tau);
+        if let Some(s) = self.step.state.as_mut() {
+            s.step = l.step;
+            s.t = l.t;
+            s.q.clear();
+            s.q.extend_from_slice(&l.q);
+            s.qd.clear();
+            s.qd.extend_from_slice(&l.qd);
         }
-        self.put(self.ch.joint_states, ns, &buf, "a /joint_states message")?;
+        self.step.tau.clear();
+        self.step.tau.extend_from_slice(&l.tau);
+        self.sequence = self.sequence.wrapping_add(1);
+        let step = &self.step;
+        self.w
+            .message(self.ch.plant_step, self.sequence, ns, |buf| {
+                step.encode(buf)
+            })
+            .map_err(|source| McapError::Encode {
+                what: "a wmra.v1.PlantStep",
+                source,
+            })?;
+
+        self.sequence = self.sequence.wrapping_add(1);
+        let names = self.joint_names;
+        self.w
+            .message(self.ch.joint_states, self.sequence, ns, |buf| {
+                buf.extend_from_slice(&Cdr::HEADER);
+                let start = buf.len();
+                let mut c = Cdr { buf, start };
+                c.u32((ns / 1_000_000_000) as u32);
+                c.u32((ns % 1_000_000_000) as u32);
+                c.string("");
+                c.u32(names.len() as u32);
+                for n in names {
+                    c.string(n);
+                }
+                c.f64s(&l.q);
+                c.f64s(&l.qd);
+                c.f64s(&l.tau);
+                Ok::<(), std::convert::Infallible>(())
+            })
+            .map_err(|e| match e {})?;
 
         let (frames, rail) = crate::telemetry::arm_poses(&self.chain, &l.q.to_vector5());
-        let world: Vec<_> = rail.iter().chain(frames.iter()).copied().collect();
         let stamp = timestamp(ns);
-        for (i, tr) in self.tf.transforms.iter_mut().enumerate() {
-            let rel = if i == 0 {
-                world[0]
-            } else {
-                world[i - 1].inverse() * world[i]
+        let mut parent: Option<nalgebra::Isometry3<f64>> = None;
+        for (tr, pose) in self
+            .tf
+            .transforms
+            .iter_mut()
+            .zip(rail.iter().chain(frames.iter()))
+        {
+            let rel = match parent {
+                None => *pose,
+                Some(p) => p.inverse() * pose,
             };
+            parent = Some(*pose);
             let t = rel.translation.vector;
             let q = rel.rotation.coords; // (x, y, z, w)
             tr.timestamp = Some(stamp);
@@ -492,34 +488,27 @@ impl<W: Write + Seek> McapRecord<W> {
                 w: q.w,
             });
         }
-        buf.clear();
-        self.tf
-            .encode(&mut buf)
+        self.sequence = self.sequence.wrapping_add(1);
+        let tf = &self.tf;
+        self.w
+            .message(self.ch.tf, self.sequence, ns, |buf| tf.encode(buf))
             .map_err(|source| McapError::Encode {
                 what: "a foxglove.FrameTransforms",
                 source,
             })?;
-        let r = self.put(self.ch.tf, ns, &buf, "a /tf message");
-        self.buf = buf;
-        r?;
 
         self.chunk_lines += 1;
-        if self.chunk_lines >= CHUNK_STEPS || self.chunk_bytes >= CHUNK_BYTES {
-            self.w.flush().map_err(lib("closing an MCAP chunk"))?;
+        if self.chunk_lines >= CHUNK_STEPS || self.w.chunk_len() >= CHUNK_BYTES {
+            self.w.close_chunk().map_err(io("closing an MCAP chunk"))?;
             self.chunk_lines = 0;
-            self.chunk_bytes = 0;
         }
         Ok(())
     }
 
     /// Close the last chunk and write the summary (schemas, channels, statistics, chunk,
     /// attachment and metadata indexes) and the footer; flushed.
-    pub fn finish(mut self) -> Result<W, McapError> {
-        self.w.finish().map_err(lib("the MCAP summary"))?;
-        let mut out = self.w.into_inner();
-        out.flush()
-            .map_err(|e| lib("flushing the MCAP file")(mcap::McapError::Io(e)))?;
-        Ok(out)
+    pub fn finish(self) -> Result<W, McapError> {
+        self.w.finish().map_err(io("the MCAP summary"))
     }
 }
 
