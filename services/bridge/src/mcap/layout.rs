@@ -11,8 +11,9 @@
 //! statistics, chunk indexes, attachment and metadata indexes, each group once, with its
 //! summary offset), the footer (with the summary's CRC32) and the magic.
 //!
-//! Chunks are LZ4 frames (block checksums off, content checksum on: the frame the `mcap` crate
-//! writes); the chunk header holds the CRC32 of the uncompressed records.
+//! Chunks are LZ4 frames without block or content checksums: the chunk header holds the CRC32
+//! of the uncompressed records, which every MCAP reader checks, so LZ4's own XXH32 of the same
+//! bytes would only repeat it.
 
 use std::collections::BTreeMap;
 use std::io::{self, Cursor, Write};
@@ -260,6 +261,7 @@ impl<W: Write> Layout<W> {
         compressed.clear();
         let mut enc = lz4::EncoderBuilder::new()
             .block_checksum(lz4::liblz4::BlockChecksum::NoBlockChecksum)
+            .checksum(lz4::liblz4::ContentChecksum::NoChecksum)
             .build(compressed)?;
         enc.write_all(&self.chunk.records)?;
         let (compressed, done) = enc.finish();
