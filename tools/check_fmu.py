@@ -13,6 +13,7 @@ float.hex(), where they are compared bit for bit) and exits 0 when FMPy could ru
   state FMU                                get/set FMU state, two instances in one process,
                                            reset: each against a plain run, bit for bit
   errors FMU                               what the FMU says to bad calls (statuses, logger)
+  rejected FMU --goal X,Y,Z                the closed loop on a goal the planner rejects
 """
 
 import argparse
@@ -320,6 +321,20 @@ def cmd_errors(args):
     m.close()
 
 
+def cmd_rejected(args):
+    m = Master(args.fmu)
+    f = m.instance("rejected")
+    f.setDebugLogging(False, [])
+    m.start(f, {"goal.x": args.goal[0], "goal.y": args.goal[1], "goal.z": args.goal[2]})
+    dt = float(m.md.defaultExperiment.stepSize)
+    f.doStep(currentCommunicationPoint=0.0, communicationStepSize=dt)
+    done, success = f.getBoolean([m.vr["done"], m.vr["success"]])
+    f.terminate()
+    f.fmi2FreeInstance(f.component)
+    print(json.dumps({"done": bool(done), "success": bool(success), "messages": m.messages}))
+    m.close()
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -346,6 +361,9 @@ def main():
     s.add_argument("fmu")
     e = sub.add_parser("errors")
     e.add_argument("fmu")
+    rj = sub.add_parser("rejected")
+    rj.add_argument("fmu")
+    rj.add_argument("--goal", type=floats, required=True)
     args = p.parse_args()
     {
         "validate": cmd_validate,
@@ -353,6 +371,7 @@ def main():
         "plant": cmd_plant,
         "state": cmd_state,
         "errors": cmd_errors,
+        "rejected": cmd_rejected,
     }[args.cmd](args)
 
 

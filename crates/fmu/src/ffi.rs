@@ -7,11 +7,12 @@ use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
-use crate::unit::{FmuError, Snapshot, Unit};
+use crate::unit::{FmuError, Level, Snapshot, Unit};
 
 /// fmi2Status.
 type Status = c_int;
 const OK: Status = 0;
+const WARNING: Status = 1;
 const DISCARD: Status = 2;
 const ERROR: Status = 3;
 const FATAL: Status = 4;
@@ -66,8 +67,12 @@ impl Component {
     }
 
     fn flush_log(&mut self) {
-        for m in self.unit.take_log() {
-            self.log(OK, "logEvents", &m);
+        for (level, m) in self.unit.take_log() {
+            let status = match level {
+                Level::Info => OK,
+                Level::Warning => WARNING,
+            };
+            self.log(status, "logEvents", &m);
         }
     }
 }

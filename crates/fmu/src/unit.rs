@@ -41,6 +41,15 @@ pub enum FmuError {
     Run(String),
 }
 
+/// How much a message for the master's logger matters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    /// Logged when the master turned debug logging on (fmi2OK).
+    Info,
+    /// Always logged (fmi2Warning): the run ended without reaching its goal.
+    Warning,
+}
+
 /// Where the instance stands in FMI's state machine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Phase {
@@ -127,7 +136,7 @@ pub struct Unit {
     /// Control periods stepped.
     steps: u64,
     /// Messages for the logger, taken by [`Unit::take_log`].
-    log: Vec<String>,
+    log: Vec<(Level, String)>,
 }
 
 /// An instance's whole state (FMI's FMU state).
@@ -198,7 +207,7 @@ impl Unit {
     }
 
     /// Messages for the logger since the last call.
-    pub fn take_log(&mut self) -> Vec<String> {
+    pub fn take_log(&mut self) -> Vec<(Level, String)> {
         std::mem::take(&mut self.log)
     }
 
@@ -547,7 +556,7 @@ impl Unit {
                         .map_err(|e| FmuError::Run(e.to_string()))?
                     {
                         Turn::Answered => None,
-                        Turn::Ended(o) => Some((o.success, o.reason)),
+                        Turn::Ended(o) => Some(ended(&o, &mut self.log)),
                     };
                     Sim::Loop(LoopSim {
                         run: Box::new(run),
@@ -641,7 +650,11 @@ fn plant_steps(
 }
 
 /// `n` control periods of the closed loop (none once it has ended).
-fn loop_steps(l: &mut LoopSim, n: u64, log: &mut Vec<String>) -> Result<(), (u64, FmuError)> {
+fn loop_steps(
+    l: &mut LoopSim,
+    n: u64,
+    log: &mut Vec<(Level, String)>,
+) -> Result<(), (u64, FmuError)> {
     for i in 0..n {
         if l.ended.is_some() {
             return Ok(());
@@ -650,20 +663,34 @@ fn loop_steps(l: &mut LoopSim, n: u64, log: &mut Vec<String>) -> Result<(), (u64
         let fail = |e: wmra_sim::fused::FusedError| (i, FmuError::Run(e.to_string()));
         run.advance().map_err(fail)?;
         if let Turn::Ended(o) = run.answer(&mut |_| Ok(())).map_err(fail)? {
-            log.push(format!(
-                "the run ended at step {} (t = {} s): {}",
-                o.last_step,
-                o.t,
-                if o.success {
-                    "reached"
-                } else {
-                    o.reason.as_str()
-                }
-            ));
-            l.ended = Some((o.success, o.reason));
+            l.ended = Some(ended(&o, log));
         }
     }
     Ok(())
+}
+
+/// The end of the closed loop's run, said to the logger (a warning when the goal was not
+/// reached): `(success, reason)`.
+fn ended(o: &wmra_plant::Outcome, log: &mut Vec<(Level, String)>) -> (bool, String) {
+    let level = if o.success {
+        Level::Info
+    } else {
+        Level::Warning
+    };
+    log.push((
+        level,
+        format!(
+            "the run ended at step {} (t = {} s): {}",
+            o.last_step,
+            o.t,
+            if o.success {
+                "reached"
+            } else {
+                o.reason.as_str()
+            }
+        ),
+    ));
+    (o.success, o.reason.clone())
 }
 
 #[cfg(test)]
