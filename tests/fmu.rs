@@ -333,7 +333,11 @@ fn bad_calls_are_fmi_errors_with_the_variable_and_the_bound_in_the_log() {
     // A goal out of reach: the run ends at once, `done` and not `success`, and the planner's
     // reason reaches the master's log as a warning with debug logging off.
     let r = check(&["rejected", s(&closed), "--goal=1.0,0.2,0.2"]);
-    assert_eq!((&r["done"], &r["success"]), (&Value::Bool(true), &Value::Bool(false)), "{r}");
+    assert_eq!(
+        (&r["done"], &r["success"]),
+        (&Value::Bool(true), &Value::Bool(false)),
+        "{r}"
+    );
     let warned = r["messages"]
         .as_array()
         .expect("messages")

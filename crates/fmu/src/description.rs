@@ -186,234 +186,231 @@ pub const DEFAULT_GOAL: [f64; 3] = [0.20, 0.30, 0.25];
 
 const AXES: [&str; 3] = ["x", "y", "z"];
 
-/// Units of coordinate i's position, velocity and generalised force.
-fn units(i: usize) -> (&'static str, &'static str, &'static str) {
-    if i < 3 {
-        ("rad", "rad/s", "N.m")
-    } else {
-        ("m", "m/s", "N")
-    }
-}
-
 /// A real as the XML writes it (shortest text that reads back to the same f64).
 fn real(v: f64) -> String {
     format!("{v:?}")
 }
 
+/// A variable of type `ty`.
+fn var(
+    name: impl Into<String>,
+    slot: Slot,
+    ty: Type,
+    causality: Causality,
+    start: Option<String>,
+    unit: Option<&'static str>,
+    description: impl Into<String>,
+) -> Variable {
+    Variable {
+        name: name.into(),
+        slot,
+        ty,
+        causality,
+        start,
+        unit,
+        description: description.into(),
+    }
+}
+
+/// The unit of a per-coordinate slot: a position, velocity or generalised force of a
+/// revolute joint (the first three) or a prismatic one (the track, the rail).
+fn unit_of(slot: Slot) -> &'static str {
+    let (i, kind) = match slot {
+        Slot::Q0(i) | Slot::Q(i) => (i, 0),
+        Slot::Qd(i) => (i, 1),
+        Slot::Tau(i) => (i, 2),
+        _ => return "1",
+    };
+    let revolute = ["rad", "rad/s", "N.m"];
+    let prismatic = ["m", "m/s", "N"];
+    if i < 3 {
+        revolute[kind]
+    } else {
+        prismatic[kind]
+    }
+}
+
+/// One Real per coordinate: `prefix.<joint>`, in slot `slot(i)`.
+fn per_joint(
+    v: &mut Vec<Variable>,
+    joints: &[&str],
+    prefix: &str,
+    slot: fn(usize) -> Slot,
+    causality: Causality,
+    start: impl Fn(usize) -> Option<f64>,
+    what: impl Fn(&str) -> String,
+) {
+    for (i, j) in joints.iter().enumerate() {
+        v.push(var(
+            format!("{prefix}.{j}"),
+            slot(i),
+            Type::Real,
+            causality,
+            start(i).map(real),
+            Some(unit_of(slot(i))),
+            what(j),
+        ));
+    }
+}
+
+/// One Real per axis of frame 0: `prefix.x`, `.y`, `.z`.
+fn per_axis(
+    v: &mut Vec<Variable>,
+    prefix: &str,
+    slot: fn(usize) -> Slot,
+    causality: Causality,
+    start: Option<[f64; 3]>,
+    what: &str,
+) {
+    for (i, a) in AXES.iter().enumerate() {
+        v.push(var(
+            format!("{prefix}.{a}"),
+            slot(i),
+            Type::Real,
+            causality,
+            start.map(|s| real(s[i])),
+            Some("m"),
+            format!("{what}, {a} in frame 0"),
+        ));
+    }
+}
+
 /// The variables of `kind` on `chain`, in value-reference order (value reference = index).
 pub fn variables(kind: Kind, chain: &Chain, d: &Defaults) -> Vec<Variable> {
+    use Causality::{Input, Output, Parameter};
     let joints = chain.joint_names();
-    let dof = chain.dof();
+    let none = |_| None;
     let mut v = Vec::new();
-    let mut push = |name: String,
-                    slot: Slot,
-                    ty: Type,
-                    causality: Causality,
-                    start: Option<String>,
-                    unit: Option<&'static str>,
-                    description: String| {
-        v.push(Variable {
-            name,
-            slot,
-            ty,
-            causality,
-            start,
-            unit,
-            description,
-        })
-    };
-    let param = Causality::Parameter;
-    let output = Causality::Output;
     match kind {
-        Kind::Plant => {
-            for (i, j) in joints.iter().enumerate() {
-                let (u, _, _) = units(i);
-                push(
-                    format!("q0.{j}"),
-                    Slot::Q0(i),
-                    Type::Real,
-                    param,
-                    Some(real(d.q0[i])),
-                    Some(u),
-                    format!("initial {j} (at rest)"),
-                );
-            }
-        }
+        Kind::Plant => per_joint(
+            &mut v,
+            joints,
+            "q0",
+            Slot::Q0,
+            Parameter,
+            |i| Some(d.q0[i]),
+            |j| format!("initial {j} (at rest)"),
+        ),
         Kind::ClosedLoop => {
-            for (i, a) in AXES.iter().enumerate() {
-                push(
-                    format!("goal.{a}"),
-                    Slot::Goal(i),
+            per_axis(
+                &mut v,
+                "goal",
+                Slot::Goal,
+                Parameter,
+                Some(d.goal),
+                "tool goal",
+            );
+            let fixed = |name: &str, slot, ty, start: String, unit, what: &str| {
+                var(name, slot, ty, Parameter, Some(start), unit, what)
+            };
+            v.extend([
+                fixed(
+                    "duration",
+                    Slot::Duration,
                     Type::Real,
-                    param,
-                    Some(real(d.goal[i])),
+                    real(d.duration),
+                    Some("s"),
+                    "motion duration (0: the shortest within the velocity limits)",
+                ),
+                fixed(
+                    "path",
+                    Slot::Path,
+                    Type::String,
+                    "cubic".into(),
+                    None,
+                    "joint path kind: cubic (the paper's) or quintic",
+                ),
+                fixed(
+                    "track_policy",
+                    Slot::TrackPolicy,
+                    Type::String,
+                    "nearest".into(),
+                    None,
+                    "how the track position is chosen: nearest, fixed (track, rail) or \
+                     manipulability",
+                ),
+                fixed(
+                    "track",
+                    Slot::Track,
+                    Type::Real,
+                    real(0.0),
                     Some("m"),
-                    format!("tool goal, {a} in frame 0"),
-                );
-            }
-            push(
-                "duration".into(),
-                Slot::Duration,
-                Type::Real,
-                param,
-                Some(real(d.duration)),
-                Some("s"),
-                "motion duration (0: the shortest within the velocity limits)".into(),
-            );
-            push(
-                "path".into(),
-                Slot::Path,
-                Type::String,
-                param,
-                Some("cubic".into()),
-                None,
-                "joint path kind: cubic (the paper's) or quintic".into(),
-            );
-            push(
-                "track_policy".into(),
-                Slot::TrackPolicy,
-                Type::String,
-                param,
-                Some("nearest".into()),
-                None,
-                "how the track position is chosen: nearest, fixed (track, rail) or \
-                 manipulability"
-                    .into(),
-            );
-            push(
-                "track".into(),
-                Slot::Track,
-                Type::Real,
-                param,
-                Some(real(0.0)),
-                Some("m"),
-                "track position (y_b or arc length s) for track_policy = fixed".into(),
-            );
-            push(
-                "rail".into(),
-                Slot::Rail,
-                Type::Real,
-                param,
-                Some(real(0.0)),
-                Some("m"),
-                "rail position z_b for track_policy = fixed (a model with a rail)".into(),
-            );
-            push(
-                "ignore_limits".into(),
-                Slot::IgnoreLimits,
-                Type::Boolean,
-                param,
-                Some("false".into()),
-                None,
-                "solve and run without joint and track limits (the paper's example)".into(),
-            );
+                    "track position (y_b or arc length s) for track_policy = fixed",
+                ),
+                fixed(
+                    "rail",
+                    Slot::Rail,
+                    Type::Real,
+                    real(0.0),
+                    Some("m"),
+                    "rail position z_b for track_policy = fixed (a model with a rail)",
+                ),
+                fixed(
+                    "ignore_limits",
+                    Slot::IgnoreLimits,
+                    Type::Boolean,
+                    "false".into(),
+                    None,
+                    "solve and run without joint and track limits (the paper's example)",
+                ),
+            ]);
         }
     }
-    push(
-        "dt".into(),
+    v.push(var(
+        "dt",
         Slot::Dt,
         Type::Real,
-        param,
+        Parameter,
         Some(real(d.dt)),
         Some("s"),
-        "control period: every communication step is a multiple of it".into(),
-    );
-    push(
-        "substeps".into(),
+        "control period: every communication step is a multiple of it",
+    ));
+    v.push(var(
+        "substeps",
         Slot::Substeps,
         Type::Integer,
-        param,
+        Parameter,
         Some(d.substeps.to_string()),
         None,
-        "RK4 sub-steps per control period".into(),
-    );
+        "RK4 sub-steps per control period",
+    ));
     if kind == Kind::Plant {
-        for (i, j) in joints.iter().enumerate() {
-            let (_, _, u) = units(i);
-            push(
-                format!("tau.{j}"),
-                Slot::Tau(i),
-                Type::Real,
-                Causality::Input,
-                Some(real(0.0)),
-                Some(u),
-                format!("torque or force on {j}, held over the step"),
-            );
-        }
-    }
-    for (i, j) in joints.iter().enumerate() {
-        let (u, _, _) = units(i);
-        push(
-            format!("q.{j}"),
-            Slot::Q(i),
-            Type::Real,
-            output,
-            None,
-            Some(u),
-            format!("position of {j}"),
+        per_joint(
+            &mut v,
+            joints,
+            "tau",
+            Slot::Tau,
+            Input,
+            |_| Some(0.0),
+            |j| format!("torque or force on {j}, held over the step"),
         );
     }
-    for (i, j) in joints.iter().enumerate() {
-        let (_, u, _) = units(i);
-        push(
-            format!("qd.{j}"),
-            Slot::Qd(i),
-            Type::Real,
-            output,
-            None,
-            Some(u),
-            format!("velocity of {j}"),
-        );
-    }
+    per_joint(&mut v, joints, "q", Slot::Q, Output, none, |j| {
+        format!("position of {j}")
+    });
+    per_joint(&mut v, joints, "qd", Slot::Qd, Output, none, |j| {
+        format!("velocity of {j}")
+    });
     if kind == Kind::ClosedLoop {
-        for (i, j) in joints.iter().enumerate() {
-            let (_, _, u) = units(i);
-            push(
-                format!("tau.{j}"),
-                Slot::Tau(i),
-                Type::Real,
-                output,
-                None,
-                Some(u),
-                format!("the dynamics service's command on {j} for the step from now"),
-            );
-        }
+        per_joint(&mut v, joints, "tau", Slot::Tau, Output, none, |j| {
+            format!("the dynamics service's command on {j} for the step from now")
+        });
     }
-    for (i, a) in AXES.iter().enumerate() {
-        push(
-            format!("tool.{a}"),
-            Slot::Tool(i),
-            Type::Real,
-            output,
-            None,
-            Some("m"),
-            format!("tool position, {a} in frame 0"),
-        );
-    }
+    per_axis(&mut v, "tool", Slot::Tool, Output, None, "tool position");
     if kind == Kind::ClosedLoop {
-        push(
-            "done".into(),
+        let flag =
+            |name: &str, slot, what: &str| var(name, slot, Type::Boolean, Output, None, None, what);
+        v.push(flag(
+            "done",
             Slot::Done,
-            Type::Boolean,
-            output,
-            None,
-            None,
-            "the run has ended (the arm holds from here)".into(),
-        );
-        push(
-            "success".into(),
+            "the run has ended (the arm holds from here)",
+        ));
+        v.push(flag(
+            "success",
             Slot::Success,
-            Type::Boolean,
-            output,
-            None,
-            None,
-            "the run ended as asked (goal reached, at rest)".into(),
-        );
+            "the run ended as asked (goal reached, at rest)",
+        ));
     }
-    debug_assert!(v.iter().all(|x| match x.slot {
-        Slot::Q0(i) | Slot::Tau(i) | Slot::Q(i) | Slot::Qd(i) => i < dof,
-        _ => true,
-    }));
     v
 }
 
