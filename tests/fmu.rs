@@ -10,7 +10,7 @@
 //! sets them up.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 use serde_json::Value;
 use wmra_model::chain::integrator::{plant_step, ChainState};
@@ -35,17 +35,6 @@ fn require_fmpy(check: &str) -> bool {
     python::require_imports(Command::new("python3"), "fmpy", check, python::INSTALL_HINT)
 }
 
-fn ok(o: &Output, what: &str) -> String {
-    assert!(
-        o.status.success(),
-        "{what} failed ({}):\n{}\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
 /// `wmra fmu --out DIR [--model FILE]`: the plant's and the closed loop's FMU.
 fn fmus(dir: &Path, model: Option<&Path>) -> (PathBuf, PathBuf) {
     let mut c = wmra();
@@ -53,7 +42,7 @@ fn fmus(dir: &Path, model: Option<&Path>) -> (PathBuf, PathBuf) {
     if let Some(m) = model {
         c.arg("--model").arg(m);
     }
-    let out = ok(&c.output().expect("wmra fmu"), "wmra fmu");
+    let out = common::ok_stdout(&c.output().expect("wmra fmu"), "wmra fmu");
     let paths: Vec<PathBuf> = out.lines().map(PathBuf::from).collect();
     assert_eq!(
         paths,
@@ -70,7 +59,7 @@ fn check(args: &[&str]) -> Value {
         .args(args)
         .output()
         .expect("python3 tools/check_fmu.py");
-    let out = ok(&o, &format!("tools/check_fmu.py {args:?}"));
+    let out = common::ok_stdout(&o, &format!("tools/check_fmu.py {args:?}"));
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("check_fmu.py printed {out:?}: {e}"))
 }
 
@@ -129,7 +118,7 @@ fn closed_loop_case(
     if let Some(m) = model {
         c.arg("--model").arg(m);
     }
-    ok(&c.output().expect("wmra run --fused"), "wmra run --fused");
+    common::ok_stdout(&c.output().expect("wmra run --fused"), "wmra run --fused");
     // One argument: the goal's x may be negative.
     let goal_arg = format!("--goal={},{},{}", goal[0], goal[1], goal[2]);
     let mut args = vec!["closed-loop", s(&closed), s(&record), &goal_arg];

@@ -16,7 +16,7 @@ mod common;
 mod python;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::{read_record, scratch, wmra};
@@ -39,20 +39,9 @@ fn require_readers(check: &str) -> bool {
     )
 }
 
-fn ok(o: &Output, what: &str) -> String {
-    assert!(
-        o.status.success(),
-        "{what} failed ({}):\n{}\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
 fn run_wmra(args: &[&str], what: &str) -> String {
     let o = wmra().args(args).output().expect("wmra runs");
-    ok(&o, what)
+    common::ok_stdout(&o, what)
 }
 
 /// `tools/check_mcap.py` on `mcap` against `record`: its JSON report.
@@ -65,7 +54,7 @@ fn check(mcap: &Path, record: &Path, extra: &[&str]) -> Value {
         .args(extra)
         .output()
         .expect("python3 tools/check_mcap.py");
-    let out = ok(&o, "tools/check_mcap.py");
+    let out = common::ok_stdout(&o, "tools/check_mcap.py");
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("check_mcap.py printed {out:?}: {e}"))
 }
 
@@ -294,19 +283,19 @@ fn the_rerun_cli_imports_the_mcap_with_its_transforms() {
         .stdin(Stdio::null())
         .output()
         .expect("rerun mcap convert");
-    ok(&o, "rerun mcap convert");
+    common::ok_stdout(&o, "rerun mcap convert");
     let o = cli()
         .args(["rrd", "verify"])
         .arg(&rrd)
         .output()
         .expect("rerun rrd verify");
-    ok(&o, "rerun rrd verify");
+    common::ok_stdout(&o, "rerun rrd verify");
     let o = cli()
         .args(["rrd", "print"])
         .arg(&rrd)
         .output()
         .expect("rerun rrd print");
-    let print = ok(&o, "rerun rrd print");
+    let print = common::ok_stdout(&o, "rerun rrd print");
     let rows = rows(&print);
     let count = |entity: &str, column: &str| -> u64 {
         rows.iter()
@@ -357,7 +346,7 @@ fn the_rerun_cli_imports_the_mcap_with_its_transforms() {
         .arg(&rrd)
         .output()
         .expect("rerun rrd print -vvv");
-    let full = ok(&o, "rerun rrd print -vvv");
+    let full = common::ok_stdout(&o, "rerun rrd print -vvv");
     for f in frames.iter().chain(["chair"].iter()) {
         assert!(full.contains(f), "frame {f} not in the .rrd");
     }
@@ -422,7 +411,7 @@ fn a_run_killed_mid_file_leaves_its_complete_chunks() {
         .arg(&full)
         .output()
         .expect("wmra run --fused");
-    ok(&o, "the whole run (--fused)");
+    common::ok_stdout(&o, "the whole run (--fused)");
     let lines = read_record(&full);
     assert!(
         cut < lines.len(),

@@ -28,6 +28,18 @@ pub fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
 
+/// The stdout of a command that must have exited 0 (else a panic with both its outputs).
+pub fn ok_stdout(o: &std::process::Output, what: &str) -> String {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}):\n{}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 /// The wmra binary built for these tests.
 pub fn wmra() -> Command {
     Command::new(env!("CARGO_BIN_EXE_wmra"))
