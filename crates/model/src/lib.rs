@@ -21,6 +21,8 @@
 //!   reachable volumes and the reach of the floor and the mouth ([`chain::workspace`]). The
 //!   straight track without a rail is the special case and runs the straight-track closed forms
 //!   bit for bit.
+//! - [`scene`]: the wheelchair, its seated user and the file's obstacles, the arm's collision
+//!   shapes, and the signed distances between them (parry), for any chain.
 
 pub mod chain;
 pub mod dynamics;
@@ -29,6 +31,7 @@ pub mod ik;
 pub mod integrator;
 pub mod kinematics;
 pub mod model;
+pub mod scene;
 pub mod track;
 pub mod trajectory;
 pub mod urdf;

@@ -51,6 +51,16 @@ pub enum ModelError {
         /// Upper bound as given.
         max: f64,
     },
+    /// A non-numeric field (a name, a shape) is refused.
+    #[error("{field} = {value:?} is invalid: must be {bound}")]
+    InvalidText {
+        /// Dotted path of the field, e.g. `obstacle[2].shape`.
+        field: String,
+        /// The offending value.
+        value: String,
+        /// What it must be, in words.
+        bound: String,
+    },
     /// The TOML text could not be parsed into a model.
     #[error("model config: {0}")]
     Parse(String),

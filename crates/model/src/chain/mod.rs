@@ -39,6 +39,7 @@ pub mod workspace;
 
 use crate::kinematics;
 use crate::model::{Model, ModelConfig, ModelError, Range, RigidBody, JOINT_NAMES, Y_B};
+use crate::scene::{Scene, SceneConfig};
 use crate::track::{Track, TrackConfig, TrackPoint};
 use nalgebra::{Isometry3, Matrix3x5, Translation3, UnitQuaternion, Vector3, Vector4, Vector5};
 use serde::{Deserialize, Serialize};
@@ -114,13 +115,15 @@ impl Rider {
     }
 }
 
-/// The chain: the arm ([`Model`]: geometry, joint limits, bodies, gravity), the track and
-/// the optional rail. Immutable.
+/// The chain: the arm ([`Model`]: geometry, joint limits, bodies, gravity), the track,
+/// the optional rail, and the scene round it ([`Scene`]: obstacles, clearance; it takes no
+/// part in the dynamics). Immutable.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chain {
     model: Model,
     track: Track,
     rail: Option<Rail>,
+    scene: Scene,
     pub(crate) carriage: Rider,
     pub(crate) slider: Option<Rider>,
     /// Mass of the arm proper (turntable, upper arm, forearm, payload), kg.
@@ -145,10 +148,10 @@ fn invalid(field: &str, value: f64, bound: &str) -> ModelError {
 impl Chain {
     /// The model on the straight track (`s = y_b`), no rail: [`Chain::is_straight`].
     pub fn straight(model: Model) -> Self {
-        Self::assemble(model, Track::default(), None)
+        Self::assemble(model, Track::default(), None, Scene::default())
     }
 
-    fn assemble(model: Model, track: Track, rail: Option<Rail>) -> Self {
+    fn assemble(model: Model, track: Track, rail: Option<Rail>, scene: Scene) -> Self {
         let l = model.lumped();
         Self {
             carriage: Rider::of(&model.bodies().carriage),
@@ -157,6 +160,7 @@ impl Chain {
             model,
             track,
             rail,
+            scene,
         }
     }
 
@@ -241,13 +245,15 @@ impl Chain {
                 })
             }
         };
-        Ok(Self::assemble(model, track, rail))
+        Ok(Self::assemble(model, track, rail, Scene::default()))
     }
 
-    /// Parse a model file's text: the arm's fields plus `[track]` and `[rail]`.
+    /// Parse a model file's text: the arm's fields plus `[track]`, `[rail]` and the scene's
+    /// `[scene]`, `[user]` and `[[obstacle]]` ([`crate::scene`]).
     pub fn from_toml_str(text: &str) -> Result<Self, ModelError> {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ModelError::Parse(e.to_string()))?;
+        let scene = SceneConfig::take_from(&mut table)?;
         let track = table
             .remove("track")
             .map(|v| v.try_into::<TrackConfig>())
@@ -261,7 +267,18 @@ impl Chain {
         let model: ModelConfig = toml::Value::Table(table)
             .try_into()
             .map_err(|e| ModelError::Parse(e.to_string()))?;
-        Self::new(ChainConfig { model, track, rail })
+        let chain = Self::new(ChainConfig { model, track, rail })?;
+        Ok(chain.with_scene(Scene::new(&scene)?))
+    }
+
+    /// The same chain in another scene.
+    pub fn with_scene(self, scene: Scene) -> Self {
+        Self { scene, ..self }
+    }
+
+    /// The scene round the chain.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
     }
 
     /// Read and parse a model file.
@@ -291,6 +308,7 @@ impl Chain {
             Model::new(p)?,
             self.track.clone(),
             self.rail,
+            self.scene.clone(),
         ))
     }
 
@@ -300,13 +318,19 @@ impl Chain {
     /// has ends). The rail keeps its range (it has ends too).
     pub fn without_limits(&self) -> Self {
         if self.track.is_straight_y() {
-            return Self::assemble(self.model.without_limits(), self.track.clone(), self.rail);
+            return Self::assemble(
+                self.model.without_limits(),
+                self.track.clone(),
+                self.rail,
+                self.scene.clone(),
+            );
         }
         let s = self.model.limits().position[Y_B];
         Self::assemble(
             self.model.without_limits().with_track_range(s),
             self.track.clone(),
             self.rail,
+            self.scene.clone(),
         )
     }
 
@@ -329,12 +353,22 @@ impl Chain {
                 })
             }
         };
-        Some(Self::assemble(model, self.track.clone(), rail))
+        Some(Self::assemble(
+            model,
+            self.track.clone(),
+            rail,
+            self.scene.clone(),
+        ))
     }
 
     /// The same chain with the rail `rail` (or none).
     pub fn with_rail(&self, rail: Option<Rail>) -> Self {
-        Self::assemble(self.model.clone(), self.track.clone(), rail)
+        Self::assemble(
+            self.model.clone(),
+            self.track.clone(),
+            rail,
+            self.scene.clone(),
+        )
     }
 
     /// The arm's model. Its track limit (`limits().position[3]`) is the range of `s`.
