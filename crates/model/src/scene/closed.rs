@@ -277,3 +277,80 @@ pub(super) fn closest(
     // Touching or overlapping cores: the depth is parry's.
     ((p2 - p1).norm() > 1e-12).then_some((p1, p2))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    fn pose(rng: &mut StdRng, turned: bool) -> Isometry3<f64> {
+        let t = Translation3::new(
+            rng.random_range(-0.5..0.5),
+            rng.random_range(-0.5..0.5),
+            rng.random_range(-0.5..0.5),
+        );
+        let r = if turned {
+            UnitQuaternion::from_euler_angles(
+                rng.random_range(-3.2..3.2),
+                rng.random_range(-3.2..3.2),
+                rng.random_range(-3.2..3.2),
+            )
+        } else {
+            // A signed permutation: quarter turns about z and x.
+            UnitQuaternion::from_euler_angles(
+                std::f64::consts::FRAC_PI_2 * f64::from(rng.random_range(0..4u8)),
+                0.0,
+                std::f64::consts::FRAC_PI_2 * f64::from(rng.random_range(0..4u8)),
+            )
+        };
+        Isometry3::from_parts(t, r)
+    }
+
+    /// The closed forms against parry's GJK on the same cores (and its refinement on the
+    /// cylinder), on seeded random pairs that are apart.
+    #[test]
+    fn closed_forms_agree_with_parry() {
+        let mut rng = StdRng::seed_from_u64(11);
+        let mut worst: f64 = 0.0;
+        let mut compared = 0;
+        for k in 0..3000 {
+            let cap = Shape::Capsule {
+                radius: 0.01,
+                half_length: rng.random_range(0.0..0.3),
+            };
+            let cube = Shape::Box {
+                half_extents: Vector3::new(
+                    rng.random_range(0.01..0.3),
+                    rng.random_range(0.01..0.3),
+                    rng.random_range(0.01..0.3),
+                ),
+            };
+            let wheel = Shape::Cylinder {
+                radius: rng.random_range(0.01..0.3),
+                half_height: rng.random_range(0.01..0.2),
+            };
+            let (a, b, aligned) = match k % 3 {
+                0 => (cap, cube, false),
+                1 => (cap, wheel, false),
+                _ => (cube, cube, true),
+            };
+            let (pa, pb) = (pose(&mut rng, !aligned), pose(&mut rng, !aligned));
+            let Some((p1, p2)) = closest(&a, &pa, &b, &pb) else {
+                continue;
+            };
+            let ours = (p2 - p1).norm();
+            let (theirs, _) = super::super::distance::parry_only(&a, &pa, &b, &pb);
+            let radius = if matches!(a, Shape::Capsule { .. }) {
+                0.01
+            } else {
+                0.0
+            };
+            worst = worst.max((ours - radius - theirs).abs());
+            compared += 1;
+        }
+        assert!(compared > 2000, "{compared}");
+        assert!(worst < 1e-9, "largest difference {worst:e}");
+    }
+}

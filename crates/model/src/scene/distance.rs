@@ -170,6 +170,17 @@ pub(super) fn signed(
         let n = (p2 - p1) / d;
         return (d - ra - rb, [p1 + n * ra, p2 - n * rb]);
     }
+    parry_only(a, pa, b, pb)
+}
+
+/// [`signed`] through parry alone (no closed form).
+pub(super) fn parry_only(
+    a: &Shape,
+    pa: &Isometry3<f64>,
+    b: &Shape,
+    pb: &Isometry3<f64>,
+) -> (f64, [Vector3<f64>; 2]) {
+    let (ra, rb) = (radius(a), radius(b));
     let (ca, qa, _) = core(a, pa);
     let (cb, qb, _) = core(b, pb);
     let (d, p1, p2, n) = match query::closest_points(&qa, ca.shape(), &qb, cb.shape(), f64::MAX) {
