@@ -1,5 +1,6 @@
 //! Criterion benches of the chain's kernels (track round the chair, with and without the rail;
-//! the straight 4-DOF track through the same API) on seeded random in-limit states.
+//! the straight 4-DOF track through the same API) on seeded random in-limit states, and the
+//! clearance to the default scene.
 //!
 //! `cargo bench -p wmra-model --bench chain`
 
@@ -78,6 +79,36 @@ fn benches(c: &mut Criterion) {
             b.iter(|| {
                 let (s, t) = &data[next()];
                 rk4_step(&ch, black_box(s), black_box(t), black_box(1e-3))
+            })
+        });
+        // The smallest distance from every link to the default scene (chair and user).
+        c.bench_function(&format!("{name}/scene_clearance"), |b| {
+            b.iter(|| {
+                let (s, _) = &data[next()];
+                ch.scene().clearance(&ch, black_box(&s.q))
+            })
+        });
+        // The same on the states clear of the scene (what a run's per-step check meets).
+        let free: Vec<_> = data
+            .iter()
+            .filter(|(s, _)| {
+                ch.scene()
+                    .clearance(&ch, &s.q)
+                    .is_some_and(|c| c.distance > 0.0)
+            })
+            .map(|(s, _)| s.q)
+            .collect();
+        let mut f = 0;
+        c.bench_function(&format!("{name}/scene_clearance_clear_states"), |b| {
+            b.iter(|| {
+                f = (f + 1) % free.len();
+                ch.scene().clearance(&ch, black_box(&free[f]))
+            })
+        });
+        c.bench_function(&format!("{name}/scene_pairs"), |b| {
+            b.iter(|| {
+                let (s, _) = &data[next()];
+                ch.scene().pairs(&ch, black_box(&s.q))
             })
         });
         c.bench_function(&format!("{name}/plant_step_4_substeps"), |b| {
