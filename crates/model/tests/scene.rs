@@ -146,18 +146,38 @@ fn the_docs_example_with_an_extra_obstacle_loads() {
     assert!(s.clearance(&c, &home).expect("obstacles").distance > s.required_clearance());
 }
 
+/// The home pose keeps `clearance` on every model. The README's goal (0.20, 0.30, 0.25) is
+/// clear of contact on every model and keeps `clearance` on the 4-DOF ones; with the rail the
+/// nearest-(s, z_b) solution from home passes 0.014 m from the right upper arm.
 #[test]
-fn the_home_pose_is_clear_on_every_model() {
+fn home_and_the_readme_goal_are_clear_on_every_model() {
+    use wmra_model::chain::ik::{solve, ChainPolicy};
+    let goal = Vector3::new(0.20, 0.30, 0.25);
     for c in models() {
         let lim = c.position_limits();
+        let (s0, z0) = (lim[3].clamp(0.0), lim[4].clamp(0.0));
         let home = Vector5::new(
             std::f64::consts::FRAC_PI_2,
             std::f64::consts::FRAC_PI_4,
             std::f64::consts::FRAC_PI_2,
-            lim[3].clamp(0.0),
-            lim[4].clamp(0.0),
+            s0,
+            z0,
         );
-        let cl = c.scene().clearance(&c, &home).expect("obstacles");
-        assert!(cl.distance > c.scene().required_clearance(), "{cl:?}");
+        let scene = c.scene();
+        let cl = scene.clearance(&c, &home).expect("obstacles");
+        assert!(cl.distance > scene.required_clearance(), "{cl:?}");
+        for policy in [
+            ChainPolicy::Nearest { s: s0, z_b: z0 },
+            ChainPolicy::Manipulability,
+        ] {
+            let q = solve(&c, &goal, &policy, true).expect("reachable");
+            let cl = scene.clearance(&c, &q).expect("obstacles");
+            let keep = if c.dof() == 4 || policy == ChainPolicy::Manipulability {
+                scene.required_clearance()
+            } else {
+                0.01
+            };
+            assert!(cl.distance > keep, "{policy:?}: {cl:?}");
+        }
     }
 }
