@@ -44,6 +44,7 @@ use crate::track::{Track, TrackConfig, TrackPoint};
 use nalgebra::{Isometry3, Matrix3x5, Translation3, UnitQuaternion, Vector3, Vector4, Vector5};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use std::sync::Arc;
 
 /// Index of the track's arc length `s` in `q` (the slot of `y_b` in the 4-DOF Theta).
 pub const S: usize = 3;
@@ -123,7 +124,8 @@ pub struct Chain {
     model: Model,
     track: Track,
     rail: Option<Rail>,
-    scene: Scene,
+    /// Shared: the chain's variants (margins, limits off) keep the same scene.
+    scene: Arc<Scene>,
     pub(crate) carriage: Rider,
     pub(crate) slider: Option<Rider>,
     /// Mass of the arm proper (turntable, upper arm, forearm, payload), kg.
@@ -148,10 +150,10 @@ fn invalid(field: &str, value: f64, bound: &str) -> ModelError {
 impl Chain {
     /// The model on the straight track (`s = y_b`), no rail: [`Chain::is_straight`].
     pub fn straight(model: Model) -> Self {
-        Self::assemble(model, Track::default(), None, Scene::default())
+        Self::assemble(model, Track::default(), None, Arc::new(Scene::default()))
     }
 
-    fn assemble(model: Model, track: Track, rail: Option<Rail>, scene: Scene) -> Self {
+    fn assemble(model: Model, track: Track, rail: Option<Rail>, scene: Arc<Scene>) -> Self {
         let l = model.lumped();
         Self {
             carriage: Rider::of(&model.bodies().carriage),
@@ -245,7 +247,12 @@ impl Chain {
                 })
             }
         };
-        Ok(Self::assemble(model, track, rail, Scene::default()))
+        Ok(Self::assemble(
+            model,
+            track,
+            rail,
+            Arc::new(Scene::default()),
+        ))
     }
 
     /// Parse a model file's text: the arm's fields plus `[track]`, `[rail]` and the scene's
@@ -273,7 +280,10 @@ impl Chain {
 
     /// The same chain in another scene.
     pub fn with_scene(self, scene: Scene) -> Self {
-        Self { scene, ..self }
+        Self {
+            scene: Arc::new(scene),
+            ..self
+        }
     }
 
     /// The scene round the chain.
