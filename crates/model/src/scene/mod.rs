@@ -172,8 +172,8 @@ pub struct Clearance<'a> {
     pub link: &'static str,
     /// The obstacle's name.
     pub obstacle: &'a str,
-    /// The closest points in frame 0, on the link and on the obstacle (when penetrating:
-    /// the deepest points, `points[1] - points[0]` along the separating direction).
+    /// Points in frame 0 on the link and on the obstacle: the closest points when apart, the
+    /// contact points on each surface when penetrating (their distance is the depth).
     pub points: [Vector3<f64>; 2],
 }
 
