@@ -66,7 +66,7 @@ fn home_and_the_readme_goal_are_clear_of_the_scene() {
         let cl = s.clearance(&c, &q).expect("obstacles");
         assert!(cl.distance > s.required_clearance(), "{policy:?}: {cl:?}");
     }
-    // The example goal inside the chest is inside the torso.
+    // A goal inside a seated user's chest, (-0.15, 0.10, 0.30) m, lies inside the torso.
     let chest = Vector3::new(-0.15, 0.10, 0.30);
     let torso = s
         .obstacles()
