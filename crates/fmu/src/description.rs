@@ -4,6 +4,9 @@
 use std::fmt::Write as _;
 
 use wmra_model::chain::Chain;
+use wmra_proto::v1;
+
+use crate::unit::FmuError;
 
 /// The FMI version of the units.
 pub const FMI_VERSION: &str = "2.0";
@@ -181,6 +184,39 @@ impl Defaults {
     }
 }
 
+/// The closed loop's `path` values (the first is the default).
+pub const PATH_KINDS: &[(&str, v1::PathKind)] = &[
+    ("cubic", v1::PathKind::Cubic),
+    ("quintic", v1::PathKind::Quintic),
+];
+
+/// The closed loop's `track_policy` values (the first is the default).
+pub const TRACK_POLICIES: &[(&str, v1::TrackPolicy)] = &[
+    ("nearest", v1::TrackPolicy::Nearest),
+    ("fixed", v1::TrackPolicy::Fixed),
+    ("manipulability", v1::TrackPolicy::Manipulability),
+];
+
+/// The value `text` names in `table`, or an error naming the variable and the choices.
+pub fn choice<T: Copy>(variable: &str, table: &[(&str, T)], text: &str) -> Result<T, FmuError> {
+    table
+        .iter()
+        .find(|(n, _)| *n == text)
+        .map(|(_, v)| *v)
+        .ok_or_else(|| {
+            let names: Vec<&str> = table.iter().map(|(n, _)| *n).collect();
+            FmuError::Value(format!("{variable} = {text:?}: must be one of {names:?}"))
+        })
+}
+
+/// The name of `value` in `table`.
+pub fn name_of<T: Copy + PartialEq>(table: &[(&'static str, T)], value: T) -> &'static str {
+    table
+        .iter()
+        .find(|(_, v)| *v == value)
+        .map_or("", |(n, _)| n)
+}
+
 /// The closed loop's default goal (the README's first run), m.
 pub const DEFAULT_GOAL: [f64; 3] = [0.20, 0.30, 0.25];
 
@@ -316,7 +352,7 @@ pub fn variables(kind: Kind, chain: &Chain, d: &Defaults) -> Vec<Variable> {
                     "path",
                     Slot::Path,
                     Type::String,
-                    "cubic".into(),
+                    PATH_KINDS[0].0.into(),
                     None,
                     "joint path kind: cubic (the paper's) or quintic",
                 ),
@@ -324,7 +360,7 @@ pub fn variables(kind: Kind, chain: &Chain, d: &Defaults) -> Vec<Variable> {
                     "track_policy",
                     Slot::TrackPolicy,
                     Type::String,
-                    "nearest".into(),
+                    TRACK_POLICIES[0].0.into(),
                     None,
                     "how the track position is chosen: nearest, fixed (track, rail) or \
                      manipulability",

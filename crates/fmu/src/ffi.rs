@@ -193,41 +193,15 @@ unsafe fn text<'a>(p: *const c_char, what: &str) -> Result<&'a str, FmuError> {
 /// The directory of an `fmuResourceLocation` URI (`file:///dir`, `file:/dir`,
 /// `file://localhost/dir`, percent-encoded).
 pub fn resource_dir(uri: &str) -> Result<PathBuf, FmuError> {
-    let rest = uri.strip_prefix("file:").ok_or_else(|| {
-        FmuError::Instantiate(format!(
-            "fmuResourceLocation {uri:?}: only file: URIs are supported"
-        ))
-    })?;
-    let path = if let Some(r) = rest.strip_prefix("//") {
-        let r = r.strip_prefix("localhost").unwrap_or(r);
-        if !r.starts_with('/') {
-            return Err(FmuError::Instantiate(format!(
-                "fmuResourceLocation {uri:?}: a file URI on another host"
-            )));
-        }
-        r
-    } else {
-        rest
-    };
-    let bytes = path.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'%' && i + 2 < bytes.len() {
-            let hex = std::str::from_utf8(&bytes[i + 1..i + 3]).unwrap_or("");
-            if let Ok(b) = u8::from_str_radix(hex, 16) {
-                out.push(b);
-                i += 3;
-                continue;
-            }
-        }
-        out.push(bytes[i]);
-        i += 1;
-    }
-    let s = String::from_utf8(out).map_err(|e| {
-        FmuError::Instantiate(format!("fmuResourceLocation {uri:?}: not UTF-8: {e}"))
-    })?;
-    Ok(PathBuf::from(s))
+    url::Url::parse(uri)
+        .ok()
+        .filter(|u| u.scheme() == "file")
+        .and_then(|u| u.to_file_path().ok())
+        .ok_or_else(|| {
+            FmuError::Instantiate(format!(
+                "fmuResourceLocation {uri:?}: not a file URI of this machine"
+            ))
+        })
 }
 
 /// # Safety

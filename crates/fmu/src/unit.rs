@@ -65,6 +65,14 @@ pub enum Phase {
     Failed,
 }
 
+/// What a value reference names, copied out of the table (its index, slot and causality).
+#[derive(Debug, Clone, Copy)]
+struct Key {
+    index: usize,
+    slot: Slot,
+    causality: Causality,
+}
+
 /// Parameter and input values.
 #[derive(Debug, Clone, PartialEq)]
 struct Values {
@@ -74,8 +82,8 @@ struct Values {
     tau: [f64; 5],
     goal: [f64; 3],
     duration: f64,
-    path: String,
-    track_policy: String,
+    path: v1::PathKind,
+    track_policy: v1::TrackPolicy,
     track: f64,
     rail: f64,
     ignore_limits: bool,
@@ -90,8 +98,8 @@ impl Values {
             tau: [0.0; 5],
             goal: d.goal,
             duration: d.duration,
-            path: "cubic".into(),
-            track_policy: "nearest".into(),
+            path: description::PATH_KINDS[0].1,
+            track_policy: description::TRACK_POLICIES[0].1,
             track: 0.0,
             rail: 0.0,
             ignore_limits: false,
@@ -295,7 +303,7 @@ impl Unit {
         }
     }
 
-    fn variable(&self, vr: u32, ty: Type) -> Result<&Variable, FmuError> {
+    fn variable(&self, vr: u32, ty: Type) -> Result<Key, FmuError> {
         let v = self.vars.get(vr as usize).ok_or_else(|| {
             FmuError::Variable(format!(
                 "value reference {vr}: {} has value references 0..={}",
@@ -309,12 +317,16 @@ impl Unit {
                 v.name, v.ty
             )));
         }
-        Ok(v)
+        Ok(Key {
+            index: vr as usize,
+            slot: v.slot,
+            causality: v.causality,
+        })
     }
 
     /// May `v` be set now? Parameters before initialisation ends; inputs any time before
     /// the end.
-    fn settable(&self, v: &Variable) -> Result<(), FmuError> {
+    fn settable(&self, v: Key) -> Result<(), FmuError> {
         let ok = match v.causality {
             Causality::Parameter => {
                 matches!(self.phase, Phase::Instantiated | Phase::Initializing)
@@ -330,7 +342,7 @@ impl Unit {
         } else {
             Err(FmuError::State(format!(
                 "{} is {}: it cannot be set in state {:?}",
-                v.name,
+                self.vars[v.index].name,
                 match v.causality {
                     Causality::Parameter => "a fixed parameter",
                     Causality::Input => "an input",
@@ -343,10 +355,13 @@ impl Unit {
 
     /// fmi2SetReal of one variable.
     pub fn set_real(&mut self, vr: u32, x: f64) -> Result<(), FmuError> {
-        let v = self.variable(vr, Type::Real)?.clone();
-        self.settable(&v)?;
+        let v = self.variable(vr, Type::Real)?;
+        self.settable(v)?;
         if !x.is_finite() {
-            return Err(FmuError::Value(format!("{} = {x}: must be finite", v.name)));
+            return Err(FmuError::Value(format!(
+                "{} = {x}: must be finite",
+                self.vars[v.index].name
+            )));
         }
         let vals = &mut self.values;
         match v.slot {
@@ -357,7 +372,12 @@ impl Unit {
             Slot::Duration => vals.duration = x,
             Slot::Track => vals.track = x,
             Slot::Rail => vals.rail = x,
-            _ => return Err(FmuError::Variable(format!("{} cannot be set", v.name))),
+            _ => {
+                return Err(FmuError::Variable(format!(
+                    "{} cannot be set",
+                    self.vars[v.index].name
+                )))
+            }
         }
         if v.causality == Causality::Parameter {
             self.sim = None;
@@ -367,11 +387,16 @@ impl Unit {
 
     /// fmi2SetInteger of one variable.
     pub fn set_integer(&mut self, vr: u32, x: i32) -> Result<(), FmuError> {
-        let v = self.variable(vr, Type::Integer)?.clone();
-        self.settable(&v)?;
+        let v = self.variable(vr, Type::Integer)?;
+        self.settable(v)?;
         match v.slot {
             Slot::Substeps => self.values.substeps = x,
-            _ => return Err(FmuError::Variable(format!("{} cannot be set", v.name))),
+            _ => {
+                return Err(FmuError::Variable(format!(
+                    "{} cannot be set",
+                    self.vars[v.index].name
+                )))
+            }
         }
         self.sim = None;
         Ok(())
@@ -379,11 +404,16 @@ impl Unit {
 
     /// fmi2SetBoolean of one variable.
     pub fn set_boolean(&mut self, vr: u32, x: bool) -> Result<(), FmuError> {
-        let v = self.variable(vr, Type::Boolean)?.clone();
-        self.settable(&v)?;
+        let v = self.variable(vr, Type::Boolean)?;
+        self.settable(v)?;
         match v.slot {
             Slot::IgnoreLimits => self.values.ignore_limits = x,
-            _ => return Err(FmuError::Variable(format!("{} cannot be set", v.name))),
+            _ => {
+                return Err(FmuError::Variable(format!(
+                    "{} cannot be set",
+                    self.vars[v.index].name
+                )))
+            }
         }
         self.sim = None;
         Ok(())
@@ -391,22 +421,16 @@ impl Unit {
 
     /// fmi2SetString of one variable.
     pub fn set_string(&mut self, vr: u32, x: &str) -> Result<(), FmuError> {
-        let v = self.variable(vr, Type::String)?.clone();
-        self.settable(&v)?;
-        let allowed: &[&str] = match v.slot {
-            Slot::Path => &["cubic", "quintic"],
-            Slot::TrackPolicy => &["nearest", "fixed", "manipulability"],
-            _ => return Err(FmuError::Variable(format!("{} cannot be set", v.name))),
-        };
-        if !allowed.contains(&x) {
-            return Err(FmuError::Value(format!(
-                "{} = {x:?}: must be one of {allowed:?}",
-                v.name
-            )));
-        }
+        let v = self.variable(vr, Type::String)?;
+        self.settable(v)?;
+        let name = &self.vars[v.index].name;
         match v.slot {
-            Slot::Path => self.values.path = x.to_string(),
-            _ => self.values.track_policy = x.to_string(),
+            Slot::Path => self.values.path = description::choice(name, description::PATH_KINDS, x)?,
+            Slot::TrackPolicy => {
+                self.values.track_policy =
+                    description::choice(name, description::TRACK_POLICIES, x)?
+            }
+            _ => return Err(FmuError::Variable(format!("{name} cannot be set"))),
         }
         self.sim = None;
         Ok(())
@@ -414,7 +438,7 @@ impl Unit {
 
     /// fmi2GetReal of one variable.
     pub fn get_real(&mut self, vr: u32) -> Result<f64, FmuError> {
-        let v = self.variable(vr, Type::Real)?.clone();
+        let v = self.variable(vr, Type::Real)?;
         let vals = &self.values;
         Ok(match v.slot {
             Slot::Q0(i) => vals.q0[i],
@@ -434,7 +458,12 @@ impl Unit {
                 let q = self.state()?.q;
                 self.chain.tool_position(&q)[i]
             }
-            _ => return Err(FmuError::Variable(format!("{} is not a Real", v.name))),
+            _ => {
+                return Err(FmuError::Variable(format!(
+                    "{} is not a Real",
+                    self.vars[v.index].name
+                )))
+            }
         })
     }
 
@@ -443,13 +472,16 @@ impl Unit {
         let v = self.variable(vr, Type::Integer)?;
         match v.slot {
             Slot::Substeps => Ok(self.values.substeps),
-            _ => Err(FmuError::Variable(format!("{} is not an Integer", v.name))),
+            _ => Err(FmuError::Variable(format!(
+                "{} is not an Integer",
+                self.vars[v.index].name
+            ))),
         }
     }
 
     /// fmi2GetBoolean of one variable.
     pub fn get_boolean(&mut self, vr: u32) -> Result<bool, FmuError> {
-        let v = self.variable(vr, Type::Boolean)?.clone();
+        let v = self.variable(vr, Type::Boolean)?;
         match v.slot {
             Slot::IgnoreLimits => Ok(self.values.ignore_limits),
             Slot::Done | Slot::Success => match self.built()? {
@@ -460,7 +492,10 @@ impl Unit {
                 }),
                 Sim::Plant(_) => Ok(false),
             },
-            _ => Err(FmuError::Variable(format!("{} is not a Boolean", v.name))),
+            _ => Err(FmuError::Variable(format!(
+                "{} is not a Boolean",
+                self.vars[v.index].name
+            ))),
         }
     }
 
@@ -468,9 +503,18 @@ impl Unit {
     pub fn get_string(&mut self, vr: u32) -> Result<&str, FmuError> {
         let v = self.variable(vr, Type::String)?;
         match v.slot {
-            Slot::Path => Ok(&self.values.path),
-            Slot::TrackPolicy => Ok(&self.values.track_policy),
-            _ => Err(FmuError::Variable(format!("{} is not a String", v.name))),
+            Slot::Path => Ok(description::name_of(
+                description::PATH_KINDS,
+                self.values.path,
+            )),
+            Slot::TrackPolicy => Ok(description::name_of(
+                description::TRACK_POLICIES,
+                self.values.track_policy,
+            )),
+            _ => Err(FmuError::Variable(format!(
+                "{} is not a String",
+                self.vars[v.index].name
+            ))),
         }
     }
 
@@ -517,19 +561,12 @@ impl Unit {
             )));
         }
         o.duration = (v.duration > 0.0).then_some(v.duration);
-        let fixed = v.track_policy == "fixed";
+        let fixed = v.track_policy == v1::TrackPolicy::Fixed;
         o.goal_options = v1::GoalOptions {
             ignore_limits: v.ignore_limits,
-            track_policy: match v.track_policy.as_str() {
-                "fixed" => v1::TrackPolicy::Fixed,
-                "manipulability" => v1::TrackPolicy::Manipulability,
-                _ => v1::TrackPolicy::Nearest,
-            } as i32,
+            track_policy: v.track_policy as i32,
             track_position: fixed.then_some(v.track),
-            path: match v.path.as_str() {
-                "quintic" => v1::PathKind::Quintic,
-                _ => v1::PathKind::Cubic,
-            } as i32,
+            path: v.path as i32,
             rail_position: (fixed && self.chain.rail().is_some()).then_some(v.rail),
         };
         o.run_id = "fmu".to_string();
