@@ -21,7 +21,11 @@ mod common;
 #[path = "../crates/model/tests/common/python.rs"]
 mod python;
 
-use common::{scratch, wmra};
+use common::{output_within, scratch, wmra};
+
+/// The longest any one command of these tests may take (a dev build packs and simulates in
+/// seconds).
+const BOUND: std::time::Duration = std::time::Duration::from_secs(300);
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -42,7 +46,7 @@ fn fmus(dir: &Path, model: Option<&Path>) -> (PathBuf, PathBuf) {
     if let Some(m) = model {
         c.arg("--model").arg(m);
     }
-    let out = common::ok_stdout(&c.output().expect("wmra fmu"), "wmra fmu");
+    let out = common::ok_stdout(&output_within(&mut c, BOUND, "wmra fmu"), "wmra fmu");
     let paths: Vec<PathBuf> = out.lines().map(PathBuf::from).collect();
     assert_eq!(
         paths,
@@ -54,12 +58,10 @@ fn fmus(dir: &Path, model: Option<&Path>) -> (PathBuf, PathBuf) {
 
 /// `tools/check_fmu.py ARGS`: its JSON report.
 fn check(args: &[&str]) -> Value {
-    let o = Command::new("python3")
-        .arg(repo().join("tools/check_fmu.py"))
-        .args(args)
-        .output()
-        .expect("python3 tools/check_fmu.py");
-    let out = common::ok_stdout(&o, &format!("tools/check_fmu.py {args:?}"));
+    let what = format!("tools/check_fmu.py {args:?}");
+    let mut c = Command::new("python3");
+    c.arg(repo().join("tools/check_fmu.py")).args(args);
+    let out = common::ok_stdout(&output_within(&mut c, BOUND, &what), &what);
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("check_fmu.py printed {out:?}: {e}"))
 }
 
@@ -118,7 +120,10 @@ fn closed_loop_case(
     if let Some(m) = model {
         c.arg("--model").arg(m);
     }
-    common::ok_stdout(&c.output().expect("wmra run --fused"), "wmra run --fused");
+    common::ok_stdout(
+        &output_within(&mut c, BOUND, "wmra run --fused"),
+        "wmra run --fused",
+    );
     // One argument: the goal's x may be negative.
     let goal_arg = format!("--goal={},{},{}", goal[0], goal[1], goal[2]);
     let mut args = vec!["closed-loop", s(&closed), s(&record), &goal_arg];
@@ -361,17 +366,19 @@ fn bad_calls_are_fmi_errors_with_the_variable_and_the_bound_in_the_log() {
 #[test]
 fn wmra_fmu_refuses_a_missing_model_or_binary_naming_it() {
     let dir = scratch("fmu-refusals");
-    let o = wmra()
-        .args(["fmu", "--out", s(&dir), "--model", "/no/such/model.toml"])
-        .output()
-        .expect("wmra fmu");
+    let o = output_within(
+        wmra().args(["fmu", "--out", s(&dir), "--model", "/no/such/model.toml"]),
+        BOUND,
+        "wmra fmu --model /no/such/model.toml",
+    );
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--model /no/such/model.toml"), "{err}");
-    let o = wmra()
-        .args(["fmu", "--out", s(&dir), "--lib", "/no/such/lib.so"])
-        .output()
-        .expect("wmra fmu");
+    let o = output_within(
+        wmra().args(["fmu", "--out", s(&dir), "--lib", "/no/such/lib.so"]),
+        BOUND,
+        "wmra fmu --lib /no/such/lib.so",
+    );
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("/no/such/lib.so"), "{err}");
