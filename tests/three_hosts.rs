@@ -554,11 +554,14 @@ fn a_recorder_cut_off_three_times_costs_the_lockstep_no_step_and_its_record_is_c
     eprintln!("lockstep across the hosts: {rate:.0} steps/s; a {duration} s motion");
     let reference = reference_of(&dir, &duration);
     let params = dir.join("plant.toml");
-    // Every step of the run fits in the history.
+    // Every step of the run fits in the history. A state or torque lost while the router
+    // re-routes round a link's return is re-sent after `peer_timeout` (default 1 s): 0.05 s
+    // here, so that a re-send is a held-up step of 50 ms, not a second (a blocking recorder
+    // still holds a step for Zenoh's 5 s congestion wait).
     std::fs::write(
         &params,
         format!(
-            "history_steps = {}\nhistory_linger = 60.0\n",
+            "history_steps = {}\nhistory_linger = 60.0\npeer_timeout = 0.05\n",
             (duration.parse::<f64>().expect("s") * 1000.0) as u64 + 1000
         ),
     )
